@@ -1,0 +1,52 @@
+"""The ``teleop-mj`` command line.
+
+Each sub-command lives in ``teleop_mj/commands/<name>.py`` and exposes ``register(subparsers)``, which adds
+its parser and sets ``func`` to a callable ``(args) -> int``. Exit codes (docs/CONTRACT): 0 done, 2 bad
+config or input (one line naming the key or value, no traceback), 1 anything else.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from teleop_mj.errors import ConfigError, InputError
+
+__all__ = ["main", "COMMANDS"]
+
+#: Sub-command modules, in the order ``--help`` lists them.
+COMMANDS = (
+    "run",
+    "validate",
+    "bench",
+    "regress",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's default exits 2 too; keep it one line
+        self.exit(2, f"teleop-mj: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="teleop-mj", description="MuJoCo-backed bilateral teleoperation simulator")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name in COMMANDS:
+        importlib.import_module(f"teleop_mj.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, InputError) as exc:
+        print(f"teleop-mj: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("teleop-mj: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
