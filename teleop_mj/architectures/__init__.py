@@ -1,0 +1,12 @@
+"""Teleoperation couplings: one interface (:class:`Coupling`), one registry.
+
+Importing this package registers every shipped architecture (``architecture.type``).
+"""
+from __future__ import annotations
+
+from teleop_mj.architectures.base import Coupling, Entry, config_model, create, register, registered
+
+# Registration by import; keep one line per architecture module.
+from teleop_mj.architectures import four_channel  # noqa: E402,F401
+
+__all__ = ["Coupling", "Entry", "config_model", "create", "register", "registered"]

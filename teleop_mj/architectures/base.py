@@ -1,0 +1,132 @@
+"""The one interface every coupling implements, and its registry.
+
+A coupling is the pair of controllers (master side, slave side) that talk only through packets carried by
+the channel (:mod:`teleop_mj.channel`). At sample k the simulator, for each side, forms the measurement
+tuple ``meas = (x, v, a, f)`` (position [m], velocity [m/s], acceleration [m/s^2], measured force [N]:
+``f_h`` at the master, ``f_e`` at the slave) and then calls, in this order::
+
+    tx_m = coupling.emit_master(k, meas_m)        # packet the master sends at k
+    tx_s = coupling.emit_slave(k, meas_s)
+    rx_s = ch_ms.transfer(k, tx_m)                # packets sent delay samples ago (channel's semantics)
+    rx_m = ch_sm.transfer(k, tx_s)
+    tau_m = coupling.act_master(k, meas_m, rx_m)  # actuator forces [N], held over [k, k+1)
+    tau_s = coupling.act_slave(k, meas_s, rx_s)
+
+``emit_*`` may use only what the side knew before this sample's receipt. A coupling whose outgoing packet
+depends on the packet received in the same sample (wave variables, energy packets) computes it in
+``act_*`` and emits it at the next sample; it declares ``latency = 1`` and the simulator then builds the
+channel with ``delay - latency`` samples, so the end-to-end delay is still exactly ``channel.delay``
+(ALGORITHMS.md §0: a value sent at k is used at k + N). Such couplings need ``channel.delay >= 1``
+(``min_delay`` on their config).
+
+Extra signals (waves, tank levels, ...) are recorded by the coupling itself into preallocated lists
+(``allocate``) and returned by ``signals()``; nothing is logged per step.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar
+
+import numpy as np
+
+__all__ = ["Coupling", "Measurement", "Packet", "register", "config_model", "create", "registered", "Entry"]
+
+Measurement = tuple[float, float, float, float]
+Packet = tuple[float, ...]
+
+
+class Coupling(ABC):
+    """Base class of the master/slave controller pair.
+
+    Attributes:
+        latency: samples between receiving a packet and emitting one that depends on it (0 or 1).
+        signal_names: names of the extra per-sample signals this coupling records.
+        idle_master / idle_slave: the packet the channel delivers before anything has arrived.
+    """
+
+    latency: ClassVar[int] = 0
+    signal_names: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, *, dt: float) -> None:
+        self.dt = float(dt)
+        self._signals: dict[str, list[float]] = {}
+
+    @property
+    @abstractmethod
+    def idle_master(self) -> Packet:
+        """Packet from the master that the slave sees before the first one arrives."""
+
+    @property
+    @abstractmethod
+    def idle_slave(self) -> Packet:
+        """Packet from the slave that the master sees before the first one arrives."""
+
+    def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
+        """Called once before sample 0 with the initial measurements."""
+
+    def allocate(self, steps: int) -> None:
+        """Preallocate the extra signal buffers for ``steps`` samples."""
+        self._signals = {name: [0.0] * steps for name in self.signal_names}
+
+    def signals(self, steps: int) -> dict[str, np.ndarray]:
+        """The extra signals of the first ``steps`` samples, as float arrays (n,)."""
+        return {name: np.asarray(buf[:steps], dtype=float) for name, buf in self._signals.items()}
+
+    def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
+        """Coupling-specific metrics computed from the finished trace."""
+        return {}
+
+    def emit_master(self, k: int, meas: Measurement) -> Packet:
+        return meas
+
+    def emit_slave(self, k: int, meas: Measurement) -> Packet:
+        return meas
+
+    @abstractmethod
+    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:
+        """Master actuator force tau_m(k) [N] from local measurements and the received packet."""
+
+    @abstractmethod
+    def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:
+        """Slave actuator force tau_s(k) [N] from local measurements and the received packet."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A registered architecture: its config model and a factory ``(experiment) -> Coupling``."""
+
+    name: str
+    config: type
+    factory: Callable[[Any], Coupling]
+    summary: str
+
+
+_REGISTRY: dict[str, Entry] = {}
+
+
+def register(name: str, *, config: type, summary: str) -> Callable[[Callable[[Any], Coupling]], Callable[[Any], Coupling]]:
+    """Decorator registering ``factory(experiment) -> Coupling`` under ``name`` (``architecture.type``)."""
+
+    def deco(factory: Callable[[Any], Coupling]) -> Callable[[Any], Coupling]:
+        if name in _REGISTRY:
+            raise ValueError(f"architecture {name!r} registered twice")
+        _REGISTRY[name] = Entry(name=name, config=config, factory=factory, summary=summary)
+        return factory
+
+    return deco
+
+
+def registered() -> dict[str, Entry]:
+    return dict(_REGISTRY)
+
+
+def config_model(name: str) -> type:
+    try:
+        return _REGISTRY[name].config
+    except KeyError:
+        raise KeyError(f"unknown architecture {name!r} (one of: {', '.join(sorted(_REGISTRY))})") from None
+
+
+def create(experiment: Any) -> Coupling:
+    return _REGISTRY[experiment.architecture.type].factory(experiment)

@@ -1,0 +1,214 @@
+"""Lawrence's four-channel architecture with local force loops, and the plain PP and PF couplings.
+
+Control laws (Lawrence 1993; local force loops C_mf = C6, C_sf = C5 after Hashtrudi-Zaad & Salcudean;
+ALGORITHMS.md §1.1), remote quantities delayed by the channel::
+
+    tau_m = -C_m{v_m} - C_4{v_s} + C_mf f_h - C_2 f_e
+    tau_s = -C_s{v_s} + C_1{v_m} + C_3 f_h - C_sf f_e
+
+with C_m = B_m + K_m/s and C_s = B_s + K_s/s acting on velocity (so K on position from home), and
+C_1, C_4 velocity operators of the form ``mass*s + damping + stiffness/s`` (:class:`Impedance`): they act
+on the remote (acceleration, velocity, position). C_2, C_3, C_mf, C_sf are force gains.
+
+Perfect transparency (seed §2, ALGORITHMS.md §1.2)::
+
+    C_1 = Z_s + C_s,  C_2 = 1 + C_mf,  C_3 = 1 + C_sf,  C_4 = -(Z_m + C_m),   Z = M s + D
+
+The mass feed-forward needs accelerations estimated from past samples; with backward differences the full
+feed-forward (gamma = 1, and 0.99) diverges in discrete time (ALGORITHMS.md §1.1), so ``gamma`` scales it
+(default 0.9).
+
+Special cases: PP is C_1 = C_s, C_4 = -C_m, C_2 = C_3 = 0; PF is C_1 = C_s, C_2 = force gain, C_3 = C_4 = 0.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
+from teleop_mj.config import Strict
+
+__all__ = [
+    "Impedance",
+    "FourChannelGains",
+    "FourChannelConfig",
+    "PPConfig",
+    "PFConfig",
+    "FourChannel",
+    "gains_of",
+]
+
+_NonNeg = Annotated[float, Field(ge=0)]
+
+
+@dataclass(frozen=True)
+class Impedance:
+    """C(s) = mass * s + damping + stiffness / s acting on a velocity: C{v} = mass a + damping v + stiffness x.
+
+    Units: mass [kg], damping [N s/m], stiffness [N/m].
+    """
+
+    mass: float = 0.0
+    damping: float = 0.0
+    stiffness: float = 0.0
+
+    def __neg__(self) -> "Impedance":
+        return Impedance(-self.mass, -self.damping, -self.stiffness)
+
+    def __call__(self, s: complex):
+        """Evaluate at the Laplace variable ``s`` (scalar or numpy array)."""
+        return self.mass * s + self.damping + self.stiffness / s
+
+
+@dataclass(frozen=True)
+class FourChannelGains:
+    """Every transfer function of the four-channel two-port (the hybrid analysis reads this).
+
+    z_m, z_s: device impedances M s + D (master, slave). c_m, c_s: local controllers B + K/s.
+    c1, c4: velocity channels (Impedance). c2, c3: force channels. c_mf, c_sf: local force loops.
+    """
+
+    z_m: Impedance
+    z_s: Impedance
+    c_m: Impedance
+    c_s: Impedance
+    c1: Impedance
+    c2: float
+    c3: float
+    c4: Impedance
+    c_mf: float = 0.0
+    c_sf: float = 0.0
+
+
+class _Local(Strict):
+    """Local controllers C_m = b_m + k_m/s and C_s = b_s + k_s/s (defaults: ALGORITHMS.md §0)."""
+
+    b_m: _NonNeg = 16.0
+    k_m: _NonNeg = 10.0
+    b_s: _NonNeg = 64.0
+    k_s: _NonNeg = 40.0
+
+
+class ImpedanceConfig(Strict):
+    mass: float = 0.0
+    damping: float = 0.0
+    stiffness: float = 0.0
+
+
+class FourChannelConfig(_Local):
+    """``architecture.type: four_channel``.
+
+    transparent: true sets C_1..C_4 from the perfect-transparency conditions (then c1..c4 must be absent);
+    gamma scales the mass feed-forward in C_1, C_4. With transparent false, c1..c4 are given explicitly
+    (absent ones are zero).
+    """
+
+    type: Literal["four_channel"]
+    transparent: bool = True
+    gamma: Annotated[float, Field(ge=0, le=1)] = 0.9
+    c_mf: float = 0.0
+    c_sf: float = 0.0
+    c1: ImpedanceConfig | None = None
+    c2: float | None = None
+    c3: float | None = None
+    c4: ImpedanceConfig | None = None
+
+    @model_validator(mode="after")
+    def _exclusive(self) -> "FourChannelConfig":
+        if self.transparent:
+            for key in ("c1", "c2", "c3", "c4"):
+                if getattr(self, key) is not None:
+                    raise ValueError(f"{key}: set by transparent: true; set transparent: false to give it")
+        return self
+
+
+class PPConfig(_Local):
+    """``architecture.type: pp``: position-position, tau_m = C_m{v_s - v_m}, tau_s = C_s{v_m - v_s}."""
+
+    type: Literal["pp"]
+
+
+class PFConfig(_Local):
+    """``architecture.type: pf``: position-force, tau_s = C_s{v_m - v_s}, tau_m = -C_m{v_m} - force_gain f_e."""
+
+    type: Literal["pf"]
+    force_gain: float = 1.0
+
+
+def gains_of(experiment) -> FourChannelGains:
+    """Resolve the two-port transfer functions of a four_channel / pp / pf experiment."""
+    arch = experiment.architecture
+    m, s = experiment.master, experiment.slave
+    z_m, z_s = Impedance(m.mass, m.damping), Impedance(s.mass, s.damping)
+    c_m, c_s = Impedance(0.0, arch.b_m, arch.k_m), Impedance(0.0, arch.b_s, arch.k_s)
+    if arch.type == "pp":
+        return FourChannelGains(z_m, z_s, c_m, c_s, c1=c_s, c2=0.0, c3=0.0, c4=-c_m)
+    if arch.type == "pf":
+        return FourChannelGains(z_m, z_s, c_m, c_s, c1=c_s, c2=arch.force_gain, c3=0.0, c4=Impedance())
+    if arch.transparent:
+        g = arch.gamma
+        c1 = Impedance(g * s.mass, s.damping + arch.b_s, arch.k_s)
+        c4 = Impedance(-g * m.mass, -(m.damping + arch.b_m), -arch.k_m)
+        return FourChannelGains(
+            z_m, z_s, c_m, c_s, c1=c1, c2=1.0 + arch.c_mf, c3=1.0 + arch.c_sf, c4=c4, c_mf=arch.c_mf, c_sf=arch.c_sf
+        )
+
+    def imp(c: ImpedanceConfig | None) -> Impedance:
+        return Impedance() if c is None else Impedance(c.mass, c.damping, c.stiffness)
+
+    return FourChannelGains(
+        z_m, z_s, c_m, c_s,
+        c1=imp(arch.c1), c2=arch.c2 or 0.0, c3=arch.c3 or 0.0, c4=imp(arch.c4),
+        c_mf=arch.c_mf, c_sf=arch.c_sf,
+    )
+
+
+class FourChannel(Coupling):
+    """The general four-channel law; packets are the side's measurement tuple (x, v, a, f)."""
+
+    def __init__(self, gains: FourChannelGains, *, dt: float) -> None:
+        super().__init__(dt=dt)
+        self.gains = gains
+        # Plain floats for the per-sample law (attribute lookups dominate the cost).
+        self._bm, self._km = gains.c_m.damping, gains.c_m.stiffness
+        self._bs, self._ks = gains.c_s.damping, gains.c_s.stiffness
+        self._c1 = (gains.c1.mass, gains.c1.damping, gains.c1.stiffness)
+        self._c4 = (gains.c4.mass, gains.c4.damping, gains.c4.stiffness)
+        self._c2, self._c3, self._cmf, self._csf = gains.c2, gains.c3, gains.c_mf, gains.c_sf
+
+    @property
+    def idle_master(self) -> Packet:
+        return (0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def idle_slave(self) -> Packet:
+        return (0.0, 0.0, 0.0, 0.0)
+
+    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:
+        x, v, _, f_h = meas
+        x_s, v_s, a_s, f_e = rx
+        m4, b4, k4 = self._c4
+        return -(self._bm * v + self._km * x) - (m4 * a_s + b4 * v_s + k4 * x_s) + self._cmf * f_h - self._c2 * f_e
+
+    def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:
+        x, v, _, f_e = meas
+        x_m, v_m, a_m, f_h = rx
+        m1, b1, k1 = self._c1
+        return -(self._bs * v + self._ks * x) + (m1 * a_m + b1 * v_m + k1 * x_m) + self._c3 * f_h - self._csf * f_e
+
+
+@register("four_channel", config=FourChannelConfig, summary="Lawrence four-channel with local force loops")
+def _four_channel(experiment) -> FourChannel:
+    return FourChannel(gains_of(experiment), dt=experiment.sim.dt)
+
+
+@register("pp", config=PPConfig, summary="plain delayed position-position")
+def _pp(experiment) -> FourChannel:
+    return FourChannel(gains_of(experiment), dt=experiment.sim.dt)
+
+
+@register("pf", config=PFConfig, summary="plain delayed position-force")
+def _pf(experiment) -> FourChannel:
+    return FourChannel(gains_of(experiment), dt=experiment.sim.dt)

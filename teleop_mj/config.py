@@ -1,0 +1,414 @@
+"""Experiment configuration: strict, frozen, validated at construction.
+
+An experiment is a YAML file (``configs/*.yaml``). ``load(path, overrides)`` reads it with a *safe* loader,
+follows ``extends:`` (a base file, relative to the child, merged key by key with the child winning), applies
+``--set KEY=VALUE`` overrides (VALUE parsed as YAML), and validates the result against the models below.
+Unknown keys, wrong types and non-physical values raise :class:`~teleop_mj.errors.ConfigError` with a
+one-line message that names the key path, e.g. ``master.mass: must be > 0 (got -1)``.
+
+The key names are part of the public contract (docs: ``CONTRACT.md``). Architectures bring their own
+config models through the registry (:mod:`teleop_mj.architectures`), so ``architecture`` is validated by the
+model that its ``type`` names.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from teleop_mj.errors import ConfigError
+
+__all__ = [
+    "Strict",
+    "SimConfig",
+    "DeviceConfig",
+    "EnvironmentConfig",
+    "Profile",
+    "PidOperator",
+    "ForceOperator",
+    "ChannelConfig",
+    "EstimatorConfig",
+    "SideSensors",
+    "SensorsConfig",
+    "RecordingConfig",
+    "Experiment",
+    "load",
+    "load_dict",
+    "parse_overrides",
+    "apply_overrides",
+    "to_yaml",
+]
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class Strict(BaseModel):
+    """Base of every config model: frozen, no unknown keys, no silent type coercion (int -> float only)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, validate_default=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _finite(cls, data: Any) -> Any:
+        # NaN/inf pass pydantic's gt/ge checks; a config must never carry them.
+        if isinstance(data, dict):
+            for key, value in data.items():
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ValueError(f"{key}: must be finite (got {value})")
+        return data
+
+
+class SimConfig(Strict):
+    """Time base and run control.
+
+    Attributes:
+        dt: control and physics sample time [s]; every force is held over one sample (ZOH).
+        duration: simulated time [s]; the run has ``round(duration / dt)`` steps.
+        seed: seed of the run's ``np.random.Generator`` (sensor noise, channel, excitation).
+        substeps: MuJoCo steps per control sample (physics step = dt / substeps).
+        integrator: MuJoCo integrator.
+        bound: divergence bound on |x_m|, |x_s| [m]; beyond it (or non-finite) the run stops, ``stable`` false.
+        force_bound: divergence bound on |f_h|, |f_e|, |tau_m|, |tau_s| [N].
+    """
+
+    dt: Positive = 0.001
+    duration: Positive = 10.0
+    seed: Annotated[int, Field(ge=0)] = 0
+    substeps: Annotated[int, Field(ge=1)] = 1
+    integrator: Literal["euler", "implicitfast", "implicit", "rk4"] = "implicitfast"
+    bound: Positive = 10.0
+    force_bound: Positive = 1.0e5
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+
+class DeviceConfig(Strict):
+    """A 1-DoF prismatic device: M dv/dt + D v = force. mass [kg], damping [N s/m]."""
+
+    mass: Positive
+    damping: NonNegative
+
+
+class EnvironmentConfig(Strict):
+    """The remote environment.
+
+    ``wall``: a unilateral spring-damper at ``position`` [m] (slave coordinates), stiffness Ke [N/m] and
+    damping Be [N s/m], produced by MuJoCo as a joint-limit constraint on the slave; it pushes only (the
+    constraint force is >= 0), never pulls. ``none``: free motion.
+    """
+
+    type: Literal["wall", "none"] = "wall"
+    position: float = 0.8
+    stiffness: Positive = 200.0
+    damping: NonNegative = 10.0
+
+
+class Profile(Strict):
+    """A scalar time profile p(t), used for references [m] and open-loop forces [N].
+
+    constant: ``value``. step: ``offset`` before ``start`` [s], ``offset + amplitude`` after.
+    sine: ``offset + amplitude sin(2 pi frequency (t - start))`` for t >= start (``offset`` before).
+    chirp: linear chirp from ``frequency`` to ``frequency_end`` [Hz] over the run, amplitude ``amplitude``.
+    ramp: ``offset + amplitude * clip((t - start) / rise, 0, 1)``.
+    multisine: sum of ``len(harmonics)`` cosines of amplitude ``amplitude`` at ``harmonics[i] / period``
+    [Hz] with Schroeder phases (periodic excitation for identification).
+    """
+
+    type: Literal["constant", "step", "sine", "chirp", "ramp", "multisine"] = "constant"
+    value: float = 0.0
+    amplitude: float = 1.0
+    frequency: NonNegative = 0.1
+    frequency_end: NonNegative = 10.0
+    offset: float = 0.0
+    start: NonNegative = 0.0
+    rise: Positive = 1.0
+    period: Positive = 4.0
+    harmonics: tuple[Annotated[int, Field(ge=1)], ...] = (1,)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _shorthand(cls, data: Any) -> Any:
+        # ``reference: sine`` is shorthand for ``reference: {type: sine}``.
+        return {"type": data} if isinstance(data, str) else data
+
+    @field_validator("harmonics", mode="before")
+    @classmethod
+    def _listify(cls, value: Any) -> Any:
+        return tuple(value) if isinstance(value, list) else value
+
+
+class PidOperator(Strict):
+    """The seed's human-intention controller: a PID on ``x_ref - x_m`` producing the operator force.
+
+    f_h = kp (x_ref - x_m) + ki * integral(x_ref - x_m) dt - kd v_m   [N]
+    (derivative on the measured velocity, so a step reference gives no derivative kick).
+    """
+
+    type: Literal["pid"]
+    reference: Profile = Profile(type="sine", amplitude=1.0, frequency=0.1)
+    kp: NonNegative = 400.0
+    ki: NonNegative = 100.0
+    kd: NonNegative = 40.0
+
+
+class ForceOperator(Strict):
+    """An open-loop operator: f_h(t) = profile(t) [N], whatever the master does."""
+
+    type: Literal["force"]
+    profile: Profile = Profile(type="constant", value=0.0)
+
+
+class ChannelConfig(Strict):
+    """The communication channel: a constant delay of ``delay`` samples in each direction."""
+
+    delay: Annotated[int, Field(ge=0)] = 0
+
+
+class EstimatorConfig(Strict):
+    """How one side turns its measured position into velocity and acceleration.
+
+    ideal: MuJoCo's joint velocity; acceleration by backward difference of it.
+    difference: backward differences of the measured position (optional first-order LPF, ``cutoff_hz``).
+    kf, kf_ss, kp, kp_ss: the seed's constant-acceleration Kalman filter / predictor, time-varying or steady
+    state (``q``, ``r``, ``p0``; see :mod:`teleop_mj.estimation`).
+    """
+
+    type: Literal["ideal", "difference", "kf", "kf_ss", "kp", "kp_ss"] = "ideal"
+    cutoff_hz: Annotated[float, Field(gt=0)] | None = None
+    q: Positive = 1000.0
+    r: Positive = 1.0
+    p0: Positive = 0.1
+
+
+class SideSensors(Strict):
+    """Measurement model of one side.
+
+    position_resolution: encoder quantum [m] (0: none). position_noise: std of Gaussian position noise [m].
+    force_noise: std of Gaussian noise on the measured force (f_h at the master, f_e at the slave) [N].
+    """
+
+    position_resolution: NonNegative = 0.0
+    position_noise: NonNegative = 0.0
+    force_noise: NonNegative = 0.0
+    estimator: EstimatorConfig = EstimatorConfig()
+
+    @property
+    def ideal(self) -> bool:
+        return (
+            self.position_resolution == 0.0
+            and self.position_noise == 0.0
+            and self.force_noise == 0.0
+            and self.estimator.type == "ideal"
+        )
+
+
+class SensorsConfig(Strict):
+    master: SideSensors = SideSensors()
+    slave: SideSensors = SideSensors()
+
+
+class RecordingConfig(Strict):
+    """Rerun output. rerun: write ``recording.rrd``. connect: stream live to a viewer at this gRPC address."""
+
+    rerun: bool = True
+    connect: str | None = None
+
+
+class Experiment(Strict):
+    """A whole experiment. ``architecture`` is validated by the registered model of its ``type``."""
+
+    name: str = "experiment"
+    description: str = ""
+    sim: SimConfig = SimConfig()
+    master: DeviceConfig = DeviceConfig(mass=0.5, damping=5.0)
+    slave: DeviceConfig = DeviceConfig(mass=2.0, damping=10.0)
+    environment: EnvironmentConfig = EnvironmentConfig()
+    operator: Annotated[Union[PidOperator, ForceOperator], Field(discriminator="type")] = PidOperator(type="pid")
+    channel: ChannelConfig = ChannelConfig()
+    sensors: SensorsConfig = SensorsConfig()
+    architecture: Any
+    recording: RecordingConfig = RecordingConfig()
+
+    @field_validator("architecture", mode="before")
+    @classmethod
+    def _architecture(cls, value: Any) -> Any:
+        if not isinstance(value, BaseModel):
+            raise ValueError("must be validated by its registered model (use config.load_dict)")
+        return value
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> "Experiment":
+        arch = self.architecture
+        min_delay = getattr(arch, "min_delay", 0)
+        if self.channel.delay < min_delay:
+            raise ValueError(
+                f"channel.delay: {arch.type} needs a delay of at least {min_delay} sample(s) "
+                f"(got {self.channel.delay})"
+            )
+        if self.sim.steps < 2:
+            raise ValueError(f"sim.duration: shorter than two samples of sim.dt (got {self.sim.duration})")
+        return self
+
+
+# --------------------------------------------------------------------------------------------------------
+# Loading
+
+
+class _SafeLoader(yaml.SafeLoader):
+    """The safe loader, with duplicate keys rejected (a silent override is a config bug)."""
+
+
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    mapping: dict = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in mapping:
+            raise ConfigError(f"{key}: duplicate key (line {key_node.start_mark.line + 1})")
+        mapping[key] = loader.construct_object(value_node, deep=deep)
+    return mapping
+
+
+_SafeLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise ConfigError(f"{path}: not valid YAML ({first})") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping")
+    return data
+
+
+def _merge(base: dict, child: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in child.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _resolve_extends(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    path = path.resolve()
+    if path in seen:
+        raise ConfigError(f"extends: cycle through {path.name}")
+    data = _read_yaml(path)
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str):
+        raise ConfigError(f"extends: must be a file path (got {parent!r})")
+    return _merge(_resolve_extends(path.parent / parent, seen + (path,)), data)
+
+
+def parse_overrides(items: list[str] | tuple[str, ...]) -> list[tuple[str, Any]]:
+    """Parse ``KEY=VALUE`` strings; VALUE is YAML (``400``, ``0.5``, ``true``, ``[1, 2]``, ``sine``)."""
+    out = []
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            value = yaml.load(raw, Loader=_SafeLoader) if raw.strip() else ""  # noqa: S506
+        except yaml.YAMLError:
+            raise ConfigError(f"{key}: cannot parse value {raw!r}") from None
+        out.append((key, value))
+    return out
+
+
+def apply_overrides(data: dict, overrides: list[tuple[str, Any]]) -> dict:
+    """Set dotted keys in a nested dict (creating mappings); validation later rejects unknown keys."""
+    data = copy.deepcopy(data)
+    for key, value in overrides:
+        node = data
+        parts = key.split(".")
+        for i, part in enumerate(parts[:-1]):
+            child = node.get(part)
+            if isinstance(child, str) and part in ("architecture", "reference", "profile"):
+                child = {"type": child}  # shorthand ``architecture: pp`` then ``--set architecture.k_s=...``
+            if child is None:
+                child = {}
+            if not isinstance(child, dict):
+                raise ConfigError(f"{'.'.join(parts[: i + 1])}: is not a mapping, cannot set {key}")
+            node[part] = child
+            node = child
+        node[parts[-1]] = value
+    return data
+
+
+_TAGS = {"pid", "force"}  # discriminator tags pydantic puts in error locations
+
+
+def _format(exc: ValidationError, prefix: str = "") -> str:
+    """One line naming every offending key path, e.g. ``master.mass: must be > 0 (got -1)``."""
+    messages = []
+    for err in exc.errors(include_url=False):
+        loc = [str(p) for p in err["loc"] if str(p) not in _TAGS]
+        path = ".".join([prefix] * bool(prefix) + loc)
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "missing":
+            msg = "missing"
+        elif not isinstance(err.get("input"), (dict, list, tuple, BaseModel)) and "input" in err:
+            msg += f" (got {err['input']!r})"
+        messages.append(f"{path}: {msg}" if path else msg)
+    return "; ".join(messages)
+
+
+def load_dict(data: dict, *, name: str = "experiment") -> Experiment:
+    """Validate a config mapping (already merged and overridden)."""
+    from teleop_mj.architectures import config_model  # late import: architectures import this module
+
+    data = dict(data)
+    data.setdefault("name", name)
+    arch = data.get("architecture")
+    if isinstance(arch, str):
+        arch = {"type": arch}
+    if not isinstance(arch, dict) or "type" not in arch:
+        raise ConfigError("architecture.type: missing (one of the registered architectures)")
+    try:
+        model = config_model(arch["type"])
+    except KeyError as exc:
+        raise ConfigError(f"architecture.type: {exc.args[0]}") from None
+    try:
+        data["architecture"] = model.model_validate(arch)
+    except ValidationError as exc:
+        raise ConfigError(_format(exc, prefix="architecture")) from None
+    try:
+        return Experiment.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format(exc)) from None
+
+
+def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Experiment:
+    """Load, merge, override and validate an experiment file. Raises ConfigError naming the key."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such config file")
+    data = _resolve_extends(path)
+    data = apply_overrides(data, parse_overrides(list(overrides)))
+    return load_dict(data, name=path.stem)
+
+
+def to_yaml(experiment: Experiment) -> str:
+    """The fully resolved config as YAML (every default explicit), loadable again with ``load``."""
+    return yaml.safe_dump(experiment.model_dump(mode="json"), sort_keys=False)
