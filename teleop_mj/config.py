@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -296,9 +297,15 @@ def _read_yaml(path: Path) -> dict:
 
 
 def _merge(base: dict, child: dict) -> dict:
+    """Deep merge, the child winning. A child mapping with another ``type`` replaces the base's mapping
+    (switching ``operator.type`` from pid to force must not inherit the PID gains)."""
     out = copy.deepcopy(base)
     for key, value in child.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
+        base_value = out.get(key)
+        if (isinstance(value, dict) and isinstance(base_value, dict)
+                and "type" in value and value["type"] != base_value.get("type", value["type"])):
+            out[key] = copy.deepcopy(value)
+        elif isinstance(value, dict) and isinstance(base_value, dict):
             out[key] = _merge(out[key], value)
         else:
             out[key] = copy.deepcopy(value)
@@ -355,6 +362,7 @@ def apply_overrides(data: dict, overrides: list[tuple[str, Any]]) -> dict:
 
 
 _TAGS = {"pid", "force"}  # discriminator tags pydantic puts in error locations
+_FIELD_FIRST = re.compile(r"^([A-Za-z_][\w.]*): (.*)$")
 
 
 def _format(exc: ValidationError, prefix: str = "") -> str:
@@ -364,6 +372,13 @@ def _format(exc: ValidationError, prefix: str = "") -> str:
         loc = [str(p) for p in err["loc"] if str(p) not in _TAGS]
         path = ".".join([prefix] * bool(prefix) + loc)
         msg = err["msg"].removeprefix("Value error, ")
+        # Model-level validators name their field first ("c2: ..."): make it part of the key path.
+        sub = _FIELD_FIRST.match(msg) if err["type"] == "value_error" else None
+        if sub:
+            loc, msg = loc + [sub.group(1)], sub.group(2)
+            path = ".".join([prefix] * bool(prefix) + loc)
+            messages.append(f"{path}: {msg}")
+            continue
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
         elif err["type"] == "missing":

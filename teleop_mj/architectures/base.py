@@ -25,7 +25,7 @@ Extra signals (waves, tank levels, ...) are recorded by the coupling itself into
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar
 
 import numpy as np
@@ -100,18 +100,26 @@ class Entry:
     config: type
     factory: Callable[[Any], Coupling]
     summary: str
+    #: Config overrides that make the seed's contact scenario a representative run of this architecture
+    #: (used by ``teleop-mj bench`` and by the contract tests that run over the registry).
+    example: dict = field(default_factory=dict)
 
 
 _REGISTRY: dict[str, Entry] = {}
 
 
-def register(name: str, *, config: type, summary: str) -> Callable[[Callable[[Any], Coupling]], Callable[[Any], Coupling]]:
-    """Decorator registering ``factory(experiment) -> Coupling`` under ``name`` (``architecture.type``)."""
+def register(
+    name: str, *, config: type, summary: str, example: dict | None = None
+) -> Callable[[Callable[[Any], Coupling]], Callable[[Any], Coupling]]:
+    """Decorator registering ``factory(experiment) -> Coupling`` under ``name`` (``architecture.type``).
+
+    ``example``: config overrides (nested mapping) for a representative run, e.g. ``{"channel": {"delay": 10}}``.
+    """
 
     def deco(factory: Callable[[Any], Coupling]) -> Callable[[Any], Coupling]:
         if name in _REGISTRY:
             raise ValueError(f"architecture {name!r} registered twice")
-        _REGISTRY[name] = Entry(name=name, config=config, factory=factory, summary=summary)
+        _REGISTRY[name] = Entry(name=name, config=config, factory=factory, summary=summary, example=example or {})
         return factory
 
     return deco

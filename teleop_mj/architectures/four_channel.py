@@ -131,9 +131,15 @@ class PPConfig(_Local):
 
 
 class PFConfig(_Local):
-    """``architecture.type: pf``: position-force, tau_s = C_s{v_m - v_s}, tau_m = -C_m{v_m} - force_gain f_e."""
+    """``architecture.type: pf``: position-force, tau_s = C_s{v_m - v_s}, tau_m = -C_m{v_m} - force_gain f_e.
+
+    The master's local controller C_m is off by default (b_m = k_m = 0): the operator feels the reflected
+    force alone. Give b_m (damping injection) or k_m to study Lawrence's PF with a local loop.
+    """
 
     type: Literal["pf"]
+    b_m: _NonNeg = 0.0
+    k_m: _NonNeg = 0.0
     force_gain: float = 1.0
 
 
@@ -204,11 +210,11 @@ def _four_channel(experiment) -> FourChannel:
     return FourChannel(gains_of(experiment), dt=experiment.sim.dt)
 
 
-@register("pp", config=PPConfig, summary="plain delayed position-position")
+@register("pp", config=PPConfig, summary="plain delayed position-position", example={"channel": {"delay": 10}})
 def _pp(experiment) -> FourChannel:
     return FourChannel(gains_of(experiment), dt=experiment.sim.dt)
 
 
-@register("pf", config=PFConfig, summary="plain delayed position-force")
+@register("pf", config=PFConfig, summary="plain delayed position-force", example={"channel": {"delay": 10}})
 def _pf(experiment) -> FourChannel:
     return FourChannel(gains_of(experiment), dt=experiment.sim.dt)

@@ -1,0 +1,15 @@
+<!-- Slave robot: one prismatic joint along +x. Mass and damping are overridden from the config
+     (slave.mass, slave.damping); the values here are the seed's (2 kg, 10 N s/m). -->
+<mujoco model="slave">
+  <worldbody>
+    <body name="slave" pos="0 0 0">
+      <inertial pos="0 0 0" mass="2" diaginertia="0.01 0.01 0.01"/>
+      <joint name="x_s" type="slide" axis="1 0 0" damping="10"/>
+      <geom name="slave_body" type="box" size="0.06 0.06 0.06" rgba="0.9 0.5 0.2 1"/>
+      <site name="slave_tip" pos="0 0 0"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="tau_s" joint="x_s" gear="1"/>
+  </actuator>
+</mujoco>

@@ -1,0 +1,91 @@
+"""``teleop-mj run CONFIG [--set KEY=VALUE ...] [--out DIR]``.
+
+Writes ``recording.rrd``, ``trace.npz``, ``metrics.json`` and ``config.yaml`` (resolved) into DIR
+(default ``runs/<config name>/``), all or nothing. A diverged run is a result: exit 0, ``stable`` false.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from teleop_mj import config
+from teleop_mj.outputs import default_out, staged
+
+__all__ = ["register", "run_experiment", "write_outputs"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run one experiment and write its recording, trace and metrics")
+    p.add_argument("config", help="experiment YAML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key (repeatable), e.g. --set channel.delay=400")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config name>/)")
+    p.add_argument("--no-rrd", action="store_true", help="skip the Rerun recording")
+    p.add_argument("--connect", default=None, metavar="ADDRESS",
+                   help="also stream the recording to a running Rerun viewer (gRPC address)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_main)
+
+
+def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None) -> dict[str, float]:
+    """Write the run's files into ``out_dir`` atomically; returns write timings [s]."""
+    exp = result.experiment
+    timing = {}
+    with staged(out_dir) as tmp:
+        t0 = time.perf_counter()
+        np.savez(tmp / "trace.npz", **result.signals)
+        metrics = dict(result.metrics)
+        metrics["reason"] = result.reason
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        yaml_text = config.to_yaml(exp)
+        (tmp / "config.yaml").write_text(yaml_text)
+        timing["files_s"] = time.perf_counter() - t0
+        if rrd and exp.recording.rerun:
+            from teleop_mj.recording import write_rrd
+
+            t0 = time.perf_counter()
+            write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
+                      name=exp.name, connect=connect or exp.recording.connect)
+            timing["rrd_s"] = time.perf_counter() - t0
+    return timing
+
+
+def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, rrd: bool = True,
+                   connect: str | None = None):
+    from teleop_mj.sim import simulate
+
+    exp = config.load(path, overrides)
+    out = out if out is not None else default_out(exp.name)
+    result = simulate(exp)
+    timing = write_outputs(out, result, rrd=rrd, connect=connect)
+    return result, out, timing
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return str(v).lower() if isinstance(v, bool) else "n/a"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _main(args: argparse.Namespace) -> int:
+    result, out, timing = run_experiment(args.config, args.overrides, args.out, rrd=not args.no_rrd,
+                                         connect=args.connect)
+    if not args.quiet:
+        m = result.metrics
+        arch = result.experiment.architecture.type
+        print(f"{result.experiment.name}: {arch}, {m['steps']} steps, {result.reason}")
+        for key in ("contact_force_rmse", "position_rmse", "max_penetration", "contact_samples", "stable",
+                    "us_per_step"):
+            print(f"  {key:<20} {_fmt(m.get(key))}")
+        extra = [k for k in m if k not in ("contact_force_rmse", "position_rmse", "max_penetration",
+                                           "contact_samples", "stable", "us_per_step", "steps")]
+        for key in extra:
+            print(f"  {key:<20} {_fmt(m[key])}")
+        print(f"  wrote {out}/ (loop {result.timing['loop_s']:.3f} s, recording {timing.get('rrd_s', 0):.3f} s)")
+    return 0

@@ -1,0 +1,179 @@
+"""The simulation loop: plant, operator, sensors, channel and coupling, sample by sample.
+
+One sample k, at t = k dt (all forces held over [k, k+1), ALGORITHMS.md §0)::
+
+    x, v        <- MuJoCo state at k (qpos, qvel)
+    f_h         <- operator(k, x_m, v_m)
+    meas_m/s    <- sensors: (x, v, a, f) with noise, quantisation, estimator
+    tx          <- coupling.emit_*(k, meas)
+    rx          <- channel.transfer(k, tx)          # packets sent channel.delay samples ago
+    tau_m/s     <- coupling.act_*(k, meas, rx)
+    mj_step     (ctrl = tau_m, tau_s, f_h)          # MuJoCo integrates and produces f_e(k)
+    record (x, v, f_h, f_e, tau) at k; stop cleanly if out of bounds
+
+Mutable state lives in MjData, the channel's queues, the estimators, the operator's integral and the
+coupling; everything else is fixed at construction. Nothing is logged per step: the trace is kept in
+Python lists and turned into arrays at the end.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from teleop_mj import architectures, channel, operator
+from teleop_mj.config import Experiment
+from teleop_mj.metrics import compute_metrics
+from teleop_mj.plant import Plant
+from teleop_mj.sensors import SideSensor
+
+__all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS"]
+
+#: Signals every run records (contract), in the order of the per-sample row.
+BASE_SIGNALS = ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s")
+#: Extra signals when a side's sensors are not ideal: what the controllers saw.
+MEASURED_SIGNALS = ("x_m_meas", "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas")
+
+
+@dataclass(frozen=True)
+class Result:
+    """A finished run.
+
+    Attributes:
+        experiment: the resolved config.
+        signals: name -> (n,) array; ``t`` [s], positions [m], velocities [m/s], forces [N], and extras.
+        metrics: name -> value (see :mod:`teleop_mj.metrics`).
+        stable: False when the run left its bounds (then ``signals`` stop at the last good sample).
+        reason: why the run stopped ("completed" or what diverged).
+    """
+
+    experiment: Experiment
+    signals: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    stable: bool
+    reason: str
+    timing: dict[str, float] = field(default_factory=dict)
+
+
+class Simulation:
+    """Owns every part of one run. ``run()`` may be called once."""
+
+    def __init__(self, experiment: Experiment) -> None:
+        self.experiment = e = experiment
+        self.steps = e.sim.steps
+        self.dt = e.sim.dt
+        seeds = np.random.SeedSequence(e.sim.seed).spawn(4)
+        self.rng_master, self.rng_slave, self.rng_channel, self.rng_extra = (np.random.default_rng(s) for s in seeds)
+        self.plant = Plant(e)
+        self.coupling = architectures.create(e)
+        self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
+        self.sensor_m = SideSensor(e.sensors.master, dt=self.dt, steps=self.steps, rng=self.rng_master)
+        self.sensor_s = SideSensor(e.sensors.slave, dt=self.dt, steps=self.steps, rng=self.rng_slave)
+        line_delay = e.channel.delay - self.coupling.latency
+        self.ch_ms = channel.create(e.channel, delay=line_delay, idle=self.coupling.idle_master, rng=self.rng_channel)
+        self.ch_sm = channel.create(e.channel, delay=line_delay, idle=self.coupling.idle_slave, rng=self.rng_channel)
+        self._ran = False
+
+    def run(self) -> Result:
+        if self._ran:
+            raise RuntimeError("a Simulation runs once; build a new one")
+        self._ran = True
+        e = self.experiment
+        steps, dt = self.steps, self.dt
+        plant, coupling, human = self.plant, self.coupling, self.operator
+        sm, ss = self.sensor_m, self.sensor_s
+        model, data = plant.model, plant.data
+        ix = plant.index
+        qpos, qvel, ctrl, sensordata = data.qpos, data.qvel, data.ctrl, data.sensordata
+        iqm, iqs, idm, ids = ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s
+        itm, its, ifh, ife = ix.tau_m, ix.tau_s, ix.f_h, ix.f_e
+        nstep = plant.nstep
+        bound, fbound = e.sim.bound, e.sim.force_bound
+
+        import mujoco
+
+        mj_step = mujoco.mj_step
+        emit_m, emit_s = coupling.emit_master, coupling.emit_slave
+        act_m, act_s = coupling.act_master, coupling.act_slave
+        xfer_ms, xfer_sm = self.ch_ms.transfer, self.ch_sm.transfer
+        force = human.force
+        ideal = sm.ideal and ss.ideal
+        measure_m, measure_s = sm.measure, ss.measure
+
+        human.reset()
+        x_m, x_s, v_m, v_s = qpos[iqm], qpos[iqs], qvel[idm], qvel[ids]
+        sm.reset(x_m, v_m)
+        ss.reset(x_s, v_s)
+        f_e = float(sensordata[ife])
+        coupling.reset((x_m, v_m, 0.0, 0.0), (x_s, v_s, 0.0, f_e))
+        coupling.allocate(steps)
+
+        rows: list[tuple] = []
+        append = rows.append
+        meas_rows: list[tuple] | None = None if ideal else []
+        reason = "completed"
+        vm_prev, vs_prev = v_m, v_s
+        inv_dt = 1.0 / dt
+
+        t0 = time.perf_counter()
+        for k in range(steps):
+            x_m = qpos[iqm]
+            x_s = qpos[iqs]
+            v_m = qvel[idm]
+            v_s = qvel[ids]
+            f_h = force(k, x_m, v_m)
+            if ideal:
+                meas_m = (x_m, v_m, (v_m - vm_prev) * inv_dt, f_h)
+                meas_s = (x_s, v_s, (v_s - vs_prev) * inv_dt, f_e)
+                vm_prev = v_m
+                vs_prev = v_s
+            else:
+                meas_m = measure_m(k, x_m, v_m, f_h)
+                meas_s = measure_s(k, x_s, v_s, f_e)
+                meas_rows.append(meas_m + meas_s)
+            rx_s = xfer_ms(k, emit_m(k, meas_m))
+            rx_m = xfer_sm(k, emit_s(k, meas_s))
+            tau_m = act_m(k, meas_m, rx_m)
+            tau_s = act_s(k, meas_s, rx_s)
+            ctrl[itm] = tau_m
+            ctrl[its] = tau_s
+            ctrl[ifh] = f_h
+            mj_step(model, data, nstep)
+            f_e = sensordata[ife]
+            append((x_m, x_s, v_m, v_s, f_h, f_e, tau_m, tau_s))
+            # NaN fails every comparison, so this also catches non-finite values.
+            if not (-bound < x_m < bound and -bound < x_s < bound
+                    and -fbound < tau_m < fbound and -fbound < tau_s < fbound and -fbound < f_h < fbound):
+                reason = f"diverged at t = {k * dt:.4f} s (sample {k}): left sim.bound / sim.force_bound"
+                break
+        loop_time = time.perf_counter() - t0
+        n = len(rows)
+        if reason == "completed" and plant.bad_qacc():
+            reason = "diverged: MuJoCo reported a bad acceleration (mjWARN_BADQACC)"
+        stable = reason == "completed"
+
+        t1 = time.perf_counter()
+        table = np.array(rows, dtype=float).reshape(n, len(BASE_SIGNALS))
+        signals: dict[str, np.ndarray] = {"t": np.arange(n) * dt}
+        for j, name in enumerate(BASE_SIGNALS):
+            signals[name] = table[:, j].copy()
+        if human.x_ref is not None:
+            signals["x_ref"] = np.asarray(human.x_ref[:n], dtype=float)
+        if meas_rows is not None:
+            mt = np.array(meas_rows, dtype=float).reshape(-1, len(MEASURED_SIGNALS))[:n]
+            for j, name in enumerate(MEASURED_SIGNALS):
+                signals[name] = mt[:, j].copy()
+        signals.update(coupling.signals(n))
+        metrics = compute_metrics(e, signals, stable=stable)
+        metrics.update(coupling.metrics(signals))
+        metrics["steps"] = n
+        metrics["us_per_step"] = loop_time / max(n, 1) * 1e6
+        timing = {"loop_s": loop_time, "collect_s": time.perf_counter() - t1}
+        return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
+
+
+def simulate(experiment: Experiment) -> Result:
+    """Run one experiment to the end (or to divergence) and return its trace and metrics."""
+    return Simulation(experiment).run()
