@@ -52,17 +52,21 @@ class PidHuman:
         self.cfg = cfg
         self.dt = dt
         self.x_ref = evaluate(cfg.reference, np.arange(steps) * dt).tolist()
-        self._kp, self._ki, self._kd = cfg.kp, cfg.ki, cfg.kd
-        self._integral = 0.0
+        self.reset()
 
     def reset(self) -> None:
-        self._integral = 0.0
+        """Zero the integral. ``force`` is a closure over plain floats (the loop calls it every sample)."""
+        x_ref, kp, ki, kd, dt = self.x_ref, self.cfg.kp, self.cfg.ki, self.cfg.kd, self.dt
+        integral = 0.0
 
-    def force(self, k: int, x_m: float, v_m: float) -> float:
-        e = self.x_ref[k] - x_m
-        f = self._kp * e + self._ki * self._integral - self._kd * v_m
-        self._integral += e * self.dt
-        return f
+        def force(k: int, x_m: float, v_m: float) -> float:
+            nonlocal integral
+            e = x_ref[k] - x_m
+            f = kp * e + ki * integral - kd * v_m
+            integral += e * dt
+            return f
+
+        self.force = force
 
 
 class ForceHuman:

@@ -100,7 +100,10 @@ class Plant:
         mujoco.mj_forward(self.model, self.data)  # sensors valid at t = 0
 
     def step(self) -> None:
-        mujoco.mj_step(self.model, self.data, self.nstep)
+        if self.nstep == 1:
+            mujoco.mj_step(self.model, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data, self.nstep)
 
     def bad_qacc(self) -> bool:
         """True if MuJoCo flagged (and reset after) a non-finite or huge acceleration."""

@@ -177,12 +177,25 @@ class FourChannel(Coupling):
     def __init__(self, gains: FourChannelGains, *, dt: float) -> None:
         super().__init__(dt=dt)
         self.gains = gains
-        # Plain floats for the per-sample law (attribute lookups dominate the cost).
-        self._bm, self._km = gains.c_m.damping, gains.c_m.stiffness
-        self._bs, self._ks = gains.c_s.damping, gains.c_s.stiffness
-        self._c1 = (gains.c1.mass, gains.c1.damping, gains.c1.stiffness)
-        self._c4 = (gains.c4.mass, gains.c4.damping, gains.c4.stiffness)
-        self._c2, self._c3, self._cmf, self._csf = gains.c2, gains.c3, gains.c_mf, gains.c_sf
+        # The per-sample laws are closures over plain floats: ~2x cheaper than methods reading attributes,
+        # and this is the loop's hottest code.
+        bm, km, bs, ks = gains.c_m.damping, gains.c_m.stiffness, gains.c_s.damping, gains.c_s.stiffness
+        m1, b1, k1 = gains.c1.mass, gains.c1.damping, gains.c1.stiffness
+        m4, b4, k4 = gains.c4.mass, gains.c4.damping, gains.c4.stiffness
+        c2, c3, cmf, csf = gains.c2, gains.c3, gains.c_mf, gains.c_sf
+
+        def act_master(k: int, meas: Measurement, rx: Packet) -> float:
+            x, v, _, f_h = meas
+            x_s, v_s, a_s, f_e = rx
+            return -(bm * v + km * x) - (m4 * a_s + b4 * v_s + k4 * x_s) + cmf * f_h - c2 * f_e
+
+        def act_slave(k: int, meas: Measurement, rx: Packet) -> float:
+            x, v, _, f_e = meas
+            x_m, v_m, a_m, f_h = rx
+            return -(bs * v + ks * x) + (m1 * a_m + b1 * v_m + k1 * x_m) + c3 * f_h - csf * f_e
+
+        self.act_master = act_master  # type: ignore[method-assign]
+        self.act_slave = act_slave  # type: ignore[method-assign]
 
     @property
     def idle_master(self) -> Packet:
@@ -192,17 +205,11 @@ class FourChannel(Coupling):
     def idle_slave(self) -> Packet:
         return (0.0, 0.0, 0.0, 0.0)
 
-    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:
-        x, v, _, f_h = meas
-        x_s, v_s, a_s, f_e = rx
-        m4, b4, k4 = self._c4
-        return -(self._bm * v + self._km * x) - (m4 * a_s + b4 * v_s + k4 * x_s) + self._cmf * f_h - self._c2 * f_e
+    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
+        raise NotImplementedError
 
-    def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:
-        x, v, _, f_e = meas
-        x_m, v_m, a_m, f_h = rx
-        m1, b1, k1 = self._c1
-        return -(self._bs * v + self._ks * x) + (m1 * a_m + b1 * v_m + k1 * x_m) + self._c3 * f_h - self._csf * f_e
+    def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
+        raise NotImplementedError
 
 
 @register("four_channel", config=FourChannelConfig, summary="Lawrence four-channel with local force loops")

@@ -94,10 +94,14 @@ def _main(args: argparse.Namespace) -> int:
         raise config.ConfigError(f"--only: unknown architecture {unknown[0]!r}")
     print(f"teleop-mj bench: seed contact scenario, {args.duration:g} s at 1 kHz, best of {args.repeat}")
     print(f"{'architecture':<16}{'full µs/step':>14}{'loop µs/step':>14}{'bare µs/step':>14}{'ratio':>8}")
+    architecture_us(experiment_for(names[0], duration=1.0))  # warm up: imports, Rerun's first stream
     for name in names:
         exp = experiment_for(name, duration=args.duration)
-        bare = min(bare_loop_us(exp) for _ in range(args.repeat))
-        runs = [architecture_us(exp) for _ in range(args.repeat)]
+        bares, runs = [], []
+        for _ in range(args.repeat):  # interleaved, best of each: robust to other load on the machine
+            bares.append(bare_loop_us(exp))
+            runs.append(architecture_us(exp))
+        bare = min(bares)
         best = min(runs, key=lambda r: r["full_us"])
         flag = "" if best["stable"] else "  (diverged: fewer steps)"
         print(f"{name:<16}{best['full_us']:>14.2f}{best['loop_us']:>14.2f}{bare:>14.2f}"
