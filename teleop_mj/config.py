@@ -32,6 +32,8 @@ __all__ = [
     "PidOperator",
     "ForceOperator",
     "ChannelConfig",
+    "JitterConfig",
+    "BurstLossConfig",
     "EstimatorConfig",
     "SideSensors",
     "SensorsConfig",
@@ -166,10 +168,83 @@ class ForceOperator(Strict):
     profile: Profile = Profile(type="constant", value=0.0)
 
 
+class JitterConfig(Strict):
+    """Time-varying delay, added to ``channel.delay`` per packet.
+
+    none: constant delay. uniform: an extra delay drawn uniformly from {0, ..., max} samples per packet.
+    trace: the total delay of each packet [samples] read from ``file`` (one integer per line, ``#``
+    comments allowed; the last value holds if the run is longer), replacing ``channel.delay``.
+    """
+
+    type: Literal["none", "uniform", "trace"] = "none"
+    max: Annotated[int, Field(ge=0)] = 0
+    file: str | None = None
+
+    @model_validator(mode="after")
+    def _needs(self) -> "JitterConfig":
+        if self.type == "trace" and not self.file:
+            raise ValueError("file: a delay trace file is required with type: trace")
+        if self.type == "uniform" and self.max == 0:
+            raise ValueError("max: must be >= 1 sample with type: uniform")
+        return self
+
+
+class BurstLossConfig(Strict):
+    """Gilbert–Elliott bursty loss: a two-state Markov chain per direction.
+
+    p_enter: P(good -> bad) per packet; p_exit: P(bad -> good); loss_good / loss_bad: loss probability in
+    each state. Mean loss = (p_enter loss_bad + p_exit loss_good) / (p_enter + p_exit).
+    """
+
+    p_enter: Annotated[float, Field(ge=0, le=1)] = 0.01
+    p_exit: Annotated[float, Field(gt=0, le=1)] = 0.2
+    loss_good: Annotated[float, Field(ge=0, le=1)] = 0.0
+    loss_bad: Annotated[float, Field(ge=0, le=1)] = 1.0
+
+    @property
+    def mean_loss(self) -> float:
+        return (self.p_enter * self.loss_bad + self.p_exit * self.loss_good) / (self.p_enter + self.p_exit)
+
+
 class ChannelConfig(Strict):
-    """The communication channel: a constant delay of ``delay`` samples in each direction."""
+    """The communication channel between master and slave, applied to every packet of every coupling.
+
+    Attributes:
+        delay: constant delay [samples] master -> slave, and slave -> master unless ``delay_back`` is set.
+        delay_back: constant delay [samples] slave -> master.
+        jitter: time-varying delay (see :class:`JitterConfig`).
+        reorder: with jitter, whether a packet may overtake an earlier one (false: FIFO, a packet waits
+            for the one before it).
+        loss: independent loss probability per packet.
+        burst: Gilbert–Elliott bursty loss instead of ``loss``.
+        on_loss: what the receiver uses when no new packet arrived: ``hold`` the last one (as the
+            coupling re-delivers it: energy packets are never duplicated), ``zero`` (the idle packet),
+            or ``default``: the coupling's safe choice.
+    """
 
     delay: Annotated[int, Field(ge=0)] = 0
+    delay_back: Annotated[int, Field(ge=0)] | None = None
+    jitter: JitterConfig = JitterConfig()
+    reorder: bool = False
+    loss: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    burst: BurstLossConfig | None = None
+    on_loss: Literal["default", "hold", "zero"] = "default"
+
+    @model_validator(mode="after")
+    def _exclusive(self) -> "ChannelConfig":
+        if self.burst is not None and self.loss:
+            raise ValueError("burst: give either loss (independent) or burst (Gilbert-Elliott), not both")
+        return self
+
+    @property
+    def ideal(self) -> bool:
+        """Constant delay, no loss: the channel is a pure delay line."""
+        return self.jitter.type == "none" and not self.loss and self.burst is None
+
+    @property
+    def delays(self) -> tuple[int, int]:
+        """(master -> slave, slave -> master) constant delays [samples]."""
+        return self.delay, self.delay if self.delay_back is None else self.delay_back
 
 
 class EstimatorConfig(Strict):
@@ -248,11 +323,11 @@ class Experiment(Strict):
     def _cross_checks(self) -> "Experiment":
         arch = self.architecture
         min_delay = getattr(arch, "min_delay", 0)
-        if self.channel.delay < min_delay:
-            raise ValueError(
-                f"channel.delay: {arch.type} needs a delay of at least {min_delay} sample(s) "
-                f"(got {self.channel.delay})"
-            )
+        for key, value in zip(("channel.delay", "channel.delay_back"), self.channel.delays):
+            if value < min_delay:
+                raise ValueError(
+                    f"{key}: {arch.type} needs a delay of at least {min_delay} sample(s) (got {value})"
+                )
         if self.sim.steps < 2:
             raise ValueError(f"sim.duration: shorter than two samples of sim.dt (got {self.sim.duration})")
         return self
@@ -317,6 +392,9 @@ def _resolve_extends(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     if path in seen:
         raise ConfigError(f"extends: cycle through {path.name}")
     data = _read_yaml(path)
+    jitter = data.get("channel", {}).get("jitter") if isinstance(data.get("channel"), dict) else None
+    if isinstance(jitter, dict) and isinstance(jitter.get("file"), str) and not Path(jitter["file"]).is_absolute():
+        jitter["file"] = str(path.parent / jitter["file"])  # a path in a config is relative to that file
     parent = data.pop("extends", None)
     if parent is None:
         return data

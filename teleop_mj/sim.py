@@ -65,16 +65,20 @@ class Simulation:
         self.experiment = e = experiment
         self.steps = e.sim.steps
         self.dt = e.sim.dt
+        # Independent streams per consumer (SeedSequence.spawn): adding a consumer never shifts another's draws.
         seeds = np.random.SeedSequence(e.sim.seed).spawn(4)
-        self.rng_master, self.rng_slave, self.rng_channel, self.rng_extra = (np.random.default_rng(s) for s in seeds)
+        self.rng_master, self.rng_slave, self.rng_operator, self.rng_extra = (np.random.default_rng(s) for s in seeds)
         self.plant = Plant(e)
         self.coupling = architectures.create(e)
         self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
         self.sensor_m = SideSensor(e.sensors.master, dt=self.dt, steps=self.steps, rng=self.rng_master)
         self.sensor_s = SideSensor(e.sensors.slave, dt=self.dt, steps=self.steps, rng=self.rng_slave)
-        line_delay = e.channel.delay - self.coupling.latency
-        self.ch_ms = channel.create(e.channel, delay=line_delay, idle=self.coupling.idle_master, rng=self.rng_channel)
-        self.ch_sm = channel.create(e.channel, delay=line_delay, idle=self.coupling.idle_slave, rng=self.rng_channel)
+        c = self.coupling
+        d_ms, d_sm = e.channel.delays
+        rng_ms, rng_sm = (np.random.default_rng(s) for s in np.random.SeedSequence(e.sim.seed).spawn(6)[4:])
+        common = dict(latency=c.latency, steps=self.steps, policy=c.loss_policy, held=c.held, combine=c.combine)
+        self.ch_ms = channel.create(e.channel, direction="ms", delay=d_ms, idle=c.idle_master, rng=rng_ms, **common)
+        self.ch_sm = channel.create(e.channel, direction="sm", delay=d_sm, idle=c.idle_slave, rng=rng_sm, **common)
         self._ran = False
 
     def run(self) -> Result:
@@ -180,6 +184,9 @@ class Simulation:
             for j, name in enumerate(MEASURED_SIGNALS):
                 signals[name] = mt[:, j].copy()
         signals.update(coupling.signals(n))
+        for tag, line in (("ms", self.ch_ms), ("sm", self.ch_sm)):
+            for key, values in line.stats(n).items():
+                signals[f"channel_{tag}_{key}"] = values
         metrics = compute_metrics(e, signals, stable=stable)
         metrics.update(coupling.metrics(signals))
         metrics["steps"] = n

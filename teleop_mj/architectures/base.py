@@ -19,6 +19,10 @@ channel with ``delay - latency`` samples, so the end-to-end delay is still exact
 (ALGORITHMS.md §0: a value sent at k is used at k + N). Such couplings need ``channel.delay >= 1``
 (``min_delay`` on their config).
 
+Over a lossy or jittery channel (:mod:`teleop_mj.channel`) a sample may see no new packet: the channel
+then applies ``loss_policy`` (hold the last packet, as ``held`` re-delivers it, or deliver ``idle``), and
+several packets arriving together are merged by ``combine``.
+
 Extra signals (waves, tank levels, ...) are recorded by the coupling itself into preallocated lists
 (``allocate``) and returned by ``signals()``; nothing is logged per step.
 """
@@ -47,6 +51,9 @@ class Coupling(ABC):
 
     latency: ClassVar[int] = 0
     signal_names: ClassVar[tuple[str, ...]] = ()
+    #: What the receiver does when no new packet arrived (``channel.on_loss: default``): ``hold`` the last
+    #: packet (as ``held`` re-delivers it) or ``zero`` (deliver the idle packet).
+    loss_policy: ClassVar[str] = "hold"
 
     def __init__(self, *, dt: float) -> None:
         self.dt = float(dt)
@@ -61,6 +68,20 @@ class Coupling(ABC):
     @abstractmethod
     def idle_slave(self) -> Packet:
         """Packet from the slave that the master sees before the first one arrives."""
+
+    def held(self, packet: Packet) -> Packet:
+        """The packet as re-delivered when nothing new arrived (``hold``). Default: unchanged.
+
+        A coupling whose packets carry quantities that must not be counted twice (energy) clears them here.
+        """
+        return packet
+
+    def combine(self, packets: list[Packet]) -> Packet:
+        """One packet from several fresh ones that arrived in the same sample (oldest first).
+
+        Default: the newest. A coupling whose packets carry increments (energy) sums them here.
+        """
+        return packets[-1]
 
     def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
         """Called once before sample 0 with the initial measurements."""
