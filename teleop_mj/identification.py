@@ -1,0 +1,367 @@
+"""Gray-box DC-motor identification by LS, RLS and the gradient adaptive law (notes §5.2, seed §4).
+
+Model (seed §4): ``tau dw/dt + w = k V``, rewritten linear in the parameters
+
+.. math::
+
+    V(t) = [\\dot\\omega(t)\\ \\ \\omega(t)]\\,\\beta,\\qquad \\beta = [\\tau/k,\\ 1/k]^T,\\qquad
+    k = 1/\\beta_2,\\quad \\tau = \\beta_1/\\beta_2 .
+
+The regressor rows are ``phi(k) = [domega/dt(k), omega(k)]`` (shape (n, 2)) and the output is the voltage
+V (n,). :func:`motor_regressors` builds them from a logged position (Kalman estimates, notes §5.1) or a
+logged velocity; an optional low-pass filter is applied to V **and** to both regressors, so the linear
+relation is preserved (notes §5.2).
+
+k is in [unit/s per V] (rad/s/V for the motor logs), tau in [s].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.signal
+
+from teleop_mj import estimation
+from teleop_mj.errors import DivergenceError
+
+__all__ = [
+    "Regressors",
+    "IdentificationResult",
+    "motor_regressors",
+    "parameters_from_beta",
+    "least_squares",
+    "recursive_least_squares",
+    "gradient_adaptive",
+    "gradient_gain_bound",
+    "simulate_motor_velocity",
+    "REGRESSOR_ESTIMATORS",
+]
+
+#: Batch estimators :func:`motor_regressors` accepts for position input.
+REGRESSOR_ESTIMATORS = ("kf", "kf_ss", "rts")
+
+
+@dataclass(frozen=True)
+class Regressors:
+    """Identification data V = phi beta.
+
+    Attributes:
+        t: (n,) time [s].
+        dt: sample time [s].
+        phi: (n, 2) rows [domega/dt, omega].
+        y: (n,) voltage [V] (filtered like phi when ``cutoff_hz`` was set).
+        description: how they were made (source, estimator, filter), for reports.
+    """
+
+    t: np.ndarray
+    dt: float
+    phi: np.ndarray
+    y: np.ndarray
+    description: str
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """One method's estimate.
+
+    Attributes:
+        method: ``"ls"``, ``"rls"`` or ``"adaptive"`` (``"adaptive_normalized"`` for the normalised law).
+        beta: (2,) final [tau/k, 1/k]; NaN when the method diverged to non-finite values.
+        k: gain [unit/s/V] = 1/beta_2.
+        tau: time constant [s] = beta_1/beta_2.
+        r2: coefficient of determination of V with the final beta (1 = perfect).
+        nrmse: RMS(V - phi beta) / std(V).
+        trajectory: (n, 2) beta after each sample (recursive methods), else None.
+        diverged: the adaptive law left its stability bound or its estimates blew up (see ``reason``).
+        reason: why ``diverged`` is set, else "".
+        max_step_gain: max over k of the adaptive step gain Ts g |phi|^2 (/(1+|phi|^2) normalised);
+            the law is guaranteed stable only while it is < 2. NaN for LS/RLS.
+        violations: number of samples with step gain >= 2.
+    """
+
+    method: str
+    beta: np.ndarray
+    k: float
+    tau: float
+    r2: float
+    nrmse: float
+    trajectory: np.ndarray | None = None
+    diverged: bool = False
+    reason: str = ""
+    max_step_gain: float = math.nan
+    violations: int = 0
+
+    def summary(self) -> dict[str, object]:
+        """JSON-ready fields (no trajectory)."""
+        out: dict[str, object] = {
+            "k": _json_float(self.k),
+            "tau": _json_float(self.tau),
+            "beta": [_json_float(b) for b in self.beta],
+            "r2": _json_float(self.r2),
+            "nrmse": _json_float(self.nrmse),
+        }
+        if self.method.startswith("adaptive"):
+            out.update(
+                diverged=self.diverged,
+                reason=self.reason,
+                max_step_gain=_json_float(self.max_step_gain),
+                violations=self.violations,
+            )
+        return out
+
+
+def _json_float(x: float) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _check_data(phi: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    phi = np.asarray(phi, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if phi.ndim != 2 or phi.shape[1] != 2 or y.shape != (phi.shape[0],):
+        raise ValueError(f"need phi (n, 2) and y (n,), got {phi.shape} and {y.shape}")
+    if phi.shape[0] < 2:
+        raise ValueError(f"need at least 2 samples, got {phi.shape[0]}")
+    if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(y))):
+        raise ValueError("phi or y contains NaN or inf")
+    return phi, y
+
+
+def parameters_from_beta(beta: np.ndarray) -> tuple[float, float]:
+    """(k, tau) = (1/beta_2, beta_1/beta_2); NaN if beta_2 is 0 or beta is not finite."""
+    b1, b2 = float(beta[0]), float(beta[1])
+    if not (math.isfinite(b1) and math.isfinite(b2)) or b2 == 0.0:
+        return math.nan, math.nan
+    return 1.0 / b2, b1 / b2
+
+
+def _result(method: str, beta: np.ndarray, phi: np.ndarray, y: np.ndarray, **extra: object) -> IdentificationResult:
+    k, tau = parameters_from_beta(beta)
+    if np.all(np.isfinite(beta)):
+        res = y - phi @ beta
+        ss_tot = float(np.sum((y - y.mean()) ** 2))
+        r2 = 1.0 - float(np.sum(res**2)) / ss_tot if ss_tot > 0 else math.nan
+        nrmse = float(np.sqrt(np.mean(res**2)) / np.std(y)) if np.std(y) > 0 else math.nan
+    else:
+        r2 = nrmse = math.nan
+    return IdentificationResult(method=method, beta=np.asarray(beta, float), k=k, tau=tau, r2=r2, nrmse=nrmse,
+                                **extra)  # type: ignore[arg-type]
+
+
+def least_squares(phi: np.ndarray, y: np.ndarray) -> IdentificationResult:
+    """Batch LS: beta = argmin ||phi beta - y||^2, by ``numpy.linalg.lstsq`` (notes §5.2)."""
+    phi, y = _check_data(phi, y)
+    beta = np.linalg.lstsq(phi, y, rcond=None)[0]
+    return _result("ls", beta, phi, y)
+
+
+def recursive_least_squares(
+    phi: np.ndarray,
+    y: np.ndarray,
+    *,
+    lam: float = 1.0,
+    delta: float = 1e3,
+    beta0: np.ndarray | None = None,
+) -> IdentificationResult:
+    """RLS with forgetting factor (seed §4, notes §5.2).
+
+    Per sample: e = y - phi^T beta, K = P phi / (lam + phi^T P phi), beta += K e,
+    P = (P - K phi^T P) / lam (symmetrised). Start beta = beta0 (default 0), P = delta I.
+
+    Invariant (tested): with lam = 1 the final beta is the ridge solution
+    (sum phi phi^T + I/delta)^-1 (sum phi y + beta0/delta), which tends to LS as delta -> inf.
+
+    Args:
+        phi: (n, 2) regressors; y: (n,) outputs.
+        lam: forgetting factor, 0 < lam <= 1.
+        delta: initial covariance scale, > 0.
+        beta0: (2,) initial estimate.
+    """
+    phi, y = _check_data(phi, y)
+    if not (0.0 < lam <= 1.0):
+        raise ValueError(f"lam must be in (0, 1], got {lam!r}")
+    if not (math.isfinite(delta) and delta > 0.0):
+        raise ValueError(f"delta must be a finite number > 0, got {delta!r}")
+    b0, b1 = (0.0, 0.0) if beta0 is None else (float(beta0[0]), float(beta0[1]))
+    # 2x2 symmetric P unrolled: this loop runs over tens of thousands of samples
+    pa, pb, pc = float(delta), 0.0, float(delta)  # [[pa, pb], [pb, pc]]
+    traj = np.empty((phi.shape[0], 2))
+    inv_lam = 1.0 / lam
+    for i, ((f0, f1), yi) in enumerate(zip(phi.tolist(), y.tolist())):
+        e = yi - (f0 * b0 + f1 * b1)
+        g0 = pa * f0 + pb * f1  # P phi
+        g1 = pb * f0 + pc * f1
+        den = lam + f0 * g0 + f1 * g1
+        k0, k1 = g0 / den, g1 / den
+        b0 += k0 * e
+        b1 += k1 * e
+        # P - K (P phi)^T, which is symmetric in exact arithmetic; average the off-diagonal terms
+        pa = (pa - k0 * g0) * inv_lam
+        pb = (pb - 0.5 * (k0 * g1 + k1 * g0)) * inv_lam
+        pc = (pc - k1 * g1) * inv_lam
+        traj[i, 0], traj[i, 1] = b0, b1
+    return _result("rls", traj[-1].copy(), phi, y, trajectory=traj)
+
+
+def gradient_gain_bound(phi: np.ndarray, *, dt: float, normalized: bool = False) -> float:
+    """Largest gain g with Ts g |phi(k)|^2 < 2 at every sample (notes §5.2); the normalised law's bound
+    uses |phi|^2 / (1 + |phi|^2)."""
+    n2 = np.sum(np.asarray(phi, float) ** 2, axis=1)
+    if normalized:
+        n2 = n2 / (1.0 + n2)
+    return float(2.0 / (dt * np.max(n2)))
+
+
+def gradient_adaptive(
+    phi: np.ndarray,
+    y: np.ndarray,
+    *,
+    gain: float,
+    dt: float,
+    normalized: bool = False,
+    beta0: np.ndarray | None = None,
+    blowup: float = 1e8,
+    raise_on_divergence: bool = False,
+) -> IdentificationResult:
+    """Gradient adaptive law (seed §4): beta(k) = beta(k-1) + Ts g phi(k) e(k), e(k) = y(k) - phi(k)^T beta(k-1).
+
+    The a-posteriori error is (1 - Ts g |phi(k)|^2) e(k), so 0 < Ts g |phi(k)|^2 < 2 at every sample is
+    sufficient for stability (notes §5.2). The law is not scale invariant; ``normalized=True`` uses
+    phi e / (1 + |phi|^2) instead [notes §5.2, OWN].
+
+    Divergence is reported, never hidden: ``diverged`` is set when the step gain reaches 2 at some sample
+    (``violations`` counts them; beta is still reported, but is not trustworthy), or when beta becomes
+    non-finite or exceeds ``blowup`` in magnitude (the run stops there and k, tau are NaN).
+
+    Args:
+        phi: (n, 2) regressors; y: (n,) outputs [V].
+        gain: g > 0.
+        dt: sample time Ts [s].
+        normalized: use the normalised law.
+        beta0: (2,) initial estimate (default 0).
+        blowup: |beta| above this counts as exploded.
+        raise_on_divergence: raise :class:`~teleop_mj.errors.DivergenceError` instead of flagging.
+
+    Raises:
+        DivergenceError: only with ``raise_on_divergence=True``.
+    """
+    phi, y = _check_data(phi, y)
+    for name, value in (("gain", gain), ("dt", dt), ("blowup", blowup)):
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    n2 = np.sum(phi**2, axis=1)
+    step = dt * gain * (n2 / (1.0 + n2) if normalized else n2)
+    violations = int(np.count_nonzero(step >= 2.0))
+    method = "adaptive_normalized" if normalized else "adaptive"
+    b0, b1 = (0.0, 0.0) if beta0 is None else (float(beta0[0]), float(beta0[1]))
+    traj = np.full((phi.shape[0], 2), np.nan)
+    scale = dt * gain
+    exploded_at = -1
+    for i, ((f0, f1), yi, nn) in enumerate(zip(phi.tolist(), y.tolist(), n2.tolist())):
+        e = yi - (f0 * b0 + f1 * b1)
+        c = scale * e / (1.0 + nn) if normalized else scale * e
+        b0 += c * f0
+        b1 += c * f1
+        traj[i, 0], traj[i, 1] = b0, b1
+        if not (abs(b0) <= blowup and abs(b1) <= blowup):  # also catches NaN
+            exploded_at = i
+            break
+    reasons = []
+    if violations:
+        first = int(np.argmax(step >= 2.0))
+        reasons.append(
+            f"step gain Ts*g*|phi|^2 reached {float(step.max()):.3g} >= 2 at {violations} samples "
+            f"(first at sample {first}); gain bound is {gradient_gain_bound(phi, dt=dt, normalized=normalized):.4g}"
+        )
+    if exploded_at >= 0:
+        reasons.append(f"estimates exceeded {blowup:g} or became non-finite at sample {exploded_at}")
+        beta = np.array([np.nan, np.nan])
+    else:
+        beta = traj[-1].copy()
+    diverged = bool(reasons)
+    if diverged and raise_on_divergence:
+        raise DivergenceError(f"{method} law diverged: " + "; ".join(reasons))
+    return _result(method, beta, phi, y, trajectory=traj, diverged=diverged, reason="; ".join(reasons),
+                   max_step_gain=float(step.max()), violations=violations)
+
+
+def motor_regressors(
+    *,
+    t: np.ndarray,
+    voltage: np.ndarray,
+    position: np.ndarray | None = None,
+    velocity: np.ndarray | None = None,
+    estimator: str = "kf",
+    q: float = 1000.0,
+    r: float = 1.0,
+    p0: float = 0.1,
+    cutoff_hz: float | None = None,
+    filter_order: int = 2,
+) -> Regressors:
+    """Build phi = [domega/dt, omega] and y = V from logged data (notes §5.2).
+
+    With ``position``: omega and domega/dt are the velocity and acceleration states of the §5.1 Kalman
+    ``estimator`` (``"kf"`` time-varying filter, as the seed; ``"kf_ss"``; ``"rts"`` smoother) with
+    parameters q, r, p0. With ``velocity`` (and no position): omega = velocity, domega/dt its central
+    difference (``numpy.gradient``).
+
+    ``cutoff_hz``: if set, V, omega and domega/dt all go through the same zero-phase Butterworth low-pass
+    (``scipy.signal.filtfilt`` of order ``filter_order``), which keeps V = phi beta exact for the true
+    signals (the filter is linear and time-invariant) while removing the noise and the steps' edges.
+
+    Caution: the Kalman estimates themselves are low-passed (about (q/r)^(1/6) rad/s), V is not; with the
+    seed's q = 1000, r = 1 that lag biases k upwards (see docs/motor_identification.md).
+
+    Args:
+        t: (n,) time [s], uniform.
+        voltage: (n,) V [V].
+        position: (n,) angle [rad] (or any unit; k is then in unit/s/V).
+        velocity: (n,) angular velocity [rad/s].
+    Raises:
+        ValueError: neither or both of position/velocity, an unknown estimator, a bad cutoff.
+    """
+    t = np.asarray(t, float)
+    voltage = np.asarray(voltage, float)
+    if (position is None) == (velocity is None):
+        raise ValueError("give exactly one of position and velocity")
+    if t.ndim != 1 or t.size < 3:
+        raise ValueError(f"t must be 1-D with at least 3 samples, got shape {t.shape}")
+    dt = float(np.median(np.diff(t)))
+    if position is not None:
+        if estimator not in REGRESSOR_ESTIMATORS:
+            raise ValueError(f"unknown estimator {estimator!r}; expected one of {', '.join(REGRESSOR_ESTIMATORS)}")
+        model = estimation.ConstantAccelerationModel(dt=dt, q=q, r=r, p0=p0)
+        fn = {"kf": estimation.kalman_filter, "kf_ss": estimation.steady_state_filter,
+              "rts": estimation.rts_smoother}[estimator]
+        x = fn(np.asarray(position, float), model)
+        omega, domega = x[:, 1], x[:, 2]
+        desc = f"position -> {estimator} (q={q:g}, r={r:g}, p0={p0:g})"
+    else:
+        omega = np.asarray(velocity, float)
+        domega = np.gradient(omega, dt)
+        desc = "velocity -> central difference"
+    y = voltage.copy()
+    if cutoff_hz is not None:
+        nyquist = 0.5 / dt
+        if not (0.0 < cutoff_hz < nyquist):
+            raise ValueError(f"cutoff_hz must be in (0, {nyquist:g}) Hz, got {cutoff_hz!r}")
+        b, a = scipy.signal.butter(filter_order, cutoff_hz, fs=1.0 / dt)
+        omega, domega, y = (scipy.signal.filtfilt(b, a, s) for s in (omega, domega, y))
+        desc += f"; V and regressors zero-phase Butterworth({filter_order}) at {cutoff_hz:g} Hz"
+    return Regressors(t=t, dt=dt, phi=np.column_stack([domega, omega]), y=y, description=desc)
+
+
+def simulate_motor_velocity(*, k: float, tau: float, voltage: np.ndarray, dt: float, omega0: float = 0.0) -> np.ndarray:
+    """Velocity response of tau dw/dt + w = k V to a zero-order-held V (exact discretisation), (n,).
+
+    w(i+1) = a w(i) + k (1 - a) V(i), a = exp(-dt/tau). Useful to validate an estimate by output error.
+    """
+    if not (math.isfinite(tau) and tau > 0.0 and math.isfinite(k)):
+        raise ValueError(f"need finite k and tau > 0, got k={k!r}, tau={tau!r}")
+    a = math.exp(-dt / tau)
+    v = np.asarray(voltage, float)
+    w = np.empty_like(v)
+    w[0] = omega0
+    w[1:] = scipy.signal.lfilter([k * (1.0 - a)], [1.0, -a], v[:-1], zi=[a * omega0])[0]
+    return w
