@@ -233,11 +233,14 @@ def resolve_columns(
     ``position, x_m, M_POS`` present. velocity/acceleration/voltage: the companions of the position column
     (``position`` -> ``velocity, acceleration, voltage``; ``x_m`` -> ``v_m``; ``M_POS`` -> ``M_VOLT``;
     ``S_POS`` -> ``S_VOLT``), only if present. Names given explicitly are kept as they are (and checked
-    later by :func:`select_signals`).
+    first: InputError if absent).
 
     Raises:
-        InputError: no time or position column could be found.
+        InputError: a given column is absent, or no time or position column could be found.
     """
+    for given in (time, position, velocity, acceleration, voltage):
+        if given is not None:
+            table.column(given)  # a name the user gave must exist
     names = set(table.names)
     if time is None:
         time = next((n for n in _TIME_NAMES if n in names), None)

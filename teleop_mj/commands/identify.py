@@ -18,7 +18,7 @@ from pathlib import Path
 from teleop_mj import identification as idf
 from teleop_mj import logs
 from teleop_mj.commands._outdir import default_out_dir, staged_output
-from teleop_mj.errors import ConfigError
+from teleop_mj.errors import ConfigError, InputError
 
 __all__ = ["register", "run"]
 
@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     cols = logs.resolve_columns(table, time=args.time, position=args.position, velocity=args.velocity,
                                 voltage=args.voltage, need_position=not use_velocity)
     if cols["voltage"] is None:
-        raise ConfigError(f"{args.input}: no voltage column for position {cols['position']!r}; pass --voltage")
+        raise InputError(f"{args.input}: no voltage column for position {cols['position']!r}; pass --voltage")
     sig = logs.select_signals(
         table,
         time=cols["time"],
