@@ -44,7 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--lam", type=float, default=1.0, help="RLS forgetting factor, 0 < lam <= 1 (default 1)")
     p.add_argument("--delta", type=float, default=1e3, help="RLS initial covariance P0 = delta I (default 1e3)")
     p.add_argument("--gain", type=float, default=None,
-                   help="gradient-law gain g (default: half the stability bound 2/(Ts max|phi|^2))")
+                   help="gradient-law gain g (default: --gain-fraction times the bound 2/(Ts max|phi|^2))")
+    p.add_argument("--gain-fraction", type=float, default=1e-3,
+                   help="g as a fraction of the stability bound when --gain is not given (default 1e-3: a "
+                        "memory of ~10^3 samples; near 1 the law tracks sample-to-sample noise)")
     p.add_argument("--normalized", action="store_true", help="normalised gradient law phi e/(1+|phi|^2)")
     p.add_argument("--keep-leading-zeros", action="store_true", help="do not drop leading all-zero rows")
     p.add_argument("--out", type=Path, help="output directory (default runs/<input stem>/)")
@@ -58,10 +61,10 @@ def _check_options(args: argparse.Namespace) -> None:
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0.0):
             raise ConfigError(f"--{name} must be a finite number > 0, got {v!r}")
-    for name in ("gain", "cutoff"):
+    for name in ("gain", "cutoff", "gain_fraction"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v > 0.0):
-            raise ConfigError(f"--{name} must be a finite number > 0, got {v!r}")
+            raise ConfigError(f"--{name.replace('_', '-')} must be a finite number > 0, got {v!r}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,8 +89,8 @@ def run(args: argparse.Namespace) -> int:
         t=sig.t, voltage=sig.voltage, position=sig.position, velocity=sig.velocity,
         estimator=args.estimator, q=args.q, r=args.r, p0=args.p0, cutoff_hz=args.cutoff,
     )
-    gain = args.gain if args.gain is not None else 0.5 * idf.gradient_gain_bound(reg.phi, dt=reg.dt,
-                                                                               normalized=args.normalized)
+    bound = idf.gradient_gain_bound(reg.phi, dt=reg.dt, normalized=args.normalized)
+    gain = args.gain if args.gain is not None else args.gain_fraction * bound
     results = {
         "ls": idf.least_squares(reg.phi, reg.y),
         "rls": idf.recursive_least_squares(reg.phi, reg.y, lam=args.lam, delta=args.delta),
@@ -106,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         report[name] = res.summary()
     report["rls"].update(lam=args.lam, delta=args.delta)  # type: ignore[union-attr]
     report["adaptive"].update(gain=gain, normalized=args.normalized,  # type: ignore[union-attr]
-                              gain_bound=idf.gradient_gain_bound(reg.phi, dt=reg.dt, normalized=args.normalized))
+                              gain_bound=bound)
 
     out = args.out if args.out is not None else default_out_dir(args.input)
     with staged_output(out) as tmp:
