@@ -183,6 +183,43 @@ class PlantDiscretization:
         alpha = mass * (1.0 - e) / damping
         return cls(e=e, b=(1.0 - e) / damping, alpha=alpha, beta=(dt - alpha) / damping)
 
+    @classmethod
+    def from_step(cls, a: np.ndarray, b: np.ndarray) -> "PlantDiscretization":
+        """From a one-sample map [x+, v+] = a [x, v] + b u with a = [[1, alpha], [0, e]], b = [beta, b]."""
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float).reshape(2)
+        if not (a[0, 0] == 1.0 and a[1, 0] == 0.0):
+            raise ValueError("a: the position must not feed back (a[0,0] = 1, a[1,0] = 0)")
+        return cls(e=float(a[1, 1]), b=float(b[1]), alpha=float(a[0, 1]), beta=float(b[0]))
+
+    @classmethod
+    def mujoco(
+        cls, mass: float, damping: float, dt: float, *, substeps: int = 1, integrator: str = "implicitfast"
+    ) -> "PlantDiscretization":
+        """The map MuJoCo applies to a 1-DoF slider with joint damping over dt = substeps * h.
+
+        ``euler``, ``implicitfast``, ``implicit`` integrate joint damping implicitly and the position
+        semi-implicitly: v+ = (M v + h u)/(M + h D), x+ = x + h v+ (checked against mj_step to 0.0).
+        ``rk4``: the classical RK4 map of [x, v]' = F [x, v] + G u with u held. Substeps compose.
+        """
+        h = dt / substeps
+        if integrator in ("euler", "implicitfast", "implicit"):
+            e1, b1 = mass / (mass + h * damping), h / (mass + h * damping)
+            a1 = np.array([[1.0, h * e1], [0.0, e1]])
+            g1 = np.array([h * b1, b1])
+        elif integrator == "rk4":
+            f = np.array([[0.0, 1.0], [0.0, -damping / mass]])
+            g = np.array([0.0, 1.0 / mass])
+            hf = h * f
+            eye = np.eye(2)
+            a1 = eye + hf + hf @ hf / 2 + hf @ hf @ hf / 6 + hf @ hf @ hf @ hf / 24
+            g1 = h * (eye + hf / 2 + hf @ hf / 6 + hf @ hf @ hf / 24) @ g
+        else:
+            raise ValueError(f"integrator: one of euler, implicitfast, implicit, rk4 (got {integrator!r})")
+        a, g_tot = np.eye(2), np.zeros(2)
+        for _ in range(substeps):
+            a, g_tot = a1 @ a, a1 @ g_tot + g1
+        return cls.from_step(a, g_tot)
+
     def impedance(self) -> _Rational:
         """Z^d(z) = U/V = (z - e)/b [N s/m]."""
         return _Rational([1.0 / self.b, -self.e / self.b])
@@ -259,6 +296,7 @@ def _rational_operators(
     delay_samples: int = 0,
     slave_force_latency: int = 1,
     port_velocity: PortVelocity = "sample",
+    plants: tuple[PlantDiscretization, PlantDiscretization] | None = None,
 ) -> dict[str, Any]:
     """The loop operators as exact rational functions of s (no delay) or z (delay z^-N)."""
     g = gains
@@ -269,8 +307,9 @@ def _rational_operators(
         ops.update(c2=_Rational([g.c2]), c3=_Rational([g.c3]), c_mf=_Rational([g.c_mf]), c_sf=_Rational([g.c_sf]))
         return ops
     assert dt is not None
-    pm = PlantDiscretization.zoh(g.z_m.mass, g.z_m.damping, dt)
-    ps = PlantDiscretization.zoh(g.z_s.mass, g.z_s.damping, dt)
+    pm, ps = plants or (
+        PlantDiscretization.zoh(g.z_m.mass, g.z_m.damping, dt), PlantDiscretization.zoh(g.z_s.mass, g.z_s.damping, dt)
+    )
     qm, qs = pm.position(), ps.position()
     d, lat = _shift(delay_samples), _shift(slave_force_latency)
     ports = {"w_m": pm.sample_over_mean(dt), "w_s": ps.sample_over_mean(dt)} if port_velocity == "mean" else {}
@@ -297,6 +336,7 @@ def channel_operators(
     delay_samples: int = 0,
     slave_force_latency: int = 1,
     port_velocity: PortVelocity = "sample",
+    plants: tuple[PlantDiscretization, PlantDiscretization] | None = None,
 ) -> ChannelOperators:
     """Evaluate the loop operators at s = jω or z = exp(jω dt).
 
@@ -313,6 +353,8 @@ def channel_operators(
             sample, (x(k+1) - x(k))/dt, which pairs with the held force so that f(k) (x(k+1) - x(k)) is the
             exact work of the sample (ALGORITHMS.md §0) -- the energy-consistent ports for Llewellyn's test.
             With ``sample`` a passive mass already looks active near Nyquist (half-sample misalignment).
+        plants: discrete only, (master, slave) one-sample maps; default the exact ZOH of Z_m, Z_s
+            (:meth:`PlantDiscretization.mujoco` gives the simulator's integrator).
 
     Returns:
         :class:`ChannelOperators`, every array complex with shape (n,).
@@ -346,7 +388,7 @@ def channel_operators(
         z = np.exp(1j * omega * dt)
         rat = _rational_operators(
             gains, domain="discrete", dt=dt, delay_samples=delay_samples, slave_force_latency=slave_force_latency,
-            port_velocity=port_velocity,
+            port_velocity=port_velocity, plants=plants,
         )
         vals = {k: r(z) * ones for k, r in rat.items()}
         delay = delay_samples * dt
@@ -535,6 +577,7 @@ def pole_check(
     delay_samples: int = 0,
     slave_force_latency: int = 1,
     port_velocity: PortVelocity = "sample",
+    plants: tuple[PlantDiscretization, PlantDiscretization] | None = None,
 ) -> PoleCheck:
     """Llewellyn condition (1) from the exact rational H̄11(·), H̄22(·) (s, or z with the delay z^-N).
 
@@ -543,7 +586,7 @@ def pole_check(
     """
     rat = _rational_operators(
         gains, domain=domain, dt=dt, delay_samples=delay_samples, slave_force_latency=slave_force_latency,
-        port_velocity=port_velocity,
+        port_velocity=port_velocity, plants=plants,
     )
     h11, _, _, h22 = _lawrence_entries(rat)
     points: tuple[float, ...] = (0.0,)
@@ -661,6 +704,7 @@ def analyze(
     delay_samples: int = 0,
     slave_force_latency: int = 1,
     port_velocity: PortVelocity | None = None,
+    plants: tuple[PlantDiscretization, PlantDiscretization] | None = None,
     environment: tuple[float, float] | None = None,
 ) -> HybridAnalysis:
     """H̄, H, Z_t, transparency errors and Llewellyn's verdict on a grid.
@@ -674,6 +718,7 @@ def analyze(
         slave_force_latency: discrete only, see :func:`channel_operators`.
         port_velocity: discrete only, see :func:`channel_operators`; default ``mean`` in discrete time
             (energy-consistent ports for Llewellyn), ``sample`` in continuous time.
+        plants: discrete only, see :func:`channel_operators`.
         environment: (B_e [N s/m], K_e [N/m]) for Z_e, or None (free slave).
     """
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
@@ -682,7 +727,7 @@ def analyze(
         port_velocity = "mean" if domain == "discrete" else "sample"
     ops = channel_operators(
         gains, omega, domain=domain, dt=dt, delay_samples=delay_samples, slave_force_latency=slave_force_latency,
-        port_velocity=port_velocity,
+        port_velocity=port_velocity, plants=plants,
     )
     hbar = lawrence_matrix(ops)
     chain = chain_from_lawrence(hbar)
@@ -692,7 +737,8 @@ def analyze(
         ze = environment_impedance(omega, damping=environment[0], stiffness=environment[1])
     else:
         # f_e(k) = B_e v_s(k) + K_e x_s(k) on the sampled slave; on mean-velocity ports times W_s.
-        q = PlantDiscretization.zoh(gains.z_s.mass, gains.z_s.damping, dt).position()
+        slave = plants[1] if plants else PlantDiscretization.zoh(gains.z_s.mass, gains.z_s.damping, dt)
+        q = slave.position()
         ze = environment[0] + environment[1] * q(np.exp(1j * omega * dt))
         if ops.w_s is not None:
             ze = ze * ops.w_s
@@ -704,7 +750,7 @@ def analyze(
     else:
         poles = pole_check(
             gains, domain="discrete", dt=dt, delay_samples=delay_samples, slave_force_latency=slave_force_latency,
-            port_velocity=port_velocity,
+            port_velocity=port_velocity, plants=plants,
         )
     return HybridAnalysis(
         frequency_hz=f,
@@ -721,9 +767,16 @@ def analyze(
     )
 
 
-def analyze_experiment(experiment: Any, frequency_hz: np.ndarray, *, domain: Domain = "continuous") -> HybridAnalysis:
+def analyze_experiment(
+    experiment: Any,
+    frequency_hz: np.ndarray,
+    *,
+    domain: Domain = "continuous",
+    port_velocity: PortVelocity | None = None,
+) -> HybridAnalysis:
     """:func:`analyze` for a validated experiment (four_channel, pp, pf): its gains, dt, channel.delay and,
-    for ``environment.type: wall``, Z_e = damping + stiffness/s (the wall linearised in contact).
+    for ``environment.type: wall``, Z_e = damping + stiffness/s (the wall linearised in contact). In
+    discrete time the plants are the simulator's MuJoCo integrator (``sim.integrator``, ``sim.substeps``).
 
     Raises:
         ValueError: another architecture type (the CLI turns it into a ConfigError naming architecture.type).
@@ -733,7 +786,14 @@ def analyze_experiment(experiment: Any, frequency_hz: np.ndarray, *, domain: Dom
         raise ValueError(f"architecture.type: the hybrid analysis covers four_channel, pp, pf (got {arch!r})")
     env = experiment.environment
     environment = (env.damping, env.stiffness) if env.type == "wall" else None
+    g, sim = gains_of(experiment), experiment.sim
+    plants = None
+    if domain == "discrete":
+        plants = tuple(
+            PlantDiscretization.mujoco(z.mass, z.damping, sim.dt, substeps=sim.substeps, integrator=sim.integrator)
+            for z in (g.z_m, g.z_s)
+        )
     return analyze(
-        gains_of(experiment), frequency_hz, domain=domain, dt=experiment.sim.dt,
-        delay_samples=experiment.channel.delay, environment=environment,
+        g, frequency_hz, domain=domain, dt=sim.dt, delay_samples=experiment.channel.delay,
+        port_velocity=port_velocity, plants=plants, environment=environment,
     )
