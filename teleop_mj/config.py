@@ -103,12 +103,23 @@ class EnvironmentConfig(Strict):
     ``wall``: a unilateral spring-damper at ``position`` [m] (slave coordinates), stiffness Ke [N/m] and
     damping Be [N s/m], produced by MuJoCo as a joint-limit constraint on the slave; it pushes only (the
     constraint force is >= 0), never pulls. ``none``: free motion.
+    ``force``: no wall; an exogenous environment force f_e(t) = ``profile``(t) [N] (the force the slave
+    applies to the environment, so the environment pushes the slave with -f_e), held over each sample and
+    read by the slave's force sensor like the wall force. Used to excite the environment port (hybrid
+    identification, ALGORITHMS.md §1.5). ``profile`` is only valid with ``type: force``.
     """
 
-    type: Literal["wall", "none"] = "wall"
+    type: Literal["wall", "none", "force"] = "wall"
     position: float = 0.8
     stiffness: Positive = 200.0
     damping: NonNegative = 10.0
+    profile: "Profile | None" = None
+
+    @model_validator(mode="after")
+    def _profile_only_for_force(self) -> "EnvironmentConfig":
+        if self.profile is not None and self.type != "force":
+            raise ValueError(f"profile: only with environment.type force (got type {self.type})")
+        return self
 
 
 class Profile(Strict):
@@ -143,6 +154,9 @@ class Profile(Strict):
     @classmethod
     def _listify(cls, value: Any) -> Any:
         return tuple(value) if isinstance(value, list) else value
+
+
+EnvironmentConfig.model_rebuild()  # resolve the forward reference to Profile
 
 
 class PidOperator(Strict):

@@ -69,6 +69,12 @@ class Simulation:
         self.plant = Plant(e)
         self.coupling = architectures.create(e)
         self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
+        # environment.type force: an exogenous f_e(t), applied to the slave as -f_e (held over the sample).
+        env = e.environment
+        self.environment_force = (
+            operator.evaluate(env.profile, np.arange(self.steps) * self.dt).tolist()
+            if env.type == "force" and env.profile is not None else None
+        )
         self.sensor_m = SideSensor(e.sensors.master, dt=self.dt, steps=self.steps, rng=self.rng_master)
         self.sensor_s = SideSensor(e.sensors.slave, dt=self.dt, steps=self.steps, rng=self.rng_slave)
         line_delay = e.channel.delay - self.coupling.latency
@@ -87,6 +93,7 @@ class Simulation:
         model, data = plant.model, plant.data
         ix = plant.index
         qpos, qvel, ctrl, sensordata = data.qpos, data.qvel, data.ctrl, data.sensordata
+        qfrc_applied, f_ext = data.qfrc_applied, self.environment_force
         iqm, iqs, idm, ids = ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s
         itm, its, ifh, ife = ix.tau_m, ix.tau_s, ix.f_h, ix.f_e
         nstep = plant.nstep
@@ -140,8 +147,13 @@ class Simulation:
             ctrl[itm] = tau_m
             ctrl[its] = tau_s
             ctrl[ifh] = f_h
-            mj_step(model, data, nstep)
-            f_e = sensordata[ife]
+            if f_ext is None:
+                mj_step(model, data, nstep)
+                f_e = sensordata[ife]
+            else:
+                qfrc_applied[ids] = -f_ext[k]
+                mj_step(model, data, nstep)
+                f_e = sensordata[ife] + f_ext[k]
             append((x_m, x_s, v_m, v_s, f_h, f_e, tau_m, tau_s))
             # NaN fails every comparison, so this also catches non-finite values.
             if not (-bound < x_m < bound and -bound < x_s < bound

@@ -1,0 +1,5 @@
+# The reference PP with a 10-sample (10 ms) delay each way, exp(-jwT) on the four channels.
+extends: hybrid_pp.yaml
+name: hybrid_pp_delay10
+channel:
+  delay: 10
