@@ -47,7 +47,9 @@ zero-order hold, so with ``e = exp(-D T_s / M)``, ``b = (1 - e)/D`` the held for
 ``v(k+1) = e v(k) + b u(k)`` and ``x(k+1) = x(k) + α v(k) + β u(k)`` (``α = M(1-e)/D``,
 ``β = (T_s - α)/D``; ``D = 0``: ``b = T_s/M``, ``α = T_s``, ``β = T_s²/2M``). Hence, on velocity,
 ``Z^d(z) = (z - e)/b`` and the position operator ``Q(z) = X/V = (α + β (z - e)/b)/(z - 1)``; accelerations
-are backward differences ``(1 - z^-1)/T_s``. An operator ``mass s + damping + stiffness/s`` acting on a
+are backward differences ``(1 - z^-1)/T_s``. :meth:`PlantDiscretization.mujoco` gives the map of the
+simulator's MuJoCo integrator instead (implicit joint damping, semi-implicit position; checked against
+``mj_step``), which :func:`analyze_experiment` uses. An operator ``mass s + damping + stiffness/s`` acting on a
 side's velocity becomes ``mass (1 - z^-1)/T_s + damping + stiffness Q(z)``. The remote quantities are
 delayed ``z^-N`` and the slave's force sensor delivers the previous sample (``z^-1`` on every f_e the
 controllers read: C_2 and C_sf). The port variables are the sampled sequences (forces held over a sample).
