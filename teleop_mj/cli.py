@@ -20,7 +20,9 @@ COMMANDS = (
     "validate",
     "bench",
     "regress",
-    "estimate", "identify",
+    "estimate",
+    "identify",
+    "hybrid",
 )
 
 
