@@ -2,7 +2,8 @@
 # feed-forward (gamma = 1). Then H̄ = [[0, 1], [-1, 0]], Zt = Ze and eta = 1 (marginal) in continuous time.
 # Do not `run` it: with backward-difference accelerations gamma = 1 diverges in the sampled loop
 # (ALGORITHMS.md §1.1); `--set architecture.gamma=0.9` gives the implementable variant.
-extends: hybrid_base.yaml
+description: "Hybrid analysis: transparent four-channel with full mass feed-forward (gamma = 1): ideal matrices in continuous time; diverges when run in the sampled loop (documented)."
+extends: base/hybrid.yaml
 name: hybrid_4ch_transparent
 architecture:
   type: four_channel

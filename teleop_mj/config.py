@@ -27,6 +27,8 @@ __all__ = [
     "Strict",
     "SimConfig",
     "DeviceConfig",
+    "MasterConfig",
+    "SlaveConfig",
     "EnvironmentConfig",
     "Profile",
     "PidOperator",
@@ -97,6 +99,20 @@ class DeviceConfig(Strict):
 
     mass: Positive
     damping: NonNegative
+
+
+class MasterConfig(DeviceConfig):
+    """The master (haptic device); seed values 0.5 kg, 5 N s/m."""
+
+    mass: Positive = 0.5
+    damping: NonNegative = 5.0
+
+
+class SlaveConfig(DeviceConfig):
+    """The slave (remote robot); seed values 2 kg, 10 N s/m."""
+
+    mass: Positive = 2.0
+    damping: NonNegative = 10.0
 
 
 class EnvironmentConfig(Strict):
@@ -276,6 +292,12 @@ class EstimatorConfig(Strict):
     r: Positive = 1.0
     p0: Positive = 0.1
 
+    @model_validator(mode="after")
+    def _cutoff_only_for_difference(self) -> "EstimatorConfig":
+        if self.cutoff_hz is not None and self.type != "difference":
+            raise ValueError(f"cutoff_hz: only with type: difference (got type: {self.type})")
+        return self
+
 
 class SideSensors(Strict):
     """Measurement model of one side.
@@ -317,8 +339,8 @@ class Experiment(Strict):
     name: str = "experiment"
     description: str = ""
     sim: SimConfig = SimConfig()
-    master: DeviceConfig = DeviceConfig(mass=0.5, damping=5.0)
-    slave: DeviceConfig = DeviceConfig(mass=2.0, damping=10.0)
+    master: MasterConfig = MasterConfig()
+    slave: SlaveConfig = SlaveConfig()
     environment: EnvironmentConfig = EnvironmentConfig()
     operator: Annotated[Union[PidOperator, ForceOperator], Field(discriminator="type")] = PidOperator(type="pid")
     channel: ChannelConfig = ChannelConfig()
@@ -366,6 +388,13 @@ def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bo
 
 
 _SafeLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+# YAML 1.2 floats: PyYAML (YAML 1.1) reads ``1e5`` and ``1.0e5`` as strings; an experiment file means a number.
+_SafeLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_SafeLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)?(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 
 
 def _read_yaml(path: Path) -> dict:

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import shutil
 import subprocess
@@ -20,12 +19,7 @@ RERUN = Path(sys.executable).with_name("rerun")
 
 
 @pytest.fixture
-def main(monkeypatch: pytest.MonkeyPatch):
-    # The other sub-commands (run, validate, ...) are written on another branch. Register the ones that
-    # exist here, so these tests pass before and after the merge; it changes nothing once all are present.
-    present = tuple(n for n in cli.COMMANDS if importlib.util.find_spec(f"teleop_mj.commands.{n}") is not None)
-    assert {"estimate", "identify"} <= set(present)
-    monkeypatch.setattr(cli, "COMMANDS", present)
+def main():
     return cli.main
 
 

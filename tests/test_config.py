@@ -131,3 +131,11 @@ def test_resolved_yaml_round_trips(tmp_path: Path):
 def test_every_shipped_config_is_valid_and_described(path: Path):
     exp = config.load(path)
     assert exp.description, f"{path.name} needs a description (what seed figure or effect it shows)"
+
+
+def test_yaml_1_2_floats_are_numbers(tmp_path: Path):
+    """PyYAML alone reads ``1e5`` as a string; an experiment file means the number."""
+    f = tmp_path / "e.yaml"
+    f.write_text("architecture: pp\nsim: {duration: 2e0}\nenvironment: {stiffness: 3e3}\n")
+    exp = config.load(f, ["slave.mass=2.5E0"])
+    assert exp.sim.duration == 2.0 and exp.environment.stiffness == 3000.0 and exp.slave.mass == 2.5

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj import estimation, logs
-from teleop_mj.commands._outdir import default_out_dir, staged_output
+from teleop_mj.outputs import default_out, staged
 from teleop_mj.errors import ConfigError
 
 __all__ = ["register", "run", "ESTIMATOR_NAMES", "compute_estimates", "write_rrd"]
@@ -150,8 +150,8 @@ def run(args: argparse.Namespace) -> int:
     if rmse:
         report["rmse"] = rmse
 
-    out = args.out if args.out is not None else default_out_dir(args.input)
-    with staged_output(out) as tmp:
+    out = args.out if args.out is not None else default_out(Path(args.input).stem)
+    with staged(out) as tmp:
         np.savetxt(tmp / "estimates.csv", table_out, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
         (tmp / "estimation.json").write_text(json.dumps(report, indent=2) + "\n")
         write_rrd(tmp / "estimation.rrd", sig.t, est, sig)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from teleop_mj import identification as idf
 from teleop_mj import logs
-from teleop_mj.commands._outdir import default_out_dir, staged_output
+from teleop_mj.outputs import default_out, staged
 from teleop_mj.errors import ConfigError, InputError
 
 __all__ = ["register", "run"]
@@ -111,8 +111,8 @@ def run(args: argparse.Namespace) -> int:
     report["adaptive"].update(gain=gain, normalized=args.normalized,  # type: ignore[union-attr]
                               gain_bound=bound)
 
-    out = args.out if args.out is not None else default_out_dir(args.input)
-    with staged_output(out) as tmp:
+    out = args.out if args.out is not None else default_out(Path(args.input).stem)
+    with staged(out) as tmp:
         (tmp / "identification.json").write_text(json.dumps(report, indent=2) + "\n")
 
     print(f"identify: {sig.t.size} samples, dt={sig.dt:g} s, {reg.description}")
