@@ -1,0 +1,371 @@
+"""Niemeyer–Slotine wave variables (scattering) over a constant delay: ``scattering_pf`` and ``scattering_pp``.
+
+Sources: G. Niemeyer and J.-J. E. Slotine, "Stable adaptive teleoperation", IEEE J. Oceanic Eng. 16(1),
+1991 (and "Telemanipulation with time delays", IJRR 23(9), 2004); the equations used here are the
+consistent set of ALGORITHMS.md §2.1, not the seed's literal slave formulas (§2.2: read literally they
+drive the slave opposite to the master).
+
+Ports and waves (ALGORITHMS.md §2.1), characteristic impedance ``b`` [N s/m], both flows along +x::
+
+    master port (xdot_ml, F_m): F_m is the force the channel exerts against the master;
+                                power into the channel  P_m = F_m xdot_ml
+    slave port  (xdot_sd, F_s): F_s is the force the slave side exerts on the channel;
+                                power out of the channel P_s = F_s xdot_sd
+
+    u = (F + b xdot) / sqrt(2 b)   (master -> slave),   v = (F - b xdot) / sqrt(2 b)   (slave -> master)
+    F xdot = (u^2 - v^2) / 2,      u_s(k) = u_m(k - N),  v_m(k) = v_s(k - N)          [u, v in sqrt(W)]
+
+Encoders / decoders (ALGORITHMS.md §2.1 table)::
+
+    PF master (velocity in):  F_m = b xdot_m + sqrt(2b) v_m,   u_m = sqrt(2b) xdot_m + v_m,   tau_m = -F_m
+    PP master (force in):     xdot_md = (F_m - sqrt(2b) v_m)/b, u_m = sqrt(2/b) F_m - v_m,     tau_m = -F_m
+    slave (force in):         xdot_sd = (sqrt(2b) u_s - F_s)/b, v_s = sqrt(2/b) F_s - u_s,     tau_s = F_s
+
+The local PD controllers on the desired positions (backward Euler, x_d(k) = x_d(k-1) + Ts xdot_d(k))
+close an algebraic loop with the decoders; it is solved in closed form (ALGORITHMS.md §2.1)::
+
+    slave:  F_s = B_s (xdot_sd - xdot_s) + K_s (x_sd - x_s),  G_s = B_s + K_s Ts,
+            c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s),        F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s)
+    PP master: F_m = B_m (xdot_m - xdot_md) + K_m (x_m - x_md), G_m = B_m + K_m Ts,
+            c_m = B_m xdot_m + K_m (x_m - x_md(k-1)),         F_m = (b c_m + G_m sqrt(2b) v_m) / (b + G_m)
+
+Mapping to the seed's notation (seed §5, l = master, r = slave): the master formulas are the seed's with
+u_l = u_m, v_l = v_m, xdot_l = xdot_m (PF) or xdot_md (PP), F_l = F_m. The seed's slave formulas
+``u_r = sqrt(2/b) F_r - v_r``, ``xdot_r = -(F_r - sqrt(2b) v_r)/b`` are ours with the labels swapped: the
+seed's v_r is our *received* u_s, its u_r our *sent* v_s, its xdot_r our xdot_sd (physical direction) and
+F_r = F_s (ALGORITHMS.md §2.2). Niemeyer–Slotine's v = (b xdot - F)/sqrt(2b) only flips the sign of v.
+
+Channel energy (ALGORITHMS.md §2.3), computed from the port powers, not from the waves::
+
+    E(k) = Ts sum_{j<=k} (F_m xdot_ml - F_s xdot_sd)(j) = (Ts/2) sum_{j=k-N+1}^{k} (u_m(j)^2 + v_s(j)^2) >= 0
+
+(the equality holds without filtering; the test suite checks it to round-off).
+
+Options (``architecture.``; all off by default):
+
+* ``wave_filter_hz``: first-order low-pass on the *received* waves, in the wave domain (ALGORITHMS.md §2.4):
+  ``w_f(k) = a w_f(k-1) + (1 - a) w(k)``, ``a = exp(-2 pi f_c Ts)``, at rest initially. |G| <= 1, so the
+  filter only removes wave energy and the channel stays passive (E(k) >= energy in flight >= 0).
+  ``wave_filter_at`` chooses the received waves it acts on (both, slave: u_s, master: v_m).
+* ``impedance_matching``: make the terminations look like ``b`` to the arriving waves (ALGORITHMS.md §2.4):
+  ``slave`` sets the slave velocity damping B_s = b (clamped slave: Gamma = (G_s - b)/(G_s + b) = K_s Ts /
+  (2 b + K_s Ts) ~ 0); ``both`` also matches the master: B_m = b in PP (same argument with the master held),
+  local damping b_m = b in PF (this lowers but does not cancel the reflection of a mass-dominated master).
+* ``drift_gain`` lambda_d [1/s]: the energy-limited position-drift correction (ALGORITHMS.md §2.4, fix 2):
+  the master also sends x_m; the slave forms ``u_s' = u_s + sqrt(b/2) lambda_d (x_m(k-N) - x_sd(k-1))`` and
+  keeps it only within ``[-|u_s|, |u_s|]`` (clipped otherwise), so sum u_s'^2 <= sum u_s^2: still passive.
+
+Signals: ``wave_u_m`` (sent by the master), ``wave_v_m`` (used by the master, after filter), ``wave_u_s``
+(used by the slave, after filter and drift correction), ``wave_v_s`` (sent by the slave), ``E_channel``
+[J], ``v_sd`` (slave port velocity [m/s]) and, for PP, ``v_md``. Metric: ``min_channel_energy`` [J].
+"""
+from __future__ import annotations
+
+import math
+from typing import Annotated, ClassVar, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
+from teleop_mj.config import Strict
+
+__all__ = [
+    "ScatteringPFConfig",
+    "ScatteringPPConfig",
+    "ScatteringPF",
+    "ScatteringPP",
+    "encode",
+    "pf_master",
+    "pp_master",
+    "slave_port",
+    "reflection",
+    "filter_coefficient",
+    "limit_correction",
+]
+
+_NonNeg = Annotated[float, Field(ge=0)]
+_Pos = Annotated[float, Field(gt=0)]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Pure forms of the wave transforms (the couplings inline the same algebra with plain floats).
+
+
+def encode(force: float, velocity: float, b: float) -> tuple[float, float]:
+    """(u, v) = ((F + b xdot), (F - b xdot)) / sqrt(2b) of one port [sqrt(W)]; F [N], xdot [m/s], b [N s/m]."""
+    r = math.sqrt(2.0 * b)
+    return (force + b * velocity) / r, (force - b * velocity) / r
+
+
+def pf_master(velocity: float, v_m: float, b: float) -> tuple[float, float]:
+    """PF master decoder: (F_m, u_m) = (b xdot_m + sqrt(2b) v_m, sqrt(2b) xdot_m + v_m)."""
+    r = math.sqrt(2.0 * b)
+    return b * velocity + r * v_m, r * velocity + v_m
+
+
+def pp_master(force: float, v_m: float, b: float) -> tuple[float, float]:
+    """PP master decoder: (xdot_md, u_m) = ((F_m - sqrt(2b) v_m)/b, sqrt(2/b) F_m - v_m)."""
+    return (force - math.sqrt(2.0 * b) * v_m) / b, math.sqrt(2.0 / b) * force - v_m
+
+
+def slave_port(u_s: float, c_s: float, g_s: float, b: float) -> tuple[float, float, float]:
+    """Slave decoder with its PD loop closed: returns (F_s [N], xdot_sd [m/s], v_s [sqrt(W)]).
+
+    F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s), with G_s = B_s + K_s Ts and
+    c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s) (ALGORITHMS.md §2.1).
+    """
+    r = math.sqrt(2.0 * b)
+    f = (g_s * r * u_s + b * c_s) / (b + g_s)
+    return f, (r * u_s - f) / b, math.sqrt(2.0 / b) * f - u_s
+
+
+def reflection(z: float, b: float) -> float:
+    """Reflection coefficient Gamma = (Z - b)/(Z + b) of a termination F = Z xdot (ALGORITHMS.md §2.4)."""
+    return (z - b) / (z + b)
+
+
+def filter_coefficient(cutoff_hz: float | None, dt: float) -> float:
+    """Pole a = exp(-2 pi f_c Ts) of the first-order wave filter (0: no filter, w_f = w exactly)."""
+    return 0.0 if cutoff_hz is None else math.exp(-2.0 * math.pi * cutoff_hz * dt)
+
+
+def limit_correction(u: float, delta: float) -> float:
+    """u + delta clipped to [-|u|, |u|]: a correction that never adds wave energy (ALGORITHMS.md §2.4)."""
+    w = u + delta
+    m = abs(u)
+    return m if w > m else (-m if w < -m else w)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Configuration
+
+
+class _WaveConfig(Strict):
+    """Common keys of ``scattering_pf`` / ``scattering_pp`` (``architecture.``).
+
+    Attributes:
+        b: characteristic wave impedance [N s/m] (ALGORITHMS.md §0: 25).
+        b_s, k_s: slave PD on the desired position, i.e. velocity PI [N s/m], [N/m].
+        wave_filter_hz: cutoff [Hz] of the first-order low-pass on received waves; absent: no filter.
+        wave_filter_at: which received waves it filters: ``both``, ``slave`` (u_s) or ``master`` (v_m).
+        impedance_matching: ``none``, ``slave`` (B_s = b) or ``both`` (also the master; see the module doc).
+        drift_gain: lambda_d [1/s] of the energy-limited drift correction; 0: off.
+    """
+
+    min_delay: ClassVar[int] = 1  # the wave loop is algebraic with N = 0 (ALGORITHMS.md §0)
+    _matched_keys: ClassVar[tuple[str, ...]] = ()
+
+    b: _Pos = 25.0
+    b_s: _NonNeg = 64.0
+    k_s: _NonNeg = 40.0
+    wave_filter_hz: _Pos | None = None
+    wave_filter_at: Literal["both", "slave", "master"] = "both"
+    impedance_matching: Literal["none", "slave", "both"] = "none"
+    drift_gain: _NonNeg = 0.0
+
+    @model_validator(mode="after")
+    def _matching_owns_its_gains(self):
+        # With matching on, the matched dampings are b by definition: an explicit value would be ignored.
+        owned = {"none": (), "slave": ("b_s",), "both": ("b_s", "b_m")}[self.impedance_matching]
+        for key in owned:
+            if key in self.model_fields_set:
+                raise ValueError(f"{key}: set to b by impedance_matching: {self.impedance_matching}; remove it")
+        if self.wave_filter_at != "both" and self.wave_filter_hz is None:
+            raise ValueError("wave_filter_at: needs wave_filter_hz")
+        return self
+
+    def slave_damping(self) -> float:
+        return self.b if self.impedance_matching != "none" else self.b_s
+
+    def master_damping(self) -> float:
+        return self.b if self.impedance_matching == "both" else self.b_m  # type: ignore[attr-defined]
+
+
+class ScatteringPFConfig(_WaveConfig):
+    """``architecture.type: scattering_pf``: master velocity in, reflected force out.
+
+    b_m: local damping at the master [N s/m] outside the channel (tau_m = -F_m - b_m xdot_m); 0 by default.
+    """
+
+    type: Literal["scattering_pf"]
+    b_m: _NonNeg = 0.0
+
+
+class ScatteringPPConfig(_WaveConfig):
+    """``architecture.type: scattering_pp``: force in at both ends, velocity PI at both ends.
+
+    b_m, k_m: master PD on its desired position x_md [N s/m], [N/m] (ALGORITHMS.md §0: 16, 10).
+    """
+
+    type: Literal["scattering_pp"]
+    b_m: _NonNeg = 16.0
+    k_m: _NonNeg = 10.0
+
+
+# --------------------------------------------------------------------------------------------------------
+# Couplings
+
+
+class _Wave(Coupling):
+    """Shared slave side, channel energy and signals. Packets: master (u_m, x_m), slave (v_s,)."""
+
+    latency: ClassVar[int] = 1  # the sent wave depends on the wave received in the same sample
+    signal_names: ClassVar[tuple[str, ...]] = (
+        "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "v_sd",
+    )
+
+    def __init__(self, cfg: _WaveConfig, *, dt: float) -> None:
+        super().__init__(dt=dt)
+        self.cfg = cfg
+        b = cfg.b
+        self._b = b
+        self._r = math.sqrt(2.0 * b)  # sqrt(2b)
+        self._ir = math.sqrt(2.0 / b)  # sqrt(2/b)
+        self._bs = cfg.slave_damping()
+        self._ks = cfg.k_s
+        self._gs = self._bs + self._ks * dt
+        a = filter_coefficient(cfg.wave_filter_hz, dt)
+        self._a_s = a if cfg.wave_filter_at in ("both", "slave") else 0.0
+        self._a_m = a if cfg.wave_filter_at in ("both", "master") else 0.0
+        self._drift = math.sqrt(b / 2.0) * cfg.drift_gain
+        self._p_m = 0.0  # master port power of this sample [W], summed into E with the slave's
+        self._energy = 0.0
+        self._uf = 0.0
+        self._vf = 0.0
+        self._x_sd = 0.0
+        self._tx_m: Packet = (0.0, 0.0)
+        self._tx_s: Packet = (0.0,)
+
+    @property
+    def idle_master(self) -> Packet:
+        return (0.0, 0.0)
+
+    @property
+    def idle_slave(self) -> Packet:
+        return (0.0,)
+
+    def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
+        # The desired position starts at the device (no initial drift).
+        self._x_sd = meas_s[0]
+        self._p_m = self._energy = self._uf = self._vf = 0.0
+        self._tx_m = (0.0, meas_m[0])
+        self._tx_s = (0.0,)
+
+    def allocate(self, steps: int) -> None:
+        super().allocate(steps)
+        sig = self._signals
+        self._s_um, self._s_vm = sig["wave_u_m"], sig["wave_v_m"]
+        self._s_us, self._s_vs = sig["wave_u_s"], sig["wave_v_s"]
+        self._s_e, self._s_vsd = sig["E_channel"], sig["v_sd"]
+
+    def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
+        e = signals["E_channel"]
+        return {"min_channel_energy": float(np.min(e)) if len(e) else float("nan")}
+
+    def emit_master(self, k: int, meas: Measurement) -> Packet:
+        return self._tx_m
+
+    def emit_slave(self, k: int, meas: Measurement) -> Packet:
+        return self._tx_s
+
+    def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:
+        x, v = meas[0], meas[1]
+        u_in, x_m_remote = rx
+        a = self._a_s
+        u = a * self._uf + (1.0 - a) * u_in  # a = 0: u = u_in exactly
+        self._uf = u
+        x_sd = self._x_sd
+        if self._drift:
+            # x_m(k - N); before the first packet u = 0, so the clip keeps the correction at 0.
+            w = u + self._drift * (x_m_remote - x_sd)
+            m = abs(u)
+            u = m if w > m else (-m if w < -m else w)
+        b, gs = self._b, self._gs
+        c = -self._bs * v + self._ks * (x_sd - x)
+        f = (gs * self._r * u + b * c) / (b + gs)
+        xd = (self._r * u - f) / b
+        self._x_sd = x_sd + self.dt * xd
+        v_out = self._ir * f - u
+        self._tx_s = (v_out,)
+        self._energy += self.dt * (self._p_m - f * xd)
+        self._s_us[k] = u
+        self._s_vs[k] = v_out
+        self._s_e[k] = self._energy
+        self._s_vsd[k] = xd
+        return f
+
+
+class ScatteringPF(_Wave):
+    """Wave-variable position-force: the master's velocity drives the channel, the force comes back."""
+
+    def __init__(self, cfg: ScatteringPFConfig, *, dt: float) -> None:
+        super().__init__(cfg, dt=dt)
+        self._bm = cfg.master_damping()
+
+    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:
+        x, v = meas[0], meas[1]
+        a = self._a_m
+        w = a * self._vf + (1.0 - a) * rx[0]
+        self._vf = w
+        f = self._b * v + self._r * w  # F_m = b xdot_m + sqrt(2b) v_m
+        u = self._r * v + w  # u_m = sqrt(2b) xdot_m + v_m
+        self._tx_m = (u, x)
+        self._p_m = f * v
+        self._s_um[k] = u
+        self._s_vm[k] = w
+        return -f - self._bm * v
+
+
+class ScatteringPP(_Wave):
+    """Wave-variable position-position: force in at both ends, velocity PI on both devices."""
+
+    signal_names: ClassVar[tuple[str, ...]] = _Wave.signal_names + ("v_md",)
+
+    def __init__(self, cfg: ScatteringPPConfig, *, dt: float) -> None:
+        super().__init__(cfg, dt=dt)
+        self._bm = cfg.master_damping()
+        self._km = cfg.k_m
+        self._gm = self._bm + self._km * dt
+        self._x_md = 0.0
+
+    def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
+        super().reset(meas_m, meas_s)
+        self._x_md = meas_m[0]
+
+    def allocate(self, steps: int) -> None:
+        super().allocate(steps)
+        self._s_vmd = self._signals["v_md"]
+
+    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:
+        x, v = meas[0], meas[1]
+        a = self._a_m
+        w = a * self._vf + (1.0 - a) * rx[0]
+        self._vf = w
+        b, gm, x_md = self._b, self._gm, self._x_md
+        c = self._bm * v + self._km * (x - x_md)
+        f = (b * c + gm * self._r * w) / (b + gm)
+        xd = (f - self._r * w) / b
+        self._x_md = x_md + self.dt * xd
+        u = self._ir * f - w
+        self._tx_m = (u, x)
+        self._p_m = f * xd
+        self._s_um[k] = u
+        self._s_vm[k] = w
+        self._s_vmd[k] = xd
+        return -f
+
+
+_EXAMPLE = {"channel": {"delay": 10}}
+
+
+@register("scattering_pf", config=ScatteringPFConfig, example=_EXAMPLE,
+          summary="Niemeyer-Slotine wave variables, position-force")
+def _scattering_pf(experiment) -> ScatteringPF:
+    return ScatteringPF(experiment.architecture, dt=experiment.sim.dt)
+
+
+@register("scattering_pp", config=ScatteringPPConfig, example=_EXAMPLE,
+          summary="Niemeyer-Slotine wave variables, position-position")
+def _scattering_pp(experiment) -> ScatteringPP:
+    return ScatteringPP(experiment.architecture, dt=experiment.sim.dt)
