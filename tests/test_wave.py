@@ -1,0 +1,291 @@
+"""Wave-variable couplings (ALGORITHMS.md §2.5 invariants, seed §5): energy identity, passivity of the
+wave-domain filter, encoder round trip, static force reflection, direction, reflection coefficients,
+the energy-limited drift correction, and the seed §5.3 comparison at 400 samples of delay."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from teleop_mj import config
+from teleop_mj.architectures import wave
+from teleop_mj.recording import blueprint, panel_of
+from teleop_mj.sim import simulate
+from conftest import CONFIGS, experiment
+
+TS = 1e-3
+B = 25.0
+#: Master PD gains that let the scattering PP reach the wall in the seed scenario (as in fig20).
+PP_STIFF = {"b_m": 64.0, "k_m": 40.0}
+
+
+def _arch(name: str, **extra) -> dict:
+    return {"type": name, **(PP_STIFF if name == "scattering_pp" else {}), **extra}
+
+
+def in_flight(s: dict, n: int) -> np.ndarray:
+    """(Ts/2) sum_{j=k-N+1}^{k} (u_m(j)^2 + v_s(j)^2): the energy of the waves in the channel at k."""
+    q = s["wave_u_m"] ** 2 + s["wave_v_s"] ** 2
+    c = np.concatenate([[0.0], np.cumsum(q)])
+    k = np.arange(len(q))
+    return 0.5 * TS * (c[k + 1] - c[np.maximum(k + 1 - n, 0)])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Energy (ALGORITHMS.md §2.3, §2.4)
+
+
+@pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
+@pytest.mark.parametrize("delay", [1, 10, 200])
+def test_channel_energy_equals_the_waves_in_flight(name, delay):
+    """Unfiltered: E(k) from the port powers equals (Ts/2) sum of u_m^2 + v_s^2 in flight, in contact."""
+    r = simulate(experiment(architecture=_arch(name), channel={"delay": delay}, sim={"duration": 5.0}))
+    s = r.signals
+    assert r.stable and r.metrics["contact_samples"] > 0
+    e, ref = s["E_channel"], in_flight(s, delay)
+    assert np.max(ref) > 1e-3  # the channel does carry energy
+    np.testing.assert_allclose(e, ref, rtol=0, atol=1e-12 * (1.0 + np.max(ref)))
+    # Unfiltered waves arrive exactly N samples later, unchanged.
+    np.testing.assert_array_equal(s["wave_u_s"][delay:], s["wave_u_m"][:-delay])
+    np.testing.assert_array_equal(s["wave_v_m"][delay:], s["wave_v_s"][:-delay])
+    assert r.metrics["min_channel_energy"] == pytest.approx(np.min(e), abs=0)
+
+
+@pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
+@pytest.mark.parametrize("cutoff", [10.0, 100.0])
+def test_wave_domain_filter_keeps_the_channel_passive(name, cutoff):
+    """Filtered received waves: E(k) >= energy in flight >= 0 at every sample (the filter only dissipates)."""
+    r = simulate(experiment(architecture=_arch(name, wave_filter_hz=cutoff), channel={"delay": 10},
+                            sim={"duration": 5.0}))
+    s = r.signals
+    assert r.stable and r.metrics["contact_samples"] > 0
+    e, ref = s["E_channel"], in_flight(s, 10)
+    assert np.all(e >= ref - 1e-12)
+    assert r.metrics["min_channel_energy"] >= -1e-15
+    assert e[-1] - ref[-1] > 1e-4  # the filter did dissipate: the test would see an inactive filter
+    # Port powers in wave form: E = (Ts/2) sum (u_m^2 - v_m^2) - (u_s^2 - v_s^2), with the waves used.
+    p = 0.5 * (s["wave_u_m"] ** 2 - s["wave_v_m"] ** 2 - s["wave_u_s"] ** 2 + s["wave_v_s"] ** 2)
+    np.testing.assert_allclose(e, TS * np.cumsum(p), rtol=0, atol=1e-12)
+
+
+def test_filter_pole_and_unfiltered_identity():
+    assert wave.filter_coefficient(None, TS) == 0.0
+    assert wave.filter_coefficient(10.0, TS) == pytest.approx(math.exp(-2 * math.pi * 10.0 * TS), rel=1e-15)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Encoders and decoders (ALGORITHMS.md §2.1, §2.5)
+
+
+def test_pure_encoders_round_trip():
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        b = float(rng.uniform(0.5, 200.0))
+        xdot, w, f, c, g = (float(x) for x in rng.normal(size=5) * [1.0, 3.0, 20.0, 10.0, 1.0])
+        f_m, u_m = wave.pf_master(xdot, w, b)
+        assert wave.encode(f_m, xdot, b) == pytest.approx((u_m, w), abs=1e-12)
+        xd, u_m = wave.pp_master(f, w, b)
+        assert wave.encode(f, xd, b) == pytest.approx((u_m, w), abs=1e-12)
+        g = abs(g) * 50.0
+        f_s, xd_s, v_s = wave.slave_port(w, c, g, b)
+        assert wave.encode(f_s, xd_s, b) == pytest.approx((w, v_s), abs=1e-12)
+        # The PD loop the closed form solves: F_s = G_s xdot_sd + c_s.
+        assert f_s == pytest.approx(g * xd_s + c, abs=1e-9)
+        # F xdot = (u^2 - v^2)/2 at a port.
+        u, v = wave.encode(f, xdot, b)
+        assert f * xdot == pytest.approx(0.5 * (u * u - v * v), abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
+def test_re_encoding_the_trace_returns_the_waves(name):
+    """From the recorded (tau, port velocity): F_m = -tau_m, F_s = tau_s re-encode to the recorded waves."""
+    r = simulate(experiment(architecture=_arch(name, wave_filter_hz=10.0), channel={"delay": 10},
+                            sim={"duration": 4.0}))
+    s = r.signals
+    xdot_m = s["v_m"] if name == "scattering_pf" else s["v_md"]
+    u_m, v_m = wave.encode(-s["tau_m"], xdot_m, B)
+    np.testing.assert_allclose(u_m, s["wave_u_m"], atol=1e-11)
+    np.testing.assert_allclose(v_m, s["wave_v_m"], atol=1e-11)
+    u_s, v_s = wave.encode(s["tau_s"], s["v_sd"], B)
+    np.testing.assert_allclose(u_s, s["wave_u_s"], atol=1e-11)
+    np.testing.assert_allclose(v_s, s["wave_v_s"], atol=1e-11)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Static reflection and direction (ALGORITHMS.md §2.5)
+
+
+@pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
+@pytest.mark.parametrize("delay", [10, 100])
+def test_static_contact_force_reaches_the_master(name, delay):
+    """A constant operator force into the wall: at rest, f_h = F_m = F_s = f_e (the channel passes force)."""
+    f = 20.0
+    r = simulate(experiment(architecture=_arch(name), channel={"delay": delay}, sim={"duration": 30.0},
+                            operator={"type": "force", "profile": {"type": "constant", "value": f}}))
+    s = r.signals
+    assert r.stable
+    assert abs(s["v_s"][-1]) < 1e-6 and abs(s["v_m"][-1]) < 1e-6
+    assert s["f_e"][-1] == pytest.approx(f, rel=1e-4)
+    assert -s["tau_m"][-1] == pytest.approx(s["tau_s"][-1], rel=1e-4)  # F_m = F_s
+    assert s["tau_s"][-1] == pytest.approx(f, rel=1e-4)
+    assert s["x_s"][-1] == pytest.approx(0.8 + f / 200.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
+def test_free_motion_slave_follows_in_the_same_direction(name):
+    delay = 10
+    r = simulate(experiment(architecture=_arch(name), environment={"type": "none"}, channel={"delay": delay},
+                            sim={"duration": 10.0}))
+    s = r.signals
+    assert r.stable
+    assert np.corrcoef(s["x_m"], s["x_s"])[0, 1] > 0.97
+    # xdot_m > 0 gives xdot_sd > 0, N samples later (wherever the master moves noticeably).
+    moving = np.abs(s["v_m"][:-delay]) > 0.05
+    assert np.mean(np.sign(s["v_sd"][delay:][moving]) == np.sign(s["v_m"][:-delay][moving])) > 0.99
+    assert np.max(s["x_s"]) > 0.8 * np.max(s["x_m"])
+
+
+def test_seed_literal_slave_formula_would_drive_the_slave_backwards():
+    """ALGORITHMS.md §2.2: solving the seed's definitions literally, xdot_r = (F_r - sqrt(2b) u_r)/b, a
+    positive master wave (master moving forward, F_s = 0) commands a negative slave velocity; §2.1 does not."""
+    u_s = wave.pf_master(0.5, 0.0, B)[1]  # master moving at +0.5 m/s, nothing returned yet
+    literal = (0.0 - math.sqrt(2 * B) * u_s) / B
+    _, clean, _ = wave.slave_port(u_s, 0.0, 0.0, B)  # G_s = 0, c_s = 0: F_s = 0
+    assert literal < 0 < clean
+    assert clean == pytest.approx(1.0)  # an unloaded end (F_s = 0, Gamma = -1) doubles the velocity
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Reflections and impedance matching (ALGORITHMS.md §2.4)
+
+
+def _clamped_slave(matching: str, k_s: float, u: list[float]) -> np.ndarray:
+    """Drive the slave port of a scattering_pf coupling with waves u; the slave is held at x = v = 0."""
+    arch = {"type": "scattering_pf", "k_s": k_s, "impedance_matching": matching}
+    exp = experiment(architecture=arch, channel={"delay": 1}, sim={"duration": 0.01})
+    c = wave.ScatteringPF(exp.architecture, dt=TS)
+    c.reset((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
+    c.allocate(len(u))
+    for k, uk in enumerate(u):
+        c.act_slave(k, (0.0, 0.0, 0.0, 0.0), (uk, 0.0))
+    return np.asarray(c.signals(len(u))["wave_v_s"])
+
+
+@pytest.mark.parametrize("matching,gamma", [("none", (64.0 - B) / (64.0 + B)), ("slave", 0.0)])
+def test_clamped_slave_reflects_with_gamma(matching, gamma):
+    """Pure damping termination (K_s = 0): v_s = Gamma u_s sample by sample, Gamma = (B_s - b)/(B_s + b)."""
+    u = np.random.default_rng(1).normal(size=500).tolist()
+    v = _clamped_slave(matching, 0.0, u)
+    np.testing.assert_allclose(v, gamma * np.asarray(u), atol=1e-12)
+    assert wave.reflection(64.0, B) == pytest.approx((64.0 - B) / (64.0 + B))
+
+
+@pytest.mark.parametrize("matching", ["none", "slave"])
+def test_clamped_pd_slave_reflection_at_high_frequency(matching):
+    """With K_s = 40, the termination is Z(z) = B_s + K_s Ts z/(z - 1); at Nyquist Z = B_s + K_s Ts/2 and
+    |v_s/u_s| -> |Z - b|/(Z + b): ~0.44 unmatched, ~4e-4 with B_s = b."""
+    n = 20000
+    u = [(-1.0) ** k for k in range(n)]
+    v = _clamped_slave(matching, 40.0, u)
+    tail = slice(n - 2000, n)
+    nyq = np.asarray(u)[tail]
+    ratio = float(np.dot(v[tail], nyq) / np.dot(nyq, nyq))  # Nyquist component, rejects the slow transient
+    b_s = 64.0 if matching == "none" else B
+    z = b_s + 40.0 * TS / 2
+    assert ratio == pytest.approx(wave.reflection(z, B), rel=1e-3, abs=1e-6)
+    if matching == "slave":
+        assert abs(ratio) < 1e-3
+
+
+def test_matched_pp_master_absorbs_waves():
+    """scattering_pp with impedance_matching both and K_m = 0: a held master returns no wave (u_m = 0)."""
+    exp = experiment(architecture={"type": "scattering_pp", "k_m": 0.0, "impedance_matching": "both"},
+                     channel={"delay": 1}, sim={"duration": 0.01})
+    c = wave.ScatteringPP(exp.architecture, dt=TS)
+    c.reset((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
+    c.allocate(100)
+    for k, w in enumerate(np.random.default_rng(2).normal(size=100)):
+        c.act_master(k, (0.0, 0.0, 0.0, 0.0), (float(w),))
+    np.testing.assert_allclose(c.signals(100)["wave_u_m"], 0.0, atol=1e-12)
+
+
+def test_matching_owns_its_gains():
+    with pytest.raises(config.ConfigError, match="architecture.b_s"):
+        experiment(architecture={"type": "scattering_pf", "impedance_matching": "slave", "b_s": 30.0})
+    with pytest.raises(config.ConfigError, match="channel.delay"):
+        experiment(architecture={"type": "scattering_pp"}, channel={"delay": 0})
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Position drift (ALGORITHMS.md §2.4, fix 2)
+
+
+def test_limit_correction_never_grows_the_wave():
+    rng = np.random.default_rng(3)
+    for u, d in rng.normal(size=(1000, 2)) * [1.0, 2.0]:
+        out = wave.limit_correction(float(u), float(d))
+        assert abs(out) <= abs(u)
+        if abs(u + d) <= abs(u):
+            assert out == u + d
+
+
+def test_drift_correction_is_passive_and_reduces_the_offset():
+    """Fig. 23 scenario (400 samples): lambda_d = 1/s keeps E >= energy in flight and cuts the final
+    x_m(k - N) - x_sd(k) by more than half."""
+    path = CONFIGS / "fig23_scattering_pf_delay400.yaml"
+
+    def drift(lam: float):
+        r = simulate(config.load(path, [f"architecture.drift_gain={lam}"]))
+        s = r.signals
+        x_sd = s["x_s"][0] + TS * np.cumsum(s["v_sd"])
+        return r, s, s["x_m"][-401] - x_sd[-1]
+
+    _, _, d0 = drift(0.0)
+    r, s, d1 = drift(1.0)
+    assert r.stable
+    assert np.all(s["E_channel"] >= in_flight(s, 400) - 1e-12)
+    assert abs(d0) > 0.05 and abs(d1) < 0.5 * abs(d0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Seed §5.3: 400 samples of delay
+
+
+def test_plain_pf_diverges_at_400_samples_where_scattering_pf_settles():
+    pf = simulate(config.load(CONFIGS / "fig23_pf_delay400.yaml"))
+    assert not pf.stable and not pf.metrics["stable"] and "diverged" in pf.reason
+    sc = simulate(config.load(CONFIGS / "fig23_scattering_pf_delay400.yaml"))
+    s = sc.signals
+    assert sc.stable
+    assert np.max(np.abs(s["x_m"])) < 2.5 and np.max(np.abs(s["x_s"])) < 2.5
+    last = slice(-2000, None)
+    assert np.ptp(s["x_m"][last]) < 0.01 and np.ptp(s["x_s"][last]) < 0.01  # settled in contact
+    assert s["f_e"][-1] > 0 and s["f_e"][-1] == pytest.approx(s["f_h"][-1], rel=0.02)
+    assert sc.metrics["min_channel_energy"] >= 0.0
+    # The same operator and wall with the seed's 10-sample delay: plain PF is fine, so it is the delay.
+    assert simulate(config.load(CONFIGS / "fig23_pf_delay400.yaml", ["channel.delay=10"])).stable
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Recording
+
+
+def _origins(node) -> set[str]:
+    out = set()
+    origin = getattr(node, "origin", None)
+    if origin is not None:
+        out.add(str(origin))
+    for child in getattr(node, "contents", None) or ():
+        out |= _origins(child)
+    return out
+
+
+def test_wave_signals_land_in_the_waves_and_energy_panels():
+    r = simulate(experiment(architecture={"type": "scattering_pf"}, channel={"delay": 10}, sim={"duration": 0.2}))
+    names = [n for n in r.signals if n.startswith(("wave_", "E_"))]
+    assert sorted(names) == ["E_channel", "wave_u_m", "wave_u_s", "wave_v_m", "wave_v_s"]
+    panels = {panel_of(n) for n in r.signals if n != "t"}
+    assert {panel_of(n) for n in names} == {"waves", "energy"}
+    origins = _origins(blueprint(panels).root_container)
+    assert {"plots/waves", "plots/energy"} <= {o.strip("/") for o in origins}
