@@ -154,7 +154,6 @@ class _WaveConfig(Strict):
     """
 
     min_delay: ClassVar[int] = 1  # the wave loop is algebraic with N = 0 (ALGORITHMS.md §0)
-    _matched_keys: ClassVar[tuple[str, ...]] = ()
 
     b: _Pos = 25.0
     b_s: _NonNeg = 64.0
