@@ -1,7 +1,8 @@
 """Experiment configuration: strict, frozen, validated at construction.
 
 An experiment is a YAML file (``configs/*.yaml``). ``load(path, overrides)`` reads it with a *safe* loader,
-follows ``extends:`` (a base file, relative to the child, merged key by key with the child winning), applies
+follows ``extends:`` (a base file or a list of them, relative to the child, merged key by key in order with the
+child winning), applies
 ``--set KEY=VALUE`` overrides (VALUE parsed as YAML), and validates the result against the models below.
 Unknown keys, wrong types and non-physical values raise :class:`~teleop_mj.errors.ConfigError` with a
 one-line message that names the key path, e.g. ``master.mass: must be > 0 (got -1)``.
@@ -438,12 +439,17 @@ def _resolve_extends(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     jitter = data.get("channel", {}).get("jitter") if isinstance(data.get("channel"), dict) else None
     if isinstance(jitter, dict) and isinstance(jitter.get("file"), str) and not Path(jitter["file"]).is_absolute():
         jitter["file"] = str(path.parent / jitter["file"])  # a path in a config is relative to that file
-    parent = data.pop("extends", None)
-    if parent is None:
+    parents = data.pop("extends", None)
+    if parents is None:
         return data
-    if not isinstance(parent, str):
-        raise ConfigError(f"extends: must be a file path (got {parent!r})")
-    return _merge(_resolve_extends(path.parent / parent, seen + (path,)), data)
+    if isinstance(parents, str):
+        parents = [parents]
+    if not isinstance(parents, list) or not all(isinstance(p, str) for p in parents):
+        raise ConfigError(f"extends: must be a file path or a list of them (got {parents!r})")
+    merged: dict = {}
+    for parent in parents:  # in order: a later base wins over an earlier one, the child over all
+        merged = _merge(merged, _resolve_extends(path.parent / parent, seen + (path,)))
+    return _merge(merged, data)
 
 
 def parse_overrides(items: list[str] | tuple[str, ...]) -> list[tuple[str, Any]]:

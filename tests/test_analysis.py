@@ -435,7 +435,7 @@ def test_cli_identify(tmp_path: Path) -> None:
         (["--fmin", "10", "--fmax", "1"], "--fmin"),
         (["--points", "1"], "--points"),
         (["--domain", "discrete", "--fmax", "600"], "--fmax"),
-        (["--set", "architecture.type=scattering_pf"], "architecture.type"),
+        (["--set", "architecture.type=scattering_pf"], "architecture."),  # fails validation (k_m unknown there) or as unsupported
         (["--set", "master.mass=-1"], "master.mass"),
     ],
 )
@@ -457,7 +457,7 @@ def test_cli_rejects_architectures_without_a_hybrid_model(tmp_path: Path, capsys
         pytest.skip("no other architecture registered yet")
     for name in others:
         code = main(["hybrid", str(CONFIGS / "hybrid_pp.yaml"), "--out", str(tmp_path / name),
-                     "--set", f"architecture={{type: {name}}}"])
+                     "--set", f"architecture={{type: {name}}}", "--set", "channel.delay=10"])
         err = capsys.readouterr().err
         assert code == 2 and "architecture.type" in err and not (tmp_path / name).exists()
 

@@ -139,3 +139,11 @@ def test_yaml_1_2_floats_are_numbers(tmp_path: Path):
     f.write_text("architecture: pp\nsim: {duration: 2e0}\nenvironment: {stiffness: 3e3}\n")
     exp = config.load(f, ["slave.mass=2.5E0"])
     assert exp.sim.duration == 2.0 and exp.environment.stiffness == 3000.0 and exp.slave.mass == 2.5
+
+
+def test_extends_a_list_in_order(tmp_path: Path):
+    (tmp_path / "a.yaml").write_text("sim: {duration: 3.0, seed: 1}\n")
+    (tmp_path / "b.yaml").write_text("sim: {seed: 2}\narchitecture: pp\n")
+    (tmp_path / "c.yaml").write_text("extends: [a.yaml, b.yaml]\nsim: {dt: 0.002}\n")
+    exp = config.load(tmp_path / "c.yaml")
+    assert (exp.sim.duration, exp.sim.seed, exp.sim.dt) == (3.0, 2, 0.002)
