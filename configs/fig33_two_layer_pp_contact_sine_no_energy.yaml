@@ -1,0 +1,18 @@
+description: "Seed figure 33: two-layer Position-Position in contact at 0.8 m with no initial energy in the tanks; the passivity layer cuts the transparency demands (compare tau_* with tau_*_tl)."
+extends: base/seed.yaml
+environment:
+  type: wall
+  position: 0.8
+  stiffness: 200.0
+  damping: 10.0
+channel:
+  delay: 10
+architecture:
+  type: two_layer_pp
+  alpha: 0.1
+  beta: 0.01
+  h_d: 0.5
+  h_m0: 0.0
+  h_s0: 0.0
+  saturation: predictive
+  tau_max: 100.0
