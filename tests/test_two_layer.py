@@ -1,0 +1,325 @@
+"""Two-layer approach (Franken et al. 2011; ALGORITHMS.md §3): energy bookkeeping, passivity, saturation.
+
+The invariants (§3.7) are checked on full simulations: the bookkeeping identity to round-off, tanks >= 0
+under strict saturation, the passivity bound on the energy the actuators deliver, and the Ke = 3000 N/m,
+100-sample case where the plain PF diverges. Hypothesis explores random delays, gains, stiffnesses and
+initial energies (derandomized, few short runs).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+from teleop_mj import architectures, config
+from teleop_mj.architectures.two_layer import (
+    IDLE_PACKET,
+    PositionForce,
+    TankSide,
+    TwoLayer,
+    TwoLayerPFConfig,
+    predictive_saturation,
+    strict_limit,
+    tlc_damping,
+)
+from teleop_mj.channel import DelayLine
+from teleop_mj.errors import ConfigError
+from teleop_mj.recording import panel_of
+from teleop_mj.sim import Simulation, simulate
+from conftest import CONFIGS, experiment
+
+TL = ("two_layer_pf", "two_layer_pp")
+
+
+def _identity_residual(r) -> tuple[np.ndarray, float]:
+    """H_m + H_s + E_flight + E_delivered - H(0) per sample, and the energy scale it is compared with."""
+    s = r.signals
+    arch = r.experiment.architecture
+    h0 = arch.h_m0 + arch.h_s0
+    terms = [s["H_m"], s["H_s"], s["E_flight"], s["E_delivered_m"], s["E_delivered_s"]]
+    residual = sum(terms) - h0
+    scale = max(h0, max(float(np.max(np.abs(t))) for t in terms), 1.0)
+    return residual, scale
+
+
+def _true_work(s: dict, side: str) -> np.ndarray:
+    """Cumulative work of one actuator from the trace: W(k) = sum_{j<k} tau(j) (x(j+1) - x(j)), W(0) = 0."""
+    tau, x = s[f"tau_{side}"], s[f"x_{side}"]
+    return np.concatenate([[0.0], np.cumsum(tau[:-1] * np.diff(x))])
+
+
+# ---------------------------------------------------------------------------------------------- pure laws
+
+
+def test_predictive_saturation_cases():
+    dt = 1e-3
+    assert predictive_saturation(5.0, 0.0, 1.0, dt) == 0.0  # empty tank: nothing
+    assert predictive_saturation(5.0, -1e-3, 1.0, dt) == 0.0
+    assert predictive_saturation(5.0, 1e-3, 0.0, dt) == 5.0  # at rest: no predicted work, no division
+    assert predictive_saturation(-50.0, 1e-6, 1.0, dt) == -50.0  # dissipative demands always pass
+    assert predictive_saturation(2.0, 1.0, 1.0, dt) == 2.0  # affordable
+    tau = predictive_saturation(50.0, 0.01, 1.0, dt)  # 50 mJ wanted, 10 mJ available
+    assert tau == pytest.approx(10.0) and tau * 1.0 * dt == pytest.approx(0.01)
+    assert predictive_saturation(-50.0, 0.01, -1.0, dt) == pytest.approx(-10.0)  # keeps the demand's sign
+
+
+def test_strict_limit_survives_round_off_at_the_speed_bound():
+    """|tau| = strict_limit(h) over a displacement of exactly v_max dt must leave h - tau dq >= 0 in floating
+    point too (without the guard factor about 1 in 10 of these cases rounds to a tiny negative tank)."""
+    rng = np.random.default_rng(0)
+    for h, v_max, dt in zip(10 ** rng.uniform(-8, 2, 5000), rng.uniform(0.1, 10, 5000),
+                            rng.choice([1e-3, 5e-4, 2e-3, 1 / 1024], 5000)):
+        tau = strict_limit(h, v_max, dt)
+        assert h - tau * (v_max * dt) >= 0.0 and h - tau * v_max * dt >= 0.0
+
+
+def test_strict_limit_and_tlc():
+    assert strict_limit(0.0, 2.0, 1e-3) == 0.0 and strict_limit(-1.0, 2.0, 1e-3) == 0.0
+    lim = strict_limit(0.01, 2.0, 1e-3)
+    assert lim * 2.0 * 1e-3 <= 0.01 and lim == pytest.approx(5.0)
+    assert tlc_damping(0.6, 0.1, 0.5) == 0.0
+    assert tlc_damping(0.5, 0.1, 0.5) == 0.0
+    assert tlc_damping(0.0, 0.1, 0.5) == pytest.approx(0.05)  # d_max = alpha H_d (§3.3 units note)
+
+
+def test_packets_are_never_negative_and_the_sent_fraction_is_beta():
+    side = TankSide(h0=1.0, beta=0.25, saturation="predictive", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
+    _, out = side.step(0.0, 0.0, -1, 0.0, 0.0)
+    assert out == 0.25 and side.h == 0.75
+    side = TankSide(h0=-0.1, beta=0.25, saturation="predictive", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
+    _, out = side.step(0.0, 0.0, -1, 0.0, 0.0)
+    assert out == 0.0 and side.h == -0.1  # a negative tank sends nothing (it would pull energy, §3.2)
+
+
+def test_repeated_or_reordered_packets_add_no_energy():
+    side = TankSide(h0=0.0, beta=0.0, saturation="strict", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
+    for seq, energy in [(3, 0.1), (3, 0.1), (2, 0.5), (4, 0.2), (4, 0.2), (-1, 0.0)]:
+        side.step(0.0, 0.0, seq, energy, 0.0)
+    assert side.h == pytest.approx(0.3) and side.received == pytest.approx(0.3)
+
+
+class _StutterLine(DelayLine):
+    """A bad channel: every other sample it delivers again what it delivered the sample before (so half the
+    packets arrive twice and the other half never)."""
+
+    def __init__(self, delay: int, *, idle) -> None:
+        super().__init__(delay, idle=idle)
+        self._last = idle
+
+    def transfer(self, k, packet):
+        out = super().transfer(k, packet)
+        if k % 2:
+            return self._last
+        self._last = out
+        return out
+
+
+@pytest.mark.parametrize("name", TL)
+def test_a_duplicating_channel_cannot_duplicate_energy(name):
+    """Sequence numbers: with a channel that repeats packets, the energy accepted never exceeds the energy
+    sent, and the identity still holds (lost packets stay counted as sent and never received)."""
+    exp = experiment(architecture={"type": name, "h_m0": 2.0, "h_s0": 2.0, "beta": 0.05},
+                     channel={"delay": 7}, sim={"duration": 3.0})
+    sim = Simulation(exp)
+    c = sim.coupling
+    sim.ch_ms = _StutterLine(6, idle=c.idle_master)
+    sim.ch_sm = _StutterLine(6, idle=c.idle_slave)
+    r = sim.run()
+    assert r.stable
+    assert 0.0 < c.slave.received <= c.master.sent and 0.0 < c.master.received <= c.slave.sent
+    assert c.slave.received < 0.75 * c.master.sent  # about half the packets were lost, none counted twice
+    residual, scale = _identity_residual(r)
+    assert np.max(np.abs(residual)) < 1e-12 * scale
+
+
+# ---------------------------------------------------------------------------------------------- invariants
+
+
+@pytest.mark.parametrize("name", TL)
+@pytest.mark.parametrize("delay", [1, 4, 25, 100])
+def test_bookkeeping_identity_in_contact(name, delay):
+    """§3.7 (1): H_m + H_s + E_flight + E_delivered = H_m(0) + H_s(0) in every sample, to round-off; and the
+    tank's Delta H_I is the true work of the held actuator force (ZOH, ideal sensors)."""
+    exp = experiment(architecture={"type": name, "h_m0": 3.0, "h_s0": 1.0}, channel={"delay": delay},
+                     sim={"duration": 6.0})
+    r = simulate(exp)
+    s = r.signals
+    assert r.stable and r.metrics["contact_samples"] > 0
+    residual, scale = _identity_residual(r)
+    assert np.max(np.abs(residual)) < 1e-12 * scale
+    assert np.min(s["E_flight"]) >= 0.0 and np.max(s["E_flight"]) > 0.0
+    for side in ("m", "s"):
+        np.testing.assert_allclose(s[f"E_delivered_{side}"], _true_work(s, side), rtol=0, atol=1e-12 * scale)
+
+
+@pytest.mark.parametrize("name", TL)
+@pytest.mark.parametrize("h0", [0.0, 0.05, 2.0])
+def test_strict_saturation_keeps_tanks_nonnegative_and_bounds_delivered_energy(name, h0):
+    """§3.7 (2), (3): strict -> H >= 0 exactly in every sample; then the energy the two actuators deliver
+    (from the trace) never exceeds the initial energy plus what the TLC took from the operator."""
+    exp = experiment(architecture={"type": name, "saturation": "strict", "h_m0": h0, "h_s0": h0},
+                     channel={"delay": 10}, sim={"duration": 8.0})
+    r = simulate(exp)
+    s = r.signals
+    assert r.stable and r.metrics["strict_violations"] == 0
+    assert np.min(s["H_m"]) >= 0.0 and np.min(s["H_s"]) >= 0.0
+    delivered_by_transparency = _true_work(s, "m") + _true_work(s, "s") + s["E_tlc"]
+    assert np.all(delivered_by_transparency <= 2 * h0 + s["E_tlc"] + 1e-12)
+    assert np.all(s["E_delivered_m"] + s["E_delivered_s"] <= 2 * h0 + 1e-12)
+
+
+@pytest.mark.parametrize("name", TL)
+def test_without_initial_energy_the_applied_forces_are_cut(name):
+    """Seed figs 28/33: with empty tanks the slave applies a fraction of the transparency demand; with
+    enough energy it applies all of it."""
+    ratios = {}
+    for h0 in (0.0, 20.0):
+        exp = experiment(architecture={"type": name, "h_m0": h0, "h_s0": h0}, channel={"delay": 10},
+                         sim={"duration": 10.0})
+        r = simulate(exp)
+        s = r.signals
+        ratios[h0] = np.sqrt(np.mean(s["tau_s"] ** 2)) / np.sqrt(np.mean(s["tau_s_tl"] ** 2))
+        assert ratios[h0] == pytest.approx(r.metrics["tau_ratio_s"])
+    assert ratios[0.0] < 0.5
+    assert ratios[20.0] > 0.999
+
+
+def _stiff(arch: dict) -> config.Experiment:
+    """Ke = 3000 N/m, 100 samples each way, lightly damped devices (ALGORITHMS.md §0 reference values) and a
+    soft operator (PD, no integral) holding a reference 0.2 m behind the wall."""
+    return experiment(
+        architecture=arch, channel={"delay": 100},
+        master={"mass": 0.5, "damping": 0.3}, slave={"mass": 2.0, "damping": 1.2},
+        environment={"stiffness": 3000.0, "damping": 10.0},
+        operator={"type": "pid", "kp": 50.0, "ki": 0.0, "kd": 2.0,
+                  "reference": {"type": "step", "amplitude": 1.0, "start": 0.0}},
+        sim={"duration": 10.0},
+    )
+
+
+@pytest.mark.parametrize("saturation", ["predictive", "strict"])
+def test_stiff_wall_long_delay_plain_pf_diverges_two_layer_stays_bounded(saturation):
+    """§3.7 (4): the plain PF diverges; the two-layer PF touches the wall and stays bounded."""
+    plain = simulate(_stiff({"type": "pf"}))
+    assert not plain.stable
+    assert max(np.max(np.abs(plain.signals["x_m"])), np.max(plain.signals["f_e"])) > 5.0
+    # v_max above the fastest sample (the starved master moves at ~7 m/s), so the strict bound is exact.
+    arch = {"type": "two_layer_pf", "saturation": saturation, "h_m0": 5.0, "h_s0": 5.0, "v_max": 10.0}
+    r = simulate(_stiff(arch))
+    s = r.signals
+    assert r.stable, r.reason
+    low = min(r.metrics["min_tank_m"], r.metrics["min_tank_s"])
+    if saturation == "strict":
+        assert r.metrics["strict_violations"] == 0 and low >= 0.0
+    else:
+        assert -1e-2 < low < 0.0  # §3.4: the predictive variant overdraws slightly (it predicts dq = v dt)
+    assert r.metrics["contact_samples"] > 0
+    assert np.max(s["f_e"]) < 150.0 and np.max(np.abs(s["x_s"])) < 0.9 and np.max(np.abs(s["x_m"])) < 1.6
+    e_out = _true_work(s, "m") + _true_work(s, "s")
+    assert np.max(e_out) <= 10.0 + r.metrics["E_tlc"] + 1e-3  # passivity bound (exact when strict)
+
+
+# ---------------------------------------------------------------------------------------------- properties
+
+
+@settings(max_examples=40, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    name=st.sampled_from(TL),
+    saturation=st.sampled_from(["predictive", "strict"]),
+    delay=st.integers(1, 80),
+    k_s=st.floats(5.0, 400.0),
+    b_s=st.floats(0.0, 120.0),
+    stiffness=st.floats(50.0, 5000.0),
+    h_m0=st.floats(0.0, 5.0),
+    h_s0=st.floats(0.0, 5.0),
+    beta=st.floats(0.0, 0.2),
+    alpha=st.floats(0.0, 2.0),
+)
+def test_invariants_hold_for_random_settings(name, saturation, delay, k_s, b_s, stiffness, h_m0, h_s0, beta,
+                                             alpha):
+    arch = {"type": name, "saturation": saturation, "k_s": k_s, "b_s": b_s, "h_m0": h_m0, "h_s0": h_s0,
+            "beta": beta, "alpha": alpha, "v_max": 5.0}
+    exp = experiment(architecture=arch, channel={"delay": delay}, environment={"stiffness": stiffness},
+                     sim={"duration": 1.5},
+                     operator={"type": "pid", "reference": {"type": "sine", "amplitude": 1.0, "frequency": 0.5}})
+    r = simulate(exp)
+    s = r.signals
+    residual, scale = _identity_residual(r)
+    assert np.max(np.abs(residual)) < 1e-12 * scale
+    assert np.min(s["E_flight"]) >= 0.0
+    assert np.all(np.abs(s["tau_m"]) <= exp.architecture.tau_max)
+    assert np.all(np.abs(s["tau_s"]) <= exp.architecture.tau_max)
+    event(f"{saturation}, strict bound assumption {'held' if r.metrics['strict_violations'] == 0 else 'failed'}")
+    if saturation == "strict" and r.metrics["strict_violations"] == 0:
+        assert np.min(s["H_m"]) >= 0.0 and np.min(s["H_s"]) >= 0.0
+        assert np.all(_true_work(s, "m") + _true_work(s, "s") <= h_m0 + h_s0 + 1e-12 * scale)
+
+
+# ---------------------------------------------------------------------------------------------- plumbing
+
+
+def test_transparency_layer_is_swappable_without_touching_the_passivity_layer():
+    """A layer that always demands +F gets bounded by the tank like any other."""
+
+    class Constant(PositionForce):
+        def master(self, x, v, f_h, remote):
+            return 0.0
+
+        def slave(self, x, v, f_e, remote):
+            return 30.0
+
+    cfg = TwoLayerPFConfig(type="two_layer_pf", h_m0=0.0, h_s0=0.1, beta=0.0, saturation="strict")
+    c = TwoLayer(Constant(k_s=0, b_s=0, force_gain=0), cfg, dt=1e-3)
+    c.allocate(2001)
+    x, v = 0.0, 0.0
+    for k in range(2000):  # the slave pushed by its own actuator, unit mass, no damping, ZOH exact
+        tau = c.act_slave(k, (x, v, 0.0, 0.0), IDLE_PACKET)
+        x, v = x + v * 1e-3 + 0.5 * tau * 1e-6, v + tau * 1e-3
+    c.act_slave(2000, (x, v, 0.0, 0.0), IDLE_PACKET)  # accounts the work of the last held force
+    assert c.slave.h >= 0.0  # exactly; the sum below carries its own round-off
+    assert 0.09 < c.slave.delivered <= 0.1 + 1e-15
+    assert 0.5 * v * v == pytest.approx(c.slave.delivered, rel=1e-9)  # the tank paid the kinetic energy
+
+
+def test_config_needs_a_delay_and_rejects_bad_values():
+    base = config._resolve_extends(CONFIGS / "base" / "seed.yaml")
+    for bad, key in [({"architecture": {"type": "two_layer_pf"}, "channel": {"delay": 0}}, "channel.delay"),
+                     ({"architecture": {"type": "two_layer_pp", "beta": 1.5}}, "architecture.beta"),
+                     ({"architecture": {"type": "two_layer_pf", "h_m0": -1.0}}, "architecture.h_m0"),
+                     ({"architecture": {"type": "two_layer_pf", "saturation": "soft"}}, "architecture.saturation"),
+                     ({"architecture": {"type": "two_layer_pp", "force_gain": 1.0}}, "architecture.force_gain")]:
+        data = config._merge(base, {"channel": {"delay": 10}, **bad})
+        with pytest.raises(ConfigError) as info:
+            config.load_dict(data)
+        assert str(info.value).startswith(key), str(info.value)
+
+
+def test_signals_go_to_the_energy_and_actuator_panels(tmp_path: Path):
+    from teleop_mj.cli import main
+
+    names = architectures.registered()["two_layer_pf"].factory(
+        config.load(CONFIGS / "fig27_two_layer_pf_contact_sine.yaml")).signal_names
+    assert {panel_of(n) for n in names if n.startswith(("H_", "E_"))} == {"energy"}
+    assert panel_of("tau_m_tl") == panel_of("tau_s_tl") == "actuator"
+    out = tmp_path / "run"
+    assert main(["run", str(CONFIGS / "fig27_two_layer_pf_contact_sine.yaml"), "--set", "sim.duration=0.5",
+                 "--out", str(out)]) == 0
+    trace = np.load(out / "trace.npz")
+    for n in ("H_m", "H_s", "tau_m_tl", "tau_s_tl", "E_flight", "E_delivered_m", "E_delivered_s", "E_tlc"):
+        assert trace[n].shape == (500,)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert {"min_tank_m", "min_tank_s", "E_delivered", "E_tlc", "work_m", "work_s"} <= set(metrics)
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("fig*_two_layer_*.yaml")), ids=lambda p: p.stem)
+def test_shipped_configs_name_their_seed_figure(path):
+    exp = config.load(path)
+    fig = int(path.stem[3:5])
+    assert 26 <= fig <= 35 and f"Seed figure {fig}" in exp.description
+    a = exp.architecture
+    assert (a.alpha, a.beta, a.h_d, exp.channel.delay) == (0.1, 0.01, 0.5, 10)
+    assert (exp.environment.stiffness, exp.environment.damping) == (200.0, 10.0)
