@@ -331,6 +331,13 @@ class TwoLayer(Coupling):
         self._data_m = (0.0, 0.0, 0.0)  # newest remote data seen by each side
         self._data_s = (0.0, 0.0, 0.0)
 
+    def allocate(self, steps: int) -> None:
+        super().allocate(steps)
+        # The per-sample writes index these lists directly (a dict lookup each would cost ~10% of the step).
+        sig = self._signals
+        self._rec_m = (sig["H_m"], sig["tau_m_tl"], sig["E_delivered_m"], sig["E_tlc"])
+        self._rec_s = (sig["H_s"], sig["tau_s_tl"], sig["E_delivered_s"], sig["E_flight"])
+
     @property
     def idle_master(self) -> Packet:
         return IDLE_PACKET
@@ -354,11 +361,11 @@ class TwoLayer(Coupling):
         tau_tl = self.layer.master(x, v, f_h, self._data_m)
         tau, out = side.step(x, v, seq, rx[1], tau_tl)
         self._out_m = (k, out, x, v, f_h)
-        sig = self._signals
-        sig["H_m"][k] = side.h
-        sig["tau_m_tl"][k] = tau_tl
-        sig["E_delivered_m"][k] = side.delivered
-        sig["E_tlc"][k] = side.tlc_energy
+        h, tl, dl, tlc = self._rec_m
+        h[k] = side.h
+        tl[k] = tau_tl
+        dl[k] = side.delivered
+        tlc[k] = side.tlc_energy
         return tau
 
     def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:
@@ -370,14 +377,15 @@ class TwoLayer(Coupling):
         tau_tl = self.layer.slave(x, v, f_e, self._data_s)
         tau, out = side.step(x, v, seq, rx[1], tau_tl)
         self._out_s = (k, out, x, v, f_e)
-        sig = self._signals
-        sig["H_s"][k] = side.h
-        sig["tau_s_tl"][k] = tau_tl
-        sig["E_delivered_s"][k] = side.delivered
+        h, tl, dl, flight = self._rec_s
+        h[k] = side.h
+        tl[k] = tau_tl
+        dl[k] = side.delivered
         # Observer only (no controller reads it): sent by either side and not yet accepted by the other,
-        # including the packets waiting for emission at k+1. act_slave runs after act_master each sample.
+        # including the packets waiting for emission at k+1 (and any a lossy channel dropped).
+        # act_slave runs after act_master in every sample, so both sides are up to date here.
         m = self.master
-        sig["E_flight"][k] = (m.sent - side.received) + (side.sent - m.received)
+        flight[k] = (m.sent - side.received) + (side.sent - m.received)
         return tau
 
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
