@@ -151,6 +151,8 @@ class _WaveConfig(Strict):
         wave_filter_at: which received waves it filters: ``both``, ``slave`` (u_s) or ``master`` (v_m).
         impedance_matching: ``none``, ``slave`` (B_s = b) or ``both`` (also the master; see the module doc).
         drift_gain: lambda_d [1/s] of the energy-limited drift correction; 0: off.
+        naive_hold: over a lossy channel, re-use the last wave when none arrived (duplicates wave energy:
+            not passive; for demonstration only). Default: a missing wave is a zero wave.
     """
 
     min_delay: ClassVar[int] = 1  # the wave loop is algebraic with N = 0 (ALGORITHMS.md §0)
@@ -162,6 +164,7 @@ class _WaveConfig(Strict):
     wave_filter_at: Literal["both", "slave", "master"] = "both"
     impedance_matching: Literal["none", "slave", "both"] = "none"
     drift_gain: _NonNeg = 0.0
+    naive_hold: bool = False
 
     @model_validator(mode="after")
     def _matching_owns_its_gains(self):
@@ -213,6 +216,18 @@ class _Wave(Coupling):
     signal_names: ClassVar[tuple[str, ...]] = (
         "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "v_sd",
     )
+
+    def held(self, packet: Packet) -> Packet:
+        """A sample with no new packet gets a zero wave (the position, which carries no energy, is kept).
+
+        Re-using the last wave would deliver its energy twice. With every wave delivered at most once
+        (the channel drops stale and superseded packets) the sampled channel stays passive under loss,
+        jitter and reordering: sum_j<=k u_s(j)^2 <= sum_j<=k u_m(j)^2, and likewise for v, so
+        E(k) >= 0 (docs/channel.md). ``naive_hold`` re-uses the wave instead, to show the failure.
+        """
+        if self.cfg.naive_hold:
+            return packet
+        return (0.0,) + tuple(packet[1:])
 
     def __init__(self, cfg: _WaveConfig, *, dt: float) -> None:
         super().__init__(dt=dt)
