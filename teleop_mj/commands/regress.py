@@ -2,8 +2,8 @@
 
 Runs each ``configs/*.yaml`` (no recording) and compares its guarded metrics with
 ``tests/regression.json``: contact-force error, position error, and the architecture's own guarded
-metrics (channel energy, tank minima), within ``RTOL``/``ATOL``; ``stable`` and ``contact_samples``
-exactly. ``--update`` rewrites the file from the current code: do it on purpose, and say why in the commit.
+metrics (channel energy, tank minima, TDPA observer minima and port violation), within ``RTOL``/``ATOL``;
+``stable`` and ``contact_samples`` exactly. ``--update`` rewrites the file from the current code: do it on purpose, and say why in the commit.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 REGRESSION_FILE = ROOT / "tests" / "regression.json"
 #: Metrics compared with tolerance, when the run reports them.
 GUARDED = ("contact_force_rmse", "position_rmse", "max_penetration", "min_channel_energy", "min_tank_m",
-           "min_tank_s")
+           "min_tank_s", "min_observer_m", "min_observer_s", "max_port_violation")
 EXACT = ("stable", "contact_samples", "steps")
 RTOL, ATOL = 1e-4, 1e-9
 

@@ -1,0 +1,211 @@
+"""Time-domain passivity (tdpa_pf, tdpa_pp): observer bookkeeping, the controller law, the two-port inequality
+E_out,side(k) <= E_in,other(k-N) (exact for the strict variant, within the prediction-error bound for the
+predictive one), and a stiff wall that the plain coupling cannot hold and TDPA can.
+
+Every check recomputes from the trace, with its own numpy code, what the coupling computed in its loop.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from teleop_mj import config
+from teleop_mj.architectures.tdpa import STRICT_GUARD, pc_force, port_energies, prediction_excess
+from teleop_mj.sim import simulate
+from conftest import CONFIGS, experiment
+
+DT = 1e-3
+ROUND = 1e-12  # J: floating-point slack of the running energy sums (they stay below ~100 J here)
+
+
+def tdpa(kind: str, *, delay: int, pc: str = "strict", ke: float = 3000.0, duration: float = 4.0, **arch):
+    """Seed contact scenario (the sine reaches the wall at t ~ 1.5 s) under tdpa_<kind>."""
+    if kind == "pf":
+        arch.setdefault("b_m", 10.0)  # PF needs master damping to give the slave a budget (tdpa.py)
+    return simulate(experiment(architecture={"type": f"tdpa_{kind}", "pc": pc, **arch}, channel={"delay": delay},
+                               environment={"stiffness": ke}, sim={"duration": duration}))
+
+
+def delayed(a: np.ndarray, n: int) -> np.ndarray:
+    """a(k - n), 0 before the first value arrives (the idle packet carries no energy)."""
+    return np.concatenate([np.zeros(min(n, len(a))), a[: max(len(a) - n, 0)]])
+
+
+def port_gaps(result, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """E_out,m(k) - E_in,s(k-N) and E_out,s(k) - E_in,m(k-N) [J], from the trace's forces and positions."""
+    s = result.signals
+    in_m, out_m = port_energies(s["tau_m"], s["x_m"])
+    in_s, out_s = port_energies(s["tau_s"], s["x_s"])
+    return out_m - delayed(in_s, n), out_s - delayed(in_m, n)
+
+
+# --------------------------------------------------------------------------------------------------------
+# The controller law
+
+
+@settings(max_examples=200, derandomize=True, deadline=None)
+@given(tau=st.floats(-500, 500), budget=st.floats(-1, 1), v=st.floats(-5, 5), eps=st.sampled_from([0.0, 2e-4]))
+def test_pc_force_is_the_projection_onto_the_budget(tau, budget, v, eps):
+    out = pc_force(tau, budget, v, DT, eps)
+    b = max(budget, 0.0)
+    assert out * v * DT + abs(out) * eps <= b * (1 + 1e-12) + 1e-18  # worst-case work fits the budget
+    assert out == 0.0 or np.sign(out) == np.sign(tau)  # never reverses the demand
+    assert abs(out) <= abs(tau)
+    if tau * v * DT + abs(tau) * eps <= b:
+        assert out == tau  # a demand that fits passes untouched
+
+
+def test_dissipative_demand_passes_an_empty_budget_only_when_certainly_dissipative():
+    # Opposing a velocity of 0.5 m/s: predicted dissipative; strict needs |v| dt > eps = 2e-4 m.
+    assert pc_force(-30.0, 0.0, 0.5, DT, 0.0) == -30.0
+    assert pc_force(-30.0, 0.0, 0.5, DT, 2e-4) == -30.0
+    assert pc_force(-30.0, 0.0, 0.1, DT, 2e-4) == 0.0  # 1e-4 m < eps: Δx could be +-, nothing is certain
+    assert pc_force(30.0, 0.0, 0.5, DT, 0.0) == 0.0  # energy out with no budget
+
+
+# --------------------------------------------------------------------------------------------------------
+# Observer and controller inside the loop, against a numpy re-computation from the trace
+
+
+@pytest.mark.parametrize("kind", ["pf", "pp"])
+@pytest.mark.parametrize("pc", ["predictive", "strict"])
+def test_loop_matches_reference_observer_and_controller(kind, pc):
+    n = 10
+    r = tdpa(kind, delay=n, pc=pc)
+    s, arch = r.signals, r.experiment.architecture
+    eps = arch.a_max * DT * DT if pc == "strict" else 0.0
+    for side, other in (("m", "s"), ("s", "m")):
+        e_in, e_out = port_energies(s[f"tau_{side}"], s[f"x_{side}"])
+        np.testing.assert_allclose(s[f"E_in_{side}"], e_in, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(s[f"E_out_{side}"], e_out, rtol=0, atol=1e-12)
+        obs = delayed(port_energies(s[f"tau_{other}"], s[f"x_{other}"])[0], n) - e_out
+        np.testing.assert_allclose(s[f"E_obs_{side}"], obs, rtol=0, atol=1e-12)
+        guard = STRICT_GUARD if pc == "strict" else 1.0
+        expected = [pc_force(t, w * guard, v, DT, eps)
+                    for t, w, v in zip(s[f"tau_{side}_tl"], s[f"E_obs_{side}"], s[f"v_{side}"])]
+        np.testing.assert_array_equal(s[f"tau_{side}"], expected)
+    assert r.metrics["contact_samples"] > 50
+    # The controller did act (else this test proves nothing about it).
+    assert np.any(s["tau_s"] != s["tau_s_tl"])
+
+
+def test_observer_uses_the_measured_position():
+    r = simulate(experiment(architecture={"type": "tdpa_pp"}, channel={"delay": 5}, sim={"duration": 3.0, "seed": 2},
+                            sensors={"master": {"position_noise": 2e-5}, "slave": {"position_resolution": 1e-5}}))
+    s = r.signals
+    for side in "ms":
+        e_in, e_out = port_energies(s[f"tau_{side}"], s[f"x_{side}_meas"])
+        np.testing.assert_allclose(s[f"E_out_{side}"], e_out, rtol=0, atol=1e-12)
+        assert not np.allclose(s[f"E_out_{side}"], port_energies(s[f"tau_{side}"], s[f"x_{side}"])[1], atol=1e-9)
+
+
+# --------------------------------------------------------------------------------------------------------
+# The two-port inequality
+
+
+@pytest.mark.parametrize("kind", ["pf", "pp"])
+@pytest.mark.parametrize("delay", [0, 1, 10, 100])
+def test_strict_output_never_exceeds_the_delayed_input(kind, delay):
+    r = tdpa(kind, delay=delay, pc="strict")
+    assert r.stable and r.metrics["contact_samples"] > 50
+    assert r.metrics["strict_violations"] == 0  # the assumption |dx - v dt| <= a_max dt^2 held
+    gap_m, gap_s = port_gaps(r, delay)
+    assert gap_m.max() <= ROUND and gap_s.max() <= ROUND
+    assert r.metrics["max_port_violation"] <= ROUND and r.metrics["min_observer_m"] >= -ROUND
+    assert r.metrics["port_violation_bound"] == 0.0
+    # Not vacuous: energy did flow through both ports.
+    assert r.metrics["E_out_s"] > 0.1 and r.metrics["E_in_m"] > 0.1
+
+
+#: Measured max_port_violation of the predictive controller in these runs (seed contact sine, Ke = 3000
+#: N/m, 4 s): 0 for PP (to rounding) and up to 5.2e-3 J for PF (N = 100); the stated bound has headroom over both.
+PREDICTIVE_BOUND = 1e-2
+
+
+@pytest.mark.parametrize("kind", ["pf", "pp"])
+@pytest.mark.parametrize("delay", [0, 1, 10, 100])
+def test_predictive_overshoot_within_its_bound(kind, delay):
+    r = tdpa(kind, delay=delay, pc="predictive")
+    s = r.signals
+    assert r.stable and r.metrics["contact_samples"] > 50
+    for gap, side in zip(port_gaps(r, delay), "ms"):
+        bound = prediction_excess(s[f"tau_{side}"], s[f"x_{side}"], s[f"v_{side}"], dt=DT, eps=0.0)
+        assert np.all(gap <= bound + ROUND)  # the derived per-sample bound (tdpa.py), sample by sample
+    assert r.metrics["max_port_violation"] <= PREDICTIVE_BOUND
+
+
+def test_strict_counts_the_samples_where_its_assumption_fails():
+    """a_max far below the real accelerations: the count is what the trace says, and only the bound holds."""
+    r = tdpa("pf", delay=10, pc="strict", a_max=1.0)
+    s = r.signals
+    eps = 1.0 * DT * DT
+    count = sum(int(np.count_nonzero(np.abs(np.diff(s[f"x_{c}"]) - s[f"v_{c}"][:-1] * DT) > eps)) for c in "ms")
+    assert r.metrics["strict_violations"] == count > 0
+    for gap, side in zip(port_gaps(r, 10), "ms"):
+        bound = prediction_excess(s[f"tau_{side}"], s[f"x_{side}"], s[f"v_{side}"], dt=DT, eps=eps)
+        assert np.all(gap <= bound + ROUND)
+
+
+@settings(max_examples=8, derandomize=True, deadline=None)
+@given(kind=st.sampled_from(["pf", "pp"]), delay=st.integers(0, 80), k_s=st.floats(10.0, 200.0),
+       b_s=st.floats(0.0, 100.0), ke=st.floats(200.0, 10000.0), pc=st.sampled_from(["predictive", "strict"]))
+def test_port_inequality_property(kind, delay, k_s, b_s, ke, pc):
+    """Over delays, gains and stiffness: E_out - E_in,other(k-N) <= the prediction-error bound, which is 0
+    for the strict variant whenever its assumption held."""
+    r = tdpa(kind, delay=delay, pc=pc, ke=ke, duration=3.0, k_s=k_s, b_s=b_s)
+    s, eps = r.signals, (r.experiment.architecture.a_max * DT * DT if pc == "strict" else 0.0)
+    for gap, side in zip(port_gaps(r, delay), "ms"):
+        bound = prediction_excess(s[f"tau_{side}"], s[f"x_{side}"], s[f"v_{side}"], dt=DT, eps=eps)
+        assert np.all(gap <= bound + ROUND)
+        if pc == "strict" and r.metrics["strict_violations"] == 0:
+            assert gap.max() <= ROUND
+
+
+# --------------------------------------------------------------------------------------------------------
+# Behaviour: a stiff wall across a long delay
+
+
+def run_config(name: str, *overrides: str):
+    return simulate(config.load(CONFIGS / f"{name}.yaml", list(overrides)))
+
+
+def generated_energy(result) -> float:
+    """Net energy the two-port (controllers + channel) put into the devices over the run [J]."""
+    s = result.signals
+    in_m, out_m = port_energies(s["tau_m"], s["x_m"])
+    in_s, out_s = port_energies(s["tau_s"], s["x_s"])
+    return float(out_m[-1] + out_s[-1] - in_m[-1] - in_s[-1])
+
+
+def late(result, name: str, seconds: float = 5.0) -> float:
+    s = result.signals
+    return float(np.max(np.abs(s[name][s["t"] > s["t"][-1] - seconds])))
+
+
+def test_plain_pf_diverges_on_the_stiff_wall():
+    # Default PF gains (no master damping): the slave is flung more than 2 m off the wall.
+    r = run_config("tdpa_off_pf_stiff_wall_delay100", "architecture.b_m=0.0", "sim.bound=2.0")
+    assert not r.stable and "diverged" in r.reason
+    # With the master damping tdpa_pf uses: a limit cycle that never decays, fed by generated energy.
+    r = run_config("tdpa_off_pf_stiff_wall_delay100")
+    assert r.stable
+    assert late(r, "v_m") > 2.0 and late(r, "f_e") > 50.0
+    assert generated_energy(r) > 100.0
+
+
+@pytest.mark.parametrize("variant", ["tdpa_pf_stiff_wall_delay100", "tdpa_pf_stiff_wall_delay100_strict"])
+def test_tdpa_holds_the_stiff_wall(variant):
+    r = run_config(variant, "sim.bound=2.0")
+    assert r.stable
+    assert late(r, "v_m") < 0.5  # the master is no longer thrown about
+    assert np.max(np.abs(r.signals["x_s"])) < 0.85  # the slave stays near the wall at 0.8 m
+    assert generated_energy(r) <= r.metrics["max_port_violation"] + ROUND  # passive up to the overshoot
+    if variant.endswith("strict"):
+        assert r.metrics["max_port_violation"] <= ROUND and r.metrics["strict_violations"] == 0
+
+
+def test_pf_without_master_damping_cannot_move_the_slave():
+    """The documented limitation: PF's master port takes in no energy in free motion (f_e = 0)."""
+    r = tdpa("pf", delay=10, pc="predictive", b_m=0.0, duration=1.0)
+    assert np.max(np.abs(r.signals["x_s"])) < 1e-3 < np.max(np.abs(r.signals["x_m"]))
