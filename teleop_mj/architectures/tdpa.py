@@ -46,8 +46,10 @@ a closed interval around 0, so the result is tau_TL clipped to it (:func:`pc_for
 * ``predictive``: :math:`\\varepsilon = 0`, i.e. :math:`\\Delta x \\approx v T_s` (Ryu–Hannaford's
   :math:`\\tau' = \\tau - \\alpha v`, :math:`\\alpha = -W/(T_s v^2)`, applied *before* the sample with the
   predicted work). Every demand that is predicted dissipative (tau_TL v <= 0) passes. The real work
-  differs from the prediction by :math:`\\tau e`, so E_out can overshoot the received E_in by a little
-  (about :math:`|\\tau|\\,|a|T_s^2` per sample); ``max_port_violation`` measures it.
+  differs from the prediction by :math:`\\tau e`, so E_out can overshoot the received E_in (about
+  :math:`|\\tau|\\,|a|T_s^2` per sample, largest where a big force meets a velocity near 0), and the
+  overshoot never comes back (E_out is monotone). ``max_port_violation`` measures it.
+
 * ``strict``: :math:`\\varepsilon = a_{max} T_s^2`. **Guarantee:** if
   :math:`|x(k+1) - x(k) - v(k)T_s| \\le a_{max}T_s^2` in every sample (in MuJoCo's Euler/implicitfast,
   :math:`x(k+1) = x(k) + v(k+1)T_s`, so this is exactly :math:`|v(k+1)-v(k)|/T_s \\le a_{max}`: the
@@ -58,6 +60,14 @@ a closed interval around 0, so the result is tau_TL clipped to it (:func:`pc_for
 
   up to floating-point rounding (the bound is shrunk by 1e-12 relative). The coupling counts the samples
   where the assumption failed (``strict_violations``); only those can break the inequality.
+
+For either variant, from :math:`w \\le b + \\tau e - |\\tau|\\varepsilon` and induction,
+
+.. math:: E_{out,j}(k) - E_{in,\\bar j}(k-N) \\le B_j(k) = \\sum_{i<k}
+          \\max\\big(\\tau_j(i)\\,e_j(i) - |\\tau_j(i)|\\,\\varepsilon,\\ 0\\big)
+
+(:func:`prediction_excess`, metric ``port_violation_bound``), with :math:`e(i) = x(i+1) - x(i) - v(i)T_s`;
+it is 0 for ``strict`` under its assumption.
 
 Why an acceleration bound and not the two-layer's velocity bound (|Δx| <= v_max T_s, §3.4 strict): a
 velocity bound says nothing about the *sign* of Δx, so it cannot certify that any force is dissipative,
@@ -185,7 +195,6 @@ class Tdpa(Coupling):
         guard = STRICT_GUARD if strict else 1.0
         self.violations = [0, 0]  # strict: samples per side with |dx - v dt| > eps (master, slave)
         law_m, law_s = law.act_master, law.act_slave
-        pcf = pc_force
         dt = self.dt
         sig = self._signals  # filled in place by allocate, so the closures keep this dict
 
@@ -227,9 +236,20 @@ class Tdpa(Coupling):
             nonlocal tau_pm, pred_m
             tau_tl = law_m(k, meas, rx[0])
             obs = rx[1] - e_out_m  # W_m(k) = E_in,s(k-N) - E_out,m(k)
-            tau = pcf(tau_tl, obs * guard, meas[1], dt, eps)
+            # pc_force inlined (~0.2 µs per call saved; the tests check the loop against pc_force).
+            vdt = meas[1] * dt
+            b = obs * guard if obs > 0.0 else 0.0
+            tau = tau_tl
+            if tau_tl > 0.0:
+                den = vdt + eps
+                if den > 0.0 and tau_tl * den > b:
+                    tau = b / den
+            elif tau_tl < 0.0:
+                den = eps - vdt
+                if den > 0.0 and -tau_tl * den > b:
+                    tau = -b / den
             tau_pm = tau
-            pred_m = meas[1] * dt
+            pred_m = vdt
             sig["E_in_m"][k] = e_in_m
             sig["E_out_m"][k] = e_out_m
             sig["E_obs_m"][k] = obs
@@ -240,9 +260,20 @@ class Tdpa(Coupling):
             nonlocal tau_ps, pred_s
             tau_tl = law_s(k, meas, rx[0])
             obs = rx[1] - e_out_s  # W_s(k) = E_in,m(k-N) - E_out,s(k)
-            tau = pcf(tau_tl, obs * guard, meas[1], dt, eps)
+            # pc_force inlined (~0.2 µs per call saved; the tests check the loop against pc_force).
+            vdt = meas[1] * dt
+            b = obs * guard if obs > 0.0 else 0.0
+            tau = tau_tl
+            if tau_tl > 0.0:
+                den = vdt + eps
+                if den > 0.0 and tau_tl * den > b:
+                    tau = b / den
+            elif tau_tl < 0.0:
+                den = eps - vdt
+                if den > 0.0 and -tau_tl * den > b:
+                    tau = -b / den
             tau_ps = tau
-            pred_s = meas[1] * dt
+            pred_s = vdt
             sig["E_in_s"][k] = e_in_s
             sig["E_out_s"][k] = e_out_s
             sig["E_obs_s"][k] = obs
@@ -302,7 +333,8 @@ class Tdpa(Coupling):
         obs_m, obs_s = signals["E_obs_m"], signals["E_obs_s"]
         if not len(obs_m):
             return {}
-        true_m, true_s = port_energies(signals["tau_m"], signals["x_m"]), port_energies(signals["tau_s"], signals["x_s"])
+        true_m = port_energies(signals["tau_m"], signals["x_m"])
+        true_s = port_energies(signals["tau_s"], signals["x_s"])
         n = self.delay
 
         def violation(out, e_in_other):
