@@ -23,6 +23,7 @@ COMMANDS = (
     "estimate",
     "identify",
     "hybrid",
+    "compare",
 )
 
 

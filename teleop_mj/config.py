@@ -361,7 +361,7 @@ class Experiment(Strict):
         arch = self.architecture
         min_delay = getattr(arch, "min_delay", 0)
         for key, value in zip(("channel.delay", "channel.delay_back"), self.channel.delays):
-            if value < min_delay:
+            if value < min_delay and self.channel.jitter.type != "trace":  # a trace is checked when read
                 raise ValueError(
                     f"{key}: {arch.type} needs a delay of at least {min_delay} sample(s) (got {value})"
                 )

@@ -1,0 +1,2 @@
+description: "Issue 7 comparison: fig15_scattering_pf_contact_sine (scattering_pf) over the bad channel of base/bad_channel.yaml (delay 10 + jitter up to 8 samples, reordering, 30 % loss)."
+extends: [fig15_scattering_pf_contact_sine.yaml, base/bad_channel.yaml]
