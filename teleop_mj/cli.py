@@ -20,6 +20,8 @@ COMMANDS = (
     "validate",
     "bench",
     "regress",
+    "sweep",
+    "map",
 )
 
 

@@ -1,0 +1,41 @@
+"""``teleop-mj map DIR --x KEY --y KEY [--metric NAME] [--by KEY] [--where KEY=VALUE ...] [--out PNG]``.
+
+Draws a sweep's ``results.csv`` as a stability map over two swept parameters: one panel per value of
+``--by`` (default ``architecture.type``), stable points coloured by ``--metric`` (default
+``contact_force_rmse``), unstable ones dark. Writes ``DIR/map_<metric>__<x>__<y>.png`` unless ``--out``.
+Needs matplotlib (``teleop-mj[plot]``). See docs/sweeps.md.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("map", help="draw a stability / metric map of a sweep over two parameters (PNG)")
+    p.add_argument("sweep_dir", type=Path, help="a sweep output directory (holding results.csv)")
+    p.add_argument("--x", required=True, metavar="KEY", help="swept key on the horizontal axis")
+    p.add_argument("--y", required=True, metavar="KEY", help="swept key on the vertical axis")
+    p.add_argument("--metric", default="contact_force_rmse", help="metric coloured in stable cells "
+                   "(default contact_force_rmse; 'stable' for stability only)")
+    p.add_argument("--by", default="architecture.type", metavar="KEY",
+                   help="one panel per value of this swept key (default architecture.type)")
+    p.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
+                   help="fix another swept key to one value (repeatable)")
+    p.add_argument("--out", type=Path, default=None, help="PNG path (default DIR/map_<metric>__<x>__<y>.png)")
+    p.add_argument("--dpi", type=int, default=110)
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    from teleop_mj.config import parse_overrides
+    from teleop_mj.sweep.stability_map import draw_map, map_data
+
+    where = dict(parse_overrides(args.where))
+    panels = map_data(args.sweep_dir, x=args.x, y=args.y, metric=args.metric, by=args.by, where=where)
+    out = args.out or args.sweep_dir / f"map_{args.metric}__{args.x}__{args.y}.png"
+    draw_map(panels, out, x=args.x, y=args.y, metric=args.metric, dpi=args.dpi)
+    print(f"wrote {out} ({len(panels)} panel(s))")
+    return 0

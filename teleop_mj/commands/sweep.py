@@ -1,0 +1,45 @@
+"""``teleop-mj sweep CONFIG --grid KEY=V1,V2,... [--grid KEY=START:STOP:N] [--set KEY=VALUE] [--workers N]
+[--scheduler ADDRESS] [--out DIR] [--rrd] [--retry-errors]``.
+
+Runs every combination of the grid (first ``--grid`` slowest) and writes ``DIR/results.csv`` (default
+``runs/<config stem>_sweep/``), one row per point, appended as points finish and sorted in grid order at
+the end; re-running the command runs only the missing points. A failing point is a row with an error, not
+a failed sweep: exit 0. Bad grid syntax or keys: exit 2, one line, nothing written. See docs/sweeps.md.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sweep", help="run a grid of experiments in parallel into a resumable results.csv")
+    p.add_argument("config", help="experiment YAML file (the base of every point)")
+    p.add_argument("--grid", action="append", default=[], required=True, metavar="KEY=V1,V2,...|KEY=START:STOP:N",
+                   help="a swept key (repeatable; the product is run). Values are YAML like --set; "
+                        "START:STOP:N is N values from START to STOP inclusive (integers for integer keys)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key for every point (repeatable)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: the cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask distributed scheduler instead (needs teleop-mj[dask])")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config stem>_sweep/)")
+    p.add_argument("--rrd", action="store_true", help="also write each point's recording to DIR/points/")
+    p.add_argument("--retry-errors", action="store_true", help="run again the points whose row has an error")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    from teleop_mj.sweep import run_sweep
+
+    s = run_sweep(args.config, grid=args.grid, overrides=args.overrides, out=args.out, workers=args.workers,
+                  scheduler=args.scheduler, rrd=args.rrd, retry_errors=args.retry_errors)
+    if not args.quiet:
+        where = f"{s.backend}, {s.workers} worker(s)" if s.ran else "nothing to run"
+        print(f"sweep: {s.total} points, {s.ran} run now ({where}), {s.skipped} already done; "
+              f"{s.unstable} unstable, {s.errors} with errors; {s.wall_s:.1f} s")
+        print(f"  wrote {s.out / 'results.csv'}")
+    return 0

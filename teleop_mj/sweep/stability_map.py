@@ -1,0 +1,194 @@
+"""Stability maps: a sweep's ``results.csv`` drawn over two of its parameters.
+
+One panel per value of ``by`` (default ``architecture.type``: one per architecture). Each cell is a point:
+stable points are coloured by the metric (logarithmic colour scale when the metric is positive and spans
+more than two decades), unstable points are dark grey with a cross, failed points (an error) are hatched,
+missing points are blank. Axes are the numeric parameter values (cells centred on them), so uneven grids
+are drawn to scale. Needs matplotlib (``teleop-mj[plot]``); the figure is rendered with the Agg backend.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from teleop_mj.errors import InputError
+from teleop_mj.sweep.grid import format_value
+from teleop_mj.sweep.runner import MANIFEST, RESULTS
+from teleop_mj.sweep.table import OUTCOME_COLUMNS, TIMING_COLUMNS, parse_cell
+
+__all__ = ["MapData", "read_results", "map_data", "draw_map"]
+
+
+@dataclass(frozen=True)
+class MapData:
+    """The cells of one panel. ``metric`` is (ny, nx) with NaN where not stable or missing; ``state`` is
+    (ny, nx) of ``"stable"``, ``"unstable"``, ``"error"`` or ``""`` (missing)."""
+
+    title: str
+    x: np.ndarray
+    y: np.ndarray
+    metric: np.ndarray
+    state: np.ndarray
+
+
+def read_results(sweep_dir: Path) -> tuple[list[str], list[dict[str, Any]], dict]:
+    """The parameter columns, the rows (cells parsed) and the manifest of a sweep directory."""
+    sweep_dir = Path(sweep_dir)
+    file = sweep_dir / RESULTS
+    if not file.is_file():
+        raise InputError(f"{file}: no such file (run teleop-mj sweep first)")
+    with open(file, newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None or "stable" not in header:
+            raise InputError(f"{file}: not a sweep results table (no stable column)")
+        rows = [{h: parse_cell(c) for h, c in zip(header, cells)} for cells in reader if len(cells) == len(header)]
+    params = header[: header.index(OUTCOME_COLUMNS[0])]
+    manifest_file = sweep_dir / MANIFEST
+    manifest = json.loads(manifest_file.read_text()) if manifest_file.exists() else {}
+    return params, rows, manifest
+
+
+def _numeric(key: str, values: list[Any]) -> np.ndarray:
+    try:
+        return np.array(sorted({float(v) for v in values}), dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"--x/--y {key}: values are not numbers") from None
+
+
+def map_data(
+    sweep_dir: Path,
+    *,
+    x: str,
+    y: str,
+    metric: str = "contact_force_rmse",
+    by: str | None = "architecture.type",
+    where: dict[str, Any] | None = None,
+) -> list[MapData]:
+    """Arrange a sweep's rows into panels over (x, y).
+
+    Args:
+        x, y: parameter columns for the horizontal and vertical axes.
+        metric: column coloured in stable cells.
+        by: a parameter column giving one panel per value; if it is not a parameter (e.g.
+            ``architecture.type`` when one architecture was swept), a single panel titled from the base config.
+        where: fixed values for the other parameters (``{"master.mass": 0.5}``); every other parameter must
+            take a single value in the table, or be fixed here.
+
+    Raises:
+        InputError: a key is not a column, or a parameter varies and is not fixed.
+    """
+    params, rows, manifest = read_results(sweep_dir)
+    where = dict(where or {})
+    for key in (x, y):
+        if key not in params:
+            raise InputError(f"--x/--y {key}: not a swept parameter (one of: {', '.join(params)})")
+    if x == y:
+        raise InputError(f"--x/--y {x}: the two axes must differ")
+    if rows and metric not in rows[0] or metric in params:
+        known = [c for c in (rows[0] if rows else {}) if c not in params and c not in TIMING_COLUMNS + ("error",)]
+        raise InputError(f"--metric {metric}: not a metric of this sweep (one of: {', '.join(known)})")
+    for key, value in where.items():
+        if key not in params:
+            raise InputError(f"--where {key}: not a swept parameter (one of: {', '.join(params)})")
+        rows = [r for r in rows if format_value(r[key]) == format_value(value)]
+        if not rows:
+            raise InputError(f"--where {key}={format_value(value)}: no row has this value")
+    panel_key = by if by in params else None
+    for key in params:
+        if key in (x, y, panel_key) or key in where:
+            continue
+        values = {format_value(r[key]) for r in rows}
+        if len(values) > 1:
+            raise InputError(f"{key}: varies in this sweep ({', '.join(sorted(values))}); "
+                             f"fix it with --where {key}=VALUE or use it as --by")
+    xs = _numeric(x, [r[x] for r in rows])
+    ys = _numeric(y, [r[y] for r in rows])
+    if panel_key is None:
+        arch = (manifest.get("base", {}).get("architecture") or {})
+        arch = arch.get("type", "") if isinstance(arch, dict) else arch
+        groups = {str(arch or Path(sweep_dir).name): rows}
+    else:
+        groups = {}
+        for r in rows:
+            groups.setdefault(format_value(r[panel_key]), []).append(r)
+    panels = []
+    for title, group in groups.items():
+        value = np.full((len(ys), len(xs)), np.nan)
+        state = np.full((len(ys), len(xs)), "", dtype=object)
+        for r in group:
+            i, j = int(np.searchsorted(ys, float(r[y]))), int(np.searchsorted(xs, float(r[x])))
+            if r.get("error"):
+                state[i, j] = "error"
+            elif r.get("stable") is True:
+                state[i, j] = "stable"
+                m = r.get(metric)
+                value[i, j] = float(m) if isinstance(m, (int, float)) else np.nan
+            else:
+                state[i, j] = "unstable"
+        panels.append(MapData(title=title, x=xs, y=ys, metric=value, state=state))
+    return panels
+
+
+def _edges(c: np.ndarray) -> np.ndarray:
+    if len(c) == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
+def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, dpi: int = 110) -> Path:
+    """Draw the panels side by side into a PNG at ``path`` (one shared colour scale)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from matplotlib.colors import ListedColormap, LogNorm, Normalize
+        from matplotlib.patches import Patch
+    except ImportError:
+        raise InputError("map: needs matplotlib (pip install 'teleop-mj[plot]')") from None
+
+    finite = np.concatenate([p.metric[np.isfinite(p.metric)] for p in panels])
+    norm = None
+    if finite.size and metric != "stable":
+        lo, hi = float(finite.min()), float(finite.max())
+        if lo > 0 and hi / lo > 100:
+            norm = LogNorm(lo, hi)
+        else:
+            norm = Normalize(lo, hi if hi > lo else lo + 1)
+    n = len(panels)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n + 1.2, 3.8), squeeze=False, constrained_layout=True)
+    mesh = None
+    for ax, p in zip(axes[0], panels):
+        xe, ye = _edges(p.x), _edges(p.y)
+        if norm is not None:
+            mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(p.metric), cmap="viridis", norm=norm)
+        else:  # no metric to show: stable cells in a single colour
+            ax.pcolormesh(xe, ye, np.ma.masked_where(p.state != "stable", np.ones(p.state.shape)),
+                          cmap=ListedColormap(["#9fd39f"]), vmin=0, vmax=1)
+        unstable = np.ma.masked_where(p.state != "unstable", np.ones(p.state.shape))
+        ax.pcolormesh(xe, ye, unstable, cmap=ListedColormap(["#3a3a3a"]), vmin=0, vmax=1)
+        err = np.ma.masked_where(p.state != "error", np.ones(p.state.shape))
+        ax.pcolor(xe, ye, err, cmap=ListedColormap(["white"]), hatch="///", edgecolor="#c03030", vmin=0, vmax=1)
+        stable = (p.state == "stable").astype(float)
+        if 0 < stable.sum() < stable.size and min(stable.shape) > 1:
+            ax.contour(p.x, p.y, stable, levels=[0.5], colors="white", linewidths=1.2)
+        ax.set_title(f"{p.title}: {int((p.state == 'stable').sum())}/{p.state.size} stable", fontsize=10)
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=axes[0].tolist(), label=f"{metric} (stable points)", shrink=0.9)
+    handles = [Patch(color="#3a3a3a", label="unstable"),
+               Patch(facecolor="white", edgecolor="#c03030", hatch="///", label="error")]
+    fig.legend(handles=handles, loc="outside lower center", fontsize=8, frameon=False, ncol=2)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
