@@ -22,6 +22,7 @@ COMMANDS = (
     "regress",
     "sweep",
     "map",
+    "bench_sweep",
 )
 
 
