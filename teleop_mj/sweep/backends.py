@@ -125,8 +125,8 @@ class DaskBackend(Backend):
         futures = [self._client.submit(evaluate, base, point, name=name, rrd_dir=rrd_dir, pure=False)
                    for base, point in tasks]
         try:
-            for _, outcome in as_completed(futures, with_results=True):
-                yield outcome
+            for future in as_completed(futures, loop=self._client.loop):  # our client, not a default one
+                yield future.result()
         finally:
             self._client.cancel([f for f in futures if not f.done()])
 

@@ -134,17 +134,19 @@ def key_kind(data: dict, key: str, *, architectures: tuple[str, ...] = ()) -> st
     from teleop_mj.architectures import config_model
 
     parts = key.split(".")
+    if parts == ["architecture", "type"]:
+        return "other"
     if parts[0] == "architecture" and len(parts) > 1:
         kinds = set()
         for arch in architectures:
             try:
                 model = config_model(arch)
             except KeyError:
-                return None  # an unknown type is reported per point by validation
+                continue  # an unknown type is reported per point by validation
             kinds.add(_walk(model, parts[1:], {}, key, offset=1))
         if "int" in kinds:
             return "int"
-        return kinds.pop() if len(kinds) == 1 else None
+        return kinds.pop() if len(kinds) == 1 else None  # none known, or float here and str there
     return _walk(Experiment, parts, data, key, offset=0)
 
 

@@ -1,0 +1,237 @@
+"""Sweeps: grid syntax and typing, identical tables on every backend, resume, failing points, maps."""
+from __future__ import annotations
+
+import csv
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from teleop_mj import config
+from teleop_mj.cli import main
+from teleop_mj.errors import ConfigError
+from teleop_mj.sim import simulate
+from teleop_mj.sweep import TIMING_COLUMNS, parse_grid, run_sweep
+from teleop_mj.sweep.stability_map import map_data
+from conftest import CONFIGS, ROOT
+
+PP = CONFIGS / "pp_contact_sine.yaml"
+#: Short runs in contact from the start (wall at 5 cm), with a force bound that a stiff pf wall exceeds.
+SHORT = ["sim.duration=0.5", "environment.position=0.05", "sim.force_bound=150"]
+#: 2 x 2 x 2 = 8 points; pf at 1e5 N/m leaves the force bound (diverged rows), so both outcomes appear.
+GRID = ["architecture.type=pp,pf", "channel.delay=0,40", "environment.stiffness=200.0,100000.0"]
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    return list(csv.DictReader(io.StringIO(path.read_text(), newline="")))
+
+
+def _deterministic(path: Path) -> str:
+    """The table without its timing columns, as text."""
+    rows = list(csv.reader(io.StringIO(path.read_text(), newline="")))
+    keep = [i for i, c in enumerate(rows[0]) if c not in TIMING_COLUMNS]
+    return "\n".join(",".join(r[i] for i in keep) for r in rows)
+
+
+def _base() -> dict:
+    return config._resolve_extends(PP)
+
+
+# ------------------------------------------------------------------------------------------------------
+# Grid parsing and typing
+
+
+def test_integer_range_on_an_integer_key_gives_distinct_rounded_ints():
+    (axis,) = parse_grid(["channel.delay=0:400:20"], data=_base())
+    assert len(axis.values) == 20 and all(type(v) is int for v in axis.values)
+    assert axis.values[:4] == (0, 21, 42, 63) and axis.values[-1] == 400
+    assert len(set(axis.values)) == 20
+
+
+def test_integer_range_on_a_float_key_gives_linspace_floats():
+    (axis,) = parse_grid(["environment.stiffness=100:5000:20"], data=_base())
+    assert all(type(v) is float for v in axis.values)
+    assert axis.values[0] == 100.0 and axis.values[-1] == 5000.0
+    assert axis.values[1] == pytest.approx(100 + 4900 / 19, rel=0, abs=1e-12)
+
+
+def test_list_values_are_yaml_like_set():
+    axes = parse_grid(["channel.delay=0,10", "architecture.type=pp,pf", "master.mass=0.5,1"], data=_base())
+    assert [a.values for a in axes] == [(0, 10), ("pp", "pf"), (0.5, 1)]
+
+
+@pytest.mark.parametrize(
+    "items,needle",
+    [
+        (["channel.delay"], "expected KEY=V1,V2"),
+        (["channel.delay="], "expected KEY=V1,V2"),
+        (["=1,2"], "expected KEY=V1,V2"),
+        (["channel.delay=1,,2"], "empty value"),
+        (["channel.delay=0:400:x"], "N must be a finite number"),
+        (["channel.delay=0:400:2.5"], "N must be an integer"),
+        (["channel.delay=0:400:0"], "N must be an integer >= 1"),
+        (["channel.delay=0.5:10:3"], "channel.delay takes integers"),
+        (["channel.delay=0:5:20"], "only 6 distinct integers"),
+        (["architecture.type=0:1:2"], "needs a numeric key"),
+        (["master.mas=1,2"], "unknown key 'master.mas'"),
+        (["architecture.nope=1,2"], "unknown key 'architecture.nope'"),
+        (["channel.delay=1,1"], "given twice"),
+        (["channel.delay=1", "channel.delay=2"], "given twice"),
+        (["channel.delay=[1,2"], "cannot parse value"),
+    ],
+)
+def test_grid_errors_name_the_item(items, needle):
+    with pytest.raises(ConfigError, match="--grid") as info:
+        parse_grid(items, data=_base())
+    assert needle in str(info.value)
+
+
+def test_grid_syntax_error_exits_2_with_one_line_and_writes_nothing(tmp_path: Path):
+    out = tmp_path / "never"
+    for args in (["--grid", "channel.delay=0:5:20"], ["--grid", "master.mas=1,2"],
+                 ["--grid", "channel.delay=1,2", "--set", "channel.delay=3"],
+                 ["--grid", "channel.delay=1,2", "--set", "slave.mass=-2"]):
+        proc = subprocess.run([sys.executable, "-m", "teleop_mj.cli", "sweep", str(PP), "--out", str(out), *args],
+                              capture_output=True, text=True, timeout=60, cwd=ROOT,
+                              env={**os.environ, "PYTHONPATH": str(ROOT)})
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2, proc.stderr
+        assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+        assert any(k in lines[0] for k in ("channel.delay", "master.mas", "slave.mass"))
+    assert not any(tmp_path.iterdir())
+
+
+# ------------------------------------------------------------------------------------------------------
+# The table: content, canonical order, exact values
+
+
+def test_serial_table_is_in_grid_order_with_exact_metrics_and_error_rows(tmp_path: Path):
+    out = tmp_path / "s"
+    grid = ["master.mass=-1,0.5", "channel.delay=0,40"]
+    assert main(["sweep", str(PP), *sum((["--grid", g] for g in grid), []), *sum((["--set", o] for o in SHORT), []),
+                 "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    rows = _rows(out / "results.csv")
+    assert [(r["master.mass"], r["channel.delay"]) for r in rows] == [("-1", "0"), ("-1", "40"), ("0.5", "0"),
+                                                                      ("0.5", "40")]
+    for r in rows[:2]:  # the invalid value: recorded, not fatal
+        assert r["error"] == "master.mass: Input should be greater than 0 (got -1)" and r["stable"] == ""
+    for r in rows[2:]:
+        assert r["error"] == "" and r["stable"] == "true" and r["steps"] == "500"
+        # Values round-trip exactly: the same point simulated directly gives the very same floats.
+        exp = config.load(PP, SHORT + [f"channel.delay={r['channel.delay']}", "master.mass=0.5"])
+        m = simulate(exp).metrics
+        assert float(r["position_rmse"]) == m["position_rmse"]
+        assert float(r["max_penetration"]) == m["max_penetration"]
+        assert int(r["contact_samples"]) == m["contact_samples"]
+
+
+def test_same_table_serially_and_on_two_local_workers(tmp_path: Path):
+    serial = run_sweep(PP, grid=GRID, overrides=SHORT, out=tmp_path / "serial", workers=1, progress=False)
+    pool = run_sweep(PP, grid=GRID, overrides=SHORT, out=tmp_path / "pool", workers=2, progress=False)
+    assert (serial.backend, pool.backend, pool.workers) == ("serial", "processes", 2)
+    assert serial.ran == pool.ran == 8 and serial.errors == 0
+    assert 0 < serial.unstable < 8  # both outcomes present: the comparison covers diverged rows too
+    assert _deterministic(tmp_path / "serial" / "results.csv") == _deterministic(tmp_path / "pool" / "results.csv")
+
+
+@pytest.mark.dask
+def test_same_table_on_a_dask_local_cluster(tmp_path: Path):
+    pytest.importorskip("distributed", reason="the optional dask extra (teleop-mj[dask]) is not installed")
+    from distributed import LocalCluster
+
+    run_sweep(PP, grid=GRID, overrides=SHORT, out=tmp_path / "serial", workers=1, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        s = run_sweep(PP, grid=GRID, overrides=SHORT, out=tmp_path / "dask", scheduler=cluster.scheduler_address,
+                      progress=False)
+    assert s.backend == "dask" and s.workers == 2 and s.ran == 8
+    assert _deterministic(tmp_path / "serial" / "results.csv") == _deterministic(tmp_path / "dask" / "results.csv")
+
+
+# ------------------------------------------------------------------------------------------------------
+# Resume
+
+
+def test_resume_runs_only_the_missing_points_and_drops_a_truncated_row(tmp_path: Path):
+    full = tmp_path / "full"
+    run_sweep(PP, grid=GRID, overrides=SHORT, out=full, workers=1, progress=False)
+    lines = (full / "results.csv").read_text().splitlines(keepends=True)
+    part = tmp_path / "part"
+    part.mkdir()
+    # Header, rows 1, 2 and 5 complete, then row 6 cut in the middle (as a kill leaves it).
+    (part / "results.csv").write_text("".join([lines[0], lines[1], lines[2], lines[5], lines[6][:25]]))
+    ran = []
+    s = run_sweep(PP, grid=GRID, overrides=SHORT, out=part, workers=1, progress=False,
+                  on_outcome=lambda o: ran.append(tuple(v for _, v in o["point"])))
+    assert (s.ran, s.skipped) == (5, 3)
+    done = {tuple(r.split(",")[:3]) for r in (lines[1], lines[2], lines[5])}
+    assert not done & {tuple(str(v) for v in p) for p in ran}
+    assert _deterministic(part / "results.csv") == _deterministic(full / "results.csv")
+    again = run_sweep(PP, grid=GRID, overrides=SHORT, out=part, workers=1, progress=False)
+    assert (again.ran, again.skipped) == (0, 8)
+
+
+def test_killed_sweep_resumes_without_rerunning_finished_points(tmp_path: Path):
+    out = tmp_path / "k"
+    grid = ["channel.delay=0:22:12"]
+    cmd = [sys.executable, "-m", "teleop_mj.cli", "sweep", str(PP), "--grid", grid[0], "--set", "sim.duration=3",
+           "--workers", "1", "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    csv_file = out / "results.csv"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if csv_file.exists() and csv_file.read_text().count("\n") >= 4:  # header + 3 rows
+            break
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    text = csv_file.read_text()
+    complete = text.count("\n") - 1  # rows ended by a newline (a cut last row is not one)
+    assert 3 <= complete < 12, "the sweep was not interrupted mid-way"
+    ran = []
+    s = run_sweep(PP, grid=grid, overrides=["sim.duration=3"], out=out, workers=1, progress=False,
+                  on_outcome=lambda o: ran.append(o["point"][0][1]))
+    assert s.ran == len(ran) == 12 - complete and s.skipped == complete
+    finished = {int(line.split(",")[0]) for line in text.splitlines()[1:complete + 1]}
+    assert not finished & set(ran)
+    assert [int(r["channel.delay"]) for r in _rows(csv_file)] == [0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22]
+
+
+def test_resume_with_another_base_config_is_refused(tmp_path: Path):
+    out = tmp_path / "r"
+    run_sweep(PP, grid=["channel.delay=0,1"], overrides=SHORT, out=out, workers=1, progress=False)
+    with pytest.raises(ConfigError, match="another base config"):
+        run_sweep(PP, grid=["channel.delay=0,1"], overrides=["sim.duration=0.6"], out=out, workers=1,
+                  progress=False)
+    with pytest.raises(ConfigError, match="holds a sweep over channel.delay"):
+        run_sweep(PP, grid=["master.mass=1,2"], overrides=SHORT, out=out, workers=1, progress=False)
+
+
+# ------------------------------------------------------------------------------------------------------
+# Maps
+
+
+def test_map_draws_one_panel_per_architecture(tmp_path: Path):
+    out = tmp_path / "m"
+    run_sweep(PP, grid=GRID, overrides=SHORT, out=out, workers=1, progress=False)
+    panels = map_data(out, x="channel.delay", y="environment.stiffness")
+    assert [p.title for p in panels] == ["pp", "pf"]
+    pf = panels[1]
+    assert pf.state.shape == (2, 2) and pf.state[1, 1] == "unstable"  # 1e5 N/m, 40 samples
+    assert pf.state[0, 0] == "stable" and pf.metric[0, 0] > 0
+    png = tmp_path / "map.png"
+    assert main(["map", str(out), "--x", "channel.delay", "--y", "environment.stiffness", "--out", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_map_with_an_unfixed_parameter_exits_2(tmp_path: Path, capsys):
+    out = tmp_path / "m"
+    run_sweep(PP, grid=GRID, overrides=SHORT, out=out, workers=1, progress=False)
+    assert main(["map", str(out), "--x", "channel.delay", "--y", "environment.stiffness", "--by", "none"]) == 2
+    assert "architecture.type: varies" in capsys.readouterr().err
+    assert main(["map", str(out), "--x", "channel.delay", "--y", "environment.stiffness", "--by", "none",
+                 "--where", "architecture.type=pf", "--out", str(tmp_path / "pf.png")]) == 0
