@@ -57,7 +57,9 @@ def scenario(arch: str, *, duration: float) -> dict:
 def throughput(base: dict, *, points: int, workers: int) -> dict[str, float]:
     """Points per second of ``points`` stiffness values on ``workers`` (1: this process).
 
-    Returns ``warm_pps``, ``cold_pps`` [points/s], ``start_s`` (pool start and warm-up) [s].
+    Returns ``warm_pps``, ``cold_pps`` [points/s], ``start_s`` (pool start and warm-up) [s], ``point_s``
+    (median wall time of one point inside its worker) [s] and ``occupancy`` (sum of the points' worker
+    wall times over ``workers`` x the batch's wall time: 1.0 means no worker ever waited for work).
     """
     from teleop_mj.sweep import LocalPool, Serial
     from teleop_mj.sweep.grid import Axis, points as product
@@ -78,7 +80,10 @@ def throughput(base: dict, *, points: int, workers: int) -> dict[str, float]:
         raise RuntimeError(f"bench-sweep: a point failed: {bad[0]}")
     warm = points / (t2 - t1)
     cold = (points + workers) / (t2 - t0)  # from the pool's start, the warm-up points counted as points
-    return {"warm_pps": warm, "cold_pps": cold, "start_s": t1 - t0}
+    walls = sorted(o["wall_s"] for o in done)
+    occupancy = sum(walls) / (workers * (t2 - t1))
+    return {"warm_pps": warm, "cold_pps": cold, "start_s": t1 - t0, "point_s": walls[len(walls) // 2],
+            "occupancy": occupancy}
 
 
 def full_map(base: dict, *, delays: int, max_delay: int, stiffnesses: int, workers: int) -> dict[str, float]:
@@ -108,12 +113,13 @@ def _main(args: argparse.Namespace) -> int:
           f"load average {_load()}")
     one = throughput(base, points=args.points, workers=1)
     many = throughput(base, points=args.points, workers=args.workers)
-    print(f"{'':<22}{'warm pts/s':>12}{'cold pts/s':>12}{'start s':>10}")
-    print(f"{'1 worker (in-process)':<22}{one['warm_pps']:>12.2f}{one['cold_pps']:>12.2f}{one['start_s']:>10.2f}")
-    print(f"{f'{args.workers} worker processes':<22}{many['warm_pps']:>12.2f}{many['cold_pps']:>12.2f}"
-          f"{many['start_s']:>10.2f}")
+    print(f"{'':<22}{'warm pts/s':>12}{'cold pts/s':>12}{'start s':>10}{'s/point':>10}{'occupancy':>11}")
+    for label, r in (("1 worker (in-process)", one), (f"{args.workers} worker processes", many)):
+        print(f"{label:<22}{r['warm_pps']:>12.2f}{r['cold_pps']:>12.2f}{r['start_s']:>10.2f}{r['point_s']:>10.3f}"
+              f"{r['occupancy']:>11.2f}")
     print(f"speed-up {args.workers} vs 1: warm {many['warm_pps'] / one['warm_pps']:.2f}x, "
-          f"cold {many['cold_pps'] / one['cold_pps']:.2f}x")
+          f"cold {many['cold_pps'] / one['cold_pps']:.2f}x (a point taking longer in a worker than "
+          f"in-process means the cores were shared with other jobs)")
     if not args.no_map:
         m = full_map(base, delays=args.delays, max_delay=args.max_delay, stiffnesses=args.stiffnesses,
                      workers=args.workers)

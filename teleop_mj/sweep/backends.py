@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, Iterator
 
@@ -25,6 +26,12 @@ from teleop_mj.sweep.point import evaluate, warm
 __all__ = ["Backend", "Serial", "LocalPool", "DaskBackend", "default_workers", "make_backend"]
 
 Task = tuple[dict, Point]
+
+
+def _worker_init() -> None:
+    """Pool worker start: Ctrl-C is the parent's to handle (it cancels the pool), then warm the imports."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warm()
 
 
 def default_workers() -> int:
@@ -75,7 +82,7 @@ class LocalPool(Backend):
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         if ctx.get_start_method() == "forkserver":
             ctx.set_forkserver_preload(["teleop_mj.sim", "teleop_mj.sweep.point"])
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=warm)
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
 
     def run(self, tasks, *, name, rrd_dir):
         queue = iter(tasks)
