@@ -24,6 +24,9 @@ COMMANDS = (
     "identify",
     "hybrid",
     "compare",
+    "sweep",
+    "map",
+    "bench_sweep",
 )
 
 
