@@ -20,6 +20,7 @@ COMMANDS = (
     "validate",
     "bench",
     "regress",
+    "plot",
 )
 
 

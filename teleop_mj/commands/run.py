@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -27,6 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-rrd", action="store_true", help="skip the Rerun recording")
     p.add_argument("--connect", default=None, metavar="ADDRESS",
                    help="also stream the recording to a running Rerun viewer (gRPC address)")
+    p.add_argument("--plot", action="store_true",
+                   help="also draw the run's PNG figures into the output directory (needs matplotlib)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
 
@@ -74,6 +77,14 @@ def _fmt(v) -> str:
 
 
 def _main(args: argparse.Namespace) -> int:
+    if args.plot:  # fail before the run, not after it
+        try:
+            from teleop_mj import plotting
+
+            plotting._pyplot()
+        except ImportError as exc:
+            print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
+            return 1
     result, out, timing = run_experiment(args.config, args.overrides, args.out, rrd=not args.no_rrd,
                                          connect=args.connect)
     if not args.quiet:
@@ -88,4 +99,8 @@ def _main(args: argparse.Namespace) -> int:
         for key in extra:
             print(f"  {key:<20} {_fmt(m[key])}")
         print(f"  wrote {out}/ (loop {result.timing['loop_s']:.3f} s, recording {timing.get('rrd_s', 0):.3f} s)")
+    if args.plot:
+        paths = plotting.plot_run(out)
+        if not args.quiet:
+            print(f"  figures: {', '.join(p.name for p in paths)}")
     return 0
