@@ -21,6 +21,7 @@ COMMANDS = (
     "bench",
     "regress",
     "plot",
+    "gallery",
 )
 
 

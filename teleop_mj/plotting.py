@@ -262,13 +262,29 @@ def comparison_figure(runs: list[tuple[Mapping[str, np.ndarray], RunInfo]], *,
     return fig
 
 
-def save(fig, path: str | Path, *, dpi: int = DPI) -> Path:
-    """Write ``fig`` as a PNG at ``dpi`` and close it."""
+def save(fig, path: str | Path, *, dpi: int = DPI, colours: int | None = 64) -> Path:
+    """Write ``fig`` as a PNG at ``dpi`` and close it.
+
+    Args:
+        colours: quantise to a palette of this many colours (Pillow, a matplotlib dependency): line plots
+            look the same and the file is 3-4 times smaller. None keeps full RGBA.
+    """
+    import io
+
     plt = _pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, metadata={"Software": None})
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
     plt.close(fig)
+    if colours is None:
+        path.write_bytes(buf.getvalue())
+        return path
+    from PIL import Image
+
+    buf.seek(0)
+    with Image.open(buf) as img:
+        img.convert("RGB").quantize(colors=colours, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
     return path
 
 
