@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -76,7 +76,19 @@ class Simulation:
         self.ch_sm = channel.create(e.channel, delay=line_delay, idle=self.coupling.idle_slave, rng=self.rng_channel)
         self._ran = False
 
-    def run(self) -> Result:
+    def run(self, *, on_block: Callable[[int, int, list], None] | None = None, block_steps: int = 0) -> Result:
+        """Simulate to the end (or to divergence).
+
+        Args:
+            on_block: optional hook, called as ``on_block(k0, k1, rows)`` each time samples ``k0 .. k1-1``
+                are done: every ``block_steps`` samples and once for the last (possibly partial) block,
+                also when the run diverges. ``rows`` is the loop's list of per-sample tuples in
+                :data:`BASE_SIGNALS` order (read it, do not modify it). Its time counts in ``us_per_step``.
+                None (default): the loop is exactly the plain loop, with no per-block work at all.
+            block_steps: samples per block (>= 1) when ``on_block`` is given.
+        """
+        if on_block is not None and block_steps < 1:
+            raise ValueError(f"block_steps: must be >= 1 with on_block (got {block_steps})")
         if self._ran:
             raise RuntimeError("a Simulation runs once; build a new one")
         self._ran = True
@@ -117,8 +129,9 @@ class Simulation:
         vm_prev, vs_prev = v_m, v_s
         inv_dt = 1.0 / dt
 
+        ks = range(steps) if on_block is None else _blocks(steps, block_steps, on_block, rows)
         t0 = time.perf_counter()
-        for k in range(steps):
+        for k in ks:
             x_m = qpos[iqm]
             x_s = qpos[iqs]
             v_m = qvel[idm]
@@ -148,6 +161,8 @@ class Simulation:
                     and -fbound < tau_m < fbound and -fbound < tau_s < fbound and -fbound < f_h < fbound):
                 reason = f"diverged at t = {k * dt:.4f} s (sample {k}): left sim.bound / sim.force_bound"
                 break
+        if on_block is not None and reason != "completed":  # the block cut short by the divergence
+            on_block((len(rows) - 1) // block_steps * block_steps, len(rows), rows)
         loop_time = time.perf_counter() - t0
         n = len(rows)
         if reason == "completed" and plant.bad_qacc():
@@ -172,6 +187,14 @@ class Simulation:
         metrics["us_per_step"] = loop_time / max(n, 1) * 1e6
         timing = {"loop_s": loop_time, "collect_s": time.perf_counter() - t1}
         return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
+
+
+def _blocks(steps: int, block_steps: int, on_block: Callable[[int, int, list], None], rows: list) -> Iterator[int]:
+    """``range(steps)``, calling ``on_block(k0, k1, rows)`` when the loop asks for the first sample after a
+    block (so the block's rows have been appended) and after the last one."""
+    for k0 in range(0, steps, block_steps):
+        yield from range(k0, min(k0 + block_steps, steps))
+        on_block(k0, len(rows), rows)
 
 
 def simulate(experiment: Experiment) -> Result:
