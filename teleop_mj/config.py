@@ -216,10 +216,16 @@ class SensorsConfig(Strict):
 
 
 class RecordingConfig(Strict):
-    """Rerun output. rerun: write ``recording.rrd``. connect: stream live to a viewer at this gRPC address."""
+    """Rerun output. rerun: write ``recording.rrd``. connect: stream live to a viewer at this gRPC address.
+
+    scene_rate: display rate of the 3D scene [Hz] (0: no 3D scene). stream_block: simulated time sent per
+    block when streaming live [s].
+    """
 
     rerun: bool = True
     connect: str | None = None
+    scene_rate: NonNegative = 50.0
+    stream_block: Positive = 0.2
 
 
 class Experiment(Strict):

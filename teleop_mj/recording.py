@@ -7,16 +7,39 @@ seed's plots (positions with the reference, velocities, forces, actuator forces,
 architecture has them, waves and energies) is stored in the file.
 
 Entity paths: ``plots/<panel>/<signal>``; the panel of a signal follows its name (:func:`panel_of`).
+
+3D scene (:mod:`teleop_mj.scene`): the MuJoCo geometry of every body is logged once, static, at
+``scene/<body>/<geom>`` (boxes, capsules, ... from ``model.geom_*``); the moving bodies get a temporal
+``Transform3D`` at ``scene/<body>`` (``scene/master``, ``scene/slave``; the wall's is static) at the
+display rate ``recording.scene_rate`` [Hz] (default 50, not every physics step), sent as columns from
+the finished trace, with the forces ``f_h`` and ``f_e`` as arrows (``scene/master/f_h``,
+``scene/slave/f_e``, :data:`FORCE_SCALE` m per N). A ``Spatial3DView`` of ``scene`` sits next to the plots.
+
+Live streaming (:class:`LiveStream`): during a run, blocks of samples (``recording.stream_block`` [s] of
+simulated time each) are sent to a viewer through the loop's ``on_block`` hook; the signals the loop
+does not hold yet (the coupling's waves and energies, the sensor estimates), the metrics and the config
+follow when the run ends.
 """
 from __future__ import annotations
 
 import json
+import os
+import socket
+import sys
+import urllib.parse
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
-__all__ = ["PANELS", "panel_of", "entity_of", "write_rrd", "blueprint"]
+from teleop_mj.errors import InputError
+from teleop_mj.scene import FORCES as _FORCES
+
+__all__ = ["PANELS", "FORCE_SCALE", "panel_of", "entity_of", "write_rrd", "blueprint", "send_scene",
+           "normalise_address", "has_display", "LiveStream"]
+
+#: Length of the force arrows in the 3D scene per newton [m/N] (30 N -> 0.15 m).
+FORCE_SCALE = 0.005
 
 #: Panel id -> title, in display order.
 PANELS = {
@@ -60,18 +83,166 @@ def entity_of(name: str) -> str:
     return f"plots/{panel_of(name)}/{name}"
 
 
-def blueprint(panels: Iterable[str], *, title: str = "teleop-mj"):
-    """Time-series views for the given panels, with the config and metrics beside them."""
+def blueprint(panels: Iterable[str], *, title: str = "teleop-mj", scene: bool = False):
+    """Time-series views for the given panels, with the 3D scene (if ``scene``), config and metrics beside them."""
     import rerun.blueprint as rrb
 
     views = [rrb.TimeSeriesView(origin=f"plots/{p}", name=PANELS[p]) for p in PANELS if p in set(panels)]
-    side = rrb.Vertical(
-        rrb.TextDocumentView(origin="metrics", name="Metrics"),
-        rrb.TextDocumentView(origin="config", name="Config"),
-    )
+    docs = [rrb.TextDocumentView(origin="metrics", name="Metrics"), rrb.TextDocumentView(origin="config", name="Config")]
+    if scene:
+        eye = rrb.EyeControls3D(position=(0.45, -1.5, 0.8), look_target=(0.45, 0.2, 0.0), eye_up=(0.0, 0.0, 1.0))
+        side = rrb.Vertical(rrb.Spatial3DView(origin="scene", name="Scene 3D", eye_controls=eye), rrb.Tabs(*docs),
+                            row_shares=[3, 2])
+        shares = [3, 2]
+    else:
+        side = rrb.Vertical(*docs)
+        shares = [3, 1]
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Grid(*views, grid_columns=2 if len(views) > 3 else 1), side, column_shares=[3, 1]),
+        rrb.Horizontal(rrb.Grid(*views, grid_columns=2 if len(views) > 3 else 1), side, column_shares=shares),
         rrb.TimePanel(state="collapsed"),
+    )
+
+
+def _xyzw(quat) -> tuple[float, float, float, float]:
+    """MuJoCo (w, x, y, z) -> Rerun (x, y, z, w)."""
+    return (quat[1], quat[2], quat[3], quat[0])
+
+
+def _rotate(quat, v) -> np.ndarray:
+    """Rotate vector v (3,) by the unit quaternion (w, x, y, z)."""
+    w, x, y, z = quat
+    r = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+    return r @ np.asarray(v, dtype=float)
+
+
+def _shape(shape):
+    """The Rerun archetype of one geom, in its body's frame."""
+    import rerun as rr
+
+    colors = [tuple(int(round(255 * c)) for c in shape.rgba)]
+    quats = [_xyzw(shape.quat)]
+    solid = rr.components.FillMode.Solid
+    r, h = shape.size[0], shape.size[1]
+    if shape.kind == "box":
+        return rr.Boxes3D(half_sizes=[shape.size], centers=[shape.pos], quaternions=quats, colors=colors, fill_mode=solid)
+    if shape.kind == "plane":  # MuJoCo planes are infinite; draw the rendered extent as a thin slab
+        half = (shape.size[0], shape.size[1], 0.0005)
+        return rr.Boxes3D(half_sizes=[half], centers=[shape.pos], quaternions=quats, colors=colors, fill_mode=solid)
+    if shape.kind == "capsule":  # MuJoCo: centred, along local z; Rerun: from its translation along +z
+        start = np.asarray(shape.pos) - _rotate(shape.quat, (0.0, 0.0, h))
+        return rr.Capsules3D(lengths=[2 * h], radii=[r], translations=[start], quaternions=quats, colors=colors)
+    if shape.kind == "cylinder":
+        return rr.Cylinders3D(lengths=[2 * h], radii=[r], centers=[shape.pos], quaternions=quats, colors=colors,
+                              fill_mode=solid)
+    return rr.Ellipsoids3D(half_sizes=[(r, r, r)], centers=[shape.pos], colors=colors, fill_mode=solid)
+
+
+def _send_scene_static(rec, scene, signals_present: Iterable[str]) -> None:
+    """Geometry (static), fixed bodies' transforms (static), force-arrow styling (static)."""
+    import rerun as rr
+
+    present = set(signals_present)
+    rec.log("scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for body in scene.bodies:
+        path = f"scene/{body.name}"
+        for shape in body.shapes:
+            rec.log(f"{path}/{shape.name}", _shape(shape), static=True)
+        if body.joint is None or body.joint not in present:
+            rec.log(path, rr.Transform3D(translation=body.pos, quaternion=_xyzw(body.quat)), static=True)
+            continue
+        force = _FORCES.get(body.joint)
+        if force in present:
+            top = max(s.top for s in body.shapes) + 0.03
+            colour = tuple(int(round(255 * c)) for c in body.shapes[0].rgba[:3])
+            rec.log(f"{path}/{force}", rr.Arrows3D.from_fields(origins=[(0.0, 0.0, top)], colors=[colour],
+                                                               radii=0.006, labels=[force]), static=True)
+
+
+def _send_scene_frames(rec, scene, t: np.ndarray, signals: dict[str, np.ndarray], idx: np.ndarray) -> int:
+    """Transforms and force arrows of the moving bodies at the samples ``idx`` of ``t``; returns frames sent."""
+    import rerun as rr
+
+    if idx.size == 0:
+        return 0
+    times = [rr.TimeColumn("sim_time", duration=t[idx])]
+    for body in scene.bodies:
+        if body.joint is None or body.joint not in signals:
+            continue
+        path = f"scene/{body.name}"
+        translation = body.positions(np.asarray(signals[body.joint])[idx])
+        extra = {}
+        if tuple(body.quat) != (1.0, 0.0, 0.0, 0.0):  # a translation row resets the rotation: repeat it
+            extra["quaternion"] = np.repeat([_xyzw(body.quat)], idx.size, axis=0)
+        rec.send_columns(path, indexes=times, columns=rr.Transform3D.columns(translation=translation, **extra))
+        force = _FORCES.get(body.joint)
+        if force in signals:
+            vectors = np.asarray(signals[force])[idx, None] * FORCE_SCALE * np.asarray(body.axis)[None, :]
+            rec.send_columns(f"{path}/{force}", indexes=times, columns=rr.Arrows3D.columns(vectors=vectors))
+    return int(idx.size)
+
+
+def send_scene(rec, scene, signals: dict[str, np.ndarray], *, rate: float) -> int:
+    """Log the 3D scene of a finished trace to ``rec``: geometry once, transforms at ``rate`` [Hz].
+
+    Args:
+        scene: from :func:`teleop_mj.scene.from_experiment`.
+        signals: the trace; ``t`` [s] and the joint signals (``x_m``, ``x_s`` [m]), forces ``f_h``, ``f_e`` [N].
+        rate: display rate [Hz] (> 0).
+
+    Returns:
+        The number of frames (transform rows per moving body).
+    """
+    from teleop_mj.scene import display_indices
+
+    t = np.asarray(signals["t"], dtype=float)
+    _send_scene_static(rec, scene, signals)
+    if t.size < 2:
+        return 0
+    return _send_scene_frames(rec, scene, t, signals, display_indices(t.size, float(t[1] - t[0]), rate))
+
+
+def _style(rec, sig: str) -> None:
+    import rerun as rr
+
+    rec.log(entity_of(sig), rr.SeriesLines(names=sig, colors=[_COLOURS[sig]] if sig in _COLOURS else None),
+            static=True)
+
+
+def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True) -> set[str]:
+    """Every 1-D series of the trace (but ``skip``) as one column each; returns the panels used."""
+    import rerun as rr
+
+    t = np.asarray(signals["t"], dtype=float)
+    times = [rr.TimeColumn("sim_time", duration=t)]
+    skip = set(skip)
+    panels = set()
+    for sig, values in signals.items():
+        if sig == "t":
+            continue
+        values = np.asarray(values, dtype=float)
+        if values.shape != t.shape:
+            continue  # not a time series
+        panels.add(panel_of(sig))
+        if sig in skip:
+            continue
+        if style:
+            _style(rec, sig)
+        rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=values))
+    return panels
+
+
+def _send_documents(rec, config_yaml: str, metrics: dict) -> None:
+    import rerun as rr
+
+    rec.log("config", rr.TextDocument(config_yaml, media_type=rr.MediaType.TEXT), static=True)
+    rec.log(
+        "metrics",
+        rr.TextDocument(json.dumps(metrics, indent=2, default=str), media_type=rr.MediaType.TEXT),
+        static=True,
     )
 
 
@@ -83,14 +254,19 @@ def write_rrd(
     metrics: dict,
     name: str = "teleop-mj",
     connect: str | None = None,
+    scene=None,
+    scene_rate: float = 50.0,
 ) -> Path:
-    """Write a recording of a finished trace to ``path`` (and stream it to ``connect`` if given).
+    """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given).
 
     Args:
         signals: name -> (n,) array; must contain ``t`` [s].
         config_yaml: the resolved config, stored as a static text document at ``config``.
         metrics: stored as JSON at ``metrics``.
-        connect: gRPC address of a running viewer (e.g. ``rerun+http://127.0.0.1:9876/proxy``).
+        connect: gRPC address of a running viewer (e.g. ``rerun+http://127.0.0.1:9876/proxy``), sent the
+            whole recording at the end (see :class:`LiveStream` for streaming during the run).
+        scene: the run's :class:`~teleop_mj.scene.Scene`; None: no 3D view.
+        scene_rate: display rate of the 3D scene [Hz].
     """
     import rerun as rr
 
@@ -100,27 +276,153 @@ def write_rrd(
     if connect:
         sinks.append(rr.GrpcSink(connect))
     rec.set_sinks(*sinks)
-    t = np.asarray(signals["t"], dtype=float)
-    times = [rr.TimeColumn("sim_time", duration=t)]
-    panels = set()
-    for sig, values in signals.items():
-        if sig == "t":
-            continue
-        values = np.asarray(values, dtype=float)
-        if values.shape != t.shape:
-            continue  # not a time series
-        entity = entity_of(sig)
-        panels.add(panel_of(sig))
-        style = rr.SeriesLines(names=sig, colors=[_COLOURS[sig]] if sig in _COLOURS else None)
-        rec.log(entity, style, static=True)
-        rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values))
-    rec.log("config", rr.TextDocument(config_yaml, media_type=rr.MediaType.TEXT), static=True)
-    rec.log(
-        "metrics",
-        rr.TextDocument(json.dumps(metrics, indent=2, default=str), media_type=rr.MediaType.TEXT),
-        static=True,
-    )
-    rec.send_blueprint(blueprint(panels, title=name))
+    panels = _send_series(rec, signals)
+    _send_documents(rec, config_yaml, metrics)
+    if scene is not None:
+        send_scene(rec, scene, signals, rate=scene_rate)
+    rec.send_blueprint(blueprint(panels, title=name, scene=scene is not None))
     rec.flush()
     rec.disconnect()
     return path
+
+
+# --------------------------------------------------------------------------------------------------------
+# Live streaming
+
+_SCHEMES = ("rerun", "rerun+http", "rerun+https")
+
+
+def normalise_address(address: str | int) -> str:
+    """A viewer address as a gRPC URL: ``9876`` or ``host:9876`` -> ``rerun+http://host:9876/proxy``.
+
+    Raises:
+        InputError: not a port, ``host:port`` or a ``rerun://``/``rerun+http(s)://`` URL.
+    """
+    text = str(address).strip()
+    if text.isdigit():
+        text = f"rerun+http://127.0.0.1:{text}/proxy"
+    elif "://" not in text:
+        text = f"rerun+http://{text}/proxy"
+    parts = urllib.parse.urlsplit(text)
+    try:
+        port = parts.port
+    except ValueError:
+        port = -1
+    if parts.scheme not in _SCHEMES or not parts.hostname or port == -1:
+        raise InputError(f"--connect {address!r}: expected a port, HOST:PORT or rerun+http://HOST:PORT/proxy")
+    return text
+
+
+def _host_port(url: str) -> tuple[str, int]:
+    parts = urllib.parse.urlsplit(url)
+    return parts.hostname, parts.port or (443 if parts.scheme == "rerun+https" else 9876)
+
+
+def has_display() -> bool:
+    """True where a native viewer window can open (macOS, Windows, or X11/Wayland with a display set)."""
+    return sys.platform in ("darwin", "win32") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class LiveStream:
+    """Streams a run to a Rerun viewer while it runs, a block of samples at a time.
+
+    Use it as the simulation loop's hook: ``sim.run(on_block=live, block_steps=live.block_steps)``, then
+    ``live.finish(...)`` with the finished trace. Each block costs one array conversion and one
+    ``send_columns`` per signal (the SDK sends in the background), so the loop is slowed by a few percent
+    at most (``teleop-mj bench`` reports the plain loop).
+
+    Args:
+        address: the viewer's gRPC address (see :func:`normalise_address`); checked to be listening now.
+        experiment: the resolved experiment (name = recording id, dt, ``recording.stream_block`` [s],
+            ``recording.scene_rate`` [Hz]).
+        x_ref: (steps,) the operator's reference [m], known before the run, or None.
+        extra: names of the signals that will only exist at the end (the coupling's), for the layout.
+        spawn: start a native viewer instead of connecting (needs a display).
+
+    Raises:
+        InputError: nothing listens at ``address``, or ``spawn`` without a display.
+    """
+
+    def __init__(self, address: str | None = None, *, experiment, x_ref: np.ndarray | None = None,
+                 extra: Iterable[str] = (), spawn: bool = False, timeout: float = 2.0) -> None:
+        import rerun as rr
+
+        from teleop_mj.scene import from_experiment
+        from teleop_mj.sim import BASE_SIGNALS
+
+        if spawn and not has_display():
+            raise InputError("--spawn: no display here (DISPLAY and WAYLAND_DISPLAY are unset); start a viewer "
+                             "elsewhere and pass --connect ADDRESS, or open recording.rrd later")
+        self.url = None if spawn else normalise_address(address if address is not None else 9876)
+        if self.url is not None:
+            host, port = _host_port(self.url)
+            try:
+                socket.create_connection((host, port), timeout=timeout).close()
+            except OSError as exc:
+                raise InputError(f"--connect {address}: no Rerun viewer or server listening at {host}:{port} "
+                                 f"({exc.strerror or exc})") from None
+        self.names = BASE_SIGNALS
+        self.dt = experiment.sim.dt
+        rec_cfg = experiment.recording
+        self.block_steps = max(1, int(round(rec_cfg.stream_block / self.dt)))
+        self.scene_rate = rec_cfg.scene_rate
+        self.scene = from_experiment(experiment) if self.scene_rate > 0 else None
+        self.x_ref = None if x_ref is None else np.asarray(x_ref, dtype=float)
+        self.blocks = 0
+        self.frames = 0
+        self._rec = rec = rr.RecordingStream("teleop-mj", recording_id=experiment.name, send_properties=False)
+        if spawn:
+            rec.spawn(connect=True)
+        else:
+            rec.set_sinks(rr.GrpcSink(self.url))
+        streamed = list(self.names) + (["x_ref"] if self.x_ref is not None else [])
+        for sig in streamed:
+            _style(rec, sig)
+        if self.scene is not None:
+            _send_scene_static(rec, self.scene, streamed)
+        panels = {panel_of(n) for n in streamed} | {panel_of(n) for n in extra}
+        rec.send_blueprint(blueprint(panels, title=experiment.name, scene=self.scene is not None))
+
+    def __call__(self, k0: int, k1: int, rows: list) -> None:
+        """Send samples ``k0 .. k1-1`` (``rows[k0:k1]``, tuples in ``BASE_SIGNALS`` order)."""
+        import rerun as rr
+
+        if k1 <= k0:
+            return
+        block = np.array(rows[k0:k1], dtype=float).reshape(k1 - k0, len(self.names))
+        t = np.arange(k0, k1) * self.dt
+        times = [rr.TimeColumn("sim_time", duration=t)]
+        rec = self._rec
+        for j, sig in enumerate(self.names):
+            rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=block[:, j]))
+        if self.x_ref is not None:
+            rec.send_columns(entity_of("x_ref"), indexes=times, columns=rr.Scalars.columns(scalars=self.x_ref[k0:k1]))
+        if self.scene is not None:
+            from teleop_mj.scene import display_indices
+
+            idx = display_indices(k1, self.dt, self.scene_rate, start=k0) - k0
+            cols = {sig: block[:, j] for j, sig in enumerate(self.names)}
+            self.frames += _send_scene_frames(rec, self.scene, t, cols, idx)
+        self.blocks += 1
+
+    def finish(self, signals: dict[str, np.ndarray], *, config_yaml: str, metrics: dict,
+               timeout: float = 10.0) -> None:
+        """Send what the loop did not have (the coupling's and sensors' signals), the config and metrics;
+        flush (at most ``timeout`` [s]) and close."""
+        streamed = set(self.names) | ({"x_ref"} if self.x_ref is not None else set())
+        try:
+            _send_series(self._rec, signals, skip=streamed)
+            _send_documents(self._rec, config_yaml, metrics)
+            self._rec.flush(timeout_sec=timeout)
+        finally:
+            self.close()
+
+    def flush(self, timeout: float = 10.0) -> None:
+        """Block until what was sent so far has left for the viewer (at most ``timeout`` [s])."""
+        self._rec.flush(timeout_sec=timeout)
+
+    def close(self) -> None:
+        """Disconnect (idempotent)."""
+        if self._rec is not None:
+            self._rec.disconnect()
+            self._rec = None

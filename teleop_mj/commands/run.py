@@ -27,44 +27,78 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config name>/)")
     p.add_argument("--no-rrd", action="store_true", help="skip the Rerun recording")
     p.add_argument("--connect", default=None, metavar="ADDRESS",
-                   help="also stream the recording to a running Rerun viewer (gRPC address)")
+                   help="stream the run live to a running Rerun viewer (gRPC address, HOST:PORT or PORT)")
+    p.add_argument("--spawn", action="store_true", help="start a Rerun viewer and stream the run live to it "
+                   "(needs a display)")
     p.add_argument("--plot", action="store_true",
                    help="also draw the run's PNG figures into the output directory (needs matplotlib)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
 
 
-def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None) -> dict[str, float]:
-    """Write the run's files into ``out_dir`` atomically; returns write timings [s]."""
+def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None,
+                  live=None) -> dict[str, float]:
+    """Write the run's files into ``out_dir`` atomically; returns write timings [s].
+
+    Args:
+        connect: send the whole recording to this viewer address at the end (when not streamed live).
+        live: the :class:`~teleop_mj.recording.LiveStream` the run was streamed to; it is sent the rest
+            of the recording (the signals the loop did not hold, config, metrics) and closed.
+    """
     exp = result.experiment
     timing = {}
-    with staged(out_dir) as tmp:
-        t0 = time.perf_counter()
-        np.savez(tmp / "trace.npz", **result.signals)
-        metrics = dict(result.metrics)
-        metrics["reason"] = result.reason
-        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        yaml_text = config.to_yaml(exp)
-        (tmp / "config.yaml").write_text(yaml_text)
-        timing["files_s"] = time.perf_counter() - t0
-        if rrd and exp.recording.rerun:
-            from teleop_mj.recording import write_rrd
-
+    try:
+        with staged(out_dir) as tmp:
             t0 = time.perf_counter()
-            write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
-                      name=exp.name, connect=connect or exp.recording.connect)
-            timing["rrd_s"] = time.perf_counter() - t0
+            np.savez(tmp / "trace.npz", **result.signals)
+            metrics = dict(result.metrics)
+            metrics["reason"] = result.reason
+            (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+            yaml_text = config.to_yaml(exp)
+            (tmp / "config.yaml").write_text(yaml_text)
+            timing["files_s"] = time.perf_counter() - t0
+            if rrd and exp.recording.rerun:
+                from teleop_mj import scene
+                from teleop_mj.recording import write_rrd
+
+                t0 = time.perf_counter()
+                rate = exp.recording.scene_rate
+                write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
+                          name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
+                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0)
+                timing["rrd_s"] = time.perf_counter() - t0
+        if live is not None:
+            t0 = time.perf_counter()
+            live.finish(result.signals, config_yaml=yaml_text, metrics=metrics)
+            timing["live_s"] = time.perf_counter() - t0
+    finally:
+        if live is not None:
+            live.close()
     return timing
 
 
 def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, rrd: bool = True,
-                   connect: str | None = None):
-    from teleop_mj.sim import simulate
+                   connect: str | None = None, spawn: bool = False):
+    """Load, simulate (streaming live to ``connect``/a spawned viewer if asked) and write one experiment."""
+    from teleop_mj.sim import Simulation
 
     exp = config.load(path, overrides)
     out = out if out is not None else default_out(exp.name)
-    result = simulate(exp)
-    timing = write_outputs(out, result, rrd=rrd, connect=connect)
+    address = connect or exp.recording.connect
+    sim = Simulation(exp)
+    live = None
+    if address or spawn:
+        from teleop_mj.recording import LiveStream
+
+        live = LiveStream(address, experiment=exp, x_ref=sim.operator.x_ref, extra=sim.coupling.signal_names,
+                          spawn=spawn)
+    try:
+        result = sim.run() if live is None else sim.run(on_block=live, block_steps=live.block_steps)
+    except BaseException:
+        if live is not None:
+            live.close()
+        raise
+    timing = write_outputs(out, result, rrd=rrd, live=live)
     return result, out, timing
 
 
@@ -86,7 +120,7 @@ def _main(args: argparse.Namespace) -> int:
             print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
             return 1
     result, out, timing = run_experiment(args.config, args.overrides, args.out, rrd=not args.no_rrd,
-                                         connect=args.connect)
+                                         connect=args.connect, spawn=args.spawn)
     if not args.quiet:
         m = result.metrics
         arch = result.experiment.architecture.type
