@@ -225,7 +225,7 @@ class RecordingConfig(Strict):
     rerun: bool = True
     connect: str | None = None
     scene_rate: NonNegative = 50.0
-    stream_block: Positive = 0.2
+    stream_block: Positive = 0.5
 
 
 class Experiment(Strict):

@@ -327,15 +327,16 @@ class LiveStream:
     """Streams a run to a Rerun viewer while it runs, a block of samples at a time.
 
     Use it as the simulation loop's hook: ``sim.run(on_block=live, block_steps=live.block_steps)``, then
-    ``live.finish(...)`` with the finished trace. Each block costs one array conversion and one
-    ``send_columns`` per signal (the SDK sends in the background), so the loop is slowed by a few percent
-    at most (``teleop-mj bench`` reports the plain loop).
+    ``live.finish(...)`` with the finished trace. The hook only queues ``(k0, k1)``: a sender thread turns
+    ``rows[k0:k1]`` into columns and sends them (the Rerun SDK encodes and sends outside the GIL), so the
+    loop itself pays about a microsecond per block. When the sender falls behind, it merges the queued
+    blocks into one send.
 
     Args:
         address: the viewer's gRPC address (see :func:`normalise_address`); checked to be listening now.
         experiment: the resolved experiment (name = recording id, dt, ``recording.stream_block`` [s],
             ``recording.scene_rate`` [Hz]).
-        x_ref: (steps,) the operator's reference [m], known before the run, or None.
+        x_ref: (steps,) the operator's reference [m], known before the run (sent whole at once), or None.
         extra: names of the signals that will only exist at the end (the coupling's), for the layout.
         spawn: start a native viewer instead of connecting (needs a display).
 
@@ -345,6 +346,9 @@ class LiveStream:
 
     def __init__(self, address: str | None = None, *, experiment, x_ref: np.ndarray | None = None,
                  extra: Iterable[str] = (), spawn: bool = False, timeout: float = 2.0) -> None:
+        import queue
+        import threading
+
         import rerun as rr
 
         from teleop_mj.scene import from_experiment
@@ -368,8 +372,9 @@ class LiveStream:
         self.scene_rate = rec_cfg.scene_rate
         self.scene = from_experiment(experiment) if self.scene_rate > 0 else None
         self.x_ref = None if x_ref is None else np.asarray(x_ref, dtype=float)
-        self.blocks = 0
-        self.frames = 0
+        self.blocks = 0  # blocks handed over by the loop
+        self.sends = 0  # sends made by the sender thread (fewer than blocks when it merged some)
+        self.frames = 0  # 3D frames sent
         self._rec = rec = rr.RecordingStream("teleop-mj", recording_id=experiment.name, send_properties=False)
         if spawn:
             rec.spawn(connect=True)
@@ -382,9 +387,49 @@ class LiveStream:
             _send_scene_static(rec, self.scene, streamed)
         panels = {panel_of(n) for n in streamed} | {panel_of(n) for n in extra}
         rec.send_blueprint(blueprint(panels, title=experiment.name, scene=self.scene is not None))
+        if self.x_ref is not None:  # known in advance: one send, and the viewer shows where the run is going
+            times = [rr.TimeColumn("sim_time", duration=np.arange(self.x_ref.size) * self.dt)]
+            rec.send_columns(entity_of("x_ref"), indexes=times, columns=rr.Scalars.columns(scalars=self.x_ref))
+        self._rows: list | None = None
+        self._handed = 0  # samples handed over by the loop
+        self._sent = 0  # samples sent (or skipped after an error)
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._sender, name="teleop-mj-live", daemon=True)
+        self._thread.start()
 
     def __call__(self, k0: int, k1: int, rows: list) -> None:
-        """Send samples ``k0 .. k1-1`` (``rows[k0:k1]``, tuples in ``BASE_SIGNALS`` order)."""
+        """The loop's hook: samples ``k0 .. k1-1`` (``rows[k0:k1]``, tuples in ``BASE_SIGNALS`` order) are done."""
+        self._rows = rows  # the loop only appends to it; the sender reads the finished slice
+        self._handed = k1
+        self._queue.put((k0, k1))
+        self.blocks += 1
+
+    def _sender(self) -> None:
+        import queue
+
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            k0, k1 = item
+            try:  # merge whatever queued up meanwhile (contiguous by construction)
+                while True:
+                    nxt = self._queue.get_nowait()
+                    if nxt is None:
+                        self._queue.put(None)
+                        break
+                    k1 = nxt[1]
+            except queue.Empty:
+                pass
+            if self._error is None:
+                try:
+                    self._send(k0, k1, self._rows)
+                except BaseException as exc:  # reported by finish(); the run itself goes on
+                    self._error = exc
+            self._sent = k1
+
+    def _send(self, k0: int, k1: int, rows: list) -> None:
         import rerun as rr
 
         if k1 <= k0:
@@ -395,22 +440,33 @@ class LiveStream:
         rec = self._rec
         for j, sig in enumerate(self.names):
             rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=block[:, j]))
-        if self.x_ref is not None:
-            rec.send_columns(entity_of("x_ref"), indexes=times, columns=rr.Scalars.columns(scalars=self.x_ref[k0:k1]))
         if self.scene is not None:
             from teleop_mj.scene import display_indices
 
             idx = display_indices(k1, self.dt, self.scene_rate, start=k0) - k0
             cols = {sig: block[:, j] for j, sig in enumerate(self.names)}
             self.frames += _send_scene_frames(rec, self.scene, t, cols, idx)
-        self.blocks += 1
+        self.sends += 1
+
+    def _drain(self) -> None:
+        """Wait until the sender has sent every queued block, and stop it."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
 
     def finish(self, signals: dict[str, np.ndarray], *, config_yaml: str, metrics: dict,
                timeout: float = 10.0) -> None:
         """Send what the loop did not have (the coupling's and sensors' signals), the config and metrics;
-        flush (at most ``timeout`` [s]) and close."""
+        flush (at most ``timeout`` [s]) and close.
+
+        Raises:
+            RuntimeError: sending a block failed (the cause is chained).
+        """
         streamed = set(self.names) | ({"x_ref"} if self.x_ref is not None else set())
         try:
+            self._drain()
+            if self._error is not None:
+                raise RuntimeError(f"live stream to {self.url or 'the spawned viewer'} failed") from self._error
             _send_series(self._rec, signals, skip=streamed)
             _send_documents(self._rec, config_yaml, metrics)
             self._rec.flush(timeout_sec=timeout)
@@ -418,11 +474,17 @@ class LiveStream:
             self.close()
 
     def flush(self, timeout: float = 10.0) -> None:
-        """Block until what was sent so far has left for the viewer (at most ``timeout`` [s])."""
-        self._rec.flush(timeout_sec=timeout)
+        """Block until the blocks handed over so far have been sent and have left (at most ``timeout`` [s])."""
+        import time
+
+        deadline = time.monotonic() + timeout
+        while self._sent < self._handed and self._thread.is_alive() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        self._rec.flush(timeout_sec=max(deadline - time.monotonic(), 0.1))
 
     def close(self) -> None:
-        """Disconnect (idempotent)."""
+        """Stop the sender and disconnect (idempotent)."""
+        self._drain()
         if self._rec is not None:
             self._rec.disconnect()
             self._rec = None

@@ -133,6 +133,9 @@ def _main(args: argparse.Namespace) -> int:
         for key in extra:
             print(f"  {key:<20} {_fmt(m[key])}")
         print(f"  wrote {out}/ (loop {result.timing['loop_s']:.3f} s, recording {timing.get('rrd_s', 0):.3f} s)")
+        if "live_s" in timing:
+            print(f"  streamed live to {args.connect or result.experiment.recording.connect or 'the spawned viewer'}"
+                  f" (final send {timing['live_s']:.3f} s)")
     if args.plot:
         paths = plotting.plot_run(out)
         if not args.quiet:
