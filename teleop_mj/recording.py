@@ -16,9 +16,10 @@ the finished trace, with the forces ``f_h`` and ``f_e`` as arrows (``scene/maste
 ``scene/slave/f_e``, :data:`FORCE_SCALE` m per N). A ``Spatial3DView`` of ``scene`` sits next to the plots.
 
 Live streaming (:class:`LiveStream`): during a run, blocks of samples (``recording.stream_block`` [s] of
-simulated time each) are sent to a viewer through the loop's ``on_block`` hook; the signals the loop
-does not hold yet (the coupling's waves and energies, the sensor estimates), the metrics and the config
-follow when the run ends.
+simulated time each) are handed over by the loop's ``on_block`` hook and sent to a viewer by a sender
+thread (base signals and the 3D scene; ``x_ref`` whole at the start); the signals the loop does not hold
+(the coupling's waves and energies, the sensor estimates), the metrics and the config follow when the
+run ends.
 """
 from __future__ import annotations
 
