@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
 import subprocess
 import time
@@ -101,8 +103,10 @@ def grpc_server(tmp_path: Path):
     port = _free_port()
     saved = tmp_path / "received.rrd"
     log = open(tmp_path / "server.log", "w")
+    # In its own session: the ``rerun`` entry point is a wrapper that starts the real binary as a child,
+    # so the whole process group (this fixture's, id = proc.pid) is stopped at the end.
     proc = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", str(saved)],
-                            stdout=log, stderr=subprocess.STDOUT)
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:
         if proc.poll() is not None:
@@ -114,18 +118,31 @@ def grpc_server(tmp_path: Path):
         except OSError:
             time.sleep(0.1)
     else:
-        proc.kill()
+        _stop(proc)
         pytest.skip("rerun gRPC server did not listen within 20 s")
     try:
         yield port, saved, proc
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        _stop(proc)
         log.close()
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Stop the server's process group (the wrapper and the binary it started): TERM, then KILL leftovers."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        return
+    try:
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        pass
+    time.sleep(0.3)
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)  # whatever of the group is still there
+    except ProcessLookupError:
+        pass
+    proc.wait(timeout=5)
 
 
 def _received(saved: Path, deadline_s: float = 10.0) -> dict[str, dict]:
