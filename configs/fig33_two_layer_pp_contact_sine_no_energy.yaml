@@ -1,4 +1,4 @@
-description: "Seed figure 33: two-layer Position-Position in contact at 0.8 m with no initial energy in the tanks; the passivity layer cuts the transparency demands (compare tau_* with tau_*_tl)."
+description: "Seed figure 33: two-layer Position-Position in contact at 0.8 m with no initial energy in the tanks; the passivity layer cuts the transparency demands (compare tau_* with tau_*_tl). The TLC gain alpha is raised to 20 so that the operator pays the energy fast enough to reach the wall (the seed adjusted its values per scenario)."
 extends: base/seed.yaml
 environment:
   type: wall
@@ -9,7 +9,7 @@ channel:
   delay: 10
 architecture:
   type: two_layer_pp
-  alpha: 0.1
+  alpha: 20.0  # the seed's 0.1 refills an empty tank at <= 0.05 N s/m: too slow to ever reach the wall in 20 s
   beta: 0.01
   h_d: 0.5
   h_m0: 0.0

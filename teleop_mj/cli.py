@@ -27,6 +27,8 @@ COMMANDS = (
     "sweep",
     "map",
     "bench_sweep",
+    "plot",
+    "gallery",
 )
 
 

@@ -321,5 +321,7 @@ def test_shipped_configs_name_their_seed_figure(path):
     fig = int(path.stem[3:5])
     assert 26 <= fig <= 35 and f"Seed figure {fig}" in exp.description
     a = exp.architecture
-    assert (a.alpha, a.beta, a.h_d, exp.channel.delay) == (0.1, 0.01, 0.5, 10)
+    # The seed's parameters; its no-energy runs (28, 33) need a faster tank level controller to get anywhere.
+    alpha = 20.0 if path.stem.endswith("no_energy") else 0.1
+    assert (a.alpha, a.beta, a.h_d, exp.channel.delay) == (alpha, 0.01, 0.5, 10)
     assert (exp.environment.stiffness, exp.environment.damping) == (200.0, 10.0)

@@ -5,7 +5,8 @@
     <body name="slave" pos="0 0 0">
       <inertial pos="0 0 0" mass="2" diaginertia="0.01 0.01 0.01"/>
       <joint name="x_s" type="slide" axis="1 0 0" damping="10"/>
-      <geom name="slave_body" type="box" size="0.06 0.06 0.06" rgba="0.9 0.5 0.2 1"/>
+      <!-- The body origin is the tip that touches the wall: the box sits behind it. -->
+      <geom name="slave_body" type="box" pos="-0.06 0 0" size="0.06 0.06 0.06" rgba="0.9 0.5 0.2 1"/>
       <site name="slave_tip" pos="0 0 0"/>
     </body>
   </worldbody>
