@@ -8,6 +8,9 @@ Writes into ``--out DIR`` (default ``runs/<input stem>/``):
   the input has true velocity/acceleration columns (simulated data), the RMSE of each estimator.
 * ``estimation.rrd``: Rerun recording with the seed's comparison plots (Figs. 7-9): filters vs the Euler
   baseline, predictors vs the Euler baseline, filter vs smoother, for velocity and acceleration.
+* with ``--plot``: the same comparisons as PNGs (:mod:`teleop_mj.estimation_plots`):
+  ``fig07_kalman_filter.png`` (kf, kf_ss, euler_lpf), ``fig08_kalman_predictor.png`` (kp, kp_ss, euler_lpf)
+  and ``fig09_kalman_smoother.png`` (kf, rts); velocity and acceleration over the whole log and its start.
 """
 from __future__ import annotations
 
@@ -22,7 +25,8 @@ from teleop_mj import estimation, logs
 from teleop_mj.outputs import default_out, staged
 from teleop_mj.errors import ConfigError
 
-__all__ = ["register", "run", "ESTIMATOR_NAMES", "compute_estimates", "write_rrd"]
+__all__ = ["register", "run", "ESTIMATOR_NAMES", "compute_estimates", "write_rrd", "position_unit",
+           "plotting_available"]
 
 #: Column-name prefixes of ``estimates.csv`` (docs/CONTRACT), in order.
 ESTIMATOR_NAMES = ("kf", "kf_ss", "kp", "kp_ss", "rts", "euler_lpf")
@@ -46,6 +50,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--cutoff", type=float, default=5.0, help="Euler baseline low-pass cutoff [Hz] (default 5)")
     p.add_argument("--keep-leading-zeros", action="store_true", help="do not drop leading all-zero rows")
     p.add_argument("--out", type=Path, help="output directory (default runs/<input stem>/)")
+    p.add_argument("--plot", action="store_true",
+                   help="also write fig07_kalman_filter.png, fig08_kalman_predictor.png, fig09_kalman_smoother.png")
+    p.add_argument("--unit", choices=("rad", "m"), default=None,
+                   help="position unit for the --plot axes (default m for x_m/x_s columns, else rad)")
     p.set_defaults(func=run)
 
 
@@ -111,7 +119,42 @@ def write_rrd(path: Path, t: np.ndarray, est: dict[str, np.ndarray], signals: lo
     rec.flush()
 
 
+def position_unit(column: str, unit: str | None = None) -> str:
+    """The position unit of a column for plot labels: ``unit`` if given, m for ``x_m``/``x_s``, else rad."""
+    if unit is not None:
+        return unit
+    return "m" if column in ("x_m", "x_s") else "rad"
+
+
+def _write_plots(tmp: Path, args: argparse.Namespace, sig: logs.Signals, est: dict[str, np.ndarray],
+                 model: estimation.ConstantAccelerationModel) -> list[Path]:
+    from teleop_mj import estimation_plots
+
+    subtitle = (f"{Path(args.input).name}, column {sig.names['position']}: {sig.t.size} samples, "
+                f"Ts = {sig.dt:g} s; q = {model.q:g}, R = {model.r:g}, P0 = {model.p0:g} I; "
+                f"euler_lpf cutoff {args.cutoff:g} Hz")
+    return estimation_plots.write_estimation_figures(
+        tmp, sig.t, est, velocity=sig.velocity, acceleration=sig.acceleration,
+        unit=position_unit(sig.names["position"], getattr(args, "unit", None)), subtitle=subtitle)
+
+
+def plotting_available() -> bool:
+    """True when matplotlib is importable; else print the error (for ``--plot``) and return False."""
+    import sys
+
+    from teleop_mj import plotting
+
+    try:
+        plotting._pyplot()
+    except ImportError as exc:
+        print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "plot", False) and not plotting_available():
+        return 1
     table = logs.read_table(args.input)
     cols = logs.resolve_columns(table, time=args.time, position=args.position, velocity=args.velocity,
                                 acceleration=args.acceleration)
@@ -155,9 +198,12 @@ def run(args: argparse.Namespace) -> int:
         np.savetxt(tmp / "estimates.csv", table_out, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
         (tmp / "estimation.json").write_text(json.dumps(report, indent=2) + "\n")
         write_rrd(tmp / "estimation.rrd", sig.t, est, sig)
+        pngs = []
+        if getattr(args, "plot", False):
+            pngs = [p.name for p in _write_plots(tmp, args, sig, est, model)]
     k = ss.gain
     print(f"estimate: {sig.t.size} samples, dt={sig.dt:g} s; K_inf=[{k[0]:.6g}, {k[1]:.6g}, {k[2]:.6g}]; "
-          f"wrote {out}/estimates.csv, estimation.json, estimation.rrd")
+          f"wrote {out}/estimates.csv, estimation.json, estimation.rrd" + "".join(f", {p}" for p in pngs))
     if rmse:
         for name in ESTIMATOR_NAMES:
             print(f"  {name:10s} " + "  ".join(f"{s}_rmse={v:.4g}" for s, v in rmse[name].items()))
