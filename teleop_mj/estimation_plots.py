@@ -332,6 +332,9 @@ def adaptive_figure(reg, result, *, gain: float, bound: float, ls_result=None,
     ax.plot(t, np.maximum(step, 1e-12), color=COLOURS["adaptive"], linewidth=0.8, label="Ts g |phi|²")
     ax.axhline(2.0, color="tab:red", linestyle="--", linewidth=1.0, label="stability bound 2")
     ax.set_yscale("log")
+    positive = step[step > 0]
+    if positive.size:  # the first samples (w = 0) would stretch the log axis over many decades
+        ax.set_ylim(max(float(np.percentile(positive, 2.0)) / 3.0, 1e-6), max(3.0 * float(positive.max()), 4.0))
     _style(ax, "step gain [-]")
     ax.set_xlabel("time t [s]", fontsize=8)
     ax.legend(**_LEGEND)
@@ -339,7 +342,9 @@ def adaptive_figure(reg, result, *, gain: float, bound: float, ls_result=None,
                            (np.abs(np.nan_to_num(result.trajectory, nan=np.inf)) > 1e8).any(axis=1))
     if blown.size:
         for a in axes[:, 0]:
-            a.axvline(t[blown[0]], color="tab:red", linewidth=1.0, linestyle=":")
+            a.axvline(t[blown[0]], color="tab:red", linewidth=1.0, linestyle=":",
+                      label="estimates blew up" if a is ax else None)
+        ax.legend(**_LEGEND)
     if result.diverged:
         verdict = "DIVERGED: " + result.reason
     else:

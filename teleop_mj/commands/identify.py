@@ -6,7 +6,14 @@ given without ``--position``. ``--cutoff HZ`` low-passes V and the regressors al
 
 Prints a table and writes ``identification.json`` into ``--out DIR`` (default ``runs/<input stem>/``) with,
 for each of ``ls``, ``rls``, ``adaptive``: ``k``, ``tau``, ``beta``, ``r2`` and ``nrmse`` of V (fit quality),
-plus ``diverged``, ``reason``, ``max_step_gain`` and ``violations`` for ``adaptive``.
+plus ``diverged``, ``reason``, ``max_step_gain`` and ``violations`` for ``adaptive``, and ``rls_forgetting``:
+RLS again with the forgetting factor ``--forgetting`` (default 0.999).
+
+``--plot`` also writes the seed's figures 10-13 as PNGs (:mod:`teleop_mj.estimation_plots`):
+``fig10_ls_fit.png`` (V measured vs ls prediction, and w vs the ls model's response to V),
+``fig11_rls.png``, ``fig12_adaptive.png`` (with the step gain against the stability bound and the
+divergence check) and ``fig13_rls_forgetting.png``: k(t) and tau(t). ``--reference K TAU`` adds dotted
+reference lines (e.g. the seed's ``15.226487 1.212946``).
 """
 from __future__ import annotations
 
@@ -49,14 +56,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="g as a fraction of the stability bound when --gain is not given (default 1e-3: a "
                         "memory of ~10^3 samples; near 1 the law tracks sample-to-sample noise)")
     p.add_argument("--normalized", action="store_true", help="normalised gradient law phi e/(1+|phi|^2)")
+    p.add_argument("--forgetting", type=float, default=0.999,
+                   help="forgetting factor of the extra RLS run rls_forgetting, 0 < lam < 1 (default 0.999)")
     p.add_argument("--keep-leading-zeros", action="store_true", help="do not drop leading all-zero rows")
     p.add_argument("--out", type=Path, help="output directory (default runs/<input stem>/)")
+    p.add_argument("--plot", action="store_true",
+                   help="also write fig10_ls_fit.png, fig11_rls.png, fig12_adaptive.png, fig13_rls_forgetting.png")
+    p.add_argument("--reference", type=float, nargs=2, metavar=("K", "TAU"), default=None,
+                   help="k and tau drawn as dotted reference lines in the --plot figures")
+    p.add_argument("--reference-name", default="reference", help="legend label of --reference (default reference)")
     p.set_defaults(func=run)
 
 
 def _check_options(args: argparse.Namespace) -> None:
     if not (0.0 < args.lam <= 1.0):
         raise ConfigError(f"--lam must be in (0, 1], got {args.lam!r}")
+    if not (0.0 < args.forgetting < 1.0):
+        raise ConfigError(f"--forgetting must be in (0, 1), got {args.forgetting!r}")
+    if args.reference is not None and not all(math.isfinite(v) and v > 0.0 for v in args.reference):
+        raise ConfigError(f"--reference K TAU must be finite numbers > 0, got {args.reference!r}")
     for name in ("q", "r", "p0", "delta"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0.0):
@@ -67,8 +85,28 @@ def _check_options(args: argparse.Namespace) -> None:
             raise ConfigError(f"--{name.replace('_', '-')} must be a finite number > 0, got {v!r}")
 
 
+def _write_plots(tmp: Path, args: argparse.Namespace, sig: logs.Signals, reg: idf.Regressors,
+                 results: dict[str, idf.IdentificationResult], *, gain: float, bound: float) -> list[Path]:
+    from teleop_mj import estimation_plots
+    from teleop_mj.commands.estimate import position_unit
+
+    source = sig.names.get("position") or sig.names.get("velocity")
+    unit = position_unit(source or "")
+    subtitle = (f"{Path(args.input).name}, {source} and {sig.names['voltage']}: {sig.t.size} samples, "
+                f"Ts = {sig.dt:g} s; {reg.description}")
+    reference = None if args.reference is None else (args.reference_name, *args.reference)
+    return estimation_plots.write_identification_figures(
+        tmp, reg, results, gain=gain, bound=bound, lam=args.lam, forgetting_lam=args.forgetting,
+        normalized=args.normalized, reference=reference, velocity_unit=f"{unit}/s", subtitle=subtitle)
+
+
 def run(args: argparse.Namespace) -> int:
     _check_options(args)
+    if args.plot:
+        from teleop_mj.commands.estimate import plotting_available
+
+        if not plotting_available():
+            return 1
     table = logs.read_table(args.input)
     use_velocity = args.velocity is not None and args.position is None
     cols = logs.resolve_columns(table, time=args.time, position=args.position, velocity=args.velocity,
@@ -95,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         "ls": idf.least_squares(reg.phi, reg.y),
         "rls": idf.recursive_least_squares(reg.phi, reg.y, lam=args.lam, delta=args.delta),
         "adaptive": idf.gradient_adaptive(reg.phi, reg.y, gain=gain, dt=reg.dt, normalized=args.normalized),
+        "rls_forgetting": idf.recursive_least_squares(reg.phi, reg.y, lam=args.forgetting, delta=args.delta),
     }
     report: dict[str, object] = {
         "input": str(args.input),
@@ -108,19 +147,23 @@ def run(args: argparse.Namespace) -> int:
     for name, res in results.items():
         report[name] = res.summary()
     report["rls"].update(lam=args.lam, delta=args.delta)  # type: ignore[union-attr]
+    report["rls_forgetting"].update(lam=args.forgetting, delta=args.delta)  # type: ignore[union-attr]
     report["adaptive"].update(gain=gain, normalized=args.normalized,  # type: ignore[union-attr]
                               gain_bound=bound)
 
     out = args.out if args.out is not None else default_out(Path(args.input).stem)
     with staged(out) as tmp:
         (tmp / "identification.json").write_text(json.dumps(report, indent=2) + "\n")
+        pngs = []
+        if args.plot:
+            pngs = [p.name for p in _write_plots(tmp, args, sig, reg, results, gain=gain, bound=bound)]
 
     print(f"identify: {sig.t.size} samples, dt={sig.dt:g} s, {reg.description}")
-    print(f"  {'method':10s} {'k':>12s} {'tau [s]':>12s} {'R^2':>9s} {'NRMSE':>9s}  note")
+    print(f"  {'method':14s} {'k':>12s} {'tau [s]':>12s} {'R^2':>9s} {'NRMSE':>9s}  note")
     for name, res in results.items():
         note = ("DIVERGED: " + res.reason) if res.diverged else ""
         if name == "adaptive":
             note = f"g={gain:.4g} " + note
-        print(f"  {name:10s} {res.k:12.6g} {res.tau:12.6g} {res.r2:9.4f} {res.nrmse:9.4f}  {note}".rstrip())
-    print(f"wrote {out}/identification.json")
+        print(f"  {name:14s} {res.k:12.6g} {res.tau:12.6g} {res.r2:9.4f} {res.nrmse:9.4f}  {note}".rstrip())
+    print(f"wrote {out}/identification.json" + "".join(f", {p}" for p in pngs))
     return 0
