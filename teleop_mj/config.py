@@ -79,7 +79,8 @@ class SimConfig(Strict):
         substeps: MuJoCo steps per control sample (physics step = dt / substeps).
         integrator: MuJoCo integrator.
         bound: divergence bound on |x_m|, |x_s| [m]; beyond it (or non-finite) the run stops, ``stable`` false.
-        force_bound: divergence bound on |f_h|, |f_e|, |tau_m|, |tau_s| [N].
+        force_bound: divergence bound on the actuator forces |tau_m|, |tau_s| [N] (the operator and wall
+            forces follow from the positions, which ``bound`` covers).
     """
 
     dt: Positive = 0.001
@@ -343,7 +344,7 @@ class RecordingConfig(Strict):
 class Experiment(Strict):
     """A whole experiment. ``architecture`` is validated by the registered model of its ``type``."""
 
-    name: str = "experiment"
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")] = "experiment"  # names runs/<name>/
     description: str = ""
     sim: SimConfig = SimConfig()
     master: MasterConfig = MasterConfig()
@@ -554,7 +555,12 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Exper
         raise ConfigError(f"{path}: no such config file")
     data = _resolve_extends(path)
     data = apply_overrides(data, parse_overrides(list(overrides)))
-    return load_dict(data, name=path.stem)
+    experiment = load_dict(data, name=path.stem)
+    if experiment.channel.jitter.type == "trace":
+        from teleop_mj.channel import read_delay_trace  # late import: channel imports this module
+
+        read_delay_trace(experiment.channel.jitter.file)  # ConfigError naming the file and line
+    return experiment
 
 
 def to_yaml(experiment: Experiment) -> str:

@@ -22,7 +22,10 @@ def default_out(name: str) -> Path:
 
 
 @contextlib.contextmanager
-def staged(out_dir: str | Path) -> Iterator[Path]:
+def staged(out_dir: str | Path, *, replaces: tuple[str, ...] = ()) -> Iterator[Path]:
+    """Stage outputs for ``out_dir``. ``replaces``: the command's output names; those it did not write
+    this time are removed from ``out_dir`` (a recording of an earlier run must not sit beside a new
+    trace). Other files in ``out_dir`` are never touched."""
     out_dir = Path(out_dir)
     parent = out_dir.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
@@ -30,6 +33,11 @@ def staged(out_dir: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         out_dir.mkdir(parents=True, exist_ok=True)
+        produced = {item.name for item in tmp.iterdir()}
+        for name in replaces:
+            stale = out_dir / name
+            if name not in produced and stale.is_file():
+                stale.unlink()
         for item in sorted(tmp.iterdir()):
             target = out_dir / item.name
             if target.is_dir() and not target.is_symlink():

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
 from teleop_mj.config import Experiment
+from teleop_mj.errors import ConfigError
 
 __all__ = ["MODELS_DIR", "SCENE", "WALL_SOLIMP", "Plant", "build_model"]
 
@@ -40,6 +40,9 @@ def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjMode
     spec = mujoco.MjSpec.from_file(str(scene))
     spec.option.timestep = experiment.sim.dt / experiment.sim.substeps
     spec.option.integrator = _INTEGRATORS[experiment.sim.integrator]
+    # A diverging run is a result: keep the non-finite state for the loop's bound check to see, instead
+    # of MuJoCo's silent reset to the home pose (which would look like a bounded trace).
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     for name, dev in (("master", experiment.master), ("slave", experiment.slave)):
         body = spec.body(name)
         body.explicitinertial = True
@@ -57,7 +60,11 @@ def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjMode
         # Free motion: keep the (never reached) limit so the f_e sensor exists and reads 0.
         joint.range = [-1.0e9, 1.0e9]
         spec.delete(wall)
-    model = spec.compile()
+    try:
+        model = spec.compile()
+    except ValueError as exc:  # MuJoCo's compiler refuses values the config schema lets through
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError(f"model: MuJoCo cannot compile this experiment ({first})") from None
     if env.type == "wall":
         jid = model.joint("x_s").id
         w = model.dof_invweight0[model.jnt_dofadr[jid]]
@@ -106,9 +113,5 @@ class Plant:
             mujoco.mj_step(self.model, self.data, self.nstep)
 
     def bad_qacc(self) -> bool:
-        """True if MuJoCo flagged (and reset after) a non-finite or huge acceleration."""
+        """True if MuJoCo flagged a non-finite or huge acceleration (auto-reset is off: the state keeps it)."""
         return bool(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
-
-    @property
-    def positions(self) -> np.ndarray:
-        return self.data.qpos[[self.index.qpos_m, self.index.qpos_s]].copy()

@@ -28,6 +28,7 @@ import os
 import socket
 import sys
 import urllib.parse
+import uuid
 from pathlib import Path
 from typing import Iterable
 
@@ -59,6 +60,11 @@ _COLOURS = {
     "x_s": (255, 127, 14), "v_s": (255, 127, 14), "f_e": (255, 127, 14), "tau_s": (255, 127, 14),
     "x_ref": (60, 60, 60),
 }
+
+
+def _recording_id(name: str) -> str:
+    """A unique id per run (the viewer merges recordings that share one), readable by its experiment."""
+    return f"{name}-{uuid.uuid4().hex[:12]}"
 
 
 def panel_of(name: str) -> str:
@@ -272,7 +278,7 @@ def write_rrd(
     import rerun as rr
 
     path = Path(path)
-    rec = rr.RecordingStream("teleop-mj", recording_id=name, send_properties=False)
+    rec = rr.RecordingStream("teleop-mj", recording_id=_recording_id(name), send_properties=False)
     sinks = [rr.FileSink(str(path))]
     if connect:
         sinks.append(rr.GrpcSink(connect))
@@ -376,7 +382,8 @@ class LiveStream:
         self.blocks = 0  # blocks handed over by the loop
         self.sends = 0  # sends made by the sender thread (fewer than blocks when it merged some)
         self.frames = 0  # 3D frames sent
-        self._rec = rec = rr.RecordingStream("teleop-mj", recording_id=experiment.name, send_properties=False)
+        self._rec = rec = rr.RecordingStream("teleop-mj", recording_id=_recording_id(experiment.name),
+                                                  send_properties=False)
         if spawn:
             rec.spawn(connect=True)
         else:

@@ -66,8 +66,9 @@ class Simulation:
         self.steps = e.sim.steps
         self.dt = e.sim.dt
         # Independent streams per consumer (SeedSequence.spawn): adding a consumer never shifts another's draws.
-        seeds = np.random.SeedSequence(e.sim.seed).spawn(4)
-        self.rng_master, self.rng_slave, self.rng_operator, self.rng_extra = (np.random.default_rng(s) for s in seeds)
+        seeds = np.random.SeedSequence(e.sim.seed).spawn(6)
+        rngs = [np.random.default_rng(s) for s in seeds]
+        self.rng_master, self.rng_slave, self.rng_operator, self.rng_extra, rng_ms, rng_sm = rngs
         self.plant = Plant(e)
         self.coupling = architectures.create(e)
         self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
@@ -81,7 +82,6 @@ class Simulation:
         self.sensor_s = SideSensor(e.sensors.slave, dt=self.dt, steps=self.steps, rng=self.rng_slave)
         c = self.coupling
         d_ms, d_sm = e.channel.delays
-        rng_ms, rng_sm = (np.random.default_rng(s) for s in np.random.SeedSequence(e.sim.seed).spawn(6)[4:])
         common = dict(latency=c.latency, steps=self.steps, policy=c.loss_policy, held=c.held, combine=c.combine)
         self.ch_ms = channel.create(e.channel, direction="ms", delay=d_ms, idle=c.idle_master, rng=rng_ms, **common)
         self.ch_sm = channel.create(e.channel, direction="sm", delay=d_sm, idle=c.idle_slave, rng=rng_sm, **common)
@@ -129,11 +129,15 @@ class Simulation:
         passthrough = (
             type(coupling).emit_master is architectures.Coupling.emit_master
             and type(coupling).emit_slave is architectures.Coupling.emit_slave
+            and self.ch_ms.ideal and self.ch_sm.ideal
             and self.ch_ms.delay == 0 and self.ch_sm.delay == 0
         )
         measure_m, measure_s = sm.measure, ss.measure
 
-        x_m, x_s, v_m, v_s = qpos[iqm], qpos[iqs], qvel[idm], qvel[ids]
+        # ``.item`` gives Python floats: the whole step then runs on float arithmetic, ~25 % faster than
+        # on numpy scalars (and the same IEEE doubles).
+        qpos_at, qvel_at, sensor_at = qpos.item, qvel.item, sensordata.item
+        x_m, x_s, v_m, v_s = qpos_at(iqm), qpos_at(iqs), qvel_at(idm), qvel_at(ids)
         sm.reset(x_m, v_m)
         ss.reset(x_s, v_s)
         f_e = float(sensordata[ife])
@@ -150,10 +154,10 @@ class Simulation:
         ks = range(steps) if on_block is None else _blocks(steps, block_steps, on_block, rows)
         t0 = time.perf_counter()
         for k in ks:
-            x_m = qpos[iqm]
-            x_s = qpos[iqs]
-            v_m = qvel[idm]
-            v_s = qvel[ids]
+            x_m = qpos_at(iqm)
+            x_s = qpos_at(iqs)
+            v_m = qvel_at(idm)
+            v_s = qvel_at(ids)
             f_h = force(k, x_m, v_m)
             if ideal:
                 meas_m = (x_m, v_m, (v_m - vm_prev) * inv_dt, f_h)
@@ -181,7 +185,7 @@ class Simulation:
                 mj_step(model, data)  # the 3-argument overload costs ~0.4 µs more per call
             else:
                 mj_step(model, data, nstep)
-            f_e = sensordata[ife] if f_ext is None else sensordata[ife] + f_ext[k]
+            f_e = sensor_at(ife) if f_ext is None else sensor_at(ife) + f_ext[k]
             append((x_m, x_s, v_m, v_s, f_h, f_e, tau_m, tau_s))
             # NaN fails every comparison, so this also catches non-finite values.
             if not (-bound < x_m < bound and -bound < x_s < bound and -fbound < tau_m < fbound and -fbound < tau_s < fbound):

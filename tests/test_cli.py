@@ -125,3 +125,34 @@ def test_validate(capsys):
     assert main(["validate", str(FIG3)]) == 0
     assert main(["validate", str(FIG3), "--set", "sim.dt=0"]) == 2
     assert "sim.dt" in capsys.readouterr().err
+
+
+def test_rerun_into_the_same_directory_leaves_no_stale_output(tmp_path: Path):
+    out = tmp_path / "same"
+    (out).mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["run", str(FIG3), "--set", "sim.duration=0.5", "--out", str(out), "--quiet"]) == 0
+    assert (out / "recording.rrd").exists()
+    assert main(["run", str(CONFIGS / "pp_contact_sine.yaml"), "--set", "sim.duration=0.5", "--out", str(out),
+                 "--no-rrd", "--quiet"]) == 0
+    assert not (out / "recording.rrd").exists()  # it belonged to the first run
+    assert (out / "notes.txt").read_text() == "mine"
+    assert config.load(out / "config.yaml").architecture.type == "pp"
+
+
+def test_lossy_channel_without_delay_really_loses_packets():
+    """A zero-delay lossy channel must not take the loop's pass-through shortcut."""
+    from teleop_mj.sim import simulate
+
+    clean = simulate(config.load(FIG3, ["sim.duration=2"]))
+    lossy = simulate(config.load(FIG3, ["sim.duration=2", "channel.loss=0.5"]))
+    assert not np.array_equal(clean.signals["tau_s"], lossy.signals["tau_s"])
+
+
+def test_validate_reads_the_delay_trace(tmp_path: Path):
+    assert main(["validate", str(FIG3), "--set", "channel.jitter={type: trace, file: /nonexistent.txt}"]) == 2
+
+
+def test_model_compile_errors_are_config_errors(tmp_path: Path):
+    assert main(["run", str(FIG3), "--set", "environment.position=1e300", "--out", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists()

@@ -167,9 +167,14 @@ def test_strict_saturation_keeps_tanks_nonnegative_and_bounds_delivered_energy(n
     s = r.signals
     assert r.stable and r.metrics["strict_violations"] == 0
     assert np.min(s["H_m"]) >= 0.0 and np.min(s["H_s"]) >= 0.0
+    # The actuators' true work includes the TLC's extraction (negative); without it, what the transparency
+    # layer delivered is bounded by the initial energy plus what the TLC took from the operator.
     delivered_by_transparency = _true_work(s, "m") + _true_work(s, "s") + s["E_tlc"]
     assert np.all(delivered_by_transparency <= 2 * h0 + s["E_tlc"] + 1e-12)
     assert np.all(s["E_delivered_m"] + s["E_delivered_s"] <= 2 * h0 + 1e-12)
+    if h0 == 0.05:  # not vacuous: the TLC extracted energy and the layer spent about all it had
+        # (with h0 = 0 strict saturation mutes the TLC too, ALGORITHMS.md §3.4: nothing moves)
+        assert s["E_tlc"][-1] > 1e-2 and delivered_by_transparency.max() > 2 * h0 * 0.9
 
 
 @pytest.mark.parametrize("name", TL)

@@ -185,11 +185,12 @@ class Tdpa(Coupling):
 
     signal_names = SIGNALS
 
-    def __init__(self, law: FourChannel, *, pc: str, a_max: float, delay: int, dt: float) -> None:
+    def __init__(self, law: FourChannel, *, pc: str, a_max: float, delays: tuple[int, int] | None,
+                 dt: float) -> None:
         super().__init__(dt=dt)
         self.law = law
         self.pc = pc
-        self.delay = int(delay)
+        self.delays = delays  # (master -> slave, slave -> master) [samples], None over a varying channel
         strict = pc == "strict"
         self.eps = eps = a_max * dt * dt if strict else 0.0
         guard = STRICT_GUARD if strict else 1.0
@@ -335,11 +336,15 @@ class Tdpa(Coupling):
             return {}
         true_m = port_energies(signals["tau_m"], signals["x_m"])
         true_s = port_energies(signals["tau_s"], signals["x_s"])
-        n = self.delay
-
-        def violation(out, e_in_other):
+        def violation(out, e_in_other, n):
             rx = np.concatenate([np.zeros(min(n, len(out))), e_in_other[: max(len(out) - n, 0)]])
             return float(np.max(out - rx))
+
+        if self.delays is None:
+            true_violation = None
+        else:
+            d_ms, d_sm = self.delays  # the master's output is bounded by the slave's input d_sm samples ago
+            true_violation = max(violation(true_m[1], true_s[0], d_sm), violation(true_s[1], true_m[0], d_ms))
 
         def excess(side):
             x = signals.get(f"x_{side}_meas", signals[f"x_{side}"])  # what the observer used
@@ -354,7 +359,7 @@ class Tdpa(Coupling):
             "min_observer_m": float(obs_m.min()),
             "min_observer_s": float(obs_s.min()),
             "max_port_violation": 0.0 - float(min(obs_m.min(), obs_s.min())),
-            "max_true_port_violation": max(violation(true_m[1], true_s[0]), violation(true_s[1], true_m[0])),
+            "max_true_port_violation": true_violation,
             "port_violation_bound": max(excess("m"), excess("s")),
             "E_in_m": float(signals["E_in_m"][-1]),
             "E_out_m": float(signals["E_out_m"][-1]),
@@ -398,7 +403,11 @@ def _plain(experiment, plain_cls, plain_type: str):
 def _build(experiment, plain_cls, plain_type: str) -> Tdpa:
     arch, dt = experiment.architecture, experiment.sim.dt
     law = FourChannel(gains_of(_plain(experiment, plain_cls, plain_type)), dt=dt)
-    return Tdpa(law, pc=arch.pc, a_max=arch.a_max, delay=experiment.channel.delay, dt=dt)
+    ch = experiment.channel
+    # The trace-side check of the port inequality needs the constant delays; over a varying channel only
+    # the observer's own (received-energy) check is meaningful.
+    delays = ch.delays if ch.ideal else None
+    return Tdpa(law, pc=arch.pc, a_max=arch.a_max, delays=delays, dt=dt)
 
 
 # The PF example gives the master the slave's damping: without it the master port takes in no energy in

@@ -54,9 +54,10 @@ def bare_loop_us(experiment: config.Experiment) -> float:
     kp, kd = 100.0, 10.0
     step = mujoco.mj_step
     n = experiment.sim.steps
+    qpos_at, qvel_at = qpos.item, qvel.item  # Python floats, as the simulator's loop reads them
     t0 = time.perf_counter()
     for _ in range(n):
-        x_m, x_s, v_m, v_s = qpos[iqm], qpos[iqs], qvel[idm], qvel[ids]
+        x_m, x_s, v_m, v_s = qpos_at(iqm), qpos_at(iqs), qvel_at(idm), qvel_at(ids)
         ctrl[itm] = kp * (x_s - x_m) + kd * (v_s - v_m)
         ctrl[its] = kp * (x_m - x_s) + kd * (v_m - v_s)
         step(m, d)
@@ -93,7 +94,9 @@ def _main(args: argparse.Namespace) -> int:
     if unknown:
         raise config.ConfigError(f"--only: unknown architecture {unknown[0]!r}")
     print(f"teleop-mj bench: seed contact scenario, {args.duration:g} s at 1 kHz, best of {args.repeat}")
-    print(f"{'architecture':<16}{'full µs/step':>14}{'loop µs/step':>14}{'bare µs/step':>14}{'ratio':>8}")
+    print("loop: the simulation loop with its trace buffers; full: loop + trace collection + .rrd written")
+    print(f"{'architecture':<16}{'bare µs/step':>14}{'loop µs/step':>14}{'loop/bare':>11}"
+          f"{'full µs/step':>14}{'full/bare':>11}")
     architecture_us(experiment_for(names[0], duration=1.0))  # warm up: imports, Rerun's first stream
     for name in names:
         exp = experiment_for(name, duration=args.duration)
@@ -104,8 +107,8 @@ def _main(args: argparse.Namespace) -> int:
         bare = min(bares)
         best = min(runs, key=lambda r: r["full_us"])
         flag = "" if best["stable"] else "  (diverged: fewer steps)"
-        print(f"{name:<16}{best['full_us']:>14.2f}{best['loop_us']:>14.2f}{bare:>14.2f}"
-              f"{best['full_us'] / bare:>8.2f}{flag}")
+        print(f"{name:<16}{bare:>14.2f}{best['loop_us']:>14.2f}{best['loop_us'] / bare:>11.2f}"
+              f"{best['full_us']:>14.2f}{best['full_us'] / bare:>11.2f}{flag}")
 
     from teleop_mj.commands.run import write_outputs
     from teleop_mj.sim import simulate

@@ -24,7 +24,7 @@ import numpy as np
 
 from teleop_mj import analysis, config
 from teleop_mj.errors import ConfigError, InputError
-from teleop_mj.outputs import staged
+from teleop_mj.outputs import default_out, staged
 
 __all__ = ["register", "hybrid_report", "write_figure", "ARCHITECTURES"]
 
@@ -151,6 +151,12 @@ def _main(args: argparse.Namespace) -> int:
     arch = exp.architecture.type
     if arch not in ARCHITECTURES:
         raise ConfigError(f"architecture.type: the hybrid analysis covers {', '.join(ARCHITECTURES)} (got {arch!r})")
+    ch = exp.channel
+    if ch.delay_back is not None and ch.delay_back != ch.delay:
+        raise ConfigError(f"channel.delay_back: the hybrid analysis takes one constant delay both ways "
+                          f"(got {ch.delay} and {ch.delay_back})")
+    if not ch.ideal:
+        raise ConfigError("channel: the hybrid analysis is for a constant delay (no jitter, loss or burst)")
     if args.domain == "discrete" and args.fmax >= 0.5 / exp.sim.dt:
         raise InputError(f"--fmax: must be below the Nyquist frequency {0.5 / exp.sim.dt:g} Hz (got {args.fmax})")
     freq = analysis.frequency_grid(fmin=args.fmin, fmax=args.fmax, points=args.points)
@@ -163,7 +169,7 @@ def _main(args: argparse.Namespace) -> int:
             ident = identify(exp)
         except ValueError as exc:  # a diverging identification run is a property of the config
             raise ConfigError(f"architecture: {exc}") from None
-    out = args.out if args.out is not None else Path("runs") / Path(args.config).stem
+    out = args.out if args.out is not None else default_out(Path(args.config).stem)
     with staged(out) as tmp:
         (tmp / "hybrid.json").write_text(json.dumps(hybrid_report(result, ident), indent=1) + "\n")
         write_figure(tmp / "hybrid.png", result, ident, title=exp.name)

@@ -16,6 +16,9 @@ import numpy as np
 from teleop_mj import config
 from teleop_mj.outputs import default_out, staged
 
+#: What ``run`` writes (CONTRACT.md).
+RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
+
 __all__ = ["register", "run_experiment", "write_outputs"]
 
 
@@ -48,7 +51,7 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
     exp = result.experiment
     timing = {}
     try:
-        with staged(out_dir) as tmp:
+        with staged(out_dir, replaces=RUN_FILES) as tmp:
             t0 = time.perf_counter()
             np.savez(tmp / "trace.npz", **result.signals)
             metrics = dict(result.metrics)

@@ -179,7 +179,7 @@ def run_sweep(
     (out / MANIFEST).write_text(json.dumps(p.manifest(), indent=2) + "\n")
     rrd_dir = None
     if rrd:
-        rrd_dir = out / "points"
+        rrd_dir = (out / "points").resolve()  # absolute: Dask workers have their own working directory
         rrd_dir.mkdir(exist_ok=True)
     bar = _progress(len(p.points), skipped) if progress and todo else None
     try:

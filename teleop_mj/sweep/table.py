@@ -160,6 +160,10 @@ class ResultsTable:
         wanted = [k for k in order if k in self.rows]
         known = set(wanted)
         rest = sorted(k for k in self.rows if k not in known)
+        # Metric columns were added as points finished, so their order depends on which backend ran
+        # first; make it canonical too: the contract metrics as they came, the others sorted by name.
+        contract = [m for m in self.metrics if m in CONTRACT_METRICS]
+        self.metrics = contract + sorted(m for m in self.metrics if m not in CONTRACT_METRICS)
         self._rewrite(wanted + rest)
 
     def close(self) -> None:
