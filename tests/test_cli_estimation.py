@@ -141,3 +141,11 @@ def test_failed_write_leaves_previous_output_intact(main, motor_npz: Path, tmp_p
     assert (out / "estimation.json").read_text() == "old" and sorted(p.name for p in out.iterdir()) == [
         "estimation.json"]
     assert not list(tmp_path.glob(".keep.*"))
+
+
+def test_identify_on_a_motor_that_does_not_move_exits_2(main, tmp_path: Path, capsys) -> None:
+    log = tmp_path / "still.csv"
+    log.write_text("t,position,voltage\n" + "".join(f"{k * 1e-3},0.5,1.0\n" for k in range(400)))
+    assert main(["identify", str(log), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "does not move" in err and not (tmp_path / "o").exists()

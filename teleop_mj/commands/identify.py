@@ -22,6 +22,8 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from teleop_mj import identification as idf
 from teleop_mj import logs
 from teleop_mj.outputs import default_out, staged
@@ -127,6 +129,9 @@ def run(args: argparse.Namespace) -> int:
         t=sig.t, voltage=sig.voltage, position=sig.position, velocity=sig.velocity,
         estimator=args.estimator, q=args.q, r=args.r, p0=args.p0, cutoff_hz=args.cutoff,
     )
+    if not np.all(np.isfinite(reg.phi)) or np.max(np.abs(reg.phi)) < 1e-12:
+        raise InputError(f"{args.input}: the motor does not move (velocity and acceleration regressors are all "
+                         "zero): nothing to identify")
     bound = idf.gradient_gain_bound(reg.phi, dt=reg.dt, normalized=args.normalized)
     gain = args.gain if args.gain is not None else args.gain_fraction * bound
     results = {
