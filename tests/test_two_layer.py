@@ -19,6 +19,7 @@ from teleop_mj import architectures, config
 from teleop_mj.architectures.two_layer import (
     IDLE_PACKET,
     PositionForce,
+    PositionPosition,
     TankSide,
     TwoLayer,
     TwoLayerPFConfig,
@@ -288,6 +289,72 @@ def test_transparency_layer_is_swappable_without_touching_the_passivity_layer():
     assert c.slave.h >= 0.0  # exactly; the sum below carries its own round-off
     assert 0.09 < c.slave.delivered <= 0.1 + 1e-15
     assert 0.5 * v * v == pytest.approx(c.slave.delivered, rel=1e-9)  # the tank paid the kinetic energy
+
+
+class _PureTwoLayer(TwoLayer):
+    """The coupling written with the pure forms: the layer's methods and TankSide.step (the loop inlines them)."""
+
+    def __init__(self, layer, cfg, *, dt):
+        super().__init__(layer, cfg, dt=dt)
+        self._out = {"m": IDLE_PACKET, "s": IDLE_PACKET}
+        self._data = {"m": (0.0, 0.0, 0.0), "s": (0.0, 0.0, 0.0)}
+        self.emit_master = lambda k, meas: self._out["m"]
+        self.emit_slave = lambda k, meas: self._out["s"]
+        self.act_master = lambda k, meas, rx: self._act("m", k, meas, rx)
+        self.act_slave = lambda k, meas, rx: self._act("s", k, meas, rx)
+
+    def _act(self, tag, k, meas, rx):
+        x, v, _, f = meas
+        side, law = (self.master, self.layer.master) if tag == "m" else (self.slave, self.layer.slave)
+        if rx[0] > side.last_seq:
+            self._data[tag] = rx[2:]
+        tau_tl = law(x, v, f, self._data[tag])
+        tau, out = side.step(x, v, rx[0], rx[1], tau_tl)
+        self._out[tag] = (k, out, x, v, f)
+        sig = self._signals
+        sig[f"H_{tag}"][k], sig[f"tau_{tag}_tl"][k], sig[f"E_delivered_{tag}"][k] = side.h, tau_tl, side.delivered
+        if tag == "m":
+            sig["E_tlc"][k] = side.tlc_energy
+        else:
+            m = self.master
+            sig["E_flight"][k] = (m.sent - side.received) + (side.sent - m.received)
+        return tau
+
+
+class _SubclassedPF(PositionForce):
+    """Same laws as PositionForce, but not that class: the coupling calls its methods (generic path)."""
+
+
+class _SubclassedPP(PositionPosition):
+    pass
+
+
+@pytest.mark.parametrize("name", TL)
+@pytest.mark.parametrize("saturation", ["predictive", "strict"])
+@pytest.mark.parametrize("lossy", [False, True])
+def test_inlined_loop_is_bit_identical_to_the_pure_laws(name, saturation, lossy):
+    """The per-sample closures (fast path of the shipped layers, and the generic path of any other layer)
+    give exactly the trace of TankSide.step + the layer's methods: every signal, every bit."""
+    channel = {"delay": 10, "jitter": {"type": "uniform", "max": 8}, "reorder": True, "loss": 0.3} if lossy \
+        else {"delay": 10}
+    exp = experiment(architecture={"type": name, "saturation": saturation, "h_m0": 0.3, "h_s0": 0.3,
+                                   "alpha": 2.0, "v_max": 0.5, "tau_max": 40.0},
+                     channel=channel, sim={"duration": 4.0})
+    fast = simulate(exp)
+    layer = Simulation(exp).coupling.layer
+    sub = (_SubclassedPF if name == "two_layer_pf" else _SubclassedPP)(**vars(layer))
+    for make in (lambda: _PureTwoLayer(layer, exp.architecture, dt=exp.sim.dt),
+                 lambda: TwoLayer(sub, exp.architecture, dt=exp.sim.dt)):
+        sim = Simulation(exp)
+        sim.coupling = make()
+        r = sim.run()
+        assert set(r.signals) == set(fast.signals)
+        for key, values in fast.signals.items():
+            np.testing.assert_array_equal(r.signals[key], values, err_msg=key)
+            assert r.signals[key].tobytes() == values.tobytes(), key  # also the signs of zeros
+        assert {k: v for k, v in r.metrics.items() if k != "us_per_step"} == \
+            {k: v for k, v in fast.metrics.items() if k != "us_per_step"}
+    assert fast.stable and np.any(fast.signals["tau_s"] != fast.signals["tau_s_tl"])  # the layer did cut
 
 
 def test_config_needs_a_delay_and_rejects_bad_values():

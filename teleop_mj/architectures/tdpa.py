@@ -197,7 +197,6 @@ class Tdpa(Coupling):
         self.violations = [0, 0]  # strict: samples per side with |dx - v dt| > eps (master, slave)
         law_m, law_s = law.act_master, law.act_slave
         dt = self.dt
-        sig = self._signals  # filled in place by allocate, so the closures keep this dict
 
         # Per-side state as closure cells of plain floats: this is the loop's hot path (see FourChannel).
         # The emit_* step is the observer (it needs only x(k) and the force of k-1); act_* is the controller.
@@ -206,6 +205,13 @@ class Tdpa(Coupling):
         xp_m = xp_s = 0.0  # positions at the previous sample [m] (set in reset)
         pred_m = pred_s = 0.0  # v(k-1) dt: predicted displacement, to count strict violations
         viol = self.violations
+        # Signal buffers, bound once by allocate (bind_signals): no dict lookup per sample.
+        s_in_m = s_out_m = s_obs_m = s_tl_m = s_in_s = s_out_s = s_obs_s = s_tl_s = []
+
+        def bind_signals(sig: dict[str, list[float]]) -> None:
+            nonlocal s_in_m, s_out_m, s_obs_m, s_tl_m, s_in_s, s_out_s, s_obs_s, s_tl_s
+            s_in_m, s_out_m, s_obs_m, s_tl_m = sig["E_in_m"], sig["E_out_m"], sig["E_obs_m"], sig["tau_m_tl"]
+            s_in_s, s_out_s, s_obs_s, s_tl_s = sig["E_in_s"], sig["E_out_s"], sig["E_obs_s"], sig["tau_s_tl"]
 
         def emit_master(k: int, meas: Measurement) -> Packet:
             nonlocal e_in_m, e_out_m, xp_m
@@ -251,10 +257,10 @@ class Tdpa(Coupling):
                     tau = -b / den
             tau_pm = tau
             pred_m = vdt
-            sig["E_in_m"][k] = e_in_m
-            sig["E_out_m"][k] = e_out_m
-            sig["E_obs_m"][k] = obs
-            sig["tau_m_tl"][k] = tau_tl
+            s_in_m[k] = e_in_m
+            s_out_m[k] = e_out_m
+            s_obs_m[k] = obs
+            s_tl_m[k] = tau_tl
             return tau
 
         def act_slave(k: int, meas: Measurement, rx: Packet) -> float:
@@ -275,10 +281,10 @@ class Tdpa(Coupling):
                     tau = -b / den
             tau_ps = tau
             pred_s = vdt
-            sig["E_in_s"][k] = e_in_s
-            sig["E_out_s"][k] = e_out_s
-            sig["E_obs_s"][k] = obs
-            sig["tau_s_tl"][k] = tau_tl
+            s_in_s[k] = e_in_s
+            s_out_s[k] = e_out_s
+            s_obs_s[k] = obs
+            s_tl_s[k] = tau_tl
             return tau
 
         def reset(meas_m: Measurement, meas_s: Measurement) -> None:
@@ -291,6 +297,7 @@ class Tdpa(Coupling):
         self.act_master = act_master  # type: ignore[method-assign]
         self.act_slave = act_slave  # type: ignore[method-assign]
         self.reset = reset  # type: ignore[method-assign]
+        self._bind_signals = bind_signals
 
     @property
     def idle_master(self) -> Packet:
@@ -301,9 +308,8 @@ class Tdpa(Coupling):
         return IDLE_PACKET
 
     def allocate(self, steps: int) -> None:
-        sig = self._signals  # in place: the per-sample closures hold this dict
-        sig.clear()
-        sig.update({name: [0.0] * steps for name in self.signal_names})
+        super().allocate(steps)
+        self._bind_signals(self._signals)
 
     # Class-level definitions matter: the loop skips emit/transfer for couplings that do not override
     # ``emit_*`` at class level (zero-delay passthrough), and this observer must run every sample.

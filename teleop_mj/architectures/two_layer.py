@@ -308,12 +308,129 @@ class TankSide:
         return tau, out
 
 
+def _side_laws(side: TankSide, other: TankSide, demand: tuple, *, master: bool):
+    """``(emit, act, bind)`` of one side of :class:`TwoLayer`: its per-sample closures.
+
+    ``act(k, meas, rx)`` is, in order: accept the packet if its sequence number is new
+    (:meth:`TankSide.receive`, and the remote data with it), the transparency demand (``demand``, see
+    :class:`TwoLayer`), :meth:`TankSide.step` on ``side`` inlined, the packet for k+1 and the records.
+    ``bind(h, tau_tl, delivered, fourth)`` sets the signal buffers; ``fourth`` gets E_tlc (master) or
+    E_flight (slave, which runs after the master in every sample, so ``other`` is up to date).
+    The side's constants are read from ``side`` here, once.
+    """
+    kind = demand[0]
+    force, pd = kind == "force", kind == "pd"
+    gain_x = gain_v = 0.0
+    call = None
+    if force:
+        gain_x = demand[1]
+    elif pd:
+        gain_x, gain_v = demand[1], demand[2]
+    else:
+        call = demand[1]
+    beta, alpha, h_d, tlc = side.beta, side.alpha, side.h_d, side.tlc
+    strict, tau_max, dt, vdt = side.strict, side.tau_max, side.dt, side._vdt  # vdt = v_max dt
+    guard = _STRICT_GUARD
+
+    # Per-sample state besides the TankSide's.
+    out: Packet = IDLE_PACKET  # built by act at k, emitted at k+1 (latency 1)
+    r_x = r_v = r_f = 0.0  # newest remote data accepted (zeros before the first packet)
+    rec_h = rec_tl = rec_dl = rec_4 = []  # signal buffers (bind)
+
+    def bind(h: list, tl: list, dl: list, fourth: list) -> None:
+        nonlocal rec_h, rec_tl, rec_dl, rec_4
+        rec_h, rec_tl, rec_dl, rec_4 = h, tl, dl, fourth
+
+    def emit(k: int, meas: Measurement) -> Packet:
+        return out
+
+    def act(k: int, meas: Measurement, rx: Packet) -> float:
+        nonlocal out, r_x, r_v, r_f
+        x, v, _, f = meas
+        seq = rx[0]
+        if seq > side.last_seq:  # receive: older or repeated packets carry no energy, nor newer data
+            side.last_seq = seq
+            _, h_in, r_x, r_v, r_f = rx
+        else:
+            h_in = 0.0
+        if force:
+            tau_tl = gain_x * r_f
+        elif pd:
+            tau_tl = gain_x * (r_x - x) + gain_v * (r_v - v)
+        else:
+            tau_tl = call(x, v, f, (r_x, r_v, r_f))
+
+        # TankSide.step
+        x_prev = side.x_prev
+        dq = x - (x if x_prev is None else x_prev)
+        d_hi = side.tau_prev * dq  # exact work of the held force over [k-1, k] (ZOH)
+        delivered = side.delivered + d_hi
+        side.delivered = delivered
+        tlc_energy = side.tlc_energy - side.tlc_prev * dq
+        side.tlc_energy = tlc_energy
+        if strict and abs(dq) > vdt:
+            side.violations += 1
+        received = side.received + h_in
+        side.received = received
+        h = side.h + h_in - d_hi
+        sent_now = beta * h if h > 0.0 else 0.0  # never send negative energy
+        h -= sent_now
+        sent = side.sent + sent_now
+        side.sent = sent
+        side.h = h
+        tau_tlc = -(alpha * (h_d - h) if h < h_d else 0.0) * v if tlc else 0.0  # tlc_damping
+        if strict:
+            raw = tau_tl + tau_tlc
+            limit = guard * h / vdt if h > 0.0 else 0.0  # strict_limit
+            bound = limit if limit < tau_max else tau_max  # min(tau_max, limit)
+        else:  # predictive_saturation
+            if h <= 0.0:
+                raw = 0.0 + tau_tlc
+            elif tau_tl * v * dt <= h:
+                raw = tau_tl + tau_tlc
+            else:
+                raw = h / (v * dt) + tau_tlc
+            bound = tau_max
+        tau = bound if raw > bound else (-bound if raw < -bound else raw)
+        side.tlc_prev = tau_tlc if tau == raw else tau_tlc * (tau / raw)
+        side.tau_prev = tau
+        side.x_prev = x
+
+        out = (k, sent_now, x, v, f)
+        rec_h[k] = h
+        rec_tl[k] = tau_tl
+        rec_dl[k] = delivered
+        if master:
+            rec_4[k] = tlc_energy
+        else:
+            # Observer only (no controller reads it): sent by either side and not yet accepted by the other,
+            # including the packets waiting for emission at k+1 (and any a lossy channel dropped).
+            rec_4[k] = (other.sent - received) + (sent - other.received)
+        return tau
+
+    return emit, act, bind
+
+
 # --------------------------------------------------------------------------------------------------------
 # The coupling
 
 
 class TwoLayer(Coupling):
-    """Transparency layer + per-side passivity layer; one packet (seq, energy, x, v, f) per direction."""
+    """Transparency layer + per-side passivity layer; one packet (seq, energy, x, v, f) per direction.
+
+    The per-sample laws are closures built in ``__init__`` by :func:`_side_laws` (the loop's hottest code,
+    as in :class:`~teleop_mj.architectures.four_channel.FourChannel`): the transparency demand,
+    :meth:`TankSide.receive`, :meth:`TankSide.step` and :func:`tlc_damping` / :func:`predictive_saturation`
+    / :func:`strict_limit` are inlined with the same floating-point operations in the same order, so the
+    pure forms stay the reference (the tests compare the loop with them). Where the mutable state lives:
+    each side's tank and bookkeeping in its :class:`TankSide` (``self.master``, ``self.slave``, read from
+    outside), and in the ``nonlocal`` variables of :func:`_side_laws` the packet to emit, the newest
+    remote data accepted and the signal buffers (bound by ``allocate``).
+
+    The shipped layers (:class:`PositionForce`, :class:`PositionPosition`, exactly those classes) are
+    inlined with their gains as read at construction; any other :class:`TransparencyLayer` (subclasses
+    included) is called through its bound ``master`` / ``slave`` methods.
+    """
 
     latency: ClassVar[int] = 1
     signal_names: ClassVar[tuple[str, ...]] = SIGNALS
@@ -326,17 +443,28 @@ class TwoLayer(Coupling):
         common = dict(beta=cfg.beta, saturation=cfg.saturation, v_max=cfg.v_max, tau_max=cfg.tau_max, dt=dt)
         self.master = TankSide(h0=cfg.h_m0, tlc=True, alpha=cfg.alpha, h_d=cfg.h_d, **common)
         self.slave = TankSide(h0=cfg.h_s0, tlc=False, **common)
-        self._out_m: Packet = IDLE_PACKET
-        self._out_s: Packet = IDLE_PACKET
-        self._data_m = (0.0, 0.0, 0.0)  # newest remote data seen by each side
-        self._data_s = (0.0, 0.0, 0.0)
+        # Demands: ("force", g) is tau_TL = g f_remote, ("pd", k, b) is k (x_remote - x) + b (v_remote - v),
+        # ("call", fn) calls fn(x, v, f, (x_remote, v_remote, f_remote)).
+        if type(layer) is PositionForce:
+            demand_m: tuple = ("force", -layer.force_gain)  # -force_gain * remote[2]
+            demand_s: tuple = ("pd", layer.k_s, layer.b_s)
+        elif type(layer) is PositionPosition:
+            demand_m, demand_s = ("pd", layer.k_m, layer.b_m), ("pd", layer.k_s, layer.b_s)
+        else:
+            demand_m, demand_s = ("call", layer.master), ("call", layer.slave)
+        emit_m, act_m, self._bind_m = _side_laws(self.master, self.slave, demand_m, master=True)
+        emit_s, act_s, self._bind_s = _side_laws(self.slave, self.master, demand_s, master=False)
+        self.emit_master = emit_m  # type: ignore[method-assign]
+        self.emit_slave = emit_s  # type: ignore[method-assign]
+        self.act_master = act_m  # type: ignore[method-assign]
+        self.act_slave = act_s  # type: ignore[method-assign]
 
     def allocate(self, steps: int) -> None:
         super().allocate(steps)
         # The per-sample writes index these lists directly (a dict lookup each would cost ~10% of the step).
         sig = self._signals
-        self._rec_m = (sig["H_m"], sig["tau_m_tl"], sig["E_delivered_m"], sig["E_tlc"])
-        self._rec_s = (sig["H_s"], sig["tau_s_tl"], sig["E_delivered_s"], sig["E_flight"])
+        self._bind_m(sig["H_m"], sig["tau_m_tl"], sig["E_delivered_m"], sig["E_tlc"])
+        self._bind_s(sig["H_s"], sig["tau_s_tl"], sig["E_delivered_s"], sig["E_flight"])
 
     @property
     def idle_master(self) -> Packet:
@@ -356,47 +484,20 @@ class TwoLayer(Coupling):
         newest = packets[-1]
         return (newest[0], sum(p[1] for p in packets)) + tuple(newest[2:])
 
+    # Class-level definitions matter: the loop skips emit/transfer for couplings that do not override
+    # ``emit_*`` at class level (zero-delay passthrough). All four are replaced per instance.
     def emit_master(self, k: int, meas: Measurement) -> Packet:
-        return self._out_m  # built in act_master at k-1 (latency 1)
+        """The packet built in act_master at k-1 (latency 1)."""
+        raise NotImplementedError
 
     def emit_slave(self, k: int, meas: Measurement) -> Packet:
-        return self._out_s
+        raise NotImplementedError
 
     def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:
-        x, v, _, f_h = meas
-        side = self.master
-        seq = rx[0]
-        if seq > side.last_seq:
-            self._data_m = rx[2:]  # older or repeated packets carry no newer data either
-        tau_tl = self.layer.master(x, v, f_h, self._data_m)
-        tau, out = side.step(x, v, seq, rx[1], tau_tl)
-        self._out_m = (k, out, x, v, f_h)
-        h, tl, dl, tlc = self._rec_m
-        h[k] = side.h
-        tl[k] = tau_tl
-        dl[k] = side.delivered
-        tlc[k] = side.tlc_energy
-        return tau
+        raise NotImplementedError
 
     def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:
-        x, v, _, f_e = meas
-        side = self.slave
-        seq = rx[0]
-        if seq > side.last_seq:
-            self._data_s = rx[2:]
-        tau_tl = self.layer.slave(x, v, f_e, self._data_s)
-        tau, out = side.step(x, v, seq, rx[1], tau_tl)
-        self._out_s = (k, out, x, v, f_e)
-        h, tl, dl, flight = self._rec_s
-        h[k] = side.h
-        tl[k] = tau_tl
-        dl[k] = side.delivered
-        # Observer only (no controller reads it): sent by either side and not yet accepted by the other,
-        # including the packets waiting for emission at k+1 (and any a lossy channel dropped).
-        # act_slave runs after act_master in every sample, so both sides are up to date here.
-        m = self.master
-        flight[k] = (m.sent - side.received) + (side.sent - m.received)
-        return tau
+        raise NotImplementedError
 
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
         """Tank minima, energies at the end of the run, bookkeeping residual and force ratios.

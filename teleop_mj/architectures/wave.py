@@ -210,12 +210,22 @@ class ScatteringPPConfig(_WaveConfig):
 
 
 class _Wave(Coupling):
-    """Shared slave side, channel energy and signals. Packets: master (u_m, x_m), slave (v_s,)."""
+    """Shared slave side, channel energy and signals. Packets: master (u_m, x_m), slave (v_s,).
+
+    The per-sample laws are closures over plain floats built in ``__init__`` (the loop's hottest code, as in
+    :class:`~teleop_mj.architectures.four_channel.FourChannel`): no attribute lookup or method binding per
+    sample. All the mutable per-sample state is in the ``nonlocal`` variables of :meth:`_install`: the
+    filtered waves ``uf``, ``vf``, the desired positions ``x_sd`` (and ``x_md``, PP), the master port power
+    ``p_m`` of the sample, the channel energy, the packets to emit and the signal buffers (bound by
+    ``allocate``). ``reset`` and ``allocate`` reach that state through the closures ``_reset_state`` and
+    ``_bind_signals``.
+    """
 
     latency: ClassVar[int] = 1  # the sent wave depends on the wave received in the same sample
     signal_names: ClassVar[tuple[str, ...]] = (
         "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "v_sd",
     )
+    _pp: ClassVar[bool] = False  # which master law _install builds
 
     def held(self, packet: Packet) -> Packet:
         """A sample with no new packet gets a zero wave (the position, which carries no energy, is kept).
@@ -232,24 +242,119 @@ class _Wave(Coupling):
     def __init__(self, cfg: _WaveConfig, *, dt: float) -> None:
         super().__init__(dt=dt)
         self.cfg = cfg
+        self._install(cfg, self.dt)
+
+    def _install(self, cfg: _WaveConfig, dt: float) -> None:
+        """Build the per-sample closures (both sides) and their state; see the class docstring."""
         b = cfg.b
-        self._b = b
-        self._r = math.sqrt(2.0 * b)  # sqrt(2b)
-        self._ir = math.sqrt(2.0 / b)  # sqrt(2/b)
-        self._bs = cfg.slave_damping()
-        self._ks = cfg.k_s
-        self._gs = self._bs + self._ks * dt
+        r = math.sqrt(2.0 * b)  # sqrt(2b)
+        ir = math.sqrt(2.0 / b)  # sqrt(2/b)
+        bs, ks = cfg.slave_damping(), cfg.k_s
+        gs = bs + ks * dt  # G_s = B_s + K_s Ts
+        gs_r, b_gs, nbs = gs * r, b + gs, -bs  # (gs r) u_s is gs * r * u_s, evaluated left to right
         a = filter_coefficient(cfg.wave_filter_hz, dt)
-        self._a_s = a if cfg.wave_filter_at in ("both", "slave") else 0.0
-        self._a_m = a if cfg.wave_filter_at in ("both", "master") else 0.0
-        self._drift = math.sqrt(b / 2.0) * cfg.drift_gain
-        self._p_m = 0.0  # master port power of this sample [W], summed into E with the slave's
-        self._energy = 0.0
-        self._uf = 0.0
-        self._vf = 0.0
-        self._x_sd = 0.0
-        self._tx_m: Packet = (0.0, 0.0)
-        self._tx_s: Packet = (0.0,)
+        a_s = a if cfg.wave_filter_at in ("both", "slave") else 0.0  # a = 0: the filter passes w exactly
+        a_m = a if cfg.wave_filter_at in ("both", "master") else 0.0
+        ca_s, ca_m = 1.0 - a_s, 1.0 - a_m
+        drift = math.sqrt(b / 2.0) * cfg.drift_gain
+        bm = cfg.master_damping()
+        km = cfg.k_m if self._pp else 0.0  # type: ignore[attr-defined]
+        gm = bm + km * dt  # PP: G_m = B_m + K_m Ts
+        gm_r, b_gm = gm * r, b + gm
+
+        # Per-sample state (reset sets it from the first measurements).
+        uf = vf = 0.0  # filter states of the received waves (u_s, v_m)
+        x_sd = x_md = 0.0  # desired positions [m]: slave, and the PP master
+        p_m = 0.0  # master port power of this sample [W], summed into E with the slave's
+        energy = 0.0  # channel energy E [J]
+        tx_m: Packet = (0.0, 0.0)  # packets built in act_* at k, emitted at k+1 (latency 1)
+        tx_s: Packet = (0.0,)
+        s_um = s_vm = s_us = s_vs = s_e = s_vsd = s_vmd = []  # signal buffers (allocate)
+
+        def reset_state(meas_m: Measurement, meas_s: Measurement) -> None:
+            nonlocal uf, vf, x_sd, x_md, p_m, energy, tx_m, tx_s
+            # The desired positions start at the devices (no initial drift).
+            x_sd = meas_s[0]
+            x_md = meas_m[0]
+            p_m = energy = uf = vf = 0.0
+            tx_m = (0.0, meas_m[0])
+            tx_s = (0.0,)
+
+        def bind_signals(sig: dict[str, list[float]]) -> None:
+            nonlocal s_um, s_vm, s_us, s_vs, s_e, s_vsd, s_vmd
+            s_um, s_vm = sig["wave_u_m"], sig["wave_v_m"]
+            s_us, s_vs = sig["wave_u_s"], sig["wave_v_s"]
+            s_e, s_vsd = sig["E_channel"], sig["v_sd"]
+            s_vmd = sig.get("v_md", [])
+
+        def emit_master(k: int, meas: Measurement) -> Packet:
+            return tx_m
+
+        def emit_slave(k: int, meas: Measurement) -> Packet:
+            return tx_s
+
+        def act_slave(k: int, meas: Measurement, rx: Packet) -> float:
+            nonlocal uf, x_sd, tx_s, energy
+            x, v, _, _ = meas
+            u_in, x_m_remote = rx
+            u = a_s * uf + ca_s * u_in  # a = 0: u = u_in exactly
+            uf = u
+            xs = x_sd
+            if drift:
+                # x_m(k - N); before the first packet u = 0, so the clip keeps the correction at 0.
+                w = u + drift * (x_m_remote - xs)
+                m = abs(u)
+                u = m if w > m else (-m if w < -m else w)
+            c = nbs * v + ks * (xs - x)  # c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s)
+            f = (gs_r * u + b * c) / b_gs  # F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s)
+            xd = (r * u - f) / b  # xdot_sd
+            x_sd = xs + dt * xd
+            v_out = ir * f - u  # v_s = sqrt(2/b) F_s - u_s
+            tx_s = (v_out,)
+            energy += dt * (p_m - f * xd)
+            s_us[k] = u
+            s_vs[k] = v_out
+            s_e[k] = energy
+            s_vsd[k] = xd
+            return f
+
+        def act_master_pf(k: int, meas: Measurement, rx: Packet) -> float:
+            nonlocal vf, tx_m, p_m
+            x, v, _, _ = meas
+            w = a_m * vf + ca_m * rx[0]
+            vf = w
+            f = b * v + r * w  # F_m = b xdot_m + sqrt(2b) v_m
+            u = r * v + w  # u_m = sqrt(2b) xdot_m + v_m
+            tx_m = (u, x)
+            p_m = f * v
+            s_um[k] = u
+            s_vm[k] = w
+            return -f - bm * v
+
+        def act_master_pp(k: int, meas: Measurement, rx: Packet) -> float:
+            nonlocal vf, tx_m, p_m, x_md
+            x, v, _, _ = meas
+            w = a_m * vf + ca_m * rx[0]
+            vf = w
+            xm = x_md
+            c = bm * v + km * (x - xm)  # c_m = B_m xdot_m + K_m (x_m - x_md(k-1))
+            f = (b * c + gm_r * w) / b_gm  # F_m = (b c_m + G_m sqrt(2b) v_m) / (b + G_m)
+            xd = (f - r * w) / b  # xdot_md
+            x_md = xm + dt * xd
+            u = ir * f - w  # u_m = sqrt(2/b) F_m - v_m
+            tx_m = (u, x)
+            p_m = f * xd
+            s_um[k] = u
+            s_vm[k] = w
+            s_vmd[k] = xd
+            return -f
+
+        self._reset_state = reset_state
+        self._bind_signals = bind_signals
+        self.emit_master = emit_master  # type: ignore[method-assign]
+        self.emit_slave = emit_slave  # type: ignore[method-assign]
+        self.act_master = act_master_pp if self._pp else act_master_pf  # type: ignore[method-assign]
+        self.act_slave = act_slave  # type: ignore[method-assign]
 
     @property
     def idle_master(self) -> Packet:
@@ -260,114 +365,48 @@ class _Wave(Coupling):
         return (0.0,)
 
     def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
-        # The desired position starts at the device (no initial drift).
-        self._x_sd = meas_s[0]
-        self._p_m = self._energy = self._uf = self._vf = 0.0
-        self._tx_m = (0.0, meas_m[0])
-        self._tx_s = (0.0,)
+        self._reset_state(meas_m, meas_s)
 
     def allocate(self, steps: int) -> None:
         super().allocate(steps)
-        sig = self._signals
-        self._s_um, self._s_vm = sig["wave_u_m"], sig["wave_v_m"]
-        self._s_us, self._s_vs = sig["wave_u_s"], sig["wave_v_s"]
-        self._s_e, self._s_vsd = sig["E_channel"], sig["v_sd"]
+        self._bind_signals(self._signals)
 
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
         e = signals["E_channel"]
         return {"min_channel_energy": float(np.min(e)) if len(e) else float("nan")}
 
-    def emit_master(self, k: int, meas: Measurement) -> Packet:
-        return self._tx_m
+    # Class-level definitions matter: the loop skips emit/transfer for couplings that do not override
+    # ``emit_*`` at class level (zero-delay passthrough).
+    def emit_master(self, k: int, meas: Measurement) -> Packet:  # replaced per instance
+        raise NotImplementedError
 
-    def emit_slave(self, k: int, meas: Measurement) -> Packet:
-        return self._tx_s
+    def emit_slave(self, k: int, meas: Measurement) -> Packet:  # replaced per instance
+        raise NotImplementedError
 
-    def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:
-        x, v = meas[0], meas[1]
-        u_in, x_m_remote = rx
-        a = self._a_s
-        u = a * self._uf + (1.0 - a) * u_in  # a = 0: u = u_in exactly
-        self._uf = u
-        x_sd = self._x_sd
-        if self._drift:
-            # x_m(k - N); before the first packet u = 0, so the clip keeps the correction at 0.
-            w = u + self._drift * (x_m_remote - x_sd)
-            m = abs(u)
-            u = m if w > m else (-m if w < -m else w)
-        b, gs = self._b, self._gs
-        c = -self._bs * v + self._ks * (x_sd - x)
-        f = (gs * self._r * u + b * c) / (b + gs)
-        xd = (self._r * u - f) / b
-        self._x_sd = x_sd + self.dt * xd
-        v_out = self._ir * f - u
-        self._tx_s = (v_out,)
-        self._energy += self.dt * (self._p_m - f * xd)
-        self._s_us[k] = u
-        self._s_vs[k] = v_out
-        self._s_e[k] = self._energy
-        self._s_vsd[k] = xd
-        return f
+    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
+        raise NotImplementedError
+
+    def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
+        raise NotImplementedError
 
 
 class ScatteringPF(_Wave):
-    """Wave-variable position-force: the master's velocity drives the channel, the force comes back."""
+    """Wave-variable position-force: the master's velocity drives the channel, the force comes back.
 
-    def __init__(self, cfg: ScatteringPFConfig, *, dt: float) -> None:
-        super().__init__(cfg, dt=dt)
-        self._bm = cfg.master_damping()
-
-    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:
-        x, v = meas[0], meas[1]
-        a = self._a_m
-        w = a * self._vf + (1.0 - a) * rx[0]
-        self._vf = w
-        f = self._b * v + self._r * w  # F_m = b xdot_m + sqrt(2b) v_m
-        u = self._r * v + w  # u_m = sqrt(2b) xdot_m + v_m
-        self._tx_m = (u, x)
-        self._p_m = f * v
-        self._s_um[k] = u
-        self._s_vm[k] = w
-        return -f - self._bm * v
+    Master law (``act_master``): F_m = b xdot_m + sqrt(2b) v_m, u_m = sqrt(2b) xdot_m + v_m,
+    tau_m = -F_m - b_m xdot_m.
+    """
 
 
 class ScatteringPP(_Wave):
-    """Wave-variable position-position: force in at both ends, velocity PI on both devices."""
+    """Wave-variable position-position: force in at both ends, velocity PI on both devices.
+
+    Master law (``act_master``): the PD on x_md closed with the decoder, F_m = (b c_m + G_m sqrt(2b) v_m) /
+    (b + G_m), xdot_md = (F_m - sqrt(2b) v_m)/b, u_m = sqrt(2/b) F_m - v_m, tau_m = -F_m.
+    """
 
     signal_names: ClassVar[tuple[str, ...]] = _Wave.signal_names + ("v_md",)
-
-    def __init__(self, cfg: ScatteringPPConfig, *, dt: float) -> None:
-        super().__init__(cfg, dt=dt)
-        self._bm = cfg.master_damping()
-        self._km = cfg.k_m
-        self._gm = self._bm + self._km * dt
-        self._x_md = 0.0
-
-    def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
-        super().reset(meas_m, meas_s)
-        self._x_md = meas_m[0]
-
-    def allocate(self, steps: int) -> None:
-        super().allocate(steps)
-        self._s_vmd = self._signals["v_md"]
-
-    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:
-        x, v = meas[0], meas[1]
-        a = self._a_m
-        w = a * self._vf + (1.0 - a) * rx[0]
-        self._vf = w
-        b, gm, x_md = self._b, self._gm, self._x_md
-        c = self._bm * v + self._km * (x - x_md)
-        f = (b * c + gm * self._r * w) / (b + gm)
-        xd = (f - self._r * w) / b
-        self._x_md = x_md + self.dt * xd
-        u = self._ir * f - w
-        self._tx_m = (u, x)
-        self._p_m = f * xd
-        self._s_um[k] = u
-        self._s_vm[k] = w
-        self._s_vmd[k] = xd
-        return -f
+    _pp: ClassVar[bool] = True
 
 
 _EXAMPLE = {"channel": {"delay": 10}}
