@@ -23,6 +23,7 @@ run ends.
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import socket
@@ -212,11 +213,16 @@ def send_scene(rec, scene, signals: dict[str, np.ndarray], *, rate: float) -> in
     return _send_scene_frames(rec, scene, t, signals, display_indices(t.size, float(t[1] - t[0]), rate))
 
 
-def _style(rec, sig: str) -> None:
+@functools.lru_cache(maxsize=None)
+def _series_style(sig: str):
+    """The static styling of a series, built once per process (building it costs ~0.8 ms each)."""
     import rerun as rr
 
-    rec.log(entity_of(sig), rr.SeriesLines(names=sig, colors=[_COLOURS[sig]] if sig in _COLOURS else None),
-            static=True)
+    return rr.SeriesLines(names=sig, colors=[_COLOURS[sig]] if sig in _COLOURS else None)
+
+
+def _style(rec, sig: str) -> None:
+    rec.log(entity_of(sig), _series_style(sig), static=True)
 
 
 def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True) -> set[str]:
