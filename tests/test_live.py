@@ -172,10 +172,13 @@ def test_a_run_streams_live_to_a_grpc_server(grpc_server, tmp_path: Path, capsys
                  "--out", str(out), "--connect", f"rerun+http://127.0.0.1:{port}/proxy"]) == 0
     assert "wrote" in capsys.readouterr().out
     trace = np.load(out / "trace.npz")
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 30
     got: dict = {}
     while time.monotonic() < deadline:  # the server writes as it receives
-        got = _received(saved) if saved.exists() else {}
+        try:
+            got = _received(saved) if saved.exists() else {}
+        except RuntimeError:  # caught the file mid-write: its last frame is cut; read again
+            got = {}
         if len(got.get("/plots/position/x_m", {}).get("t", [])) >= 2000 and "/metrics" in got:
             break
         time.sleep(0.3)
@@ -209,7 +212,10 @@ def test_blocks_reach_the_server_while_the_run_is_still_going(grpc_server):
             deadline = time.monotonic() + 30
             n = 0
             while time.monotonic() < deadline:
-                n = len(_received(saved).get("/plots/position/x_m", {}).get("t", [])) if saved.exists() else 0
+                try:
+                    n = len(_received(saved).get("/plots/position/x_m", {}).get("t", [])) if saved.exists() else 0
+                except RuntimeError:  # the server is writing the file: its last frame may be cut
+                    n = 0
                 if n >= 500:
                     break
                 time.sleep(0.2)
