@@ -37,16 +37,26 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"teleop-mj: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every sub-command, or only the module ``only`` (what ``main`` uses: importing
+    every command would pull in scipy and matplotlib, ~1 s, on every call)."""
     parser = _Parser(prog="teleop-mj", description="MuJoCo-backed bilateral teleoperation simulator")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else (only,):
         importlib.import_module(f"teleop_mj.commands.{name}").register(sub)
     return parser
 
 
+def _command_module(argv: list[str]) -> str | None:
+    """The module of the sub-command named on the command line (``bench-sweep`` -> ``bench_sweep``)."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    module = first.replace("-", "_") if first else None
+    return module if module in COMMANDS else None
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(_command_module(argv)).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (ConfigError, InputError) as exc:

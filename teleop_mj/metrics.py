@@ -11,11 +11,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["compute_metrics", "rms"]
+__all__ = ["compute_metrics", "rms", "rms_ratio"]
 
 
 def rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
+
+
+def rms_ratio(applied: np.ndarray, demanded: np.ndarray) -> float | None:
+    """RMS(applied) / RMS(demanded): how much of a demanded force was applied (None if none demanded)."""
+    den = rms(demanded)
+    return rms(applied) / den if den > 0 else None
 
 
 def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stable: bool) -> dict[str, Any]:

@@ -92,6 +92,7 @@ from pydantic import Field
 
 from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
 from teleop_mj.architectures.four_channel import FourChannel, PFConfig, PPConfig, gains_of
+from teleop_mj.metrics import rms_ratio
 from teleop_mj.config import Strict
 
 __all__ = [
@@ -357,10 +358,6 @@ class Tdpa(Coupling):
             v = signals.get(f"v_{side}_est", signals[f"v_{side}"])
             return float(prediction_excess(signals[f"tau_{side}"], x, v, dt=self.dt, eps=self.eps)[-1])
 
-        def ratio(tau, tl):
-            den = float(np.sqrt(np.mean(tl * tl)))
-            return float(np.sqrt(np.mean(tau * tau))) / den if den > 0 else None
-
         return {
             "min_observer_m": float(obs_m.min()),
             "min_observer_s": float(obs_s.min()),
@@ -371,8 +368,8 @@ class Tdpa(Coupling):
             "E_out_m": float(signals["E_out_m"][-1]),
             "E_in_s": float(signals["E_in_s"][-1]),
             "E_out_s": float(signals["E_out_s"][-1]),
-            "tau_ratio_m": ratio(signals["tau_m"], signals["tau_m_tl"]),
-            "tau_ratio_s": ratio(signals["tau_s"], signals["tau_s_tl"]),
+            "tau_ratio_m": rms_ratio(signals["tau_m"], signals["tau_m_tl"]),
+            "tau_ratio_s": rms_ratio(signals["tau_s"], signals["tau_s_tl"]),
             "strict_violations": int(sum(self.violations)),
         }
 

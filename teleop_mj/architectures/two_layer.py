@@ -59,6 +59,7 @@ import numpy as np
 from pydantic import Field
 
 from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
+from teleop_mj.metrics import rms_ratio
 from teleop_mj.config import Strict
 
 __all__ = [
@@ -515,10 +516,6 @@ class TwoLayer(Coupling):
         def work(tau, x):
             return float(np.dot(tau[:-1], np.diff(x)))
 
-        def ratio(tau, tl):
-            den = float(np.sqrt(np.mean(tl * tl)))
-            return float(np.sqrt(np.mean(tau * tau))) / den if den > 0 else None
-
         return {
             "min_tank_m": float(h_m.min()),
             "min_tank_s": float(h_s.min()),
@@ -530,8 +527,8 @@ class TwoLayer(Coupling):
             "max_bookkeeping_error": float(np.max(np.abs(residual))),
             "work_m": work(signals["tau_m"], signals["x_m"]),
             "work_s": work(signals["tau_s"], signals["x_s"]),
-            "tau_ratio_m": ratio(signals["tau_m"], signals["tau_m_tl"]),
-            "tau_ratio_s": ratio(signals["tau_s"], signals["tau_s_tl"]),
+            "tau_ratio_m": rms_ratio(signals["tau_m"], signals["tau_m_tl"]),
+            "tau_ratio_s": rms_ratio(signals["tau_s"], signals["tau_s_tl"]),
             "strict_violations": int(self.master.violations + self.slave.violations),
         }
 
