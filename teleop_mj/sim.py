@@ -66,6 +66,8 @@ class Simulation:
         self.steps = e.sim.steps
         self.dt = e.sim.dt
         # Independent streams per consumer (SeedSequence.spawn): adding a consumer never shifts another's draws.
+        # rng_operator and rng_extra are reserved (a stochastic operator, future consumers): taking their
+        # places keeps every existing stream, and so every seeded result, unchanged.
         seeds = np.random.SeedSequence(e.sim.seed).spawn(6)
         rngs = [np.random.default_rng(s) for s in seeds]
         self.rng_master, self.rng_slave, self.rng_operator, self.rng_extra, rng_ms, rng_sm = rngs
