@@ -129,8 +129,7 @@ class Simulation:
         ideal = sm.ideal and ss.ideal
         # Couplings whose packets are their measurements, over a zero-delay line: skip the calls.
         passthrough = (
-            type(coupling).emit_master is architectures.Coupling.emit_master
-            and type(coupling).emit_slave is architectures.Coupling.emit_slave
+            coupling.sends_measurements()
             and self.ch_ms.ideal and self.ch_sm.ideal
             and self.ch_ms.delay == 0 and self.ch_sm.delay == 0
         )

@@ -98,6 +98,16 @@ class Coupling(ABC):
         """Coupling-specific metrics computed from the finished trace."""
         return {}
 
+    def sends_measurements(self) -> bool:
+        """True when both sides emit their measurement tuple unchanged (the default ``emit_*``).
+
+        Looked up on the instance, so a coupling that installs its ``emit_*`` as closures in ``__init__``
+        is seen as overriding them. The loop then skips the calls over a zero-delay ideal channel.
+        """
+        base = Coupling.emit_master, Coupling.emit_slave
+        return all(getattr(getattr(self, name), "__func__", None) is fn
+                   for name, fn in zip(("emit_master", "emit_slave"), base))
+
     def emit_master(self, k: int, meas: Measurement) -> Packet:
         return meas
 

@@ -28,7 +28,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
-from teleop_mj.config import Strict
+from teleop_mj.config import NonNegative, Strict
 
 __all__ = [
     "Impedance",
@@ -40,7 +40,6 @@ __all__ = [
     "gains_of",
 ]
 
-_NonNeg = Annotated[float, Field(ge=0)]
 
 
 @dataclass(frozen=True)
@@ -85,10 +84,10 @@ class FourChannelGains:
 class _Local(Strict):
     """Local controllers C_m = b_m + k_m/s and C_s = b_s + k_s/s (defaults: ALGORITHMS.md §0)."""
 
-    b_m: _NonNeg = 16.0
-    k_m: _NonNeg = 10.0
-    b_s: _NonNeg = 64.0
-    k_s: _NonNeg = 40.0
+    b_m: NonNegative = 16.0
+    k_m: NonNegative = 10.0
+    b_s: NonNegative = 64.0
+    k_s: NonNegative = 40.0
 
 
 class ImpedanceConfig(Strict):
@@ -138,8 +137,8 @@ class PFConfig(_Local):
     """
 
     type: Literal["pf"]
-    b_m: _NonNeg = 0.0
-    k_m: _NonNeg = 0.0
+    b_m: NonNegative = 0.0
+    k_m: NonNegative = 0.0
     force_gain: float = 1.0
 
 

@@ -312,14 +312,6 @@ class Tdpa(Coupling):
         super().allocate(steps)
         self._bind_signals(self._signals)
 
-    # Class-level definitions matter: the loop skips emit/transfer for couplings that do not override
-    # ``emit_*`` at class level (zero-delay passthrough), and this observer must run every sample.
-    def emit_master(self, k: int, meas: Measurement) -> Packet:  # replaced per instance
-        raise NotImplementedError
-
-    def emit_slave(self, k: int, meas: Measurement) -> Packet:  # replaced per instance
-        raise NotImplementedError
-
     def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
         raise NotImplementedError
 

@@ -60,7 +60,7 @@ from pydantic import Field
 
 from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
 from teleop_mj.metrics import rms_ratio
-from teleop_mj.config import Strict
+from teleop_mj.config import NonNegative, Positive, Strict
 
 __all__ = [
     "PassivityConfig",
@@ -78,8 +78,6 @@ __all__ = [
     "SIGNALS",
 ]
 
-_NonNeg = Annotated[float, Field(ge=0)]
-_Pos = Annotated[float, Field(gt=0)]
 
 #: Packet layout: (sequence number, energy [J], position [m], velocity [m/s], force [N]). Sequence -1 is
 #: "nothing received yet": no energy, zero data (as the plain couplings' idle packet).
@@ -109,14 +107,14 @@ class PassivityConfig(Strict):
 
     min_delay: ClassVar[int] = 1  # energy packets need latency 1 (module docstring)
 
-    alpha: _NonNeg = 0.1
+    alpha: NonNegative = 0.1
     beta: Annotated[float, Field(ge=0, le=1)] = 0.01
-    h_d: _NonNeg = 0.5
-    h_m0: _NonNeg = 0.5
-    h_s0: _NonNeg = 0.5
+    h_d: NonNegative = 0.5
+    h_m0: NonNegative = 0.5
+    h_s0: NonNegative = 0.5
     saturation: Literal["predictive", "strict"] = "predictive"
-    v_max: _Pos = 2.0
-    tau_max: _Pos = 100.0
+    v_max: Positive = 2.0
+    tau_max: Positive = 100.0
 
 
 class TwoLayerPFConfig(PassivityConfig):
@@ -127,8 +125,8 @@ class TwoLayerPFConfig(PassivityConfig):
     """
 
     type: Literal["two_layer_pf"]
-    b_s: _NonNeg = 64.0
-    k_s: _NonNeg = 40.0
+    b_s: NonNegative = 64.0
+    k_s: NonNegative = 40.0
     force_gain: float = 1.0
 
 
@@ -140,10 +138,10 @@ class TwoLayerPPConfig(PassivityConfig):
     """
 
     type: Literal["two_layer_pp"]
-    b_m: _NonNeg = 16.0
-    k_m: _NonNeg = 10.0
-    b_s: _NonNeg = 64.0
-    k_s: _NonNeg = 40.0
+    b_m: NonNegative = 16.0
+    k_m: NonNegative = 10.0
+    b_s: NonNegative = 64.0
+    k_s: NonNegative = 40.0
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -62,13 +62,13 @@ Signals: ``wave_u_m`` (sent by the master), ``wave_v_m`` (used by the master, af
 from __future__ import annotations
 
 import math
-from typing import Annotated, ClassVar, Literal
+from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import model_validator
 
 from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
-from teleop_mj.config import Strict
+from teleop_mj.config import NonNegative, Positive, Strict
 
 __all__ = [
     "ScatteringPFConfig",
@@ -84,8 +84,6 @@ __all__ = [
     "limit_correction",
 ]
 
-_NonNeg = Annotated[float, Field(ge=0)]
-_Pos = Annotated[float, Field(gt=0)]
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -160,13 +158,13 @@ class _WaveConfig(Strict):
 
     min_delay: ClassVar[int] = 1  # the wave loop is algebraic with N = 0 (ALGORITHMS.md §0)
 
-    b: _Pos = 25.0
-    b_s: _NonNeg = 64.0
-    k_s: _NonNeg = 40.0
-    wave_filter_hz: _Pos | None = None
+    b: Positive = 25.0
+    b_s: NonNegative = 64.0
+    k_s: NonNegative = 40.0
+    wave_filter_hz: Positive | None = None
     wave_filter_at: Literal["both", "slave", "master"] = "both"
     impedance_matching: Literal["none", "slave", "both"] = "none"
-    drift_gain: _NonNeg = 0.0
+    drift_gain: NonNegative = 0.0
     naive_hold: bool = False
 
     @model_validator(mode="after")
@@ -194,7 +192,7 @@ class ScatteringPFConfig(_WaveConfig):
     """
 
     type: Literal["scattering_pf"]
-    b_m: _NonNeg = 0.0
+    b_m: NonNegative = 0.0
 
 
 class ScatteringPPConfig(_WaveConfig):
@@ -204,8 +202,8 @@ class ScatteringPPConfig(_WaveConfig):
     """
 
     type: Literal["scattering_pp"]
-    b_m: _NonNeg = 16.0
-    k_m: _NonNeg = 10.0
+    b_m: NonNegative = 16.0
+    k_m: NonNegative = 10.0
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -377,14 +375,6 @@ class _Wave(Coupling):
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
         e = signals["E_channel"]
         return {"min_channel_energy": float(np.min(e)) if len(e) else float("nan")}
-
-    # Class-level definitions matter: the loop skips emit/transfer for couplings that do not override
-    # ``emit_*`` at class level (zero-delay passthrough).
-    def emit_master(self, k: int, meas: Measurement) -> Packet:  # replaced per instance
-        raise NotImplementedError
-
-    def emit_slave(self, k: int, meas: Measurement) -> Packet:  # replaced per instance
-        raise NotImplementedError
 
     def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
         raise NotImplementedError
