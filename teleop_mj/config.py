@@ -46,6 +46,7 @@ __all__ = [
     "load_dict",
     "parse_overrides",
     "apply_overrides",
+    "swaps_type",
     "to_yaml",
 ]
 
@@ -422,17 +423,39 @@ def _read_yaml(path: Path) -> dict:
     return data
 
 
+#: Sections that may be written as their bare type (``architecture: pp``, ``reference: sine``).
+_SHORTHAND = ("architecture", "reference", "profile")
+
+
+def _section(key: str, value: Any) -> Any:
+    """A section as a mapping: the shorthand ``architecture: pp`` is ``{type: pp}``."""
+    return {"type": value} if isinstance(value, str) and key in _SHORTHAND else value
+
+
+def swaps_type(section: Any, new_type: Any) -> bool:
+    """Whether giving ``new_type`` to ``section`` swaps the section instead of editing it.
+
+    The one rule of ``extends``, ``--set`` and ``--grid``: a section (any mapping with a ``type`` key:
+    ``architecture``, ``operator``, ``environment``, ``sensors.*.estimator``, ``channel.jitter``,
+    ``operator.reference``/``operator.profile``, ``environment.profile``) whose ``type`` *changes* becomes
+    the new type's defaults plus whatever the same child file or command sets inside it; the old type's
+    keys are dropped (a PID operator's gains mean nothing to a force operator, four-channel gains are
+    unknown keys to ``pp``). Re-stating the current type, or a section that names no type, edits the
+    section key by key.
+    """
+    return isinstance(section, dict) and "type" in section and section["type"] != new_type
+
+
 def _merge(base: dict, child: dict) -> dict:
-    """Deep merge, the child winning. A child mapping with another ``type`` replaces the base's mapping
-    (switching ``operator.type`` from pid to force must not inherit the PID gains)."""
+    """Deep merge, the child winning; a child section with another ``type`` replaces the base's section
+    (see :func:`swaps_type`: switching ``operator.type`` from pid to force must not inherit the PID gains)."""
     out = copy.deepcopy(base)
     for key, value in child.items():
-        base_value = out.get(key)
-        if (isinstance(value, dict) and isinstance(base_value, dict)
-                and "type" in value and value["type"] != base_value.get("type", value["type"])):
+        base_value = _section(key, out.get(key))
+        if isinstance(value, dict) and "type" in value and swaps_type(base_value, value["type"]):
             out[key] = copy.deepcopy(value)
         elif isinstance(value, dict) and isinstance(base_value, dict):
-            out[key] = _merge(out[key], value)
+            out[key] = _merge(base_value, value)
         else:
             out[key] = copy.deepcopy(value)
     return out
@@ -475,23 +498,46 @@ def parse_overrides(items: list[str] | tuple[str, ...]) -> list[tuple[str, Any]]
     return out
 
 
+def _node(data: dict, parts: list[str], key: str) -> dict:
+    """The mapping at ``parts`` inside ``data``, created (and shorthands expanded) on the way."""
+    node = data
+    for i, part in enumerate(parts):
+        child = _section(part, node.get(part))  # ``architecture: pp`` then ``--set architecture.k_s=...``
+        if child is None:
+            child = {}
+        if not isinstance(child, dict):
+            raise ConfigError(f"{'.'.join(parts[: i + 1])}: is not a mapping, cannot set {key}")
+        node[part] = child
+        node = child
+    return node
+
+
+def _lookup(data: dict, parts: list[str]) -> Any:
+    node: Any = data
+    for part in parts:
+        if not isinstance(node, dict):
+            return None
+        node = _section(part, node.get(part))
+    return node
+
+
 def apply_overrides(data: dict, overrides: list[tuple[str, Any]]) -> dict:
-    """Set dotted keys in a nested dict (creating mappings); validation later rejects unknown keys."""
+    """Set dotted keys in a nested dict (creating mappings); validation later rejects unknown keys.
+
+    ``SECTION.type=NEW`` with a NEW type swaps the section as ``extends`` does (:func:`swaps_type`): the
+    section becomes ``{type: NEW}`` plus every other key of it that the same overrides set, in whatever
+    order they come (``--set architecture.k_s=5 --set architecture.type=pp`` keeps ``k_s``). Swaps are
+    done first, the outer sections before the inner ones; then every key is set in order.
+    """
     data = copy.deepcopy(data)
+    last_type = {key: value for key, value in overrides if key.endswith(".type")}  # the last one counts
+    for key in sorted(last_type, key=lambda k: k.count(".")):  # stable: command order among equals
+        parts = key.split(".")[:-1]
+        if swaps_type(_lookup(data, parts), last_type[key]):
+            _node(data, parts[:-1], key)[parts[-1]] = {"type": last_type[key]}
     for key, value in overrides:
-        node = data
         parts = key.split(".")
-        for i, part in enumerate(parts[:-1]):
-            child = node.get(part)
-            if isinstance(child, str) and part in ("architecture", "reference", "profile"):
-                child = {"type": child}  # shorthand ``architecture: pp`` then ``--set architecture.k_s=...``
-            if child is None:
-                child = {}
-            if not isinstance(child, dict):
-                raise ConfigError(f"{'.'.join(parts[: i + 1])}: is not a mapping, cannot set {key}")
-            node[part] = child
-            node = child
-        node[parts[-1]] = value
+        _node(data, parts[:-1], key)[parts[-1]] = value
     return data
 
 

@@ -147,3 +147,98 @@ def test_extends_a_list_in_order(tmp_path: Path):
     (tmp_path / "c.yaml").write_text("extends: [a.yaml, b.yaml]\nsim: {dt: 0.002}\n")
     exp = config.load(tmp_path / "c.yaml")
     assert (exp.sim.duration, exp.sim.seed, exp.sim.dt) == (3.0, 2, 0.002)
+
+
+# ------------------------------------------------------------------------------------------------------
+# Swapping a section by its type: --set goes through the rule of extends (issue 12.2)
+
+FIG03 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
+FIG05 = CONFIGS / "fig05_four_channel_noise.yaml"
+TRACE = CONFIGS / "channel_trace_pp.yaml"
+
+
+def _same_as_child(tmp_path: Path, parent: Path, sets: list[str], child: str) -> config.Experiment:
+    """``load(parent, sets)`` equals a child file that extends ``parent`` with the YAML ``child``."""
+    f = tmp_path / parent.name  # same stem, so the same default name
+    f.write_text(f"extends: {parent}\n{child}")
+    by_set = config.load(parent, sets)
+    assert by_set.model_dump() == config.load(f).model_dump()
+    return by_set
+
+
+@pytest.mark.parametrize("parent,section,sets,child", [
+    (FIG03, "architecture", ["architecture.type=pp"], "architecture: {type: pp}\n"),
+    (FIG03, "architecture", ["architecture.k_s=25.0", "architecture.type=pf"], "architecture: {type: pf, k_s: 25.0}\n"),
+    (FIG03, "operator", ["operator.profile.amplitude=3.0", "operator.type=force", "operator.profile.type=step"],
+     "operator: {type: force, profile: {type: step, amplitude: 3.0}}\n"),
+    (FIG03, "operator.reference", ["operator.reference.type=step"], "operator: {reference: {type: step}}\n"),
+    (FIG05, "sensors.slave.estimator", ["sensors.slave.estimator.type=kf", "sensors.slave.estimator.q=50.0"],
+     "sensors: {slave: {estimator: {type: kf, q: 50.0}}}\n"),
+    (TRACE, "channel.jitter", ["channel.jitter.type=uniform", "channel.jitter.max=3"],
+     "channel: {jitter: {type: uniform, max: 3}}\n"),
+    (FIG03, "environment", ["environment.type=force", "environment.profile.type=constant",
+                            "environment.profile.value=2.0"],
+     "environment: {type: force, profile: {type: constant, value: 2.0}}\n"),
+], ids=["architecture", "architecture+key", "operator+profile", "reference", "estimator", "jitter", "environment"])
+def test_set_type_swaps_the_section_as_extends_does(tmp_path: Path, parent, section, sets, child):
+    new, old = _same_as_child(tmp_path, parent, sets, child), config.load(parent)
+    for part in section.split("."):
+        new, old = getattr(new, part), getattr(old, part)
+    assert new.type != old.type  # the section was swapped, not left alone
+
+
+def test_swapped_section_has_the_new_types_defaults_and_nothing_of_the_old():
+    """fig03 is a transparent four-channel; ``architecture.type=pp`` is plain PP's defaults, plus k_s."""
+    pp = config.load(FIG03, ["architecture.type=pp"]).architecture
+    assert pp.model_dump() == config.load_dict({"architecture": "pp"}).architecture.model_dump()
+    pf = config.load(FIG03, ["architecture.k_s=25.0", "architecture.type=pf"]).architecture  # any order
+    assert pf.k_s == 25.0 and pf.b_m == 0.0 and pf.force_gain == 1.0  # PF's defaults (its C_m is off)
+    # fig05 low-passes its differences at 20 Hz: the Kalman filter does not inherit the cutoff.
+    kf = config.load(FIG05, ["sensors.slave.estimator.type=kf"]).sensors
+    assert kf.slave.estimator.type == "kf" and kf.slave.estimator.cutoff_hz is None
+    assert kf.master.estimator.cutoff_hz == 20.0  # the other side is not touched
+    # The PID's gains do not follow the operator to force: they would be unknown keys.
+    assert config.load(FIG03, ["operator.type=force"]).operator.profile.value == 0.0
+    # A trace's file does not stay behind when the jitter becomes uniform.
+    assert config.load(TRACE, ["channel.jitter.type=uniform", "channel.jitter.max=3"]).channel.jitter.file is None
+
+
+def test_restating_the_current_type_edits_the_section():
+    """Only a *change* of type swaps: ``architecture.type=four_channel`` on fig03 keeps transparent, gamma."""
+    same = config.load(FIG03, ["architecture.type=four_channel", "architecture.gamma=0.5"]).architecture
+    assert same.transparent is True and same.gamma == 0.5
+    assert config.load(FIG03, ["architecture.type=four_channel"]) == config.load(FIG03)
+    # The last value of a repeated type key is the one that counts (pp then back to four_channel: no swap).
+    assert config.load(FIG03, ["architecture.type=pp", "architecture.type=four_channel"]) == config.load(FIG03)
+
+
+def test_set_type_on_a_shorthand_section():
+    data = config.apply_overrides({"architecture": "pp"}, [("architecture.type", "pf"), ("architecture.k_s", 5.0)])
+    assert data["architecture"] == {"type": "pf", "k_s": 5.0}
+    data = config.apply_overrides({"architecture": "pp"}, [("architecture.k_s", 5.0)])
+    assert data["architecture"] == {"type": "pp", "k_s": 5.0}
+
+
+def test_cli_run_with_a_swapped_architecture_is_the_extends_run(tmp_path: Path):
+    """``run fig03 --set architecture.type=pp`` runs plain PP (before: "architecture.transparent: unknown
+    key"), and its metrics equal those of a child file that extends fig03 with ``architecture: {type: pp}``."""
+    import json
+
+    from teleop_mj.cli import main
+    from teleop_mj.sim import simulate
+
+    sets = ["architecture.type=pp", "sim.duration=2.0"]  # contact from t = 1.47 s (sin(0.2 pi t) = 0.8)
+    out = tmp_path / "run"
+    assert main(["run", str(FIG03), *sum((["--set", s] for s in sets), []), "--out", str(out), "--no-rrd",
+                 "--quiet"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    child = tmp_path / "child.yaml"
+    child.write_text(f"extends: {FIG03}\narchitecture: {{type: pp}}\nsim: {{duration: 2.0}}\n")
+    ref = simulate(config.load(child)).metrics
+    assert metrics["contact_samples"] > 0 and metrics["contact_samples"] == ref["contact_samples"]
+    for key in ("contact_force_rmse", "position_rmse", "max_penetration"):
+        assert metrics[key] == ref[key], key
+    # And it is not the four-channel run: PP has no force channel, so its contact force error is larger.
+    four = simulate(config.load(FIG03, ["sim.duration=2.0"])).metrics
+    assert metrics["contact_force_rmse"] > 2 * four["contact_force_rmse"]
+    assert config.load(out / "config.yaml").architecture.type == "pp"

@@ -235,3 +235,33 @@ def test_map_with_an_unfixed_parameter_exits_2(tmp_path: Path, capsys):
     assert "architecture.type: varies" in capsys.readouterr().err
     assert main(["map", str(out), "--x", "channel.delay", "--y", "environment.stiffness", "--by", "none",
                  "--where", "architecture.type=pf", "--out", str(tmp_path / "pf.png")]) == 0
+
+
+# ------------------------------------------------------------------------------------------------------
+# Swapping the architecture of a four-channel config point by point (issue 12.2)
+
+
+def test_grid_over_architecture_type_of_a_four_channel_config(tmp_path: Path):
+    """``--grid architecture.type=pp,pf,four_channel`` on fig03 (transparent four-channel): every point runs
+    (before: "architecture.transparent: unknown key" on every point), ``--set architecture.k_s`` reaches the
+    swapped sections, and each row is exactly the single run of the same point."""
+    fig03 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
+    sets = ["sim.duration=2.0", "architecture.k_s=30.0"]  # contact from 1.47 s
+    out = tmp_path / "s"
+    assert main(["sweep", str(fig03), "--grid", "architecture.type=pp,pf,four_channel",
+                 *sum((["--set", s] for s in sets), []), "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    rows = _rows(out / "results.csv")
+    assert [r["architecture.type"] for r in rows] == ["pp", "pf", "four_channel"]
+    for r in rows:
+        assert r["error"] == "" and r["stable"] == "true", r
+        exp = config.load(fig03, sets + [f"architecture.type={r['architecture.type']}"])
+        assert exp.architecture.k_s == 30.0
+        m = simulate(exp).metrics
+        assert int(r["contact_samples"]) == m["contact_samples"] > 0
+        for key in ("contact_force_rmse", "position_rmse", "max_penetration"):
+            assert float(r[key]) == m[key], (r["architecture.type"], key)
+    # The four-channel point keeps fig03's transparent channels (its type did not change), the swapped
+    # ones do not have them: PP and PF track the contact force worse than the transparent four-channel.
+    by = {r["architecture.type"]: float(r["contact_force_rmse"]) for r in rows}
+    assert by["four_channel"] < by["pf"] < by["pp"], by
+    assert config.load(fig03, sets).architecture.transparent is True

@@ -48,7 +48,9 @@ class Backend:
     name = "backend"
     workers = 1
 
-    def run(self, tasks: list[Task], *, name: str, rrd_dir: str | None) -> Iterator[dict[str, Any]]:
+    def run(self, tasks: list[Task], *, name: str, rrd_dir: str | None,
+            fixed: Point = ()) -> Iterator[dict[str, Any]]:
+        """Outcomes of :func:`~teleop_mj.sweep.point.evaluate` (``fixed``: the sweep's ``--set`` pairs)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -64,10 +66,10 @@ class Backend:
 class Serial(Backend):
     name = "serial"
 
-    def run(self, tasks, *, name, rrd_dir):
+    def run(self, tasks, *, name, rrd_dir, fixed=()):
         warm()
         for base, point in tasks:
-            yield evaluate(base, point, name=name, rrd_dir=rrd_dir)
+            yield evaluate(base, point, name=name, rrd_dir=rrd_dir, fixed=fixed)
 
 
 class LocalPool(Backend):
@@ -84,7 +86,7 @@ class LocalPool(Backend):
             ctx.set_forkserver_preload(["teleop_mj.sim", "teleop_mj.sweep.point"])
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
 
-    def run(self, tasks, *, name, rrd_dir):
+    def run(self, tasks, *, name, rrd_dir, fixed=()):
         queue = iter(tasks)
         pending = set()
 
@@ -93,7 +95,7 @@ class LocalPool(Backend):
                 task = next(queue, None)
                 if task is None:
                     return
-                pending.add(self._pool.submit(evaluate, *task, name=name, rrd_dir=rrd_dir))
+                pending.add(self._pool.submit(evaluate, *task, name=name, rrd_dir=rrd_dir, fixed=fixed))
 
         fill()
         while pending:
@@ -125,11 +127,11 @@ class DaskBackend(Backend):
         self.workers = max(sum(self._client.nthreads().values()), 1)
         self.address = address
 
-    def run(self, tasks, *, name, rrd_dir):
+    def run(self, tasks, *, name, rrd_dir, fixed=()):
         from distributed import as_completed
 
         self._client.run(warm)
-        futures = [self._client.submit(evaluate, base, point, name=name, rrd_dir=rrd_dir, pure=False)
+        futures = [self._client.submit(evaluate, base, point, name=name, rrd_dir=rrd_dir, fixed=fixed, pure=False)
                    for base, point in tasks]
         try:
             for future in as_completed(futures, loop=self._client.loop):  # our client, not a default one

@@ -29,12 +29,16 @@ def recording_name(point: Point) -> str:
     return re.sub(r"[^\w.=+-]", "_", text) + ".rrd"
 
 
-def evaluate(base: dict, point: Point, *, name: str, rrd_dir: str | None = None) -> dict[str, Any]:
+def evaluate(base: dict, point: Point, *, name: str, rrd_dir: str | None = None,
+             fixed: Point = ()) -> dict[str, Any]:
     """Run one point.
 
     Args:
         base: the resolved base config mapping (``--set`` applied).
         point: ``((key, value), ...)``, applied like ``--set``.
+        fixed: the sweep's ``--set`` overrides, applied again with the point's (they are already in
+            ``base``): a point that swaps a section's ``type`` gets the new type's defaults plus what
+            ``--set`` and the point set inside it, as one command would (:func:`teleop_mj.config.swaps_type`).
         name: experiment name (the config's stem).
         rrd_dir: if given, write the point's Rerun recording into this directory.
 
@@ -48,7 +52,7 @@ def evaluate(base: dict, point: Point, *, name: str, rrd_dir: str | None = None)
         from teleop_mj import config
         from teleop_mj.sim import simulate
 
-        data = config.apply_overrides(base, list(point))
+        data = config.apply_overrides(base, [*fixed, *point])
         experiment = config.load_dict(data, name=name)
         result = simulate(experiment)
         out.update(stable=result.stable, reason=result.reason, metrics=dict(result.metrics))

@@ -45,6 +45,7 @@ class Plan:
     base: dict
     axes: tuple[Axis, ...]
     points: tuple[Point, ...]
+    fixed: Point = ()  # the ``--set`` pairs (already in ``base``; applied again with each point's)
 
     @property
     def params(self) -> tuple[str, ...]:
@@ -93,6 +94,8 @@ def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = ())
     base = config.apply_overrides(config._resolve_extends(path), fixed)
     axes = parse_grid(grid, data=base, fixed=tuple(k for k, _ in fixed))
     keys = tuple(a.key for a in axes)
+    # A swept ``SECTION.type`` replaces the section point by point: the base's own errors inside it are moot.
+    keys += tuple(k.rsplit(".", 1)[0] for k in keys if k.endswith(".type"))
     try:
         config.load_dict(base, name=path.stem)
     except ConfigError as exc:
@@ -100,7 +103,8 @@ def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = ())
         foreign = [m for m in str(exc).split("; ") if not _names_key(m, keys)]
         if foreign:
             raise ConfigError("; ".join(foreign)) from None
-    return Plan(name=path.stem, config_path=str(config_path), base=base, axes=axes, points=tuple(points(axes)))
+    return Plan(name=path.stem, config_path=str(config_path), base=base, axes=axes, points=tuple(points(axes)),
+                fixed=tuple(fixed))
 
 
 def _check_manifest(out: Path, p: Plan) -> None:
@@ -185,7 +189,7 @@ def run_sweep(
     try:
         if backend is not None:
             for outcome in backend.run([(p.base, pt) for pt in todo], name=p.name,
-                                       rrd_dir=str(rrd_dir) if rrd_dir else None):
+                                       rrd_dir=str(rrd_dir) if rrd_dir else None, fixed=p.fixed):
                 table.add(point_key(outcome["point"]), outcome)
                 if bar is not None:
                     bar.update()
