@@ -127,3 +127,41 @@ def test_registry_contract(name):
     t = a.signals["t"]
     early = t < 1.0
     assert np.corrcoef(a.signals["x_m"][early], a.signals["x_s"][early])[0, 1] > 0.9
+
+
+def test_seed_figure_6_raw_differences_are_far_noisier_than_figure_5():
+    """Seed figure 6 makes the case for the Kalman filter: from noisy positions (0.1 mm, 10 µm encoder),
+    raw backward differences give accelerations buried in noise, and the four-channel's force channels and
+    mass feed-forward, which use them, track the contact force far worse than with figure 5's 20 Hz
+    low-pass. (Before issue 12.1 figure 6 inherited the low-pass and was bit-identical to figure 5.)"""
+    from conftest import CONFIGS
+    from teleop_mj import config
+
+    shipped = config.load(CONFIGS / "fig06_four_channel_noise_raw.yaml").sensors
+    for side in (shipped.master, shipped.slave):
+        assert side.estimator.type == "difference" and side.estimator.cutoff_hz is None
+    short = ["sim.duration=2.0"]  # in contact from 0.3 s (the 0.5 Hz unit sine reaches the wall at 0.8 m)
+    raw_exp = config.load(CONFIGS / "fig06_four_channel_noise_raw.yaml", short)
+    filt, raw = simulate(config.load(CONFIGS / "fig05_four_channel_noise.yaml", short)), simulate(raw_exp)
+    assert filt.stable and raw.stable
+    # Truly raw: the estimate is the second backward difference of the measured position, exactly
+    # (y(-1) = y(0) after reset, so v(0) = 0), on both sides; figure 5's is not.
+    dt = raw_exp.sim.dt
+    for side in ("m", "s"):
+        y = raw.signals[f"x_{side}_meas"]
+        v = np.diff(y, prepend=y[0]) * (1.0 / dt)
+        a = np.diff(v, prepend=0.0) * (1.0 / dt)
+        np.testing.assert_array_equal(raw.signals[f"v_{side}_est"], v)
+        np.testing.assert_array_equal(raw.signals[f"a_{side}_est"], a)
+        y5 = filt.signals[f"x_{side}_meas"]
+        a5 = np.diff(np.diff(y5, prepend=y5[0]) * (1.0 / dt), prepend=0.0) * (1.0 / dt)
+        assert np.std(filt.signals[f"a_{side}_est"]) < 0.05 * np.std(a5)
+    # The noise floor of a second difference of white noise sigma is sigma sqrt(6) / dt^2 = 245 m/s^2:
+    # the raw estimate is at least that; the filtered one is two orders of magnitude below it
+    # (measured over the full 10 s: std 838 against 7.6 m/s^2 at the slave; contact-force RMSE 12.15 N
+    # against 3.41 N).
+    sigma = raw_exp.sensors.slave.position_noise
+    floor = sigma * np.sqrt(6.0) / dt**2
+    assert np.std(raw.signals["a_s_est"]) > floor > 20 * np.std(filt.signals["a_s_est"])
+    assert raw.metrics["contact_force_rmse"] > 3.0 * filt.metrics["contact_force_rmse"]
+    assert raw.metrics["contact_samples"] > 0 and filt.metrics["contact_samples"] > 0
