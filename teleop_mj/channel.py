@@ -25,7 +25,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from teleop_mj.config import ChannelConfig
+from teleop_mj.config import ChannelConfig, read_text_file
 from teleop_mj.errors import ConfigError
 
 __all__ = ["DelayLine", "NetworkLine", "create", "read_delay_trace", "gilbert_elliott"]
@@ -82,13 +82,15 @@ def gilbert_elliott(rng: np.random.Generator, steps: int, *, p_enter: float, p_e
     return u_loss < np.where(bad, loss_bad, loss_good)
 
 
+#: The largest delay trace read [bytes]: 64 MiB, some 10 million packets (hours at 1 kHz).
+MAX_TRACE_BYTES = 64 << 20
+
+
 def read_delay_trace(path: str | Path) -> np.ndarray:
     """Per-packet delays [samples] from a text file: one non-negative integer per line, ``#`` comments."""
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise ConfigError(f"channel.jitter.file: cannot read {path} ({exc.strerror})") from None
+    # A regular UTF-8 file of at most MAX_TRACE_BYTES, or one line naming the key (never a hang on a device).
+    lines = read_text_file(path, what="channel.jitter.file", limit=MAX_TRACE_BYTES).splitlines()
     values = []
     for n, line in enumerate(lines, 1):
         text = line.split("#", 1)[0].strip()

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import re
+import stat
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -45,6 +47,9 @@ __all__ = [
     "load",
     "load_dict",
     "parse_overrides",
+    "parse_yaml",
+    "read_text_file",
+    "default_name",
     "apply_overrides",
     "swaps_type",
     "to_yaml",
@@ -382,6 +387,19 @@ class Experiment(Strict):
 # Loading
 
 
+#: The largest config file ``load`` reads (the experiment and every file it ``extends``) [bytes]. An
+#: experiment is a few kB; a bigger file is a mistake (a log or a device given as the config).
+MAX_CONFIG_BYTES = 1 << 20
+#: The deepest nesting of mappings and lists in a config file or a ``--set``/``--grid`` value (the
+#: experiment schema needs 4 levels); deeper YAML is refused before it is built.
+MAX_DEPTH = 32
+#: The most YAML nodes a config may expand to, aliases counted at their full size (an alias "bomb" of
+#: nested references is refused before it is built).
+MAX_NODES = 100_000
+#: The longest ``extends`` chain.
+MAX_EXTENDS = 32
+
+
 class _SafeLoader(yaml.SafeLoader):
     """The safe loader, with duplicate keys rejected (a silent override is a config bug)."""
 
@@ -389,9 +407,14 @@ class _SafeLoader(yaml.SafeLoader):
 def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
     mapping: dict = {}
     for key_node, value_node in node.value:
+        line = key_node.start_mark.line + 1
+        if not isinstance(key_node, yaml.ScalarNode):  # YAML allows any node as a key, a config does not
+            kind = "list" if isinstance(key_node, yaml.SequenceNode) else "mapping"
+            text = _flow(loader.construct_object(key_node, deep=True))
+            raise ConfigError(f"{text}: a key must be a name, not a {kind} (line {line})")
         key = loader.construct_object(key_node, deep=deep)
         if key in mapping:
-            raise ConfigError(f"{key}: duplicate key (line {key_node.start_mark.line + 1})")
+            raise ConfigError(f"{key}: duplicate key (line {line})")
         mapping[key] = loader.construct_object(value_node, deep=deep)
     return mapping
 
@@ -406,20 +429,116 @@ _SafeLoader.add_implicit_resolver(
 )
 
 
-def _read_yaml(path: Path) -> dict:
+def _check_shape(text: str) -> None:
+    """Refuse YAML nested deeper than MAX_DEPTH or expanding to more than MAX_NODES nodes.
+
+    Runs on the parser's event stream, which is iterative: PyYAML's composer and constructor, pydantic and
+    ``copy.deepcopy`` recurse once per level, so 20 000 levels would be a RecursionError, not a message.
+    An alias counts as the height and the node count of its anchor.
+
+    Raises:
+        ConfigError: naming the limit and the line.
+        yaml.YAMLError: the text is not YAML.
+    """
+    anchors: dict[str, tuple[int, int]] = {}  # anchor -> (nodes, height)
+    stack: list[list] = [[None, 0, 0]]  # per open collection: anchor, node count at its start, child height
+    nodes = 0
+    for event in yaml.parse(text, Loader=_SafeLoader):
+        line = event.start_mark.line + 1 if event.start_mark is not None else 0
+        if isinstance(event, yaml.CollectionStartEvent):
+            nodes += 1
+            stack.append([event.anchor, nodes, 0])
+            if len(stack) - 1 > MAX_DEPTH:
+                raise ConfigError(f"line {line}: nested deeper than {MAX_DEPTH} levels")
+        elif isinstance(event, yaml.CollectionEndEvent):
+            anchor, start, height = stack.pop()
+            stack[-1][2] = max(stack[-1][2], height + 1)
+            if anchor is not None:
+                anchors[anchor] = (nodes - start + 1, height + 1)
+        elif isinstance(event, yaml.ScalarEvent):
+            nodes += 1
+            if event.anchor is not None:
+                anchors[event.anchor] = (1, 0)
+        elif isinstance(event, yaml.AliasEvent):
+            size, height = anchors.get(event.anchor, (1, 0))  # an unknown anchor: the composer says so
+            nodes += size
+            stack[-1][2] = max(stack[-1][2], height)
+            if len(stack) - 1 + height > MAX_DEPTH:
+                raise ConfigError(f"line {line}: nested deeper than {MAX_DEPTH} levels (through alias *{event.anchor})")
+        if nodes > MAX_NODES:
+            raise ConfigError(f"line {line}: more than {MAX_NODES} values (aliases counted in full)")
+
+
+def parse_yaml(text: str) -> Any:
+    """YAML text -> Python data with the config loader: safe, YAML 1.2 floats, no duplicate or unhashable
+    keys, at most MAX_DEPTH levels and MAX_NODES nodes.
+
+    Raises:
+        ConfigError: a key or a limit (naming the line).
+        yaml.YAMLError: not YAML, or an unsafe tag.
+    """
+    _check_shape(text)
+    return yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
+
+
+def read_text_file(path: str | Path, *, what: str = "", limit: int = MAX_CONFIG_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes.
+
+    A device (``/dev/zero``), a FIFO or a directory is refused before anything is read (it could block or
+    never end); so is a file over the limit. The file is opened non-blocking and checked on its open
+    descriptor, so a path swapped for a FIFO after a check cannot hang the reader.
+
+    Args:
+        path: the file.
+        what: the config key that named the file (``extends``, ``channel.jitter.file``), put first in the
+            message; empty for the experiment file itself.
+        limit: the largest size accepted [bytes].
+
+    Raises:
+        ConfigError: one line naming ``what`` and the file: missing, unreadable, not a regular file, too
+            big, or not UTF-8.
+    """
+    path = Path(path)
+    head = f"{what}: {path}" if what else str(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise ConfigError(f"{head}: no such file" if what else f"{head}: no such config file") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        raise ConfigError(f"{head}: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode):
+        os.close(fd)
+        raise ConfigError(f"{head}: not a regular file")
+    with os.fdopen(fd, "rb") as fh:
+        if st.st_size > limit:
+            raise ConfigError(f"{head}: {st.st_size} bytes, over the limit of {limit} bytes")
+        try:
+            raw = fh.read(limit + 1)
+        except OSError as exc:
+            raise ConfigError(f"{head}: cannot read ({exc.strerror})") from None
+    if len(raw) > limit:  # grew since fstat
+        raise ConfigError(f"{head}: over the limit of {limit} bytes")
     try:
-        data = yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{head}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})") from None
+
+
+def _read_yaml(path: Path, *, what: str = "") -> dict:
+    text = read_text_file(path, what=what)
+    head = f"{what}: {path}" if what else str(path)
+    try:
+        data = parse_yaml(text)
     except yaml.YAMLError as exc:
         first = str(exc).strip().splitlines()[0]
-        raise ConfigError(f"{path}: not valid YAML ({first})") from None
+        raise ConfigError(f"{head}: not valid YAML ({first})") from None
+    except ConfigError as exc:
+        raise ConfigError(f"{head}: {exc}") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: the top level must be a mapping")
+        raise ConfigError(f"{head}: the top level must be a mapping")
     return data
 
 
@@ -461,11 +580,17 @@ def _merge(base: dict, child: dict) -> dict:
     return out
 
 
-def _resolve_extends(path: Path, seen: tuple[Path, ...] = ()) -> dict:
-    path = path.resolve()
+def _resolve_extends(path: Path, seen: tuple[Path, ...] = (), *, what: str = "") -> dict:
+    """The file's mapping with its ``extends`` chain merged in (``what``: "extends" for a parent)."""
+    try:
+        path = Path(path).resolve()
+    except (OSError, ValueError, RuntimeError) as exc:  # a NUL byte, a symlink loop
+        raise ConfigError(f"{what + ': ' if what else ''}{path}: cannot read ({exc})") from None
     if path in seen:
         raise ConfigError(f"extends: cycle through {path.name}")
-    data = _read_yaml(path)
+    if len(seen) >= MAX_EXTENDS:
+        raise ConfigError(f"extends: a chain of more than {MAX_EXTENDS} files (at {path.name})")
+    data = _read_yaml(path, what=what)
     jitter = data.get("channel", {}).get("jitter") if isinstance(data.get("channel"), dict) else None
     if isinstance(jitter, dict) and isinstance(jitter.get("file"), str) and not Path(jitter["file"]).is_absolute():
         jitter["file"] = str(path.parent / jitter["file"])  # a path in a config is relative to that file
@@ -478,7 +603,7 @@ def _resolve_extends(path: Path, seen: tuple[Path, ...] = ()) -> dict:
         raise ConfigError(f"extends: must be a file path or a list of them (got {parents!r})")
     merged: dict = {}
     for parent in parents:  # in order: a later base wins over an earlier one, the child over all
-        merged = _merge(merged, _resolve_extends(path.parent / parent, seen + (path,)))
+        merged = _merge(merged, _resolve_extends(path.parent / parent, seen + (path,), what="extends"))
     return _merge(merged, data)
 
 
@@ -491,11 +616,26 @@ def parse_overrides(items: list[str] | tuple[str, ...]) -> list[tuple[str, Any]]
         if not sep or not key:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
         try:
-            value = yaml.load(raw, Loader=_SafeLoader) if raw.strip() else ""  # noqa: S506
+            value = parse_yaml(raw) if raw.strip() else ""
         except yaml.YAMLError:
-            raise ConfigError(f"{key}: cannot parse value {raw!r}") from None
+            raise ConfigError(f"{key}: cannot parse value {short_text(raw)}") from None
+        except ConfigError as exc:  # a list as a key, too deep
+            raise ConfigError(f"{key}: cannot parse value {short_text(raw)} ({exc})") from None
         out.append((key, value))
     return out
+
+
+def short_text(text: str, limit: int = 60) -> str:
+    """``repr(text)``, cut to about ``limit`` characters (a message stays one readable line)."""
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + f"... ({len(text)} characters)"
+
+
+def default_name(path: str | Path) -> str:
+    """The experiment name of a file that sets no ``name``: its stem, with every character that a name
+    may not hold (``[A-Za-z0-9_.-]``, first ``[A-Za-z0-9_]``) replaced by ``_`` (``my run.yaml`` ->
+    ``my_run``), so a file name is never reported as a bad ``name`` key the user did not write."""
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(path).stem)
+    return name if re.match(r"[A-Za-z0-9_]", name) else "_" + name
 
 
 def _node(data: dict, parts: list[str], key: str) -> dict:
@@ -545,6 +685,15 @@ _TAGS = {"pid", "force"}  # discriminator tags pydantic puts in error locations
 _FIELD_FIRST = re.compile(r"^([A-Za-z_][\w.]*): (.*)$")
 
 
+def _flow(value: Any) -> str:
+    """A value as one short line of YAML flow (``[a]``, ``{b: 1}``), for messages."""
+    try:
+        text = yaml.safe_dump(value, default_flow_style=True, width=1 << 30).strip().removesuffix("\n...")
+    except yaml.YAMLError:
+        text = repr(value)
+    return text if len(text) <= 60 else text[:60] + "..."
+
+
 def _format(exc: ValidationError, prefix: str = "") -> str:
     """One line naming every offending key path, e.g. ``master.mass: must be > 0 (got -1)``."""
     messages = []
@@ -557,6 +706,14 @@ def _format(exc: ValidationError, prefix: str = "") -> str:
         if sub:
             loc, msg = loc + [sub.group(1)], sub.group(2)
             path = ".".join([prefix] * bool(prefix) + loc)
+            messages.append(f"{path}: {msg}")
+            continue
+        if err["type"] in ("union_tag_invalid", "union_tag_not_found"):  # operator.type: [a] or robot
+            tags = err.get("ctx", {}).get("expected_tags", "")
+            path = f"{path}.type" if path else "type"
+            given = err["input"].get("type") if isinstance(err.get("input"), dict) else None
+            msg = (f"must be one of {tags} (got {_flow(given)})" if err["type"] == "union_tag_invalid"
+                   else f"missing (one of {tags})")
             messages.append(f"{path}: {msg}")
             continue
         if err["type"] == "extra_forbidden":
@@ -578,8 +735,12 @@ def load_dict(data: dict, *, name: str = "experiment") -> Experiment:
     arch = data.get("architecture")
     if isinstance(arch, str):
         arch = {"type": arch}
-    if not isinstance(arch, dict) or "type" not in arch:
+    if arch is not None and not isinstance(arch, dict):
+        raise ConfigError(f"architecture: must be a mapping with a type, or a type (got {_flow(arch)})")
+    if arch is None or "type" not in arch:
         raise ConfigError("architecture.type: missing (one of the registered architectures)")
+    if not isinstance(arch["type"], str):
+        raise ConfigError(f"architecture.type: must be the name of a registered architecture (got {_flow(arch['type'])})")
     try:
         model = config_model(arch["type"])
     except KeyError as exc:
@@ -595,13 +756,15 @@ def load_dict(data: dict, *, name: str = "experiment") -> Experiment:
 
 
 def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Experiment:
-    """Load, merge, override and validate an experiment file. Raises ConfigError naming the key."""
+    """Load, merge, override and validate an experiment file. Raises ConfigError naming the key.
+
+    Every file read (the experiment, what it ``extends``) must be a regular UTF-8 file of at most
+    MAX_CONFIG_BYTES, nested at most MAX_DEPTH levels (:func:`read_text_file`, :func:`parse_yaml`).
+    """
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such config file")
     data = _resolve_extends(path)
     data = apply_overrides(data, parse_overrides(list(overrides)))
-    experiment = load_dict(data, name=path.stem)
+    experiment = load_dict(data, name=default_name(path))
     if experiment.channel.jitter.type == "trace":
         from teleop_mj.channel import read_delay_trace  # late import: channel imports this module
 

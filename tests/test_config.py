@@ -242,3 +242,162 @@ def test_cli_run_with_a_swapped_architecture_is_the_extends_run(tmp_path: Path):
     four = simulate(config.load(FIG03, ["sim.duration=2.0"])).metrics
     assert metrics["contact_force_rmse"] > 2 * four["contact_force_rmse"]
     assert config.load(out / "config.yaml").architecture.type == "pp"
+
+
+# ------------------------------------------------------------------------------------------------------
+# Config-reading faults: one line, exit 2, never a traceback or a hang (issue 13.2)
+
+
+def _cli_error(capsys, argv: list[str]) -> str:
+    from teleop_mj.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert len(lines[0]) < 300, lines[0]  # a readable line, not a 40 000-character value
+    return lines[0]
+
+
+def _nested(kind: str, depth: int) -> str:
+    return "[" * depth + "]" * depth if kind == "list" else "{a: " * depth + "1" + "}" * depth
+
+
+_BAD_FILES = [
+    ("latin1.yaml", "architecture: pp\ndescription: 'caf\xe9'\n".encode("latin-1"), "not UTF-8 text (byte 0xe9"),
+    ("deep_list.yaml", f"architecture: pp\nx: {_nested('list', 20_000)}\n", "line 2: nested deeper than 32 levels"),
+    ("deep_map.yaml", f"architecture: pp\nx: {_nested('map', 20_000)}\n", "line 2: nested deeper than 32 levels"),
+    ("list_key.yaml", "architecture: pp\n[a, b]: 1\n", "[a, b]: a key must be a name, not a list (line 2)"),
+    ("map_key.yaml", "architecture: pp\n? {a: 1}\n: 2\n", "{a: 1}: a key must be a name, not a mapping (line 2)"),
+    ("list_type.yaml", "architecture: {type: [a]}\n", "architecture.type: must be the name of a registered"),
+    ("op_type.yaml", "architecture: pp\noperator: {type: [a]}\n", "operator.type: must be one of 'pid', 'force'"),
+    # 10^5 leaves through four levels of aliases of a 10-element list (the "billion laughs" pattern).
+    ("aliases.yaml", "architecture: pp\na: &a [1, 2, 3, 4, 5, 6, 7, 8, 9, 0]\n"
+     + "".join(f"{n}: &{n} [{', '.join([f'*{p}'] * 10)}]\n" for p, n in zip("abcd", "bcde")),
+     "more than 100000 values (aliases counted in full)"),
+    ("extends_dir.yaml", "extends: .\narchitecture: pp\n", "extends: "),
+    ("extends_nul.yaml", 'extends: "a\\0b"\narchitecture: pp\n', "cannot read"),
+    ("extends_missing.yaml", "extends: nope.yaml\narchitecture: pp\n", "nope.yaml: no such file"),
+]
+
+
+@pytest.mark.parametrize("name,text,needle", _BAD_FILES, ids=[c[0] for c in _BAD_FILES])
+def test_a_bad_config_file_is_one_line(tmp_path: Path, capsys, name, text, needle):
+    f = tmp_path / name
+    f.write_bytes(text if isinstance(text, bytes) else text.encode())
+    line = _cli_error(capsys, ["validate", str(f)])
+    assert needle in line, line
+    if name.startswith("extends_dir"):
+        assert line.endswith(": not a regular file"), line
+
+
+def test_config_size_limit_is_exact(tmp_path: Path, capsys):
+    """MAX_CONFIG_BYTES is accepted, one byte more is refused before it is parsed, for a parent too."""
+    body = "architecture: pp\n"
+    ok = tmp_path / "ok.yaml"
+    ok.write_text(body + "#" * (config.MAX_CONFIG_BYTES - len(body) - 1) + "\n")
+    assert ok.stat().st_size == config.MAX_CONFIG_BYTES
+    assert config.load(ok).architecture.type == "pp"
+    big = tmp_path / "big.yaml"
+    big.write_text(ok.read_text() + "\n")
+    child = tmp_path / "child.yaml"
+    child.write_text("extends: big.yaml\n")
+    line = _cli_error(capsys, ["validate", str(child)])
+    assert line.endswith(f"extends: {big}: {config.MAX_CONFIG_BYTES + 1} bytes, over the limit of "
+                         f"{config.MAX_CONFIG_BYTES} bytes"), line
+
+
+def test_depth_limit_is_exact():
+    """MAX_DEPTH levels parse; one more is refused, also when reached through an alias."""
+    assert config.parse_yaml(_nested("list", config.MAX_DEPTH)) == eval(_nested("list", config.MAX_DEPTH))
+    with pytest.raises(ConfigError, match="nested deeper than 32 levels"):
+        config.parse_yaml(_nested("list", config.MAX_DEPTH + 1))
+    half = config.MAX_DEPTH // 2
+    alias = lambda outer: f"a: &x {_nested('list', half)}\nb: {'[' * outer}*x{']' * outer}\n"  # noqa: E731
+    assert config.parse_yaml(alias(half - 1))["b"]  # 1 (top mapping) + 15 + 16 (the anchor) = 32 levels
+    with pytest.raises(ConfigError, match=r"nested deeper than 32 levels \(through alias \*x\)"):
+        config.parse_yaml(alias(half))  # 33
+
+
+@pytest.mark.parametrize("special", ["/dev/zero", "fifo", "trace"])
+def test_special_files_are_refused_before_reading(tmp_path: Path, special):
+    """``extends: /dev/zero`` would read forever and a FIFO block forever: both are refused on the open
+    descriptor, as is a delay trace on a device (a subprocess, so that a regression is a timeout)."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    target = special
+    if special == "fifo":
+        target = str(tmp_path / "parent.yaml")
+        os.mkfifo(target)
+    f = tmp_path / "c.yaml"
+    if special == "trace":
+        f.write_text("architecture: pp\nchannel: {jitter: {type: trace, file: /dev/zero}}\n")
+        expect = "channel.jitter.file: /dev/zero: not a regular file"
+    else:
+        f.write_text(f"extends: {target}\narchitecture: pp\n")
+        expect = f"extends: {target}: not a regular file"
+    proc = subprocess.run([sys.executable, "-m", "teleop_mj.cli", "validate", str(f)], capture_output=True,
+                          text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 2 and proc.stderr == f"teleop-mj: error: {expect}\n", proc.stderr
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--set", "architecture.type=[a]"], "architecture.type: must be the name of a registered architecture (got [a])"),
+    (["--set", "operator.type=[a]"], "operator.type: must be one of 'pid', 'force' (got [a])"),
+    (["--set", "architecture=[a]"], "architecture: must be a mapping with a type, or a type (got [a])"),
+    (["--set", "sim={[a]: 1}"], "sim: cannot parse value '{[a]: 1}' ([a]: a key must be a name, not a list"),
+    (["--set", f"sim.dt={_nested('list', 20_000)}"], "sim.dt: cannot parse value '[[[["),
+])
+def test_bad_set_values_are_one_line(capsys, args, needle):
+    line = _cli_error(capsys, ["validate", str(FIG03), *args])
+    assert needle in line, line
+
+
+@pytest.mark.parametrize("grid,needle", [
+    ("architecture.type=[a]", "--grid architecture.type: a type is a name, not '[a]'"),
+    ("architecture.type=pp,[a]", "--grid architecture.type: a type is a name, not '[a]'"),
+    ("operator.type=pid,~", "--grid operator.type: a type is a name, not 'null'"),
+    ("sim={[a]: 1}", "--grid sim: cannot parse value '{[a]: 1}' ([a]: a key must be a name, not a list"),
+    (f"sim.dt={_nested('list', 20_000)}", "nested deeper than 32 levels"),
+])
+def test_bad_grid_values_are_one_line_and_write_nothing(tmp_path: Path, capsys, grid, needle):
+    out = tmp_path / "sweep"
+    line = _cli_error(capsys, ["sweep", str(FIG03), "--grid", grid, "--workers", "1", "--out", str(out)])
+    assert needle in line, line
+    assert not out.exists()
+
+
+def test_a_file_name_is_not_a_name_key(tmp_path: Path, capsys):
+    """``my run.yaml`` sets no ``name``: it is named ``my_run`` (runs/my_run/), not "name: String should
+    match pattern"; a ``name`` the user wrote is still checked."""
+    f = tmp_path / "my run (2).yaml"
+    f.write_text("architecture: pp\nsim: {duration: 0.01}\n")
+    assert config.load(f).name == "my_run__2_"
+    assert config.default_name(tmp_path / ".hidden.yaml") == "_.hidden"
+    from teleop_mj.cli import main
+
+    out = tmp_path / "out"
+    assert main(["run", str(f), "--out", str(out), "--no-rrd", "--quiet"]) == 0
+    assert config.load(out / "config.yaml").name == "my_run__2_"
+    f.write_text("architecture: pp\nname: my run\n")
+    assert _cli_error(capsys, ["validate", str(f)]).startswith("teleop-mj: error: name: String should match")
+
+
+@pytest.mark.parametrize("key", ["environment.position", "architecture.c_mf"])
+def test_nan_on_an_unbounded_float_is_not_finite(tmp_path: Path, key):
+    """Issue 13.12: a float field with no bound (no gt/ge check to trip over NaN) still refuses NaN, by
+    the finite check; an infinity check alone would let NaN through (nan != inf)."""
+    section, field = key.split(".")
+    f = tmp_path / "nan.yaml"
+    f.write_text(f"extends: {FIG03}\n{section}: {{{field}: .nan}}\n")
+    with pytest.raises(ConfigError, match=rf"^{key}: must be finite \(got nan\)$"):
+        config.load(f)
+    with pytest.raises(ConfigError, match=rf"^{key}: must be finite \(got nan\)$"):
+        config.load(FIG03, [f"{key}=.nan"])
+    with pytest.raises(ConfigError, match=rf"^{key}: must be finite \(got -inf\)$"):
+        config.load(FIG03, [f"{key}=-.inf"])
+    assert getattr(getattr(config.load(FIG03, [f"{key}=-0.25"]), section), field) == -0.25  # unbounded indeed

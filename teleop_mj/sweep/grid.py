@@ -28,7 +28,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel
 
-from teleop_mj.config import Experiment, _SafeLoader
+from teleop_mj.config import Experiment, parse_yaml, short_text
 from teleop_mj.errors import ConfigError
 
 __all__ = ["Axis", "Point", "parse_grid", "parse_axis", "points", "key_kind", "format_value", "point_key"]
@@ -90,10 +90,13 @@ def _split_top_level(raw: str) -> list[str]:
 
 
 def _yaml(key: str, text: str) -> Any:
+    """A value parsed as ``--set`` does (:func:`teleop_mj.config.parse_yaml`: safe, depth-limited)."""
     try:
-        return yaml.load(text, Loader=_SafeLoader)  # noqa: S506 - a SafeLoader subclass
+        return parse_yaml(text)
     except yaml.YAMLError:
-        raise ConfigError(f"--grid {key}: cannot parse value {text.strip()!r}") from None
+        raise ConfigError(f"--grid {key}: cannot parse value {short_text(text.strip())}") from None
+    except ConfigError as exc:  # a list as a key, too deep
+        raise ConfigError(f"--grid {key}: cannot parse value {short_text(text.strip())} ({exc})") from None
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -225,6 +228,10 @@ def parse_axis(item: str, *, data: dict, architectures: tuple[str, ...] = ()) ->
         if any(not t.strip() for t in texts):
             raise ConfigError(f"--grid {item!r}: empty value in the list")
         values = tuple(_yaml(key, t) for t in texts)
+    if key.split(".")[-1] == "type":  # never valid: refused here, not point by point (an unknown name is)
+        bad = [v for v in values if not isinstance(v, str)]
+        if bad:
+            raise ConfigError(f"--grid {key}: a type is a name, not {format_value(bad[0]) or 'null'!r}")
     seen: set[str] = set()
     for v in values:
         text = format_value(v)

@@ -88,23 +88,22 @@ def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = ())
             invalid for a reason other than the swept keys (naming the key).
     """
     path = Path(config_path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such config file")
+    resolved = config._resolve_extends(path)  # the file first: a missing one is the first thing to say
     fixed = config.parse_overrides(list(overrides))
-    base = config.apply_overrides(config._resolve_extends(path), fixed)
+    base = config.apply_overrides(resolved, fixed)
     axes = parse_grid(grid, data=base, fixed=tuple(k for k, _ in fixed))
     keys = tuple(a.key for a in axes)
     # A swept ``SECTION.type`` replaces the section point by point: the base's own errors inside it are moot.
     keys += tuple(k.rsplit(".", 1)[0] for k in keys if k.endswith(".type"))
     try:
-        config.load_dict(base, name=path.stem)
+        config.load_dict(base, name=config.default_name(path))
     except ConfigError as exc:
         # The swept keys may be what makes the base valid (or invalid on purpose, point by point).
         foreign = [m for m in str(exc).split("; ") if not _names_key(m, keys)]
         if foreign:
             raise ConfigError("; ".join(foreign)) from None
-    return Plan(name=path.stem, config_path=str(config_path), base=base, axes=axes, points=tuple(points(axes)),
-                fixed=tuple(fixed))
+    return Plan(name=config.default_name(path), config_path=str(config_path), base=base, axes=axes,
+                points=tuple(points(axes)), fixed=tuple(fixed))
 
 
 def _check_manifest(out: Path, p: Plan) -> None:
