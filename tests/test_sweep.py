@@ -265,3 +265,17 @@ def test_grid_over_architecture_type_of_a_four_channel_config(tmp_path: Path):
     by = {r["architecture.type"]: float(r["contact_force_rmse"]) for r in rows}
     assert by["four_channel"] < by["pf"] < by["pp"], by
     assert config.load(fig03, sets).architecture.transparent is True
+
+
+def test_a_key_of_a_swept_section_type_is_typed_by_the_swept_types():
+    """``operator.profile.value`` does not exist for the base's PID operator but does for ``force``, which
+    the same grid sweeps: it is accepted (and typed float), and the PID points fail one by one; a key no
+    swept type has is refused up front."""
+    fig03 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
+    base = config._resolve_extends(fig03)
+    axes = parse_grid(["operator.type=pid,force", "operator.profile.value=0:2:3"], data=base)
+    assert axes[1].values == (0.0, 1.0, 2.0)  # floats: the schema's type, although START, STOP are ints
+    with pytest.raises(ConfigError, match="unknown key 'operator.profil'"):
+        parse_grid(["operator.type=pid,force", "operator.profil.value=0:2:3"], data=base)
+    with pytest.raises(ConfigError, match="unknown key 'operator.profile'"):  # nothing swaps the PID away
+        parse_grid(["operator.profile.value=0:2:3"], data=base)

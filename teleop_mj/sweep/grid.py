@@ -211,15 +211,33 @@ def _range_values(key: str, item: str, start_t: str, stop_t: str, n_t: str, kind
     return tuple(float(v) for v in raw)
 
 
-def parse_axis(item: str, *, data: dict, architectures: tuple[str, ...] = ()) -> Axis:
-    """Parse one ``--grid`` item. See :func:`key_kind` for ``data`` and ``architectures``."""
+def _swept_kind(variants: tuple[dict, ...], key: str, architectures: tuple[str, ...]) -> str | None:
+    """:func:`key_kind` over the base configs of every swept type of the key's section: a key is unknown
+    only if no type has it (the types without it report it point by point); an int in any makes it int."""
+    kinds, first = set(), None
+    for data in variants:
+        try:
+            kinds.add(key_kind(data, key, architectures=architectures))
+        except ConfigError as exc:
+            first = first or exc
+    if not kinds:
+        raise first
+    if "int" in kinds:
+        return "int"
+    return kinds.pop() if len(kinds) == 1 else None
+
+
+def parse_axis(item: str, *, data: dict, architectures: tuple[str, ...] = (),
+               variants: tuple[dict, ...] = ()) -> Axis:
+    """Parse one ``--grid`` item. See :func:`key_kind` for ``data`` and ``architectures``; ``variants``:
+    the base config with the key's section swapped to each type swept in the same grid (default: data)."""
     key, sep, raw = item.partition("=")
     key = key.strip()
     if not sep or not key or not raw.strip():
         raise ConfigError(f"--grid {item!r}: expected KEY=V1,V2,... or KEY=START:STOP:N")
     if any(not p for p in key.split(".")) or " " in key:
         raise ConfigError(f"--grid {item!r}: malformed key {key!r}")
-    kind = key_kind(data, key, architectures=architectures)
+    kind = _swept_kind(variants or (data,), key, architectures)
     m = _RANGE.match(raw.strip())
     if m:
         values = _range_values(key, item, *m.groups(), kind)
@@ -252,6 +270,23 @@ def _architectures(data: dict, items: list[str]) -> tuple[str, ...]:
     return (str(arch),) if arch is not None else ()
 
 
+def _variants(data: dict, items: list[str], key: str) -> tuple[dict, ...]:
+    """The base config with ``key``'s section swapped (as a point would) to each type that another grid
+    item sweeps for it, e.g. ``operator.profile.value`` with ``operator.type=pid,force``; else ``(data,)``.
+    (``architecture`` is typed through ``architectures`` instead.)"""
+    from teleop_mj.config import apply_overrides
+
+    for item in items:
+        other, _, raw = item.partition("=")
+        other = other.strip()
+        section = other[: -len(".type")]
+        if (other.endswith(".type") and other != "architecture.type" and key.startswith(section + ".")
+                and key != other):
+            types = [_yaml(other, t) for t in _split_top_level(raw) if t.strip()]
+            return tuple(apply_overrides(data, [(other, t)]) for t in types if isinstance(t, str)) or (data,)
+    return (data,)
+
+
 def parse_grid(items: list[str] | tuple[str, ...], *, data: dict, fixed: tuple[str, ...] = ()) -> tuple[Axis, ...]:
     """Parse every ``--grid`` item into axes, rejecting repeated keys and keys also given with ``--set``.
 
@@ -269,7 +304,8 @@ def parse_grid(items: list[str] | tuple[str, ...], *, data: dict, fixed: tuple[s
     archs = _architectures(data, items)
     axes: list[Axis] = []
     for item in items:
-        axis = parse_axis(item, data=data, architectures=archs)
+        key = item.partition("=")[0].strip()
+        axis = parse_axis(item, data=data, architectures=archs, variants=_variants(data, items, key))
         if any(a.key == axis.key for a in axes):
             raise ConfigError(f"--grid {axis.key}: given twice (list every value in one --grid)")
         if axis.key in fixed:
