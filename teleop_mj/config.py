@@ -7,6 +7,11 @@ child winning), applies
 Unknown keys, wrong types and non-physical values raise :class:`~teleop_mj.errors.ConfigError` with a
 one-line message that names the key path, e.g. ``master.mass: must be > 0 (got -1)``.
 
+A section whose ``type`` changes is replaced, not merged, by ``extends``, ``--set`` and ``--grid`` alike
+(:func:`swaps_type`). Every file read must be a regular UTF-8 file of at most ``MAX_CONFIG_BYTES``, and
+YAML is refused beyond ``MAX_DEPTH`` levels or ``MAX_NODES`` values before it is built
+(:func:`read_text_file`, :func:`parse_yaml`), so a device, a binary or a deeply nested file is one line too.
+
 The key names are part of the public contract (docs: ``CONTRACT.md``). Architectures bring their own
 config models through the registry (:mod:`teleop_mj.architectures`), so ``architecture`` is validated by the
 model that its ``type`` names.
@@ -464,7 +469,8 @@ def _check_shape(text: str) -> None:
             nodes += size
             stack[-1][2] = max(stack[-1][2], height)
             if len(stack) - 1 + height > MAX_DEPTH:
-                raise ConfigError(f"line {line}: nested deeper than {MAX_DEPTH} levels (through alias *{event.anchor})")
+                raise ConfigError(f"line {line}: nested deeper than {MAX_DEPTH} levels "
+                                  f"(through alias *{event.anchor})")
         if nodes > MAX_NODES:
             raise ConfigError(f"line {line}: more than {MAX_NODES} values (aliases counted in full)")
 
@@ -740,7 +746,8 @@ def load_dict(data: dict, *, name: str = "experiment") -> Experiment:
     if arch is None or "type" not in arch:
         raise ConfigError("architecture.type: missing (one of the registered architectures)")
     if not isinstance(arch["type"], str):
-        raise ConfigError(f"architecture.type: must be the name of a registered architecture (got {_flow(arch['type'])})")
+        raise ConfigError("architecture.type: must be the name of a registered architecture "
+                          f"(got {_flow(arch['type'])})")
     try:
         model = config_model(arch["type"])
     except KeyError as exc:
