@@ -401,3 +401,23 @@ def test_nan_on_an_unbounded_float_is_not_finite(tmp_path: Path, key):
     with pytest.raises(ConfigError, match=rf"^{key}: must be finite \(got -inf\)$"):
         config.load(FIG03, [f"{key}=-.inf"])
     assert getattr(getattr(config.load(FIG03, [f"{key}=-0.25"]), section), field) == -0.25  # unbounded indeed
+
+
+def test_restating_the_type_in_a_child_edits_the_section(tmp_path: Path):
+    """The rule behind seed figure 6's fix: a child that re-states a section's type edits it key by key
+    (as ``--set`` of the same type does), so "raw differences" over a low-passed parent must say
+    ``cutoff_hz: null``; a section that starts as ``{type: difference}`` is raw."""
+    (tmp_path / "base.yaml").write_text("architecture: pp\nsensors: {slave: {estimator: {type: difference, "
+                                        "cutoff_hz: 20.0}}}\n")
+    (tmp_path / "same.yaml").write_text("extends: base.yaml\nsensors: {slave: {estimator: {type: difference}}}\n")
+    (tmp_path / "raw.yaml").write_text("extends: base.yaml\nsensors: {slave: {estimator: {type: difference, "
+                                       "cutoff_hz: null}}}\n")
+    assert config.load(tmp_path / "same.yaml").sensors.slave.estimator.cutoff_hz == 20.0
+    assert config.load(tmp_path / "raw.yaml").sensors.slave.estimator.cutoff_hz is None
+    fresh = config.load_dict({"architecture": "pp", "sensors": {"slave": {"estimator": {"type": "difference"}}}})
+    assert fresh.sensors.slave.estimator.cutoff_hz is None
+    from teleop_mj.estimation import make_estimator
+
+    est = make_estimator("difference", dt=0.001, cutoff_hz=fresh.sensors.slave.estimator.cutoff_hz)
+    est.reset(0.0)
+    assert est.update(1e-3) == (1e-3, 1.0, 1000.0)  # v = dy/dt, a = dv/dt: nothing filtered
