@@ -435,7 +435,8 @@ def test_cli_identify(tmp_path: Path) -> None:
         (["--fmin", "10", "--fmax", "1"], "--fmin"),
         (["--points", "1"], "--points"),
         (["--domain", "discrete", "--fmax", "600"], "--fmax"),
-        (["--set", "architecture.type=scattering_pf"], "architecture."),  # fails validation (k_m unknown there) or as unsupported
+        # The swap gives scattering_pf's defaults (issue 12.2: not "k_m: unknown key"); with no delay it is invalid.
+        (["--set", "architecture.type=scattering_pf"], "channel.delay: scattering_pf needs a delay"),
         (["--set", "master.mass=-1"], "master.mass"),
     ],
 )
