@@ -374,6 +374,9 @@ class Experiment(Strict):
                 )
         if self.sim.steps < 2:
             raise ValueError(f"sim.duration: shorter than two samples of sim.dt (got {self.sim.duration})")
+        check = getattr(arch, "check_experiment", None)  # an architecture's own checks across sections
+        if check is not None:
+            check(self)
         return self
 
 

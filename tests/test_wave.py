@@ -74,6 +74,109 @@ def test_filter_pole_and_unfiltered_identity():
     assert wave.filter_coefficient(10.0, TS) == pytest.approx(math.exp(-2 * math.pi * 10.0 * TS), rel=1e-15)
 
 
+def _unchecked(exp: config.Experiment, **arch) -> config.Experiment:
+    """``exp`` with architecture keys replaced *without* validation: runs the configs the check rejects."""
+    return exp.model_copy(update={"architecture": exp.architecture.model_copy(update=arch)})
+
+
+def _held_work(s: dict, side: str) -> np.ndarray:
+    """sum_{j<k} tau(j) (x(j+1) - x(j)), written as a plain loop (independent of wave.port_energies)."""
+    tau, x = s[f"tau_{side}"], s[f"x_{side}"]
+    out, acc = [0.0], 0.0
+    for j in range(len(x) - 1):
+        acc += tau[j] * (x[j + 1] - x[j])
+        out.append(acc)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
+def test_port_energies_are_the_work_of_the_held_forces(name):
+    """E_port_m = -sum tau_m dx_m (into the coupling), E_port_s = sum tau_s dx_s (out of it), per sample,
+    in contact; the metrics are their final values and the minimum of the difference."""
+    r = simulate(experiment(architecture=_arch(name, wave_filter_hz=10.0), channel={"delay": 10},
+                            sim={"duration": 4.0}))
+    s, m = r.signals, r.metrics
+    assert r.stable and m["contact_samples"] > 0
+    e_m, e_s = -_held_work(s, "m"), _held_work(s, "s")
+    scale = 1e-12 * (1.0 + np.max(np.abs(e_m)))
+    np.testing.assert_allclose(s["E_port_m"], e_m, rtol=0, atol=scale)
+    np.testing.assert_allclose(s["E_port_s"], e_s, rtol=0, atol=scale)
+    assert e_m[-1] > 1.0 and e_s[-1] > 1.0  # energy did flow through both ports
+    assert m["E_port_m"] == pytest.approx(e_m[-1], abs=scale) and m["E_port_s"] == pytest.approx(e_s[-1], abs=scale)
+    assert m["min_port_energy"] == pytest.approx(np.min(e_m - e_s), abs=scale)
+    # In this stable loop the coupling took more than it gave at every sample (the slave PD dissipates),
+    # and more than the sampled channel energy says is stored.
+    assert m["min_port_energy"] >= -1e-12 and e_m[-1] - e_s[-1] > s["E_channel"][-1]
+
+
+def test_issue_case_sampled_energy_says_absorbed_while_the_held_forces_deliver():
+    """Issue 12.4: b = 1100 N s/m (above the master's sampled-loop bound, so rejected by the config check;
+    run here unchecked). The run diverges at 0.058 s; E_channel (sampled power) stays >= 0 and ends at
+    ~+24 400 J while the exact held-force work shows the coupling delivered ~19 240 J to the master."""
+    base = config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml")
+    with pytest.raises(config.ConfigError):
+        config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", ["architecture.b=1100"])
+    r = simulate(_unchecked(base, b=1100.0))
+    s, m = r.signals, r.metrics
+    assert not r.stable and m["steps"] == 59  # diverged at t = 0.058 s
+    assert m["min_channel_energy"] == 0.0 and s["E_channel"][-1] == pytest.approx(24_397, rel=1e-3)
+    assert s["E_port_m"][-1] == pytest.approx(-19_243, rel=1e-3)  # the master got energy, sample exact
+    assert m["min_port_energy"] < -1e4
+
+
+@pytest.mark.parametrize("integrator,substeps", [("implicitfast", 1), ("euler", 1), ("rk4", 1), ("implicitfast", 4)])
+def test_master_loop_bound_is_where_the_held_damping_destabilises_the_master(integrator, substeps):
+    """master_loop_bound against MuJoCo: a scattering PF master driven open loop (constant 1 N), free slave,
+    400 samples of delay, so no wave returns within the samples checked. At 0.99 of the bound the
+    Nyquist oscillation decays (|lambda| ~ 0.98 per sample); at 1.01 it grows (~1.02)."""
+    mass, damping = 0.5, 5.0
+    bound = wave.master_loop_bound(mass, damping, TS, integrator=integrator, substeps=substeps)
+    if (integrator, substeps) == ("implicitfast", 1):
+        assert bound == pytest.approx(2 * mass / TS + damping, rel=1e-12)
+    exp = experiment(architecture={"type": "scattering_pf"}, channel={"delay": 400},
+                     environment={"type": "none"}, sim={"duration": 0.8, "integrator": integrator,
+                                                         "substeps": substeps},
+                     operator={"type": "force", "profile": {"type": "constant", "value": 1.0}})
+    rate = {}
+    for frac in (0.99, 1.01):
+        s = simulate(_unchecked(exp, b=frac * bound)).signals
+        dv = np.abs(np.diff(s["v_m"]))  # the alternating (Nyquist) part of the velocity
+        rate[frac] = (dv[290:300].max() / dv[10:20].max()) ** (1 / 280)  # growth per sample
+    assert 0.97 < rate[0.99] < 0.99 and 1.01 < rate[1.01] < 1.03
+    ok = _unchecked(exp, b=0.99 * bound)
+    config.load_dict(ok.model_dump(mode="json"))  # accepted
+    with pytest.raises(config.ConfigError, match=r"^architecture\.b: b = "):
+        config.load_dict(_unchecked(exp, b=1.01 * bound).model_dump(mode="json"))
+
+
+def test_master_loop_check_counts_every_held_damping():
+    """b + b_m (PF), 2 b with matching on both ends, and the operator's kd; PP's b B_m/(b + G_m) < B_m."""
+    assert config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", ["architecture.b=960"])
+    for extra, start in [(["architecture.b=966"], "architecture.b: b + operator.kd = 1006"),
+                         (["architecture.b=600", "architecture.b_m=400"], "architecture.b: b + b_m + operator.kd"),
+                         (["architecture.b=490", "architecture.impedance_matching=both"],
+                          "architecture.b: 2 b (b_m = b, impedance_matching: both) + operator.kd"),
+                         (["operator.kd=990"], "architecture.b: b + operator.kd = 1015")]:
+        with pytest.raises(config.ConfigError) as info:
+            config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", extra)
+        assert str(info.value).startswith(start), str(info.value)
+    # A lighter or faster-sampled master moves the bound: 2 M/dt + D.
+    assert config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", ["architecture.b=1100", "master.mass=0.6"])
+    with pytest.raises(config.ConfigError):
+        config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", ["architecture.b=500", "master.mass=0.2"])
+    # PP: the master PD in series with the wave termination holds at most B_m on v_m, whatever b.
+    assert config.load(CONFIGS / "fig20_scattering_pp_contact_sine.yaml", ["architecture.b=5000"])
+
+
+def test_rejected_b_is_exit_2_and_writes_nothing(tmp_path):
+    from teleop_mj.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", str(CONFIGS / "fig15_scattering_pf_contact_sine.yaml"), "--set", "architecture.b=1100",
+                 "--out", str(out)]) == 2
+    assert not out.exists()
+
+
 # ---------------------------------------------------------------------------------------------------------
 # Encoders and decoders (ALGORITHMS.md §2.1, §2.5)
 
@@ -284,7 +387,7 @@ def _origins(node) -> set[str]:
 def test_wave_signals_land_in_the_waves_and_energy_panels():
     r = simulate(experiment(architecture={"type": "scattering_pf"}, channel={"delay": 10}, sim={"duration": 0.2}))
     names = [n for n in r.signals if n.startswith(("wave_", "E_"))]
-    assert sorted(names) == ["E_channel", "wave_u_m", "wave_u_s", "wave_v_m", "wave_v_s"]
+    assert sorted(names) == ["E_channel", "E_port_m", "E_port_s", "wave_u_m", "wave_u_s", "wave_v_m", "wave_v_s"]
     panels = {panel_of(n) for n in r.signals if n != "t"}
     assert {panel_of(n) for n in names} == {"waves", "energy"}
     origins = _origins(blueprint(panels).root_container)

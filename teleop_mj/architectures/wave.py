@@ -82,6 +82,8 @@ __all__ = [
     "reflection",
     "filter_coefficient",
     "limit_correction",
+    "port_energies",
+    "master_loop_bound",
 ]
 
 
@@ -138,6 +140,55 @@ def limit_correction(u: float, delta: float) -> float:
     return m if w > m else (-m if w < -m else w)
 
 
+def port_energies(tau_m: np.ndarray, x_m: np.ndarray, tau_s: np.ndarray, x_s: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Exact port energies (E_port_m, E_port_s) [J], each (n,), from actuator forces [N] and positions [m] (n,).
+
+    The actuator force tau(k) is held over [k, k+1), so its work over that sample is exactly
+    tau(k) (x(k+1) - x(k)) (docs/algorithms.md §0)::
+
+        E_port_m(k) = -sum_{j<k} tau_m(j) (x_m(j+1) - x_m(j))   energy the master put into the coupling
+        E_port_s(k) =  sum_{j<k} tau_s(j) (x_s(j+1) - x_s(j))   energy the coupling gave the slave
+
+    (0 at k = 0). The couplings record the same sums per sample from the measured positions.
+    """
+    e_m = np.concatenate([[0.0], np.cumsum(-tau_m[:-1] * np.diff(x_m))])
+    e_s = np.concatenate([[0.0], np.cumsum(tau_s[:-1] * np.diff(x_s))])
+    return e_m, e_s
+
+
+def master_loop_bound(mass: float, damping: float, dt: float, *, integrator: str = "implicitfast",
+                      substeps: int = 1) -> float:
+    """Largest damping d [N s/m] a force held over each sample, tau(k) = -d v(k), may apply to a device.
+
+    The device M dv/dt + D v = tau [kg, N s/m], integrated by MuJoCo's ``integrator`` in ``substeps`` steps
+    of h = dt/substeps [s], is linear over one sample: v(k+1) = alpha v(k) + beta tau(k). Per step,
+
+    * ``euler``, ``implicitfast``, ``implicit`` (joint damping integrated implicitly; for ``euler`` that is
+      MuJoCo's default, the ``eulerdamp`` flag): alpha_1 = M/(M + h D), beta_1 = h/(M + h D);
+    * ``rk4``: alpha_1 = sum_{i<=4} (-h D/M)^i / i!, beta_1 = (1 - alpha_1)/D (h/M for D = 0);
+
+    and over the sample alpha = alpha_1^n, beta = beta_1 (1 + alpha_1 + ... + alpha_1^(n-1)). With
+    tau(k) = -d v(k) the velocity obeys v(k+1) = (alpha - beta d) v(k): it decays only while
+    alpha - beta d > -1, i.e. d < (1 + alpha)/beta (one step, implicit damping: 2M/dt + D).
+    docs/scattering.md, "Sampled-loop bound on b".
+    """
+    n = int(substeps)
+    h = dt / n
+    a = damping / mass
+    if integrator in ("euler", "implicitfast", "implicit"):
+        a1, b1 = mass / (mass + h * damping), h / (mass + h * damping)
+    elif integrator == "rk4":
+        z = -h * a
+        a1 = 1.0 + z + z * z / 2.0 + z ** 3 / 6.0 + z ** 4 / 24.0
+        b1 = (1.0 - a1) / damping if damping > 0.0 else h / mass
+    else:
+        raise ValueError(f"unknown integrator {integrator!r}")
+    alpha = a1 ** n
+    beta = b1 * sum(a1 ** i for i in range(n))
+    return (1.0 + alpha) / beta
+
+
 # --------------------------------------------------------------------------------------------------------
 # Configuration
 
@@ -181,6 +232,29 @@ class _WaveConfig(Strict):
     def slave_damping(self) -> float:
         return self.b if self.impedance_matching != "none" else self.b_s
 
+    def master_held_damping(self, dt: float) -> tuple[float, str]:
+        """The coupling's damping on the master's sampled velocity, d tau_m / d v_m(k) [N s/m], and its terms."""
+        raise NotImplementedError
+
+    def check_experiment(self, experiment) -> None:
+        """Reject a ``b`` for which the master's sampled loop cannot be stable (docs/scattering.md).
+
+        The master's actuator and the operator's PID each hold a force proportional to the sampled velocity
+        v_m(k) over the sample; their summed damping d must stay below :func:`master_loop_bound`, or the
+        master's velocity grows by |alpha - beta d| >= 1 per sample before any wave returns.
+        """
+        sim, dev, op = experiment.sim, experiment.master, experiment.operator
+        d, terms = self.master_held_damping(sim.dt)
+        if op.type == "pid" and op.kd:
+            d, terms = d + op.kd, f"{terms} + operator.kd"
+        bound = master_loop_bound(dev.mass, dev.damping, sim.dt, integrator=sim.integrator, substeps=sim.substeps)
+        if d >= bound:
+            raise ValueError(
+                f"architecture.b: {terms} = {d:.6g} N s/m must be below {bound:.6g} N s/m, the stability bound "
+                f"of a force held over sim.dt = {sim.dt:g} s on the master (master.mass = {dev.mass:g} kg, "
+                f"master.damping = {dev.damping:g} N s/m; about 2 M/dt + D); got b = {self.b:g}"
+            )
+
     def master_damping(self) -> float:
         return self.b if self.impedance_matching == "both" else self.b_m  # type: ignore[attr-defined]
 
@@ -194,6 +268,12 @@ class ScatteringPFConfig(_WaveConfig):
     type: Literal["scattering_pf"]
     b_m: NonNegative = 0.0
 
+    def master_held_damping(self, dt: float) -> tuple[float, str]:
+        # tau_m = -(b + b_m) v_m - sqrt(2b) v_m(wave): b and the local damping act on v_m(k).
+        if self.impedance_matching == "both":
+            return 2.0 * self.b, "2 b (b_m = b, impedance_matching: both)"
+        return self.b + self.b_m, "b + b_m" if self.b_m else "b"
+
 
 class ScatteringPPConfig(_WaveConfig):
     """``architecture.type: scattering_pp``: force in at both ends, velocity PI at both ends.
@@ -204,6 +284,11 @@ class ScatteringPPConfig(_WaveConfig):
     type: Literal["scattering_pp"]
     b_m: NonNegative = 16.0
     k_m: NonNegative = 10.0
+
+    def master_held_damping(self, dt: float) -> tuple[float, str]:
+        # F_m = (b c_m + G_m sqrt(2b) v_m)/(b + G_m), c_m = B_m v_m + ...: d F_m / d v_m = b B_m/(b + G_m) < B_m.
+        bm = self.master_damping()
+        return self.b * bm / (self.b + bm + self.k_m * dt), "b B_m/(b + B_m + K_m dt)"
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -224,7 +309,7 @@ class _Wave(Coupling):
 
     latency: ClassVar[int] = 1  # the sent wave depends on the wave received in the same sample
     signal_names: ClassVar[tuple[str, ...]] = (
-        "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "v_sd",
+        "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "E_port_m", "E_port_s", "v_sd",
     )
     _pp: ClassVar[bool] = False  # which master law _install builds
 
@@ -268,22 +353,30 @@ class _Wave(Coupling):
         x_sd = x_md = 0.0  # desired positions [m]: slave, and the PP master
         p_m = 0.0  # master port power of this sample [W], summed into E with the slave's
         energy = 0.0  # channel energy E [J]
+        # Exact port energies (held-force work, docs/algorithms.md §0): the actuator force returned at k-1 and
+        # the measured position at k-1, per side, and the running sums [J].
+        tm_prev = ts_prev = 0.0
+        xm_prev = xs_prev = 0.0
+        e_pm = e_ps = 0.0
         tx_m: Packet = (0.0, 0.0)  # packets built in act_* at k, emitted at k+1 (latency 1)
         tx_s: Packet = (0.0,)
-        s_um = s_vm = s_us = s_vs = s_e = s_vsd = s_vmd = []  # signal buffers (allocate)
+        s_um = s_vm = s_us = s_vs = s_e = s_vsd = s_vmd = s_pm = s_ps = []  # signal buffers (allocate)
 
         def reset_state(meas_m: Measurement, meas_s: Measurement) -> None:
-            nonlocal uf, vf, x_sd, x_md, p_m, energy, tx_m, tx_s
+            nonlocal uf, vf, x_sd, x_md, p_m, energy, tx_m, tx_s, tm_prev, ts_prev, xm_prev, xs_prev, e_pm, e_ps
             # The desired positions start at the devices (no initial drift).
             x_sd = meas_s[0]
             x_md = meas_m[0]
             p_m = energy = uf = vf = 0.0
+            tm_prev = ts_prev = e_pm = e_ps = 0.0  # no force before sample 0: the first increment is 0
+            xm_prev, xs_prev = meas_m[0], meas_s[0]
             tx_m = (0.0, meas_m[0])
             tx_s = (0.0,)
 
         def bind_signals(sig: dict[str, list[float]]) -> None:
-            nonlocal s_um, s_vm, s_us, s_vs, s_e, s_vsd, s_vmd
+            nonlocal s_um, s_vm, s_us, s_vs, s_e, s_vsd, s_vmd, s_pm, s_ps
             s_um, s_vm = sig["wave_u_m"], sig["wave_v_m"]
+            s_pm, s_ps = sig["E_port_m"], sig["E_port_s"]
             s_us, s_vs = sig["wave_u_s"], sig["wave_v_s"]
             s_e, s_vsd = sig["E_channel"], sig["v_sd"]
             s_vmd = sig.get("v_md", [])
@@ -295,8 +388,10 @@ class _Wave(Coupling):
             return tx_s
 
         def act_slave(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal uf, x_sd, tx_s, energy
+            nonlocal uf, x_sd, tx_s, energy, ts_prev, xs_prev, e_ps
             x, v, _, _ = meas
+            e_ps += ts_prev * (x - xs_prev)  # work of tau_s(k-1), held over [k-1, k], on the slave
+            xs_prev = x
             u_in, x_m_remote = rx
             u = a_s * uf + ca_s * u_in  # a = 0: u = u_in exactly
             uf = u
@@ -317,11 +412,15 @@ class _Wave(Coupling):
             s_vs[k] = v_out
             s_e[k] = energy
             s_vsd[k] = xd
+            s_ps[k] = e_ps
+            ts_prev = f
             return f
 
         def act_master_pf(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal vf, tx_m, p_m
+            nonlocal vf, tx_m, p_m, tm_prev, xm_prev, e_pm
             x, v, _, _ = meas
+            e_pm -= tm_prev * (x - xm_prev)  # the master's work against tau_m(k-1) over [k-1, k]
+            xm_prev = x
             w = a_m * vf + ca_m * rx[0]
             vf = w
             f = b * v + r * w  # F_m = b xdot_m + sqrt(2b) v_m
@@ -330,11 +429,16 @@ class _Wave(Coupling):
             p_m = f * v
             s_um[k] = u
             s_vm[k] = w
-            return -f - bm * v
+            s_pm[k] = e_pm
+            t = -f - bm * v
+            tm_prev = t
+            return t
 
         def act_master_pp(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal vf, tx_m, p_m, x_md
+            nonlocal vf, tx_m, p_m, x_md, tm_prev, xm_prev, e_pm
             x, v, _, _ = meas
+            e_pm -= tm_prev * (x - xm_prev)  # the master's work against tau_m(k-1) over [k-1, k]
+            xm_prev = x
             w = a_m * vf + ca_m * rx[0]
             vf = w
             xm = x_md
@@ -348,6 +452,8 @@ class _Wave(Coupling):
             s_um[k] = u
             s_vm[k] = w
             s_vmd[k] = xd
+            s_pm[k] = e_pm
+            tm_prev = -f
             return -f
 
         self._reset_state = reset_state
@@ -373,8 +479,23 @@ class _Wave(Coupling):
         self._bind_signals(self._signals)
 
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
+        """``min_channel_energy``: min over k of the sampled channel energy ``E_channel`` [J].
+
+        ``min_port_energy``: min over k of E_port_m(k) - E_port_s(k), the net energy the coupling took from
+        the two devices [J], from the *true* positions of the trace (:func:`port_energies`); ``E_port_m``,
+        ``E_port_s``: their final values [J]. Below 0 the coupling has given the devices more energy
+        than it took from them: the sampled loop generated it.
+        """
         e = signals["E_channel"]
-        return {"min_channel_energy": float(np.min(e)) if len(e) else float("nan")}
+        if not len(e):
+            return {"min_channel_energy": float("nan")}
+        e_m, e_s = port_energies(signals["tau_m"], signals["x_m"], signals["tau_s"], signals["x_s"])
+        return {
+            "min_channel_energy": float(np.min(e)),
+            "min_port_energy": float(np.min(e_m - e_s)),
+            "E_port_m": float(e_m[-1]),
+            "E_port_s": float(e_s[-1]),
+        }
 
     def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
         raise NotImplementedError
