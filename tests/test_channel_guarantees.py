@@ -21,7 +21,9 @@ def test_two_layer_tank_invariants_over_a_lossy_jittery_channel(arch, channel):
     e0 = m["E_initial"]
     residual = s["H_m"] + s["H_s"] + s["E_flight"] + s["E_delivered_m"] + s["E_delivered_s"] - e0
     assert np.max(np.abs(residual)) < 1e-9 * max(e0, 1.0)
-    assert m["strict_violations"] == 0
+    # The strict premise may fail at a turning point (a reversal inside a sample against a dissipative
+    # force), but no sample overdrew its tank, so the guarantee H >= -strict_deficit_bound is H >= 0 here.
+    assert m["strict_deficit_bound_m"] == m["strict_deficit_bound_s"] == 0.0
     assert s["H_m"].min() >= 0 and s["H_s"].min() >= 0
     # Passivity: what the actuators delivered never exceeds the initial energy plus what the TLC took in.
     delivered = np.cumsum(s["tau_m"][:-1] * np.diff(s["x_m"]) + s["tau_s"][:-1] * np.diff(s["x_s"]))

@@ -25,6 +25,8 @@ from teleop_mj.architectures.two_layer import (
     TwoLayerPFConfig,
     predictive_saturation,
     strict_limit,
+    strict_premise_holds,
+    strict_saturation,
     tlc_damping,
 )
 from teleop_mj.channel import DelayLine
@@ -160,22 +162,121 @@ def test_bookkeeping_identity_in_contact(name, delay):
 @pytest.mark.parametrize("name", TL)
 @pytest.mark.parametrize("h0", [0.0, 0.05, 2.0])
 def test_strict_saturation_keeps_tanks_nonnegative_and_bounds_delivered_energy(name, h0):
-    """§3.7 (2), (3): strict -> H >= 0 exactly in every sample; then the energy the two actuators deliver
-    (from the trace) never exceeds the initial energy plus what the TLC took from the operator."""
+    """§3.7 (2), (3): strict -> H >= -strict_deficit_bound per side, and 0 here: no sample overdrew, so
+    H >= 0 exactly in every sample; then the energy the two actuators deliver (from the trace) never exceeds
+    the initial energy plus what the TLC took from the operator."""
     exp = experiment(architecture={"type": name, "saturation": "strict", "h_m0": h0, "h_s0": h0},
                      channel={"delay": 10}, sim={"duration": 8.0})
     r = simulate(exp)
-    s = r.signals
-    assert r.stable and r.metrics["strict_violations"] == 0
+    s, m = r.signals, r.metrics
+    assert r.stable
+    # The premise failed in a few samples (reversals at the turning points), none of which overdrew.
+    assert m["strict_violations"] > 0 and m["strict_deficit_bound_m"] == m["strict_deficit_bound_s"] == 0.0
     assert np.min(s["H_m"]) >= 0.0 and np.min(s["H_s"]) >= 0.0
     # The actuators' true work includes the TLC's extraction (negative); without it, what the transparency
     # layer delivered is bounded by the initial energy plus what the TLC took from the operator.
     delivered_by_transparency = _true_work(s, "m") + _true_work(s, "s") + s["E_tlc"]
     assert np.all(delivered_by_transparency <= 2 * h0 + s["E_tlc"] + 1e-12)
     assert np.all(s["E_delivered_m"] + s["E_delivered_s"] <= 2 * h0 + 1e-12)
-    if h0 == 0.05:  # not vacuous: the TLC extracted energy and the layer spent about all it had
-        # (with h0 = 0 strict saturation mutes the TLC too, ALGORITHMS.md §3.4: nothing moves)
-        assert s["E_tlc"][-1] > 1e-2 and delivered_by_transparency.max() > 2 * h0 * 0.9
+    # Not vacuous: the TLC extracted energy (also from empty tanks: dissipation always passes, issue 12.5)
+    # and the layer spent about all it had.
+    assert s["E_tlc"][-1] > 1e-2 and delivered_by_transparency.max() > 2 * h0 * 0.9
+
+
+def _strict_side(rng, h0: float) -> TankSide:
+    return TankSide(h0=h0, beta=float(rng.uniform(0, 0.2)), saturation="strict", v_max=1.0, tau_max=50.0,
+                    dt=1e-3, tlc=True, alpha=float(rng.uniform(0, 50)), h_d=0.5)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_strict_guarantee_both_sides_on_the_pure_law(seed):
+    """Issue 12.5, the statement of docs/two_layer.md on TankSide.step over random demands, packets and
+    displacements: (a) while every sample meets the premise (|dq| <= v_max dt, no reversal against the
+    dissipative part), H >= 0 in every sample; (b) otherwise H(k) >= -D(k), D = strict_deficit_bound, and each
+    sample adds to D at most its own work max(tau dq, 0)."""
+    rng = np.random.default_rng(seed)
+    vdt = 1e-3  # v_max dt
+    for case in ("premise", "any"):
+        side = _strict_side(rng, h0=float(rng.choice([0.0, 1e-3, 0.1])))
+        x, v, beyond = 0.0, 0.0, 0
+        for k in range(3000):
+            d_before = side.violation_work
+            seq, energy = (k, float(rng.exponential(1e-4))) if rng.random() < 0.1 else (-1, 0.0)
+            tau, _ = side.step(x, v, seq, energy, float(rng.normal(0.0, 20.0)))
+            beyond += abs(tau) > strict_limit(side.h, 1.0, 1e-3)  # more than the tank could pay: dissipative
+            if k:  # this step accounted the work of the previous force over dq
+                assert side.violation_work - d_before <= max(work, 0.0) + 1e-15 * (1.0 + d_before)
+            v = float(rng.normal(0.0, 0.6))  # the velocity measured at k+1 (|v| <= v_max mostly)
+            if case == "premise":  # a displacement the premise allows: no reversal against the dissipative part
+                dq = float(rng.uniform(0.0, 1.0)) * vdt
+                dq = -dq if side.diss_prev > 0.0 or (side.diss_prev == 0.0 and rng.random() < 0.5) else dq
+                assert strict_premise_holds(dq, side.diss_prev, 1.0, 1e-3)
+            else:
+                dq = float(rng.normal(0.0, 1.5)) * vdt
+            work = tau * dq
+            x += dq
+            if case == "premise":
+                assert side.h >= 0.0 and side.violations == 0
+            else:
+                assert side.h >= -side.violation_work - 1e-15
+        if case == "premise":
+            assert beyond > 20  # dissipative forces passed beyond what the tank held
+        else:
+            assert side.violations > 100 and side.violation_work > 0.0 and min(0.0, side.h) >= -side.violation_work - 1e-15
+
+
+def test_strict_saturation_cases():
+    """Dissipative demands pass whatever the tank; any other (v = 0 included) is limited to h / (v_max dt)."""
+    assert strict_saturation(-30.0, 0.0, 1.0, 2.0, 1e-3) == (-30.0, -30.0)  # empty tank, opposing v: passes
+    assert strict_saturation(30.0, -1.0, -0.1, 2.0, 1e-3) == (30.0, 30.0)
+    assert strict_saturation(30.0, 0.0, 1.0, 2.0, 1e-3) == (0.0, 0.0)  # empty tank, along v: nothing
+    assert strict_saturation(30.0, 1e-3, 0.0, 2.0, 1e-3) == (strict_limit(1e-3, 2.0, 1e-3), 0.0)  # at rest: limited
+    tau, diss = strict_saturation(30.0, 0.01, 0.5, 2.0, 1e-3)
+    assert tau == pytest.approx(5.0) and tau < 5.0 and diss == 0.0  # h/(v_max dt), shrunk by the guard
+    assert strict_saturation(-30.0, 0.01, -0.5, 2.0, 1e-3)[0] == pytest.approx(-5.0)
+    assert strict_saturation(3.0, 0.01, 0.5, 2.0, 1e-3) == (3.0, 0.0)  # affordable
+    assert strict_premise_holds(2e-3, 0.0, 2.0, 1e-3) and not strict_premise_holds(2.1e-3, 0.0, 2.0, 1e-3)
+    # a dissipative part (-1 N, it opposed v > 0) and the device then moved along it (reversed): premise failed
+    assert not strict_premise_holds(-1e-4, -1.0, 2.0, 1e-3) and strict_premise_holds(1e-4, -1.0, 2.0, 1e-3)
+
+
+@pytest.mark.parametrize("name", TL)
+def test_strict_step_reference_deficit_is_bounded(name):
+    """A step reference with v_max far below the step's speed: the premise fails in hundreds of samples and
+    the slave tank goes negative, but never below -strict_deficit_bound; with v_max above the motion (and no
+    overdraw) the same step keeps both tanks >= 0."""
+    def run(v_max):
+        return simulate(experiment(
+            architecture={"type": name, "saturation": "strict", "h_m0": 0.5, "h_s0": 0.5, "v_max": v_max},
+            channel={"delay": 10}, sim={"duration": 3.0},
+            operator={"ki": 0.0, "reference": {"type": "step", "amplitude": 1.0, "start": 0.5}}))
+
+    r = run(0.05)
+    m = r.metrics
+    assert r.stable and m["strict_violations"] > 300
+    assert m["min_tank_s"] < -1e-3  # the premise's failure did cost the tank
+    assert m["min_tank_m"] >= -m["strict_deficit_bound_m"] - 1e-15
+    assert m["min_tank_s"] >= -m["strict_deficit_bound_s"] - 1e-15
+    assert m["strict_deficit_bound_s"] < 1.0  # bounded, not a blank cheque
+    if name == "two_layer_pf":
+        r = run(0.5)
+        m = r.metrics
+        assert r.stable and m["strict_deficit_bound_m"] == m["strict_deficit_bound_s"] == 0.0
+        assert m["min_tank_m"] >= 0.0 and m["min_tank_s"] >= 0.0 and r.signals["x_s"].max() > 0.1  # it moved
+
+
+@pytest.mark.parametrize("name", TL)
+def test_strict_empty_tanks_refill_through_the_tlc(name):
+    """Seed figs 28/33 (no initial energy, alpha = 20) with strict saturation: the TLC's damping is
+    dissipative and always passes, so the operator refills the tanks and the slave reaches the wall (with
+    the old rule, which bounded the TLC by the empty tank too, nothing ever moved: E_tlc = 0)."""
+    fig = {"two_layer_pf": "fig28_two_layer_pf_contact_sine_no_energy",
+           "two_layer_pp": "fig33_two_layer_pp_contact_sine_no_energy"}[name]
+    r = simulate(config.load(CONFIGS / f"{fig}.yaml", ["architecture.saturation=strict", "sim.duration=10"]))
+    m = r.metrics
+    assert r.stable and m["E_tlc"] > 5.0 and m["contact_samples"] > 0 and m["tau_ratio_s"] > 0.2
+    assert m["min_tank_m"] >= -m["strict_deficit_bound_m"] and m["min_tank_s"] >= -m["strict_deficit_bound_s"]
+    assert m["min_tank_m"] >= 0.0 and m["min_tank_s"] >= 0.0  # and here no sample overdrew at all
 
 
 @pytest.mark.parametrize("name", TL)
@@ -220,7 +321,9 @@ def test_stiff_wall_long_delay_plain_pf_diverges_two_layer_stays_bounded(saturat
     assert r.stable, r.reason
     low = min(r.metrics["min_tank_m"], r.metrics["min_tank_s"])
     if saturation == "strict":
-        assert r.metrics["strict_violations"] == 0 and low >= 0.0
+        assert r.metrics["min_tank_m"] >= -r.metrics["strict_deficit_bound_m"]
+        assert r.metrics["min_tank_s"] >= -r.metrics["strict_deficit_bound_s"]
+        assert low > -1e-6
     else:
         assert -1e-2 < low < 0.0  # §3.4: the predictive variant overdraws slightly (it predicts dq = v dt)
     assert r.metrics["contact_samples"] > 0
@@ -259,13 +362,55 @@ def test_invariants_hold_for_random_settings(name, saturation, delay, k_s, b_s, 
     assert np.min(s["E_flight"]) >= 0.0
     assert np.all(np.abs(s["tau_m"]) <= exp.architecture.tau_max)
     assert np.all(np.abs(s["tau_s"]) <= exp.architecture.tau_max)
-    event(f"{saturation}, strict bound assumption {'held' if r.metrics['strict_violations'] == 0 else 'failed'}")
-    if saturation == "strict" and r.metrics["strict_violations"] == 0:
-        assert np.min(s["H_m"]) >= 0.0 and np.min(s["H_s"]) >= 0.0
-        assert np.all(_true_work(s, "m") + _true_work(s, "s") <= h_m0 + h_s0 + 1e-12 * scale)
+    m = r.metrics
+    deficit = m["strict_deficit_bound_m"] + m["strict_deficit_bound_s"]
+    event(f"{saturation}, strict premise {'held' if m['strict_violations'] == 0 else 'failed'}, "
+          f"{'no ' if deficit == 0 else ''}overdraw")
+    if saturation == "strict":
+        assert np.min(s["H_m"]) >= -m["strict_deficit_bound_m"] - 1e-15 * scale
+        assert np.min(s["H_s"]) >= -m["strict_deficit_bound_s"] - 1e-15 * scale
+        assert np.all(_true_work(s, "m") + _true_work(s, "s") + s["E_tlc"] <= h_m0 + h_s0 + s["E_tlc"] + deficit
+                      + 1e-12 * scale)
 
 
 # ---------------------------------------------------------------------------------------------- plumbing
+
+
+def test_combine_sums_the_energy_of_packets_arriving_together():
+    """Issue 13.12: several packets in one sample deliver the sum of their energies with the newest data;
+    over a jittery FIFO channel with no loss nothing is then lost, while keeping only the newest packet
+    (the bug this guards against) would lose a large part of the energy sent."""
+    c = TwoLayer(PositionForce(k_s=40, b_s=64, force_gain=1), TwoLayerPFConfig(type="two_layer_pf"), dt=1e-3)
+    assert c.combine([(3, 0.1, 1.0, 2.0, 3.0), (4, 0.25, 4.0, 5.0, 6.0)]) == (4, 0.1 + 0.25, 4.0, 5.0, 6.0)
+    assert c.combine([(7, 0.5, 0.0, 0.0, 0.0)]) == (7, 0.5, 0.0, 0.0, 0.0)
+
+    class KeepsNewest(TwoLayer):
+        def combine(self, packets):
+            return packets[-1]
+
+    exp = experiment(architecture={"type": "two_layer_pp", "h_m0": 2.0, "h_s0": 2.0, "beta": 0.05},
+                     channel={"delay": 10, "jitter": {"type": "uniform", "max": 8}}, sim={"duration": 3.0})
+    lost = {}
+    for cls in (TwoLayer, KeepsNewest):
+        sim = Simulation(exp)
+        sim.coupling = cls(sim.coupling.layer, exp.architecture, dt=exp.sim.dt)
+        common = dict(latency=1, steps=sim.steps, policy=sim.coupling.loss_policy, held=sim.coupling.held,
+                      combine=sim.coupling.combine)
+        from teleop_mj import channel as ch
+        rng = np.random.default_rng(1)
+        d_ms, d_sm = exp.channel.delays
+        sim.ch_ms = ch.create(exp.channel, direction="ms", delay=d_ms, idle=IDLE_PACKET, rng=rng, **common)
+        sim.ch_sm = ch.create(exp.channel, direction="sm", delay=d_sm, idle=IDLE_PACKET, rng=rng, **common)
+        r = sim.run()
+        c = sim.coupling
+        assert r.stable
+        residual, scale = _identity_residual(r)
+        assert np.max(np.abs(residual)) < 1e-12 * scale  # the identity holds either way: loss counts as flight
+        # Energy sent but never accepted, beyond what the last 19 samples (max delay) may still carry.
+        sent = c.master.sent + c.slave.sent
+        lost[cls] = (r.signals["E_flight"][-1] - 19 * 0.05 * (r.signals["H_m"][-19:].max()
+                                                              + r.signals["H_s"][-19:].max())) / sent
+    assert lost[TwoLayer] < 0.0 < 0.2 < lost[KeepsNewest]
 
 
 def test_transparency_layer_is_swappable_without_touching_the_passivity_layer():

@@ -70,6 +70,8 @@ __all__ = [
     "PositionForce",
     "PositionPosition",
     "predictive_saturation",
+    "strict_saturation",
+    "strict_premise_holds",
     "strict_limit",
     "tlc_damping",
     "TankSide",
@@ -221,6 +223,25 @@ def strict_limit(h: float, v_max: float, dt: float) -> float:
     return _STRICT_GUARD * h / (v_max * dt) if h > 0.0 else 0.0
 
 
+def strict_saturation(tau_tl: float, h: float, v: float, v_max: float, dt: float) -> tuple[float, float]:
+    """Strict variant (docs/algorithms.md §3.4, as corrected in docs/two_layer.md): (tau_PL, dissipative part) [N].
+
+    A demand that opposes the velocity (tau_tl v < 0) is dissipative: it passes whole, whatever the tank,
+    and is returned as the dissipative part. Any other demand (v = 0 included) is limited to
+    |tau_PL| <= :func:`strict_limit` (h, v_max, dt) = h / (v_max dt), and the dissipative part is 0.
+    """
+    if tau_tl * v < 0.0:
+        return tau_tl, tau_tl
+    lim = strict_limit(h, v_max, dt)
+    return (lim if tau_tl > lim else (-lim if tau_tl < -lim else tau_tl)), 0.0
+
+
+def strict_premise_holds(dq: float, dissipative: float, v_max: float, dt: float) -> bool:
+    """The strict guarantee's premise over one sample: |dq| <= v_max dt, and the dissipative part of the
+    held force did no positive work (dissipative * dq <= 0: no reversal inside the sample against it)."""
+    return abs(dq) <= v_max * dt and dissipative * dq <= 0.0
+
+
 def tlc_damping(h: float, alpha: float, h_d: float) -> float:
     """TLC damping d [N s/m] = alpha (h_d - h) below the desired level h_d, else 0 (§3.3)."""
     return alpha * (h_d - h) if h < h_d else 0.0
@@ -238,8 +259,8 @@ class TankSide:
     """
 
     __slots__ = ("h", "beta", "alpha", "h_d", "strict", "v_max", "tau_max", "dt", "tlc",
-                 "tau_prev", "tlc_prev", "x_prev", "last_seq", "delivered", "sent", "received", "tlc_energy",
-                 "violations", "_vdt")
+                 "tau_prev", "tlc_prev", "diss_prev", "x_prev", "last_seq", "delivered", "sent", "received",
+                 "tlc_energy", "violations", "violation_work", "_vdt")
 
     def __init__(self, *, h0: float, beta: float, saturation: str, v_max: float, tau_max: float, dt: float,
                  tlc: bool, alpha: float = 0.0, h_d: float = 0.0) -> None:
@@ -251,13 +272,15 @@ class TankSide:
         self._vdt = self.v_max * self.dt
         self.tau_prev = 0.0  # applied force of the previous sample [N] (0 before sample 0)
         self.tlc_prev = 0.0  # the TLC's share of it [N]
+        self.diss_prev = 0.0  # strict: its dissipative part (opposing v at k-1; 0 if none) [N]
         self.x_prev: float | None = None
         self.last_seq = -1
         self.delivered = 0.0  # sum of Delta H_I: net energy into the device [J]
         self.sent = 0.0
         self.received = 0.0
         self.tlc_energy = 0.0  # energy the TLC took from the device (the operator) [J], >= 0 in practice
-        self.violations = 0  # strict: samples with |dq| > v_max dt (the bound's assumption failed)
+        self.violations = 0  # strict: samples where the guarantee's premise failed (strict_premise_holds)
+        self.violation_work = 0.0  # strict: sum over those samples of max(Delta H_I - H^+ - max(H, 0), 0) [J]
 
     def receive(self, seq: int, energy: float) -> float:
         """Energy [J] accepted from a packet: only from a packet newer than every one accepted before."""
@@ -282,9 +305,13 @@ class TankSide:
         d_hi = self.tau_prev * dq  # exact work of the held force over [k-1, k] (ZOH)
         self.delivered += d_hi
         self.tlc_energy -= self.tlc_prev * dq
-        if self.strict and abs(dq) > self._vdt:
-            self.violations += 1
         h_in = self.receive(seq, energy)
+        if self.strict and (abs(dq) > self._vdt or self.diss_prev * dq > 0.0):  # premise failed
+            self.violations += 1
+            # The outflow beyond what the sample started with (level, if positive, and the packet received).
+            over = d_hi - h_in - (self.h if self.h > 0.0 else 0.0)
+            if over > 0.0:
+                self.violation_work += over
         self.received += h_in
         h = self.h + h_in - d_hi
         out = self.beta * h if h > 0.0 else 0.0  # never send negative energy
@@ -294,14 +321,20 @@ class TankSide:
 
         tau_tlc = -tlc_damping(h, self.alpha, self.h_d) * v if self.tlc else 0.0
         if self.strict:
-            raw = tau_tl + tau_tlc
-            bound = min(self.tau_max, strict_limit(h, self.v_max, self.dt))
+            tau_pl, diss = strict_saturation(tau_tl, h, v, self.v_max, self.dt)
+            diss += tau_tlc  # the TLC's -d v opposes v: dissipative, never limited by the tank
         else:
-            raw = predictive_saturation(tau_tl, h, v, self.dt) + tau_tlc
-            bound = self.tau_max
+            tau_pl, diss = predictive_saturation(tau_tl, h, v, self.dt), 0.0
+        raw = tau_pl + tau_tlc
+        bound = self.tau_max
         tau = bound if raw > bound else (-bound if raw < -bound else raw)
-        # The TLC's share of the applied force: the clip scales the sum, so scale its part alike.
-        self.tlc_prev = tau_tlc if tau == raw else tau_tlc * (tau / raw)
+        # The TLC's (and the dissipative) share of the applied force: the clip scales the sum, so scale
+        # each part alike.
+        if tau == raw:
+            self.tlc_prev, self.diss_prev = tau_tlc, diss
+        else:
+            scale = tau / raw
+            self.tlc_prev, self.diss_prev = tau_tlc * scale, diss * scale
         self.tau_prev = tau
         self.x_prev = x
         return tau, out
@@ -329,6 +362,7 @@ def _side_laws(side: TankSide, other: TankSide, demand: tuple, *, master: bool):
         call = demand[1]
     beta, alpha, h_d, tlc = side.beta, side.alpha, side.h_d, side.tlc
     strict, tau_max, dt, vdt = side.strict, side.tau_max, side.dt, side._vdt  # vdt = v_max dt
+    v_max = side.v_max
     guard = _STRICT_GUARD
 
     # Per-sample state besides the TankSide's.
@@ -367,8 +401,13 @@ def _side_laws(side: TankSide, other: TankSide, demand: tuple, *, master: bool):
         side.delivered = delivered
         tlc_energy = side.tlc_energy - side.tlc_prev * dq
         side.tlc_energy = tlc_energy
-        if strict and abs(dq) > vdt:
+        if strict and (abs(dq) > vdt or side.diss_prev * dq > 0.0):  # premise failed
             side.violations += 1
+            h_prev = side.h
+            # The outflow beyond what the sample started with (level, if positive, and the packet received).
+            over = d_hi - h_in - (h_prev if h_prev > 0.0 else 0.0)
+            if over > 0.0:
+                side.violation_work += over
         received = side.received + h_in
         side.received = received
         h = side.h + h_in - d_hi
@@ -378,20 +417,29 @@ def _side_laws(side: TankSide, other: TankSide, demand: tuple, *, master: bool):
         side.sent = sent
         side.h = h
         tau_tlc = -(alpha * (h_d - h) if h < h_d else 0.0) * v if tlc else 0.0  # tlc_damping
-        if strict:
-            raw = tau_tl + tau_tlc
-            limit = guard * h / vdt if h > 0.0 else 0.0  # strict_limit
-            bound = limit if limit < tau_max else tau_max  # min(tau_max, limit)
+        if strict:  # strict_saturation
+            if tau_tl * v < 0.0:
+                tau_pl = diss = tau_tl
+            else:
+                lim = guard * h / (v_max * dt) if h > 0.0 else 0.0  # strict_limit
+                tau_pl = lim if tau_tl > lim else (-lim if tau_tl < -lim else tau_tl)
+                diss = 0.0
+            diss += tau_tlc
         else:  # predictive_saturation
             if h <= 0.0:
-                raw = 0.0 + tau_tlc
+                tau_pl = 0.0
             elif tau_tl * v * dt <= h:
-                raw = tau_tl + tau_tlc
+                tau_pl = tau_tl
             else:
-                raw = h / (v * dt) + tau_tlc
-            bound = tau_max
-        tau = bound if raw > bound else (-bound if raw < -bound else raw)
-        side.tlc_prev = tau_tlc if tau == raw else tau_tlc * (tau / raw)
+                tau_pl = h / (v * dt)
+            diss = 0.0
+        raw = tau_pl + tau_tlc
+        tau = tau_max if raw > tau_max else (-tau_max if raw < -tau_max else raw)
+        if tau == raw:
+            side.tlc_prev, side.diss_prev = tau_tlc, diss
+        else:
+            scale = tau / raw
+            side.tlc_prev, side.diss_prev = tau_tlc * scale, diss * scale
         side.tau_prev = tau
         side.x_prev = x
 
@@ -504,6 +552,10 @@ class TwoLayer(Coupling):
         ``work_m``/``work_s`` are the true actuator work sum_k tau(k) (x(k+1) - x(k)) over the recorded
         samples (last one excluded: its end position is not recorded), from the true positions.
         ``tau_ratio_*`` = RMS(tau) / RMS(tau_tl): how much of the transparency demand was applied.
+        ``strict_violations``: samples (both sides) where the strict guarantee's premise failed;
+        ``strict_deficit_bound_*`` [J]: the sum over that side's such samples of the outflow beyond what the
+        sample started with, max(Delta H_I - H^+ - max(H, 0), 0) (each at most the sample's work); with
+        ``strict`` the side's tank never fell below minus it. Both 0 for ``predictive``.
         """
         h_m, h_s = signals["H_m"], signals["H_s"]
         if not len(h_m):
@@ -528,6 +580,8 @@ class TwoLayer(Coupling):
             "tau_ratio_m": rms_ratio(signals["tau_m"], signals["tau_m_tl"]),
             "tau_ratio_s": rms_ratio(signals["tau_s"], signals["tau_s_tl"]),
             "strict_violations": int(self.master.violations + self.slave.violations),
+            "strict_deficit_bound_m": float(self.master.violation_work),
+            "strict_deficit_bound_s": float(self.slave.violation_work),
         }
 
 
