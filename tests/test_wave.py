@@ -168,6 +168,59 @@ def test_master_loop_check_counts_every_held_damping():
     assert config.load(CONFIGS / "fig20_scattering_pp_contact_sine.yaml", ["architecture.b=5000"])
 
 
+def _nyquist_crossing(**arch) -> float:
+    """The b where nyquist_gain crosses 1 in the seed scenario (bisection)."""
+    lo, hi = 25.0, 960.0
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        e = experiment(architecture={"type": "scattering_pf", "b": mid, **arch}, channel={"delay": 10})
+        lo, hi = (mid, hi) if wave.nyquist_gain(e) < 1.0 else (lo, mid)
+    return lo
+
+
+def test_nyquist_gain_closed_form_and_the_divergence_it_predicts():
+    """Seed scenario, PF: at z = -1 the master (0.5 kg, 5 N s/m, PID operator) is the negative impedance
+    -b_bar and the slave termination Z_s(-1) ~ 65 N s/m < b, so |L(-1)| = 1 at b* = sqrt(b_bar Z_s(-1)),
+    ~250 N s/m, a quarter of the master's local bound. Below it (0.97 b*) the loop stays bounded, above it
+    (1.1 b*) it diverges, at short and long delays alike (docs/scattering.md)."""
+    dt, kp, ki, kd = TS, 400.0, 100.0, 40.0
+
+    def inv_p(mass, damping):  # 1/P(-1) = -(1 + alpha)/beta, implicit damping, one step
+        return -(2.0 * mass + dt * damping) / dt
+
+    b_bar = -(inv_p(0.5, 5.0) + kd + kp * dt / 2 - ki * dt * dt / 4)
+    pd_s = 64.0 + 40.0 * dt / 2
+    z_free = 1.0 / (1.0 / pd_s + 1.0 / inv_p(2.0, 10.0))
+    z_contact = 1.0 / (1.0 / pd_s + 1.0 / (inv_p(2.0, 10.0) + 10.0 + 200.0 * dt / 2))
+    b_star = math.sqrt(b_bar * min(z_free, z_contact))
+    assert _nyquist_crossing() == pytest.approx(b_star, rel=1e-9)
+    assert 240.0 < b_star < 260.0 and b_star < 0.3 * wave.master_loop_bound(0.5, 5.0, dt)
+    for delay, duration in ((2, 2.0), (10, 4.0)):
+        exp = experiment(architecture={"type": "scattering_pf", "b": 0.97 * b_star}, channel={"delay": delay},
+                         sim={"duration": duration})
+        r = simulate(exp)
+        assert r.stable and r.metrics["wave_nyquist_gain"] < 1.0
+        assert r.metrics["wave_nyquist_gain"] == pytest.approx(wave.nyquist_gain(exp), rel=1e-12)
+        r = simulate(experiment(architecture={"type": "scattering_pf", "b": 1.1 * b_star}, channel={"delay": delay},
+                                sim={"duration": duration}))
+        assert not r.stable and r.metrics["wave_nyquist_gain"] > 1.0
+        # The sampled channel energy still says "passive" while the held forces generate energy.
+        assert r.metrics["min_channel_energy"] >= 0.0 and r.metrics["min_port_energy"] < -1.0
+
+
+def test_slave_impedance_matching_raises_the_nyquist_crossing():
+    """B_s = b makes Gamma_s(-1) ~ 0: the crossing moves from ~250 to ~777 N s/m (measured thresholds at
+    N = 1..13: 781-798), still below the master's local bound of 965 N s/m (with the operator's kd)."""
+    matched = _nyquist_crossing(impedance_matching="slave")
+    assert 700.0 < matched < 965.0 - 100.0
+    r = simulate(experiment(architecture={"type": "scattering_pf", "b": 0.97 * matched,
+                                          "impedance_matching": "slave"}, channel={"delay": 3}, sim={"duration": 2.0}))
+    assert r.stable
+    r = simulate(experiment(architecture={"type": "scattering_pf", "b": 1.05 * matched,
+                                          "impedance_matching": "slave"}, channel={"delay": 3}, sim={"duration": 2.0}))
+    assert not r.stable
+
+
 def test_rejected_b_is_exit_2_and_writes_nothing(tmp_path):
     from teleop_mj.cli import main
 

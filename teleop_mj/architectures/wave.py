@@ -83,7 +83,10 @@ __all__ = [
     "filter_coefficient",
     "limit_correction",
     "port_energies",
+    "device_step",
     "master_loop_bound",
+    "termination_impedances",
+    "nyquist_gain",
 ]
 
 
@@ -157,36 +160,133 @@ def port_energies(tau_m: np.ndarray, x_m: np.ndarray, tau_s: np.ndarray, x_s: np
     return e_m, e_s
 
 
-def master_loop_bound(mass: float, damping: float, dt: float, *, integrator: str = "implicitfast",
-                      substeps: int = 1) -> float:
-    """Largest damping d [N s/m] a force held over each sample, tau(k) = -d v(k), may apply to a device.
+def device_step(mass: float, damping: float, dt: float, *, integrator: str = "implicitfast",
+                substeps: int = 1) -> tuple[float, float]:
+    """(alpha, beta) of a device over one sample: v(k+1) = alpha v(k) + beta tau(k), tau held over dt.
 
-    The device M dv/dt + D v = tau [kg, N s/m], integrated by MuJoCo's ``integrator`` in ``substeps`` steps
-    of h = dt/substeps [s], is linear over one sample: v(k+1) = alpha v(k) + beta tau(k). Per step,
+    The device M dv/dt + D v = tau [kg, N s/m] integrated by MuJoCo's ``integrator`` in ``substeps`` steps
+    of h = dt/substeps [s] is linear over the sample. Per step,
 
     * ``euler``, ``implicitfast``, ``implicit`` (joint damping integrated implicitly; for ``euler`` that is
       MuJoCo's default, the ``eulerdamp`` flag): alpha_1 = M/(M + h D), beta_1 = h/(M + h D);
     * ``rk4``: alpha_1 = sum_{i<=4} (-h D/M)^i / i!, beta_1 = (1 - alpha_1)/D (h/M for D = 0);
 
-    and over the sample alpha = alpha_1^n, beta = beta_1 (1 + alpha_1 + ... + alpha_1^(n-1)). With
-    tau(k) = -d v(k) the velocity obeys v(k+1) = (alpha - beta d) v(k): it decays only while
-    alpha - beta d > -1, i.e. d < (1 + alpha)/beta (one step, implicit damping: 2M/dt + D).
-    docs/scattering.md, "Sampled-loop bound on b".
+    and over the sample alpha = alpha_1^n, beta = beta_1 (1 + alpha_1 + ... + alpha_1^(n-1)).
     """
     n = int(substeps)
     h = dt / n
-    a = damping / mass
     if integrator in ("euler", "implicitfast", "implicit"):
         a1, b1 = mass / (mass + h * damping), h / (mass + h * damping)
     elif integrator == "rk4":
-        z = -h * a
+        z = -h * damping / mass
         a1 = 1.0 + z + z * z / 2.0 + z ** 3 / 6.0 + z ** 4 / 24.0
         b1 = (1.0 - a1) / damping if damping > 0.0 else h / mass
     else:
         raise ValueError(f"unknown integrator {integrator!r}")
-    alpha = a1 ** n
-    beta = b1 * sum(a1 ** i for i in range(n))
+    return a1 ** n, b1 * sum(a1 ** i for i in range(n))
+
+
+def master_loop_bound(mass: float, damping: float, dt: float, *, integrator: str = "implicitfast",
+                      substeps: int = 1) -> float:
+    """Largest damping d [N s/m] a force held over each sample, tau(k) = -d v(k), may apply to a device.
+
+    With :func:`device_step`'s (alpha, beta), tau(k) = -d v(k) gives v(k+1) = (alpha - beta d) v(k): the
+    velocity decays only while alpha - beta d > -1, i.e. d < (1 + alpha)/beta [N s/m] (one step with
+    implicit damping: 2M/dt + D). docs/scattering.md, "Sampled-loop bounds on b".
+    """
+    alpha, beta = device_step(mass, damping, dt, integrator=integrator, substeps=substeps)
     return (1.0 + alpha) / beta
+
+
+class _Rational:
+    """A rational function of z: numerator / denominator coefficient arrays, lowest power first."""
+
+    def __init__(self, num, den=(1.0,)) -> None:
+        self.num = np.atleast_1d(np.asarray(num, dtype=float))
+        self.den = np.atleast_1d(np.asarray(den, dtype=float))
+
+    def __add__(self, other):
+        o = other if isinstance(other, _Rational) else _Rational([other])
+        pm, pa = np.polynomial.polynomial.polymul, np.polynomial.polynomial.polyadd
+        return _Rational(pa(pm(self.num, o.den), pm(o.num, self.den)), pm(self.den, o.den))
+
+    def __mul__(self, other):
+        o = other if isinstance(other, _Rational) else _Rational([other])
+        pm = np.polynomial.polynomial.polymul
+        return _Rational(pm(self.num, o.num), pm(self.den, o.den))
+
+    def inverse(self):
+        return _Rational(self.den, self.num)
+
+    def __call__(self, z):
+        pv = np.polynomial.polynomial.polyval
+        return pv(z, self.num) / pv(z, self.den)
+
+
+def _series(a: _Rational, b: _Rational) -> _Rational:
+    return (a.inverse() + b.inverse()).inverse()
+
+
+def termination_impedances(experiment) -> tuple[_Rational, dict[str, _Rational]]:
+    """The sampled impedances Z(z) [N s/m] the waves meet at each end: (Z_m, {"free": Z_s, "contact": Z_s}).
+
+    Linear sampled models (one sample: :func:`device_step`, and x(k) = x(k-1) + dt v(k), exact for one
+    MuJoCo step with implicit damping), with f = -Z v at the master (the force against the device) and
+    F_s = Z_s xdot_sd at the slave (reflection Gamma = (Z - b)/(Z + b), docs/algorithms.md §2.4):
+
+    * device: 1/P(z) = (z - alpha)/beta; position x = I(z) v with I(z) = dt z/(z - 1);
+    * operator (``pid``): Z_h = kd + (kp + ki dt/(z - 1)) I(z) (its integral is forward Euler); ``force``: 0;
+    * PF master: Z_m = 1/P_m + Z_h + b_m;  PP master: the PD C_m = B_m + K_m I(z) in series with 1/P_m + Z_h;
+    * slave: the PD C_s = B_s + K_s I(z) in series with 1/P_s (+ the wall B_e + K_e I(z) in contact).
+    """
+    e = experiment
+    a, dt = e.architecture, e.sim.dt
+    integ = _Rational([0.0, dt], [-1.0, 1.0])  # I(z) = dt z / (z - 1)
+
+    def device(dev) -> _Rational:
+        alpha, beta = device_step(dev.mass, dev.damping, dt, integrator=e.sim.integrator, substeps=e.sim.substeps)
+        return _Rational([-alpha / beta, 1.0 / beta])
+
+    y_m = device(e.master)
+    op = e.operator
+    if op.type == "pid":
+        y_m = y_m + (_Rational([op.kd]) + (_Rational([op.kp]) + _Rational([op.ki * dt], [-1.0, 1.0])) * integ)
+    if a.type == "scattering_pf":
+        z_m = y_m + a.master_damping()
+    else:
+        z_m = _series(integ * a.k_m + a.master_damping(), y_m)
+    y_s = device(e.slave)
+    pd_s = integ * a.k_s + a.slave_damping()
+    z_s = {"free": _series(pd_s, y_s)}
+    if e.environment.type == "wall":
+        z_s["contact"] = _series(pd_s, y_s + (integ * e.environment.stiffness + e.environment.damping))
+    return z_m, z_s
+
+
+def nyquist_gain(experiment) -> float:
+    """|L(-1)| = |Gamma_m Gamma_s G_m G_s| at z = -1 (f = 1/(2 dt)): a wave's round-trip gain at Nyquist [-].
+
+    Gamma = (Z - b)/(Z + b) of :func:`termination_impedances` at z = -1 (real there), G the wave filter
+    ((1 - a)/(1 + a) at z = -1; 1 without filter). A held force on a sampled device is active at Nyquist:
+    1/P_m(-1) = -(1 + alpha)/beta, so a PF master reflects with Gamma_m(-1) = (b_bar + b)/(b_bar - b) > 1,
+    b_bar = -Z_m(-1) (about 2 M_m/dt + D_m - b_m - kd). A wave returns to the master after 2N samples
+    multiplied by L(z) z^(-2N), and z^(-2N) = 1 at z = -1 for every N, so with L(-1) > 1 the loop has a real
+    pole below -1 for every delay; with L(-1) < -1 it has one near z = -1 once N is large enough that L
+    barely changes over the phase step pi/(2N) (measured in the seed scenario: every N from 1 to 100).
+    PF with Z_s(-1) < b crosses |L(-1)| = 1 at b = sqrt(b_bar Z_s(-1)). |L(-1)| < 1 is necessary for a
+    stable loop, not sufficient. docs/scattering.md, "Sampled-loop bounds on b".
+    """
+    a, dt, b = experiment.architecture, experiment.sim.dt, experiment.architecture.b
+    z_m, z_s = termination_impedances(experiment)
+    pole = filter_coefficient(a.wave_filter_hz, dt)
+    g = (1.0 - pole) / (1.0 + pole)  # the filter's gain at z = -1
+    gain = (g if a.wave_filter_at in ("both", "master") else 1.0) * (g if a.wave_filter_at in ("both", "slave") else 1.0)
+
+    def gamma(zt: _Rational) -> float:
+        zz = float(np.real(zt(-1.0)))
+        return (zz - b) / (zz + b)
+
+    return max(abs(gamma(z_m) * gamma(zs) * gain) for zs in z_s.values())
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -325,9 +425,11 @@ class _Wave(Coupling):
             return packet
         return (0.0,) + tuple(packet[1:])
 
-    def __init__(self, cfg: _WaveConfig, *, dt: float) -> None:
+    def __init__(self, cfg: _WaveConfig, *, dt: float, nyquist: float | None = None) -> None:
         super().__init__(dt=dt)
         self.cfg = cfg
+        #: :func:`nyquist_gain` of the experiment (set by the registered factories; None: not known).
+        self.nyquist = nyquist
         self._install(cfg, self.dt)
 
     def _install(self, cfg: _WaveConfig, dt: float) -> None:
@@ -484,18 +586,22 @@ class _Wave(Coupling):
         ``min_port_energy``: min over k of E_port_m(k) - E_port_s(k), the net energy the coupling took from
         the two devices [J], from the *true* positions of the trace (:func:`port_energies`); ``E_port_m``,
         ``E_port_s``: their final values [J]. Below 0 the coupling has given the devices more energy
-        than it took from them: the sampled loop generated it.
+        than it took from them: the sampled loop generated it. ``wave_nyquist_gain``: :func:`nyquist_gain`
+        of the experiment [-] (above 1 a wave grows on each round trip at Nyquist).
         """
         e = signals["E_channel"]
         if not len(e):
             return {"min_channel_energy": float("nan")}
         e_m, e_s = port_energies(signals["tau_m"], signals["x_m"], signals["tau_s"], signals["x_s"])
-        return {
+        out = {
             "min_channel_energy": float(np.min(e)),
             "min_port_energy": float(np.min(e_m - e_s)),
             "E_port_m": float(e_m[-1]),
             "E_port_s": float(e_s[-1]),
         }
+        if self.nyquist is not None:
+            out["wave_nyquist_gain"] = float(self.nyquist)
+        return out
 
     def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
         raise NotImplementedError
@@ -529,10 +635,10 @@ _EXAMPLE = {"channel": {"delay": 10}}
 @register("scattering_pf", config=ScatteringPFConfig, example=_EXAMPLE,
           summary="Niemeyer-Slotine wave variables, position-force")
 def _scattering_pf(experiment) -> ScatteringPF:
-    return ScatteringPF(experiment.architecture, dt=experiment.sim.dt)
+    return ScatteringPF(experiment.architecture, dt=experiment.sim.dt, nyquist=nyquist_gain(experiment))
 
 
 @register("scattering_pp", config=ScatteringPPConfig, example=_EXAMPLE,
           summary="Niemeyer-Slotine wave variables, position-position")
 def _scattering_pp(experiment) -> ScatteringPP:
-    return ScatteringPP(experiment.architecture, dt=experiment.sim.dt)
+    return ScatteringPP(experiment.architecture, dt=experiment.sim.dt, nyquist=nyquist_gain(experiment))
