@@ -213,6 +213,7 @@ class Simulation:
             for j, name in enumerate(MEASURED_SIGNALS):
                 signals[name] = mt[:, j].copy()
         signals.update(coupling.signals(n))
+        signals.update(coupling.derived_signals(signals))
         for tag, line in (("ms", self.ch_ms), ("sm", self.ch_sm)):
             for key, values in line.stats(n).items():
                 signals[f"channel_{tag}_{key}"] = values

@@ -94,6 +94,11 @@ class Coupling(ABC):
         """The extra signals of the first ``steps`` samples, as float arrays (n,)."""
         return {name: np.asarray(buf[:steps], dtype=float) for name, buf in self._signals.items()}
 
+    def derived_signals(self, signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Extra (n,) signals computed once from the finished trace (``signals``: every signal so far), so
+        the per-sample loop pays nothing for them. Default: none."""
+        return {}
+
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
         """Coupling-specific metrics computed from the finished trace."""
         return {}

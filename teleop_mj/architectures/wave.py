@@ -153,7 +153,7 @@ def port_energies(tau_m: np.ndarray, x_m: np.ndarray, tau_s: np.ndarray, x_s: np
         E_port_m(k) = -sum_{j<k} tau_m(j) (x_m(j+1) - x_m(j))   energy the master put into the coupling
         E_port_s(k) =  sum_{j<k} tau_s(j) (x_s(j+1) - x_s(j))   energy the coupling gave the slave
 
-    (0 at k = 0). The couplings record the same sums per sample from the measured positions.
+    (0 at k = 0; the last sample's work is not included: its end position is not recorded).
     """
     e_m = np.concatenate([[0.0], np.cumsum(-tau_m[:-1] * np.diff(x_m))])
     e_s = np.concatenate([[0.0], np.cumsum(tau_s[:-1] * np.diff(x_s))])
@@ -409,7 +409,7 @@ class _Wave(Coupling):
 
     latency: ClassVar[int] = 1  # the sent wave depends on the wave received in the same sample
     signal_names: ClassVar[tuple[str, ...]] = (
-        "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "E_port_m", "E_port_s", "v_sd",
+        "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "v_sd",
     )
     _pp: ClassVar[bool] = False  # which master law _install builds
 
@@ -455,30 +455,22 @@ class _Wave(Coupling):
         x_sd = x_md = 0.0  # desired positions [m]: slave, and the PP master
         p_m = 0.0  # master port power of this sample [W], summed into E with the slave's
         energy = 0.0  # channel energy E [J]
-        # Exact port energies (held-force work, docs/algorithms.md §0): the actuator force returned at k-1 and
-        # the measured position at k-1, per side, and the running sums [J].
-        tm_prev = ts_prev = 0.0
-        xm_prev = xs_prev = 0.0
-        e_pm = e_ps = 0.0
         tx_m: Packet = (0.0, 0.0)  # packets built in act_* at k, emitted at k+1 (latency 1)
         tx_s: Packet = (0.0,)
-        s_um = s_vm = s_us = s_vs = s_e = s_vsd = s_vmd = s_pm = s_ps = []  # signal buffers (allocate)
+        s_um = s_vm = s_us = s_vs = s_e = s_vsd = s_vmd = []  # signal buffers (allocate)
 
         def reset_state(meas_m: Measurement, meas_s: Measurement) -> None:
-            nonlocal uf, vf, x_sd, x_md, p_m, energy, tx_m, tx_s, tm_prev, ts_prev, xm_prev, xs_prev, e_pm, e_ps
+            nonlocal uf, vf, x_sd, x_md, p_m, energy, tx_m, tx_s
             # The desired positions start at the devices (no initial drift).
             x_sd = meas_s[0]
             x_md = meas_m[0]
             p_m = energy = uf = vf = 0.0
-            tm_prev = ts_prev = e_pm = e_ps = 0.0  # no force before sample 0: the first increment is 0
-            xm_prev, xs_prev = meas_m[0], meas_s[0]
             tx_m = (0.0, meas_m[0])
             tx_s = (0.0,)
 
         def bind_signals(sig: dict[str, list[float]]) -> None:
-            nonlocal s_um, s_vm, s_us, s_vs, s_e, s_vsd, s_vmd, s_pm, s_ps
+            nonlocal s_um, s_vm, s_us, s_vs, s_e, s_vsd, s_vmd
             s_um, s_vm = sig["wave_u_m"], sig["wave_v_m"]
-            s_pm, s_ps = sig["E_port_m"], sig["E_port_s"]
             s_us, s_vs = sig["wave_u_s"], sig["wave_v_s"]
             s_e, s_vsd = sig["E_channel"], sig["v_sd"]
             s_vmd = sig.get("v_md", [])
@@ -490,10 +482,8 @@ class _Wave(Coupling):
             return tx_s
 
         def act_slave(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal uf, x_sd, tx_s, energy, ts_prev, xs_prev, e_ps
+            nonlocal uf, x_sd, tx_s, energy
             x, v, _, _ = meas
-            e_ps += ts_prev * (x - xs_prev)  # work of tau_s(k-1), held over [k-1, k], on the slave
-            xs_prev = x
             u_in, x_m_remote = rx
             u = a_s * uf + ca_s * u_in  # a = 0: u = u_in exactly
             uf = u
@@ -514,15 +504,11 @@ class _Wave(Coupling):
             s_vs[k] = v_out
             s_e[k] = energy
             s_vsd[k] = xd
-            s_ps[k] = e_ps
-            ts_prev = f
             return f
 
         def act_master_pf(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal vf, tx_m, p_m, tm_prev, xm_prev, e_pm
+            nonlocal vf, tx_m, p_m
             x, v, _, _ = meas
-            e_pm -= tm_prev * (x - xm_prev)  # the master's work against tau_m(k-1) over [k-1, k]
-            xm_prev = x
             w = a_m * vf + ca_m * rx[0]
             vf = w
             f = b * v + r * w  # F_m = b xdot_m + sqrt(2b) v_m
@@ -531,16 +517,11 @@ class _Wave(Coupling):
             p_m = f * v
             s_um[k] = u
             s_vm[k] = w
-            s_pm[k] = e_pm
-            t = -f - bm * v
-            tm_prev = t
-            return t
+            return -f - bm * v
 
         def act_master_pp(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal vf, tx_m, p_m, x_md, tm_prev, xm_prev, e_pm
+            nonlocal vf, tx_m, p_m, x_md
             x, v, _, _ = meas
-            e_pm -= tm_prev * (x - xm_prev)  # the master's work against tau_m(k-1) over [k-1, k]
-            xm_prev = x
             w = a_m * vf + ca_m * rx[0]
             vf = w
             xm = x_md
@@ -554,8 +535,6 @@ class _Wave(Coupling):
             s_um[k] = u
             s_vm[k] = w
             s_vmd[k] = xd
-            s_pm[k] = e_pm
-            tm_prev = -f
             return -f
 
         self._reset_state = reset_state
@@ -580,11 +559,20 @@ class _Wave(Coupling):
         super().allocate(steps)
         self._bind_signals(self._signals)
 
+    def derived_signals(self, signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """``E_port_m``, ``E_port_s`` [J] (n,): :func:`port_energies` from the trace's true positions.
+
+        Computed once after the run (the loop pays nothing for them): the energy the devices really
+        exchanged with the coupling, whatever its sensors measured.
+        """
+        e_m, e_s = port_energies(signals["tau_m"], signals["x_m"], signals["tau_s"], signals["x_s"])
+        return {"E_port_m": e_m, "E_port_s": e_s}
+
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
         """``min_channel_energy``: min over k of the sampled channel energy ``E_channel`` [J].
 
         ``min_port_energy``: min over k of E_port_m(k) - E_port_s(k), the net energy the coupling took from
-        the two devices [J], from the *true* positions of the trace (:func:`port_energies`); ``E_port_m``,
+        the two devices [J] (:meth:`derived_signals`: from the *true* positions of the trace); ``E_port_m``,
         ``E_port_s``: their final values [J]. Below 0 the coupling has given the devices more energy
         than it took from them: the sampled loop generated it. ``wave_nyquist_gain``: :func:`nyquist_gain`
         of the experiment [-] (above 1 a wave grows on each round trip at Nyquist).
@@ -592,7 +580,7 @@ class _Wave(Coupling):
         e = signals["E_channel"]
         if not len(e):
             return {"min_channel_energy": float("nan")}
-        e_m, e_s = port_energies(signals["tau_m"], signals["x_m"], signals["tau_s"], signals["x_s"])
+        e_m, e_s = signals["E_port_m"], signals["E_port_s"]
         out = {
             "min_channel_energy": float(np.min(e)),
             "min_port_energy": float(np.min(e_m - e_s)),
