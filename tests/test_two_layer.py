@@ -241,28 +241,37 @@ def test_strict_saturation_cases():
 
 
 @pytest.mark.parametrize("name", TL)
-def test_strict_step_reference_deficit_is_bounded(name):
-    """A step reference with v_max far below the step's speed: the premise fails in hundreds of samples and
-    the slave tank goes negative, but never below -strict_deficit_bound; with v_max above the motion (and no
-    overdraw) the same step keeps both tanks >= 0."""
-    def run(v_max):
-        return simulate(experiment(
-            architecture={"type": name, "saturation": "strict", "h_m0": 0.5, "h_s0": 0.5, "v_max": v_max},
-            channel={"delay": 10}, sim={"duration": 3.0},
-            operator={"ki": 0.0, "reference": {"type": "step", "amplitude": 1.0, "start": 0.5}}))
-
-    r = run(0.05)
+@pytest.mark.parametrize("v_max", [0.05, 0.5])
+def test_strict_step_reference_fails_the_premise_without_overdrawing(name, v_max):
+    """Issue 12.5's step reference (h0 = 0.5 J): the step is far faster than v_max, so the premise fails in
+    hundreds of samples; the limit h / (max(v_max, |v|) dt) still keeps each sample's predicted work within
+    the tank, and here no sample overdrew: both tanks stay >= 0 (the former rule, |tau| <= H/(v_max dt) on
+    the total force, took the PP slave tank to -0.044 J at v_max = 0.5, docs/two_layer.md)."""
+    r = simulate(experiment(
+        architecture={"type": name, "saturation": "strict", "h_m0": 0.5, "h_s0": 0.5, "v_max": v_max},
+        channel={"delay": 10}, sim={"duration": 3.0},
+        operator={"ki": 0.0, "reference": {"type": "step", "amplitude": 1.0, "start": 0.5}}))
     m = r.metrics
     assert r.stable and m["strict_violations"] > 300
-    assert m["min_tank_s"] < -1e-3  # the premise's failure did cost the tank
-    assert m["min_tank_m"] >= -m["strict_deficit_bound_m"] - 1e-15
-    assert m["min_tank_s"] >= -m["strict_deficit_bound_s"] - 1e-15
-    assert m["strict_deficit_bound_s"] < 1.0  # bounded, not a blank cheque
-    if name == "two_layer_pf":
-        r = run(0.5)
-        m = r.metrics
-        assert r.stable and m["strict_deficit_bound_m"] == m["strict_deficit_bound_s"] == 0.0
-        assert m["min_tank_m"] >= 0.0 and m["min_tank_s"] >= 0.0 and r.signals["x_s"].max() > 0.1  # it moved
+    assert m["strict_deficit_bound_m"] == m["strict_deficit_bound_s"] == 0.0
+    assert m["min_tank_m"] >= 0.0 and m["min_tank_s"] >= 0.0
+    assert np.max(r.signals["x_s"]) > 0.1  # it moved
+
+
+def test_strict_overdraw_is_bounded_when_the_premise_fails():
+    """The other side of the guarantee, in closed loop: Ke = 3000 N/m, N = 100 with v_max = 2 m/s, below the
+    starved master's ~7 m/s. The device reverses inside a sample against a dissipative force in ~1700
+    samples; the tanks go below 0, but never below -strict_deficit_bound (which is nearly attained)."""
+    r = simulate(_stiff({"type": "two_layer_pf", "saturation": "strict", "h_m0": 5.0, "h_s0": 5.0, "v_max": 2.0}))
+    m = r.metrics
+    assert r.stable and m["strict_violations"] > 1000
+    for side in ("m", "s"):
+        bound = m[f"strict_deficit_bound_{side}"]
+        assert 0.0 < bound < 0.02
+        assert -bound - 1e-15 <= m[f"min_tank_{side}"] < -0.5 * bound  # bounded, and the bound is close
+    # What the actuators delivered exceeds the initial energy by no more than the TLC's intake + the deficits.
+    e_out = _true_work(r.signals, "m") + _true_work(r.signals, "s")
+    assert np.max(e_out) <= 10.0 + m["E_tlc"] + m["strict_deficit_bound_m"] + m["strict_deficit_bound_s"] + 1e-9
 
 
 @pytest.mark.parametrize("name", TL)

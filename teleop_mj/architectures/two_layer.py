@@ -29,11 +29,18 @@ Saturation of the transparency demand :math:`\\tau_{TL}` to what the tank can pa
   with the sign of :math:`\\tau_{TL}`. Then :math:`\\tau=\\mathrm{clip}(\\tau_{PL}+\\tau_{TLC},\\pm\\tau_{max})`
   (the TLC bypasses the saturation, else an empty tank could never refill). It predicts the next
   displacement as :math:`\\dot q T_s`, so H can dip slightly below 0.
-* ``strict``: :math:`|\\tau| \\le H/(v_{max} T_s)` on the *total* force, TLC included, and
-  :math:`|\\tau|\\le\\tau_{max}`. If the device moves no faster than ``v_max`` over the next sample, then
-  :math:`\\Delta H_I(k+1) \\le |\\tau(k)| v_{max} T_s \\le H(k)`, so H >= 0 in every sample. The coupling
-  counts the samples where that assumption failed (``strict_violations``). Trade-off: with both tanks
-  empty the TLC is muted too, and nothing refills them.
+* ``strict`` (:func:`strict_saturation`; docs/two_layer.md, "The strict guarantee"): a demand that opposes
+  the velocity (:math:`\\tau_{TL}\\dot q < 0`) and the TLC's :math:`-d\\dot q` are dissipative and always
+  pass, so empty tanks refill; any other demand is limited to
+  :math:`|\\tau_{TL}| \\le H/(\\max(v_{max}, |\\dot q|) T_s)`.
+  Then :math:`\\tau = \\mathrm{clip}(\\tau_{PL}+\\tau_{TLC},\\pm\\tau_{max})`. **Premise** of a sample
+  (:func:`strict_premise_holds`): :math:`|\\Delta q| \\le v_{max} T_s`, and the applied dissipative part
+  did no positive work (no reversal inside the sample against it; a velocity bound alone cannot tell the
+  sign of the next displacement). **What holds**: H(k+1) >= 0 whenever H(k) >= 0 and the premise held
+  over the sample (the limited part draws at most H(k), the dissipative part only adds); a sample whose
+  premise fails overdraws by at most max(Delta H_I - H^+ - max(H, 0), 0) <= its own work, and the
+  overdraws add up: H >= -``strict_deficit_bound_*`` in every sample. The metrics count those samples
+  (``strict_violations``) and sum their overdraw (``strict_deficit_bound_m``, ``_s``).
 
 What the tank uses for q: the position the side *measures* (with sensor noise, the noisy encoder reading;
 a controller has nothing else). The bookkeeping identity (§3.7)
@@ -228,11 +235,14 @@ def strict_saturation(tau_tl: float, h: float, v: float, v_max: float, dt: float
 
     A demand that opposes the velocity (tau_tl v < 0) is dissipative: it passes whole, whatever the tank,
     and is returned as the dissipative part. Any other demand (v = 0 included) is limited to
-    |tau_PL| <= :func:`strict_limit` (h, v_max, dt) = h / (v_max dt), and the dissipative part is 0.
+    |tau_PL| <= :func:`strict_limit` (h, max(v_max, |v|), dt) = h / (max(v_max, |v|) dt), and the
+    dissipative part is 0. (Above v_max the premise is already failing; the limit then also keeps the
+    predicted work |tau v| dt within h, as the predictive variant does.)
     """
     if tau_tl * v < 0.0:
         return tau_tl, tau_tl
-    lim = strict_limit(h, v_max, dt)
+    speed = abs(v)
+    lim = strict_limit(h, speed if speed > v_max else v_max, dt)
     return (lim if tau_tl > lim else (-lim if tau_tl < -lim else tau_tl)), 0.0
 
 
@@ -421,7 +431,10 @@ def _side_laws(side: TankSide, other: TankSide, demand: tuple, *, master: bool):
             if tau_tl * v < 0.0:
                 tau_pl = diss = tau_tl
             else:
-                lim = guard * h / (v_max * dt) if h > 0.0 else 0.0  # strict_limit
+                speed = v if v > 0.0 else -v
+                if speed < v_max:
+                    speed = v_max
+                lim = guard * h / (speed * dt) if h > 0.0 else 0.0  # strict_limit(h, max(v_max, |v|), dt)
                 tau_pl = lim if tau_tl > lim else (-lim if tau_tl < -lim else tau_tl)
                 diss = 0.0
             diss += tau_tlc

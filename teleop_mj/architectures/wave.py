@@ -35,11 +35,22 @@ u_l = u_m, v_l = v_m, xdot_l = xdot_m (PF) or xdot_md (PP), F_l = F_m. The seed'
 seed's v_r is our *received* u_s, its u_r our *sent* v_s, its xdot_r our xdot_sd (physical direction) and
 F_r = F_s (ALGORITHMS.md §2.2). Niemeyer–Slotine's v = (b xdot - F)/sqrt(2b) only flips the sign of v.
 
-Channel energy (ALGORITHMS.md §2.3), computed from the port powers, not from the waves::
+Channel energy (ALGORITHMS.md §2.3), computed from the sampled port powers, not from the waves::
 
     E(k) = Ts sum_{j<=k} (F_m xdot_ml - F_s xdot_sd)(j) = (Ts/2) sum_{j=k-N+1}^{k} (u_m(j)^2 + v_s(j)^2) >= 0
 
-(the equality holds without filtering; the test suite checks it to round-off).
+(the equality holds without filtering; the test suite checks it to round-off). It is the energy of the
+*digital* two-port between the sampled port variables: a statement about the channel, not about the
+devices. The force F(k) is held over [k, k+1), so what the devices really exchange is the work of the held
+actuator forces, tau(k) (x(k+1) - x(k)) (docs/algorithms.md §0): the signals ``E_port_m`` (into the
+coupling at the master) and ``E_port_s`` (out of it into the slave), computed after the run from the trace
+(:func:`port_energies`). The two differ by sum F(k) (x(k+1) - x(k) - xdot(k) Ts); in an unstable sampled
+loop E stays >= 0 while the held forces pour energy into the devices (issue 12.4: b = 1100 N s/m).
+
+Sampled-loop bounds on ``b`` (docs/scattering.md): a PF master holds -(b + b_m) v_m(k) over the sample, a
+damper that destabilises the master beyond :func:`master_loop_bound` (about 2 M_m/dt + D_m, the operator's
+kd included): such configs are rejected (``architecture.b``). Well below that, the round trip of a wave at
+Nyquist grows when :func:`nyquist_gain` > 1 (seed scenario: b > ~250 N s/m): reported, not rejected.
 
 Options (``architecture.``; all off by default):
 
@@ -57,7 +68,8 @@ Options (``architecture.``; all off by default):
 
 Signals: ``wave_u_m`` (sent by the master), ``wave_v_m`` (used by the master, after filter), ``wave_u_s``
 (used by the slave, after filter and drift correction), ``wave_v_s`` (sent by the slave), ``E_channel``
-[J], ``v_sd`` (slave port velocity [m/s]) and, for PP, ``v_md``. Metric: ``min_channel_energy`` [J].
+[J], ``E_port_m``, ``E_port_s`` [J], ``v_sd`` (slave port velocity [m/s]) and, for PP, ``v_md``. Metrics:
+``min_channel_energy``, ``min_port_energy``, ``E_port_m``, ``E_port_s`` [J], ``wave_nyquist_gain`` [-].
 """
 from __future__ import annotations
 
