@@ -35,11 +35,22 @@ u_l = u_m, v_l = v_m, xdot_l = xdot_m (PF) or xdot_md (PP), F_l = F_m. The seed'
 seed's v_r is our *received* u_s, its u_r our *sent* v_s, its xdot_r our xdot_sd (physical direction) and
 F_r = F_s (ALGORITHMS.md §2.2). Niemeyer–Slotine's v = (b xdot - F)/sqrt(2b) only flips the sign of v.
 
-Channel energy (ALGORITHMS.md §2.3), computed from the port powers, not from the waves::
+Channel energy (ALGORITHMS.md §2.3), computed from the sampled port powers, not from the waves::
 
     E(k) = Ts sum_{j<=k} (F_m xdot_ml - F_s xdot_sd)(j) = (Ts/2) sum_{j=k-N+1}^{k} (u_m(j)^2 + v_s(j)^2) >= 0
 
-(the equality holds without filtering; the test suite checks it to round-off).
+(the equality holds without filtering; the test suite checks it to round-off). It is the energy of the
+*digital* two-port between the sampled port variables: a statement about the channel, not about the
+devices. The force F(k) is held over [k, k+1), so what the devices really exchange is the work of the held
+actuator forces, tau(k) (x(k+1) - x(k)) (docs/algorithms.md §0): the signals ``E_port_m`` (into the
+coupling at the master) and ``E_port_s`` (out of it into the slave), computed after the run from the trace
+(:func:`port_energies`). The two differ by sum F(k) (x(k+1) - x(k) - xdot(k) Ts); in an unstable sampled
+loop E stays >= 0 while the held forces pour energy into the devices (issue 12.4: b = 1100 N s/m).
+
+Sampled-loop bounds on ``b`` (docs/scattering.md): a PF master holds -(b + b_m) v_m(k) over the sample, a
+damper that destabilises the master beyond :func:`master_loop_bound` (about 2 M_m/dt + D_m, the operator's
+kd included): such configs are rejected (``architecture.b``). Well below that, the round trip of a wave at
+Nyquist grows when :func:`nyquist_gain` > 1 (seed scenario: b > ~250 N s/m): reported, not rejected.
 
 Options (``architecture.``; all off by default):
 
@@ -57,7 +68,8 @@ Options (``architecture.``; all off by default):
 
 Signals: ``wave_u_m`` (sent by the master), ``wave_v_m`` (used by the master, after filter), ``wave_u_s``
 (used by the slave, after filter and drift correction), ``wave_v_s`` (sent by the slave), ``E_channel``
-[J], ``v_sd`` (slave port velocity [m/s]) and, for PP, ``v_md``. Metric: ``min_channel_energy`` [J].
+[J], ``E_port_m``, ``E_port_s`` [J], ``v_sd`` (slave port velocity [m/s]) and, for PP, ``v_md``. Metrics:
+``min_channel_energy``, ``min_port_energy``, ``E_port_m``, ``E_port_s`` [J], ``wave_nyquist_gain`` [-].
 """
 from __future__ import annotations
 
@@ -82,6 +94,11 @@ __all__ = [
     "reflection",
     "filter_coefficient",
     "limit_correction",
+    "port_energies",
+    "device_step",
+    "master_loop_bound",
+    "termination_impedances",
+    "nyquist_gain",
 ]
 
 
@@ -138,6 +155,152 @@ def limit_correction(u: float, delta: float) -> float:
     return m if w > m else (-m if w < -m else w)
 
 
+def port_energies(tau_m: np.ndarray, x_m: np.ndarray, tau_s: np.ndarray, x_s: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Exact port energies (E_port_m, E_port_s) [J], each (n,), from actuator forces [N] and positions [m] (n,).
+
+    The actuator force tau(k) is held over [k, k+1), so its work over that sample is exactly
+    tau(k) (x(k+1) - x(k)) (docs/algorithms.md §0)::
+
+        E_port_m(k) = -sum_{j<k} tau_m(j) (x_m(j+1) - x_m(j))   energy the master put into the coupling
+        E_port_s(k) =  sum_{j<k} tau_s(j) (x_s(j+1) - x_s(j))   energy the coupling gave the slave
+
+    (0 at k = 0; the last sample's work is not included: its end position is not recorded).
+    """
+    e_m = np.concatenate([[0.0], np.cumsum(-tau_m[:-1] * np.diff(x_m))])
+    e_s = np.concatenate([[0.0], np.cumsum(tau_s[:-1] * np.diff(x_s))])
+    return e_m, e_s
+
+
+def device_step(mass: float, damping: float, dt: float, *, integrator: str = "implicitfast",
+                substeps: int = 1) -> tuple[float, float]:
+    """(alpha, beta) of a device over one sample: v(k+1) = alpha v(k) + beta tau(k), tau held over dt.
+
+    The device M dv/dt + D v = tau [kg, N s/m] integrated by MuJoCo's ``integrator`` in ``substeps`` steps
+    of h = dt/substeps [s] is linear over the sample. Per step,
+
+    * ``euler``, ``implicitfast``, ``implicit`` (joint damping integrated implicitly; for ``euler`` that is
+      MuJoCo's default, the ``eulerdamp`` flag): alpha_1 = M/(M + h D), beta_1 = h/(M + h D);
+    * ``rk4``: alpha_1 = sum_{i<=4} (-h D/M)^i / i!, beta_1 = (1 - alpha_1)/D (h/M for D = 0);
+
+    and over the sample alpha = alpha_1^n, beta = beta_1 (1 + alpha_1 + ... + alpha_1^(n-1)).
+    """
+    n = int(substeps)
+    h = dt / n
+    if integrator in ("euler", "implicitfast", "implicit"):
+        a1, b1 = mass / (mass + h * damping), h / (mass + h * damping)
+    elif integrator == "rk4":
+        z = -h * damping / mass
+        a1 = 1.0 + z + z * z / 2.0 + z ** 3 / 6.0 + z ** 4 / 24.0
+        b1 = (1.0 - a1) / damping if damping > 0.0 else h / mass
+    else:
+        raise ValueError(f"unknown integrator {integrator!r}")
+    return a1 ** n, b1 * sum(a1 ** i for i in range(n))
+
+
+def master_loop_bound(mass: float, damping: float, dt: float, *, integrator: str = "implicitfast",
+                      substeps: int = 1) -> float:
+    """Largest damping d [N s/m] a force held over each sample, tau(k) = -d v(k), may apply to a device.
+
+    With :func:`device_step`'s (alpha, beta), tau(k) = -d v(k) gives v(k+1) = (alpha - beta d) v(k): the
+    velocity decays only while alpha - beta d > -1, i.e. d < (1 + alpha)/beta [N s/m] (one step with
+    implicit damping: 2M/dt + D). docs/scattering.md, "Sampled-loop bounds on b".
+    """
+    alpha, beta = device_step(mass, damping, dt, integrator=integrator, substeps=substeps)
+    return (1.0 + alpha) / beta
+
+
+class _Rational:
+    """A rational function of z: numerator / denominator coefficient arrays, lowest power first."""
+
+    def __init__(self, num, den=(1.0,)) -> None:
+        self.num = np.atleast_1d(np.asarray(num, dtype=float))
+        self.den = np.atleast_1d(np.asarray(den, dtype=float))
+
+    def __add__(self, other):
+        o = other if isinstance(other, _Rational) else _Rational([other])
+        pm, pa = np.polynomial.polynomial.polymul, np.polynomial.polynomial.polyadd
+        return _Rational(pa(pm(self.num, o.den), pm(o.num, self.den)), pm(self.den, o.den))
+
+    def __mul__(self, other):
+        o = other if isinstance(other, _Rational) else _Rational([other])
+        pm = np.polynomial.polynomial.polymul
+        return _Rational(pm(self.num, o.num), pm(self.den, o.den))
+
+    def inverse(self):
+        return _Rational(self.den, self.num)
+
+    def __call__(self, z):
+        pv = np.polynomial.polynomial.polyval
+        return pv(z, self.num) / pv(z, self.den)
+
+
+def _series(a: _Rational, b: _Rational) -> _Rational:
+    return (a.inverse() + b.inverse()).inverse()
+
+
+def termination_impedances(experiment) -> tuple[_Rational, dict[str, _Rational]]:
+    """The sampled impedances Z(z) [N s/m] the waves meet at each end: (Z_m, {"free": Z_s, "contact": Z_s}).
+
+    Linear sampled models (one sample: :func:`device_step`, and x(k) = x(k-1) + dt v(k), exact for one
+    MuJoCo step with implicit damping), with f = -Z v at the master (the force against the device) and
+    F_s = Z_s xdot_sd at the slave (reflection Gamma = (Z - b)/(Z + b), docs/algorithms.md §2.4):
+
+    * device: 1/P(z) = (z - alpha)/beta; position x = I(z) v with I(z) = dt z/(z - 1);
+    * operator (``pid``): Z_h = kd + (kp + ki dt/(z - 1)) I(z) (its integral is forward Euler); ``force``: 0;
+    * PF master: Z_m = 1/P_m + Z_h + b_m;  PP master: the PD C_m = B_m + K_m I(z) in series with 1/P_m + Z_h;
+    * slave: the PD C_s = B_s + K_s I(z) in series with 1/P_s (+ the wall B_e + K_e I(z) in contact).
+    """
+    e = experiment
+    a, dt = e.architecture, e.sim.dt
+    integ = _Rational([0.0, dt], [-1.0, 1.0])  # I(z) = dt z / (z - 1)
+
+    def device(dev) -> _Rational:
+        alpha, beta = device_step(dev.mass, dev.damping, dt, integrator=e.sim.integrator, substeps=e.sim.substeps)
+        return _Rational([-alpha / beta, 1.0 / beta])
+
+    y_m = device(e.master)
+    op = e.operator
+    if op.type == "pid":
+        y_m = y_m + (_Rational([op.kd]) + (_Rational([op.kp]) + _Rational([op.ki * dt], [-1.0, 1.0])) * integ)
+    if a.type == "scattering_pf":
+        z_m = y_m + a.master_damping()
+    else:
+        z_m = _series(integ * a.k_m + a.master_damping(), y_m)
+    y_s = device(e.slave)
+    pd_s = integ * a.k_s + a.slave_damping()
+    z_s = {"free": _series(pd_s, y_s)}
+    if e.environment.type == "wall":
+        z_s["contact"] = _series(pd_s, y_s + (integ * e.environment.stiffness + e.environment.damping))
+    return z_m, z_s
+
+
+def nyquist_gain(experiment) -> float:
+    """|L(-1)| = |Gamma_m Gamma_s G_m G_s| at z = -1 (f = 1/(2 dt)): a wave's round-trip gain at Nyquist [-].
+
+    Gamma = (Z - b)/(Z + b) of :func:`termination_impedances` at z = -1 (real there), G the wave filter
+    ((1 - a)/(1 + a) at z = -1; 1 without filter). A held force on a sampled device is active at Nyquist:
+    1/P_m(-1) = -(1 + alpha)/beta, so a PF master reflects with Gamma_m(-1) = (b_bar + b)/(b_bar - b) > 1,
+    b_bar = -Z_m(-1) (about 2 M_m/dt + D_m - b_m - kd). A wave returns to the master after 2N samples
+    multiplied by L(z) z^(-2N), and z^(-2N) = 1 at z = -1 for every N, so with L(-1) > 1 the loop has a real
+    pole below -1 for every delay; with L(-1) < -1 it has one near z = -1 once N is large enough that L
+    barely changes over the phase step pi/(2N) (measured in the seed scenario: every N from 1 to 100).
+    PF with Z_s(-1) < b crosses |L(-1)| = 1 at b = sqrt(b_bar Z_s(-1)). |L(-1)| < 1 is necessary for a
+    stable loop, not sufficient. docs/scattering.md, "Sampled-loop bounds on b".
+    """
+    a, dt, b = experiment.architecture, experiment.sim.dt, experiment.architecture.b
+    z_m, z_s = termination_impedances(experiment)
+    pole = filter_coefficient(a.wave_filter_hz, dt)
+    g = (1.0 - pole) / (1.0 + pole)  # the filter's gain at z = -1
+    gain = (g if a.wave_filter_at in ("both", "master") else 1.0) * (g if a.wave_filter_at in ("both", "slave") else 1.0)
+
+    def gamma(zt: _Rational) -> float:
+        zz = float(np.real(zt(-1.0)))
+        return (zz - b) / (zz + b)
+
+    return max(abs(gamma(z_m) * gamma(zs) * gain) for zs in z_s.values())
+
+
 # --------------------------------------------------------------------------------------------------------
 # Configuration
 
@@ -181,6 +344,29 @@ class _WaveConfig(Strict):
     def slave_damping(self) -> float:
         return self.b if self.impedance_matching != "none" else self.b_s
 
+    def master_held_damping(self, dt: float) -> tuple[float, str]:
+        """The coupling's damping on the master's sampled velocity, d tau_m / d v_m(k) [N s/m], and its terms."""
+        raise NotImplementedError
+
+    def check_experiment(self, experiment) -> None:
+        """Reject a ``b`` for which the master's sampled loop cannot be stable (docs/scattering.md).
+
+        The master's actuator and the operator's PID each hold a force proportional to the sampled velocity
+        v_m(k) over the sample; their summed damping d must stay below :func:`master_loop_bound`, or the
+        master's velocity grows by |alpha - beta d| >= 1 per sample before any wave returns.
+        """
+        sim, dev, op = experiment.sim, experiment.master, experiment.operator
+        d, terms = self.master_held_damping(sim.dt)
+        if op.type == "pid" and op.kd:
+            d, terms = d + op.kd, f"{terms} + operator.kd"
+        bound = master_loop_bound(dev.mass, dev.damping, sim.dt, integrator=sim.integrator, substeps=sim.substeps)
+        if d >= bound:
+            raise ValueError(
+                f"architecture.b: {terms} = {d:.6g} N s/m must be below {bound:.6g} N s/m, the stability bound "
+                f"of a force held over sim.dt = {sim.dt:g} s on the master (master.mass = {dev.mass:g} kg, "
+                f"master.damping = {dev.damping:g} N s/m; about 2 M/dt + D); got b = {self.b:g}"
+            )
+
     def master_damping(self) -> float:
         return self.b if self.impedance_matching == "both" else self.b_m  # type: ignore[attr-defined]
 
@@ -194,6 +380,12 @@ class ScatteringPFConfig(_WaveConfig):
     type: Literal["scattering_pf"]
     b_m: NonNegative = 0.0
 
+    def master_held_damping(self, dt: float) -> tuple[float, str]:
+        # tau_m = -(b + b_m) v_m - sqrt(2b) v_m(wave): b and the local damping act on v_m(k).
+        if self.impedance_matching == "both":
+            return 2.0 * self.b, "2 b (b_m = b, impedance_matching: both)"
+        return self.b + self.b_m, "b + b_m" if self.b_m else "b"
+
 
 class ScatteringPPConfig(_WaveConfig):
     """``architecture.type: scattering_pp``: force in at both ends, velocity PI at both ends.
@@ -204,6 +396,11 @@ class ScatteringPPConfig(_WaveConfig):
     type: Literal["scattering_pp"]
     b_m: NonNegative = 16.0
     k_m: NonNegative = 10.0
+
+    def master_held_damping(self, dt: float) -> tuple[float, str]:
+        # F_m = (b c_m + G_m sqrt(2b) v_m)/(b + G_m), c_m = B_m v_m + ...: d F_m / d v_m = b B_m/(b + G_m) < B_m.
+        bm = self.master_damping()
+        return self.b * bm / (self.b + bm + self.k_m * dt), "b B_m/(b + B_m + K_m dt)"
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -240,9 +437,11 @@ class _Wave(Coupling):
             return packet
         return (0.0,) + tuple(packet[1:])
 
-    def __init__(self, cfg: _WaveConfig, *, dt: float) -> None:
+    def __init__(self, cfg: _WaveConfig, *, dt: float, nyquist: float | None = None) -> None:
         super().__init__(dt=dt)
         self.cfg = cfg
+        #: :func:`nyquist_gain` of the experiment (set by the registered factories; None: not known).
+        self.nyquist = nyquist
         self._install(cfg, self.dt)
 
     def _install(self, cfg: _WaveConfig, dt: float) -> None:
@@ -372,9 +571,37 @@ class _Wave(Coupling):
         super().allocate(steps)
         self._bind_signals(self._signals)
 
+    def derived_signals(self, signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """``E_port_m``, ``E_port_s`` [J] (n,): :func:`port_energies` from the trace's true positions.
+
+        Computed once after the run (the loop pays nothing for them): the energy the devices really
+        exchanged with the coupling, whatever its sensors measured.
+        """
+        e_m, e_s = port_energies(signals["tau_m"], signals["x_m"], signals["tau_s"], signals["x_s"])
+        return {"E_port_m": e_m, "E_port_s": e_s}
+
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
+        """``min_channel_energy``: min over k of the sampled channel energy ``E_channel`` [J].
+
+        ``min_port_energy``: min over k of E_port_m(k) - E_port_s(k), the net energy the coupling took from
+        the two devices [J] (:meth:`derived_signals`: from the *true* positions of the trace); ``E_port_m``,
+        ``E_port_s``: their final values [J]. Below 0 the coupling has given the devices more energy
+        than it took from them: the sampled loop generated it. ``wave_nyquist_gain``: :func:`nyquist_gain`
+        of the experiment [-] (above 1 a wave grows on each round trip at Nyquist).
+        """
         e = signals["E_channel"]
-        return {"min_channel_energy": float(np.min(e)) if len(e) else float("nan")}
+        if not len(e):
+            return {"min_channel_energy": float("nan")}
+        e_m, e_s = signals["E_port_m"], signals["E_port_s"]
+        out = {
+            "min_channel_energy": float(np.min(e)),
+            "min_port_energy": float(np.min(e_m - e_s)),
+            "E_port_m": float(e_m[-1]),
+            "E_port_s": float(e_s[-1]),
+        }
+        if self.nyquist is not None:
+            out["wave_nyquist_gain"] = float(self.nyquist)
+        return out
 
     def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
         raise NotImplementedError
@@ -408,10 +635,10 @@ _EXAMPLE = {"channel": {"delay": 10}}
 @register("scattering_pf", config=ScatteringPFConfig, example=_EXAMPLE,
           summary="Niemeyer-Slotine wave variables, position-force")
 def _scattering_pf(experiment) -> ScatteringPF:
-    return ScatteringPF(experiment.architecture, dt=experiment.sim.dt)
+    return ScatteringPF(experiment.architecture, dt=experiment.sim.dt, nyquist=nyquist_gain(experiment))
 
 
 @register("scattering_pp", config=ScatteringPPConfig, example=_EXAMPLE,
           summary="Niemeyer-Slotine wave variables, position-position")
 def _scattering_pp(experiment) -> ScatteringPP:
-    return ScatteringPP(experiment.architecture, dt=experiment.sim.dt)
+    return ScatteringPP(experiment.architecture, dt=experiment.sim.dt, nyquist=nyquist_gain(experiment))
