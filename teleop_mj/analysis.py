@@ -777,7 +777,7 @@ def analyze_experiment(
     port_velocity: PortVelocity | None = None,
 ) -> HybridAnalysis:
     """:func:`analyze` for a validated experiment (four_channel, pp, pf): its gains, dt, channel.delay and,
-    for ``environment.type: wall``, Z_e = damping + stiffness/s (the wall linearised in contact). In
+    for ``environment.type: wall`` or ``spring``, Z_e = damping + stiffness/s (the wall linearised in contact). In
     discrete time the plants are the simulator's MuJoCo integrator (``sim.integrator``, ``sim.substeps``).
 
     Raises:
@@ -787,7 +787,7 @@ def analyze_experiment(
     if arch not in ("four_channel", "pp", "pf"):
         raise ValueError(f"architecture.type: the hybrid analysis covers four_channel, pp, pf (got {arch!r})")
     env = experiment.environment
-    environment = (env.damping, env.stiffness) if env.type == "wall" else None
+    environment = (env.damping, env.stiffness) if env.type in ("wall", "spring") else None
     g, sim = gains_of(experiment), experiment.sim
     plants = None
     if domain == "discrete":

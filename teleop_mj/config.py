@@ -126,10 +126,15 @@ class EnvironmentConfig(Strict):
     ``force``: no wall; an exogenous environment force f_e(t) = ``profile``(t) [N] (the force the slave
     applies to the environment, so the environment pushes the slave with -f_e), held over each sample and
     read by the slave's force sensor like the wall force. Used to excite the environment port (hybrid
-    identification, ALGORITHMS.md §1.5). ``profile`` is only valid with ``type: force``.
+    identification, ALGORITHMS.md §1.5).
+    ``spring``: no wall; a bilateral linear spring-damper about ``position`` (it pushes and pulls), plus the
+    optional exogenous ``profile``: f_e(k) = Ke (x_s(k) - position) + Be v_s(k) + profile(t_k) [N], computed
+    from the sampled state and held over the sample (a passive environment termination for the hybrid
+    identification, docs/algorithms.md §1.5(a)). ``profile`` is only valid with ``type: force`` or
+    ``spring``.
     """
 
-    type: Literal["wall", "none", "force"] = "wall"
+    type: Literal["wall", "none", "force", "spring"] = "wall"
     position: float = 0.8
     stiffness: Positive = 200.0
     damping: NonNegative = 10.0
@@ -137,8 +142,8 @@ class EnvironmentConfig(Strict):
 
     @model_validator(mode="after")
     def _profile_only_for_force(self) -> "EnvironmentConfig":
-        if self.profile is not None and self.type != "force":
-            raise ValueError(f"profile: only with environment.type force (got type {self.type})")
+        if self.profile is not None and self.type not in ("force", "spring"):
+            raise ValueError(f"profile: only with environment.type force or spring (got type {self.type})")
         return self
 
 

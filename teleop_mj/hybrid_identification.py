@@ -1,12 +1,22 @@
-"""Identification of the Lawrence hybrid matrix H̄(jω) from the simulated loop (ALGORITHMS.md §1.5).
+"""Identification of the Lawrence hybrid matrix H̄(jω) from the simulated loop (docs/algorithms.md §1.5(a)).
 
 H̄ maps the port inputs (v_m, f_e) to the outputs (f_h, -v_s); four unknowns per frequency need two
-independent experiments, both run through the real simulator (:func:`teleop_mj.simulate`):
+independent experiments, both run through the real simulator (:func:`teleop_mj.simulate`) with *passive
+terminations* on both ports and one exogenous excitation each:
 
-1. operator side: an open-loop operator force f_h(t) = multisine, the environment force f_e = 0;
-2. environment side: f_h = 0, an exogenous environment force f_e(t) = multisine
-   (``environment.type: force``: the slave pushes the environment with f_e, the environment pushes the
-   slave with -f_e; no wall).
+* the master is held by a spring-damper hand, f_h = f_h* - K_h x_m - B_h v_m (the seed's operator PID
+  without its integral: ``operator.type: pid`` with ``ki = 0`` and the reference x_ref = f_h*/K_h);
+* the slave touches a bilateral spring-damper, f_e = f_e* + K_e x_s + B_e v_s (``environment.type:
+  spring``, the seed's wall made bilateral); see :class:`Terminations`;
+
+1. operator side: f_h* = multisine, f_e* = 0;
+2. environment side: f_h* = 0, f_e* = multisine.
+
+The terminations close the loop around the near-transparent two-port: driven by open-loop forces
+(zero-impedance terminations) a transparent four-channel is a free mass pair with integrators and drifts
+or diverges (γ = 0.9 at 2.8 s), while it is stable against the hand and the environment it was tuned
+for. H̄ does not depend on the terminations: it is computed from the *measured* port variables, so any
+LTI terminations that keep the loop stable and the two experiments independent give the same Ĥ.
 
 The multisine is periodic with period P samples (Schroeder phases, ``operator.profile.type: multisine``),
 so after discarding the transient a DFT over an integer number of periods has no leakage. At each
@@ -15,16 +25,18 @@ excited bin k::
     X = [[V_m¹, V_m²], [F_e¹, F_e²]],   Y = [[F_h¹, F_h²], [-V_s¹, -V_s²]],   Ĥ = Y X⁻¹
 
 with cond(X) (rows scaled to unit max-magnitude, since they carry different units) checked before the
-inverse. The sampled signals are the port variables: v(k) is MuJoCo's velocity at the sample, the forces
-are the values held over [k, k+1).
+inverse, and the steady state checked (:func:`periodic_residual`: the last two periods must agree). The
+sampled signals are the port variables: v(k) is MuJoCo's velocity at the sample, the forces are the
+values held over [k, k+1).
 
 The estimate is compared with the analytic H̄ (:mod:`teleop_mj.analysis`) in continuous time (s = jω,
-the reference of ALGORITHMS.md §1.5: errors come from sampling, holding and the force sensor's one-sample
-latency) and in discrete time (z = exp(jω dt), sampled ports, the simulator's integrator: it should agree
-to the residue of the transient).
+the reference of docs/algorithms.md §1.5: errors come from sampling, holding and the force sensor's
+one-sample latency) and in discrete time (z = exp(jω dt), sampled ports, the simulator's integrator: it
+should agree to the residue of the transient).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -35,12 +47,14 @@ from teleop_mj.config import Experiment, load_dict
 
 __all__ = [
     "Excitation",
+    "Terminations",
     "Identification",
     "multisine_harmonics",
     "port_spectra",
     "estimate_hybrid",
     "relative_errors",
     "identification_experiments",
+    "periodic_residual",
     "identify",
 ]
 
@@ -81,6 +95,39 @@ class Excitation:
     def frequency_hz(self, dt: float) -> np.ndarray:
         """Excited frequencies [Hz], shape (k,)."""
         return np.asarray(self.harmonics, dtype=float) / (self.period * dt)
+
+
+@dataclass(frozen=True)
+class Terminations:
+    """The passive port terminations of both identification experiments.
+
+    The defaults are the seed's scenario made passive and linear: its human-intention PID (kp 400 N/m,
+    kd 40 N s/m) without the integral (ki/s² has a negative real part, -ki/ω²: a PID hand is not
+    passive) holding the handle, and its wall (Ke 200 N/m, Be 10 N s/m) made bilateral, so that the
+    slave stays in contact. They do not follow the config's own wall: the hybrid configs' Be = 100 N s/m,
+    reflected to the master through a near-transparent four-channel with the force sensor's one-sample
+    latency, destabilises γ = 0.9 (its unilateral wall chatters in its own run too).
+
+    Attributes:
+        hand_stiffness: K_h [N/m] of the hand holding the master (> 0: it also carries the operator
+            excitation, x_ref = f_h*/K_h).
+        hand_damping: B_h [N s/m] of the hand.
+        environment_stiffness: K_e [N/m] of the bilateral spring the slave touches (rest at x = 0).
+        environment_damping: B_e [N s/m] of that spring.
+    """
+
+    hand_stiffness: float = 400.0
+    hand_damping: float = 40.0
+    environment_stiffness: float = 200.0
+    environment_damping: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.hand_stiffness) and self.hand_stiffness > 0):
+            raise ValueError(f"hand_stiffness: must be > 0 N/m (got {self.hand_stiffness})")
+        for key in ("hand_damping", "environment_stiffness", "environment_damping"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{key}: must be >= 0 (got {value})")
 
 
 def multisine_harmonics(*, period: int, dt: float, fmin: float, fmax: float, count: int) -> tuple[int, ...]:
@@ -175,7 +222,9 @@ class Identification:
             integrator and force-sensor latency, (k, 2, 2).
         error, error_discrete: max relative entry error per bin vs ``analytic`` / ``analytic_discrete``, (k,).
         entry_error, entry_error_discrete: per-entry relative errors (NaN where the reference is 0), (k, 2, 2).
-        excitation: what was applied. stable: both runs completed. seconds: wall time of both runs [s].
+        excitation: what was applied. terminations: the port terminations of both runs.
+        residual: :func:`periodic_residual` of the two runs (the larger) [-].
+        stable: both runs completed. seconds: wall time of both runs [s].
     """
 
     frequency_hz: np.ndarray
@@ -188,17 +237,25 @@ class Identification:
     entry_error: np.ndarray
     entry_error_discrete: np.ndarray
     excitation: Excitation
+    terminations: Terminations
+    residual: float
     stable: bool
     seconds: float
 
 
-def identification_experiments(experiment: Experiment, excitation: Excitation) -> tuple[Experiment, Experiment]:
-    """The two experiments of §1.5 derived from ``experiment`` (same devices, gains, channel, sensors).
+def identification_experiments(
+    experiment: Experiment, excitation: Excitation, terminations: Terminations | None = None,
+) -> tuple[Experiment, Experiment]:
+    """The two experiments of docs/algorithms.md §1.5(a) derived from ``experiment`` (same devices, gains,
+    channel, sensors), both with the passive terminations and one excitation each.
 
-    Operator: open-loop force (multisine in the first, zero in the second). Environment:
-    ``type: force`` (zero in the first, multisine in the second). Duration: ``periods * period`` samples.
-    No Rerun recording.
+    Operator: ``type: pid`` with ``kp = K_h``, ``kd = B_h``, ``ki = 0`` (a spring-damper hand) whose
+    reference carries the excitation, x_ref = f_h*(t) / K_h (multisine in the first experiment, zero in
+    the second), so f_h = f_h* - K_h x_m - B_h v_m. Environment: ``type: spring`` at x = 0 with ``K_e``,
+    ``B_e`` and the exogenous ``profile`` f_e* (zero in the first, multisine in the second), so
+    f_e = f_e* + K_e x_s + B_e v_s. Duration: ``periods * period`` samples. No Rerun recording.
     """
+    term = terminations or Terminations()
     base = experiment.model_dump(mode="json")
     dt = experiment.sim.dt
     ex = excitation
@@ -208,45 +265,85 @@ def identification_experiments(experiment: Experiment, excitation: Excitation) -
 
     zero = {"type": "constant", "value": 0.0}
     out = []
-    for f_h, f_e in ((multisine(ex.amplitude_h), zero), (zero, multisine(ex.amplitude_e))):
+    for x_ref, f_e in ((multisine(ex.amplitude_h / term.hand_stiffness), zero), (zero, multisine(ex.amplitude_e))):
         d = dict(base)
         d["sim"] = dict(base["sim"], duration=ex.periods * ex.period * dt)
-        d["operator"] = {"type": "force", "profile": f_h}
-        d["environment"] = dict(base["environment"], type="force", profile=f_e)
+        d["operator"] = {"type": "pid", "reference": x_ref, "kp": term.hand_stiffness, "ki": 0.0,
+                         "kd": term.hand_damping}
+        d["environment"] = {"type": "spring", "position": 0.0, "stiffness": term.environment_stiffness,
+                            "damping": term.environment_damping, "profile": f_e}
         d["recording"] = {"rerun": False, "connect": None}
         out.append(load_dict(d, name=experiment.name))
     return out[0], out[1]
+
+
+def periodic_residual(signals: dict[str, np.ndarray], *, period: int, harmonics: tuple[int, ...]) -> float:
+    """How far the run is from its periodic steady state, at the excited bins.
+
+    For each port signal (v_m, f_e, f_h, v_s), the DFT coefficients at DC and at ``harmonics`` of the last
+    period and of the period before: ``max ||B_last - B_before|| / ||B_last||`` [-]. 0 for an exactly
+    periodic response; a loop still in its transient or slowly diverging leaks into the bins, a drift
+    (a ramp: the same per-period shape, offset) moves the DC bin, and both give a large value, while sensor
+    noise (uncorrelated with the excitation) adds only ~ noise / sqrt(period).
+    """
+    bins = (0, *harmonics)
+    worst = 0.0
+    for name in ("v_m", "f_e", "f_h", "v_s"):
+        y = np.asarray(signals[name], dtype=float)
+        if y.size < 2 * period:
+            return math.inf
+        last, before = (port_spectra(w, period=period, skip=0, harmonics=bins)
+                        for w in (y[-period:], y[-2 * period: -period]))
+        norm = float(np.linalg.norm(last))
+        worst = max(worst, float(np.linalg.norm(last - before)) / norm if norm > 0 else 0.0)
+    return worst
+
+
+#: Largest periodic residual accepted: beyond it the loop has not settled (drift, slow divergence). A
+#: settled noise-free loop gives < 1e-8; noisy sensors (process noise through the controllers) ~ 0.02.
+MAX_RESIDUAL = 0.05
 
 
 def identify(
     experiment: Experiment,
     *,
     excitation: Excitation | None = None,
+    terminations: Terminations | None = None,
     simulate: Callable[[Experiment], Any] | None = None,
 ) -> Identification:
     """Run both experiments through the simulator and identify H̄ at the excited bins.
 
     Args:
         experiment: a validated four_channel / pp / pf experiment (its operator and environment are
-            replaced; everything else is kept).
+            replaced by the terminations; everything else is kept).
         excitation: default :class:`Excitation` (P = 4000 samples, 12 bins, 6 periods, 3 discarded).
+        terminations: default :class:`Terminations` (the seed's hand and wall, passive and bilateral).
         simulate: ``experiment -> Result`` (default :func:`teleop_mj.sim.simulate`).
 
     Raises:
-        ValueError: an architecture without a hybrid model, or a run that diverged.
+        ValueError: an architecture without a hybrid model, a run that diverged, or one that did not
+            reach its periodic steady state (residual > :data:`MAX_RESIDUAL`).
     """
     import time
 
     if simulate is None:
         from teleop_mj.sim import simulate
     ex = excitation or Excitation()
-    e1, e2 = identification_experiments(experiment, ex)
+    term = terminations or Terminations()
+    e1, e2 = identification_experiments(experiment, ex, term)
     t0 = time.perf_counter()
     r1, r2 = simulate(e1), simulate(e2)
     seconds = time.perf_counter() - t0
     stable = bool(r1.stable and r2.stable)
     if not stable:
-        raise ValueError(f"identification run diverged: {r1.reason if not r1.stable else r2.reason}")
+        raise ValueError(f"identification run diverged with hand K_h = {term.hand_stiffness:g} N/m, "
+                         f"B_h = {term.hand_damping:g} N s/m, environment K_e = {term.environment_stiffness:g} "
+                         f"N/m, B_e = {term.environment_damping:g} N s/m: "
+                         f"{r1.reason if not r1.stable else r2.reason}")
+    residual = max(periodic_residual(r.signals, period=ex.period, harmonics=ex.harmonics) for r in (r1, r2))
+    if not residual <= MAX_RESIDUAL:
+        raise ValueError(f"identification runs not periodic after {ex.periods} periods (residual {residual:.2g} "
+                         f"> {MAX_RESIDUAL:g}): the loop with its terminations is not settled")
     h, cond = estimate_hybrid(r1.signals, r2.signals, period=ex.period, skip=ex.transient_periods, harmonics=ex.harmonics)
     f = ex.frequency_hz(experiment.sim.dt)
     cont = analysis.analyze_experiment(e1, f, domain="continuous").lawrence
@@ -256,5 +353,5 @@ def identify(
     return Identification(
         frequency_hz=f, lawrence=h, condition=cond, analytic=cont, analytic_discrete=disc,
         error=err_c, error_discrete=err_d, entry_error=rel_c, entry_error_discrete=rel_d,
-        excitation=ex, stable=stable, seconds=seconds,
+        excitation=ex, terminations=term, residual=residual, stable=stable, seconds=seconds,
     )

@@ -75,10 +75,16 @@ class Simulation:
         self.coupling = architectures.create(e)
         self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
         # environment.type force: an exogenous f_e(t), applied to the slave as -f_e (held over the sample).
+        # spring: f_e(k) = Ke (x_s(k) - position) + Be v_s(k) + profile(t_k), likewise held (a passive
+        # termination for the hybrid identification). Both are computed in the loop, not by MuJoCo.
         env = e.environment
         self.environment_force = (
             operator.evaluate(env.profile, np.arange(self.steps) * self.dt).tolist()
-            if env.type == "force" and env.profile is not None else None
+            if env.type in ("force", "spring") and env.profile is not None
+            else [0.0] * self.steps if env.type == "spring" else None
+        )
+        self.environment_spring = (
+            (env.stiffness, env.damping, env.position) if env.type == "spring" else (0.0, 0.0, 0.0)
         )
         self.sensor_m = SideSensor(e.sensors.master, dt=self.dt, steps=self.steps, rng=self.rng_master)
         self.sensor_s = SideSensor(e.sensors.slave, dt=self.dt, steps=self.steps, rng=self.rng_slave)
@@ -117,6 +123,8 @@ class Simulation:
         itm, its, ifh, ife = ix.tau_m, ix.tau_s, ix.f_h, ix.f_e
         nstep = plant.nstep
         bound, fbound = e.sim.bound, e.sim.force_bound
+        k_env, b_env, x_env = self.environment_spring
+        f_env = 0.0
 
         import mujoco
 
@@ -181,12 +189,14 @@ class Simulation:
             ctrl[its] = tau_s
             ctrl[ifh] = f_h
             if f_ext is not None:
-                qfrc_applied[ids] = -f_ext[k]  # exogenous environment force, held over the sample
+                # Exogenous (and, for a spring, state-feedback) environment force, held over the sample.
+                f_env = f_ext[k] + k_env * (x_s - x_env) + b_env * v_s
+                qfrc_applied[ids] = -f_env
             if nstep == 1:
                 mj_step(model, data)  # the 3-argument overload costs ~0.4 µs more per call
             else:
                 mj_step(model, data, nstep)
-            f_e = sensor_at(ife) if f_ext is None else sensor_at(ife) + f_ext[k]
+            f_e = sensor_at(ife) if f_ext is None else sensor_at(ife) + f_env
             append((x_m, x_s, v_m, v_s, f_h, f_e, tau_m, tau_s))
             # NaN fails every comparison, so this also catches non-finite values.
             if not (-bound < x_m < bound and -bound < x_s < bound and -fbound < tau_m < fbound and -fbound < tau_s < fbound):

@@ -342,8 +342,8 @@ def test_discrete_model_matches_a_reference_sampled_loop() -> None:
 def test_identification_experiments_excite_one_port_each() -> None:
     exp = config.load(CONFIGS / "hybrid_4ch.yaml")
     e1, e2 = identification_experiments(exp, Excitation())
-    assert e1.operator.profile.type == "multisine" and e1.environment.profile.type == "constant"
-    assert e2.operator.profile.type == "constant" and e2.environment.profile.type == "multisine"
+    assert e1.operator.reference.type == "multisine" and e1.environment.profile.type == "constant"
+    assert e2.operator.reference.type == "constant" and e2.environment.profile.type == "multisine"
     assert e1.sim.steps == e2.sim.steps == 6 * 4000
     assert e1.architecture == exp.architecture and e1.master == exp.master and e1.channel == exp.channel
 

@@ -1,20 +1,23 @@
 """``teleop-mj hybrid CONFIG [--set KEY=VALUE ...] [--fmin HZ --fmax HZ --points N] [--identify] [--out DIR]``.
 
 Hybrid two-port analysis of a four_channel / pp / pf experiment (:mod:`teleop_mj.analysis`); with
-``--identify`` also H̄ identified from two multisine runs of the simulator
+``--identify`` also H̄ identified from two multisine runs of the simulator with passive terminations
 (:mod:`teleop_mj.hybrid_identification`). Writes into DIR (default ``runs/<config stem>/``), all or nothing:
 
 * ``hybrid.json``: ``frequency_hz``; ``lawrence`` and ``hannaford`` with ``h11, h12, h21, h22`` each
   ``{re: [...], im: [...]}``; ``zt`` likewise; ``llewellyn`` with ``eta``, ``eta_min``,
   ``absolutely_stable``; with ``--identify``, ``identified`` shaped like ``lawrence`` plus its own
   ``frequency_hz`` (the excited bins), ``condition``, ``error_continuous`` and ``error_discrete`` (max
-  relative entry error per bin against the continuous / discrete analytic H̄).
+  relative entry error per bin against the continuous / discrete analytic H̄), ``residual`` (how far the
+  runs are from periodic, :func:`~teleop_mj.hybrid_identification.periodic_residual`) and
+  ``terminations`` (the hand and spring of both runs, ``--hand K_H B_H``, ``--spring K_E B_E``).
   Non-finite numbers (e.g. η where H̄12 H̄21 = 0) are written as null.
 * ``hybrid.png``: magnitude and phase of the four H̄ entries, analytic (line) and identified (markers).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -49,7 +52,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="s = jw (default), or z = exp(jw dt): the sampled loop with the simulator's integrator, "
                         "force-sensor latency and mean-velocity ports")
     p.add_argument("--identify", action="store_true",
-                   help="also identify H̄ from two multisine runs of the simulator (ALGORITHMS.md §1.5)")
+                   help="also identify H̄ from two multisine runs of the simulator with passive terminations "
+                        "(docs/algorithms.md §1.5(a))")
+    p.add_argument("--hand", type=float, nargs=2, default=None, metavar=("K_H", "B_H"),
+                   help="--identify: the hand holding the master, stiffness [N/m] > 0 and damping [N s/m] "
+                        "(default 400 40, the seed's operator PD)")
+    p.add_argument("--spring", type=float, nargs=2, default=None, metavar=("K_E", "B_E"),
+                   help="--identify: the bilateral spring-damper at the slave [N/m], [N s/m] "
+                        "(default 200 10, the seed's wall)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config stem>/)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
@@ -89,6 +99,8 @@ def hybrid_report(result: analysis.HybridAnalysis, identification: Any | None = 
             "condition": _finite(ident.condition),
             "error_continuous": _finite(ident.error),
             "error_discrete": _finite(ident.error_discrete),
+            "residual": float(ident.residual),
+            "terminations": dataclasses.asdict(ident.terminations),
         }
     return doc
 
@@ -143,6 +155,16 @@ def _check_grid(args: argparse.Namespace) -> None:
         raise InputError(f"--fmin: must be below --fmax (got {args.fmin} >= {args.fmax})")
     if args.points < 2:
         raise InputError(f"--points: need at least 2 (got {args.points})")
+    for key in ("hand", "spring"):
+        value = getattr(args, key)
+        if value is None:
+            continue
+        if not args.identify:
+            raise InputError(f"--{key}: only with --identify")
+        k, b = value
+        if not (math.isfinite(k) and math.isfinite(b) and b >= 0 and (k > 0 if key == "hand" else k >= 0)):
+            raise InputError(f"--{key}: stiffness {'> 0' if key == 'hand' else '>= 0'} and damping >= 0, "
+                             f"finite (got {k:g} {b:g})")
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -163,10 +185,13 @@ def _main(args: argparse.Namespace) -> int:
     result = analysis.analyze_experiment(exp, freq, domain=args.domain)
     ident = None
     if args.identify:
-        from teleop_mj.hybrid_identification import identify
+        from teleop_mj.hybrid_identification import Terminations, identify
 
+        default = Terminations()
+        hand = args.hand or (default.hand_stiffness, default.hand_damping)
+        spring = args.spring or (default.environment_stiffness, default.environment_damping)
         try:
-            ident = identify(exp)
+            ident = identify(exp, terminations=Terminations(*hand, *spring))
         except ValueError as exc:  # a diverging identification run is a property of the config
             raise ConfigError(f"architecture: {exc}") from None
     out = args.out if args.out is not None else default_out(Path(args.config).stem)
@@ -180,6 +205,10 @@ def _main(args: argparse.Namespace) -> int:
         print(f"  eta_min {lw.eta_min:.6g} at {lw.omega_min:.4g} rad/s; poles ok {lw.poles.ok if lw.poles else 'n/a'}; "
               f"absolutely stable {str(lw.absolutely_stable).lower()}")
         if ident is not None:
+            t = ident.terminations
+            print(f"  identified with hand K_h {t.hand_stiffness:g} N/m, B_h {t.hand_damping:g} N s/m and spring "
+                  f"K_e {t.environment_stiffness:g} N/m, B_e {t.environment_damping:g} N s/m; periodic residual "
+                  f"{ident.residual:.1e}")
             for f, ec, ed in zip(ident.frequency_hz, ident.error, ident.error_discrete):
                 print(f"  identified {f:8.3f} Hz: max rel. error {100 * ec:7.3f} % (continuous), "
                       f"{100 * ed:.2e} % (discrete)")
