@@ -55,6 +55,7 @@ __all__ = [
     "relative_errors",
     "identification_experiments",
     "periodic_residual",
+    "model_lawrence",
     "identify",
 ]
 
@@ -299,6 +300,31 @@ def periodic_residual(signals: dict[str, np.ndarray], *, period: int, harmonics:
     return worst
 
 
+def model_lawrence(experiment: Experiment, frequency_hz: np.ndarray, *, domain: str) -> np.ndarray:
+    """The analytic H̄ the identification is compared with, complex (k, 2, 2).
+
+    ``continuous``: s = jω. ``discrete``: z = exp(jω dt) on sampled-velocity ports (what the simulator
+    records), with the simulator's integrator for both devices, backward-difference accelerations, z^-N
+    delays and the slave force sensor's one-sample latency. Only H̄ is evaluated (no pole check), so a
+    long delay costs nothing (:func:`teleop_mj.analysis.analyze_experiment` also runs Llewellyn's test).
+    """
+    from teleop_mj.architectures.four_channel import gains_of
+
+    g, sim = gains_of(experiment), experiment.sim
+    plants = None
+    if domain == "discrete":
+        plants = tuple(
+            analysis.PlantDiscretization.mujoco(z.mass, z.damping, sim.dt, substeps=sim.substeps,
+                                                integrator=sim.integrator)
+            for z in (g.z_m, g.z_s)
+        )
+    ops = analysis.channel_operators(
+        g, 2.0 * np.pi * np.asarray(frequency_hz, dtype=float), domain=domain, dt=sim.dt,
+        delay_samples=experiment.channel.delay, port_velocity="sample", plants=plants,
+    )
+    return analysis.lawrence_matrix(ops)
+
+
 #: Largest periodic residual accepted: beyond it the loop has not settled (drift, slow divergence). A
 #: settled noise-free loop gives < 1e-8; noisy sensors (process noise through the controllers) ~ 0.02.
 MAX_RESIDUAL = 0.05
@@ -346,8 +372,8 @@ def identify(
                          f"> {MAX_RESIDUAL:g}): the loop with its terminations is not settled")
     h, cond = estimate_hybrid(r1.signals, r2.signals, period=ex.period, skip=ex.transient_periods, harmonics=ex.harmonics)
     f = ex.frequency_hz(experiment.sim.dt)
-    cont = analysis.analyze_experiment(e1, f, domain="continuous").lawrence
-    disc = analysis.analyze_experiment(e1, f, domain="discrete", port_velocity="sample").lawrence
+    cont = model_lawrence(experiment, f, domain="continuous")
+    disc = model_lawrence(experiment, f, domain="discrete")
     rel_c, err_c = relative_errors(h, cont)
     rel_d, err_d = relative_errors(h, disc)
     return Identification(
