@@ -55,11 +55,11 @@ def test_spring_environment_applies_its_law_exactly() -> None:
     profile = 3.0 * np.sin(2 * np.pi * 2.0 * s["t"])
     np.testing.assert_allclose(s["f_e"], ke * (s["x_s"] - x0) + be * s["v_s"] + profile, rtol=0, atol=1e-12)
     assert s["f_e"].min() < -10 and s["f_e"].max() > 10  # bilateral
-    # The slave's momentum balance over the run: M_s Δv_s = Σ (tau_s - f_e) dt - D_s Σ v dt (implicit damping).
-    m, d = exp.slave.mass, exp.slave.damping
-    v_end = simulate(config.load_dict(dict(exp.model_dump(mode="json"), sim={"dt": 0.001, "duration": 2.001}))).signals["v_s"][-1]
-    impulse = np.sum(s["tau_s"] - s["f_e"]) * 0.001
-    assert m * v_end == pytest.approx(impulse - d * (s["x_s"][-1] + s["v_s"][-1] * 0.001 - s["x_s"][0]), abs=2e-3)
+    # The slave's momentum balance with MuJoCo's implicit damping (v+ = v + dt (u - D v+)/M, x+ = x + dt v+):
+    # M (v_n - v_0) = dt sum(tau_s - f_e) - D (x_n - x_0): the spring force is what acted on the slave.
+    n, m, d = 1500, exp.slave.mass, exp.slave.damping
+    impulse = np.sum(s["tau_s"][:n] - s["f_e"][:n]) * 0.001
+    assert m * (s["v_s"][n] - s["v_s"][0]) == pytest.approx(impulse - d * (s["x_s"][n] - s["x_s"][0]), abs=1e-9)
 
 
 def test_profile_is_refused_on_a_wall_and_accepted_on_a_spring() -> None:
