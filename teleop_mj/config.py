@@ -81,6 +81,8 @@ class SimConfig(Strict):
         bound: divergence bound on |x_m|, |x_s| [m]; beyond it (or non-finite) the run stops, ``stable`` false.
         force_bound: divergence bound on the actuator forces |tau_m|, |tau_s| [N] (the operator and wall
             forces follow from the positions, which ``bound`` covers).
+        max_memory_mb: the most memory a run may need [MB], estimated from the config before anything is
+            allocated (:mod:`teleop_mj.resources`); a config over it is refused with one line.
     """
 
     dt: Positive = 0.001
@@ -90,6 +92,7 @@ class SimConfig(Strict):
     integrator: Literal["euler", "implicitfast", "implicit", "rk4"] = "implicitfast"
     bound: Positive = 10.0
     force_bound: Positive = 1.0e5
+    max_memory_mb: Positive = 2048.0
 
     @property
     def steps(self) -> int:

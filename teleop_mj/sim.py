@@ -24,7 +24,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from teleop_mj import architectures, channel, operator
+from teleop_mj import architectures, channel, operator, resources
 from teleop_mj.config import Experiment
 from teleop_mj.metrics import compute_metrics
 from teleop_mj.plant import Plant
@@ -62,6 +62,8 @@ class Simulation:
     """Owns every part of one run. ``run()`` may be called once."""
 
     def __init__(self, experiment: Experiment) -> None:
+        # Refuse a run that would not fit (sim.max_memory_mb) before allocating its buffers.
+        self.estimate = resources.check(experiment)
         self.experiment = e = experiment
         self.steps = e.sim.steps
         self.dt = e.sim.dt

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from teleop_mj.resources import DEFAULT_MAX_POINTS
+
 __all__ = ["register"]
 
 
@@ -28,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config stem>_sweep/)")
     p.add_argument("--rrd", action="store_true", help="also write each point's recording to DIR/points/")
     p.add_argument("--retry-errors", action="store_true", help="run again the points whose row has an error")
+    p.add_argument("--max-points", type=int, default=DEFAULT_MAX_POINTS, metavar="N",
+                   help=f"refuse a grid of more than N points, before expanding it (default {DEFAULT_MAX_POINTS})")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
 
@@ -36,7 +40,8 @@ def _main(args: argparse.Namespace) -> int:
     from teleop_mj.sweep import run_sweep
 
     s = run_sweep(args.config, grid=args.grid, overrides=args.overrides, out=args.out, workers=args.workers,
-                  scheduler=args.scheduler, rrd=args.rrd, retry_errors=args.retry_errors)
+                  scheduler=args.scheduler, rrd=args.rrd, retry_errors=args.retry_errors,
+                  max_points=args.max_points)
     if not args.quiet:
         where = f"{s.backend}, {s.workers} worker(s)" if s.ran else "nothing to run"
         print(f"sweep: {s.total} points, {s.ran} run now ({where}), {s.skipped} already done; "

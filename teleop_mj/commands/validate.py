@@ -1,9 +1,13 @@
-"""``teleop-mj validate CONFIG [--set ...]``: exit 0 if the config is valid, 2 with the offending key if not."""
+"""``teleop-mj validate CONFIG [--set ...]``: exit 0 if the config is valid, 2 with the offending key if not.
+
+A valid config also prints the run's memory and work estimate (:mod:`teleop_mj.resources`); a config
+whose estimate exceeds ``sim.max_memory_mb`` is invalid (``run`` would refuse it).
+"""
 from __future__ import annotations
 
 import argparse
 
-from teleop_mj import config
+from teleop_mj import config, resources
 
 __all__ = ["register"]
 
@@ -18,8 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _main(args: argparse.Namespace) -> int:
     exp = config.load(args.config, args.overrides)
+    est = resources.check(exp)
     if args.show:
         print(config.to_yaml(exp), end="")
     else:
-        print(f"{args.config}: ok ({exp.architecture.type}, {exp.sim.steps} steps)")
+        print(f"{args.config}: ok ({exp.architecture.type}, {exp.sim.steps} steps; {est.summary()})")
     return 0

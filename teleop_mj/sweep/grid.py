@@ -30,6 +30,7 @@ from pydantic import BaseModel
 
 from teleop_mj.config import Experiment, _SafeLoader
 from teleop_mj.errors import ConfigError
+from teleop_mj.resources import DEFAULT_MAX_POINTS, check_grid_size
 
 __all__ = ["Axis", "Point", "parse_grid", "parse_axis", "points", "key_kind", "format_value", "point_key"]
 
@@ -185,12 +186,14 @@ def _number(key: str, item: str, text: str, what: str) -> int | float:
     return value
 
 
-def _range_values(key: str, item: str, start_t: str, stop_t: str, n_t: str, kind: str | None) -> tuple:
+def _range_values(key: str, item: str, start_t: str, stop_t: str, n_t: str, kind: str | None,
+                  max_points: int) -> tuple:
     start = _number(key, item, start_t, "START")
     stop = _number(key, item, stop_t, "STOP")
     n = _number(key, item, n_t, "N")
     if not isinstance(n, int) or n < 1:
         raise ConfigError(f"--grid {item!r}: N must be an integer >= 1 (got {n_t.strip()!r})")
+    check_grid_size(n, limit=max_points, what=f"--grid {item!r}")  # before linspace allocates N values
     if kind == "other":
         raise ConfigError(f"--grid {item!r}: START:STOP:N needs a numeric key, {key} is not")
     both_int = isinstance(start, int) and isinstance(stop, int)
@@ -208,8 +211,10 @@ def _range_values(key: str, item: str, start_t: str, stop_t: str, n_t: str, kind
     return tuple(float(v) for v in raw)
 
 
-def parse_axis(item: str, *, data: dict, architectures: tuple[str, ...] = ()) -> Axis:
-    """Parse one ``--grid`` item. See :func:`key_kind` for ``data`` and ``architectures``."""
+def parse_axis(item: str, *, data: dict, architectures: tuple[str, ...] = (),
+               max_points: int = DEFAULT_MAX_POINTS) -> Axis:
+    """Parse one ``--grid`` item. See :func:`key_kind` for ``data`` and ``architectures``; a range of more
+    than ``max_points`` values is refused before it is expanded."""
     key, sep, raw = item.partition("=")
     key = key.strip()
     if not sep or not key or not raw.strip():
@@ -219,7 +224,7 @@ def parse_axis(item: str, *, data: dict, architectures: tuple[str, ...] = ()) ->
     kind = key_kind(data, key, architectures=architectures)
     m = _RANGE.match(raw.strip())
     if m:
-        values = _range_values(key, item, *m.groups(), kind)
+        values = _range_values(key, item, *m.groups(), kind, max_points)
     else:
         texts = _split_top_level(raw)
         if any(not t.strip() for t in texts):
@@ -245,13 +250,15 @@ def _architectures(data: dict, items: list[str]) -> tuple[str, ...]:
     return (str(arch),) if arch is not None else ()
 
 
-def parse_grid(items: list[str] | tuple[str, ...], *, data: dict, fixed: tuple[str, ...] = ()) -> tuple[Axis, ...]:
+def parse_grid(items: list[str] | tuple[str, ...], *, data: dict, fixed: tuple[str, ...] = (),
+               max_points: int = DEFAULT_MAX_POINTS) -> tuple[Axis, ...]:
     """Parse every ``--grid`` item into axes, rejecting repeated keys and keys also given with ``--set``.
 
     Args:
         items: the ``--grid`` strings, in order (the first axis varies slowest).
         data: the base config mapping (resolved, ``--set`` applied).
         fixed: the keys set with ``--set``.
+        max_points: the largest grid (the product of the axes' lengths) accepted (``--max-points``).
 
     Raises:
         ConfigError: one line naming the offending item.
@@ -262,7 +269,7 @@ def parse_grid(items: list[str] | tuple[str, ...], *, data: dict, fixed: tuple[s
     archs = _architectures(data, items)
     axes: list[Axis] = []
     for item in items:
-        axis = parse_axis(item, data=data, architectures=archs)
+        axis = parse_axis(item, data=data, architectures=archs, max_points=max_points)
         if any(a.key == axis.key for a in axes):
             raise ConfigError(f"--grid {axis.key}: given twice (list every value in one --grid)")
         if axis.key in fixed:
@@ -271,6 +278,7 @@ def parse_grid(items: list[str] | tuple[str, ...], *, data: dict, fixed: tuple[s
             if axis.key.startswith(other.key + ".") or other.key.startswith(axis.key + "."):
                 raise ConfigError(f"--grid {axis.key}: overlaps --grid {other.key}")
         axes.append(axis)
+    check_grid_size(math.prod(len(a.values) for a in axes), limit=max_points, what="--grid")
     return tuple(axes)
 
 

@@ -19,8 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from teleop_mj import config
+from teleop_mj import config, resources
 from teleop_mj.errors import ConfigError
+from teleop_mj.resources import DEFAULT_MAX_POINTS
 from teleop_mj.sweep.backends import Backend, make_backend
 from teleop_mj.sweep.grid import Axis, Point, format_value, parse_grid, point_key, points
 from teleop_mj.sweep.table import ResultsTable
@@ -79,22 +80,24 @@ def _names_key(message: str, keys: tuple[str, ...]) -> bool:
     return any(path == k or path.startswith(k + ".") or k.startswith(path + ".") for k in keys)
 
 
-def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = ()) -> Plan:
+def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = (),
+         max_points: int = DEFAULT_MAX_POINTS) -> Plan:
     """Resolve the config, apply ``--set``, parse the grid and check the fixed part of the config.
 
     Raises:
-        ConfigError: a missing/invalid file, a bad ``--set`` or ``--grid``, or a base config that is
-            invalid for a reason other than the swept keys (naming the key).
+        ConfigError: a missing/invalid file, a bad ``--set`` or ``--grid``, a grid of more than
+            ``max_points`` points, or a base config that is invalid (or over ``sim.max_memory_mb``) for a
+            reason other than the swept keys (naming the key).
     """
     path = Path(config_path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such config file")
     fixed = config.parse_overrides(list(overrides))
     base = config.apply_overrides(config._resolve_extends(path), fixed)
-    axes = parse_grid(grid, data=base, fixed=tuple(k for k, _ in fixed))
+    axes = parse_grid(grid, data=base, fixed=tuple(k for k, _ in fixed), max_points=max_points)
     keys = tuple(a.key for a in axes)
     try:
-        config.load_dict(base, name=path.stem)
+        resources.check(config.load_dict(base, name=path.stem))
     except ConfigError as exc:
         # The swept keys may be what makes the base valid (or invalid on purpose, point by point).
         foreign = [m for m in str(exc).split("; ") if not _names_key(m, keys)]
@@ -140,6 +143,7 @@ def run_sweep(
     scheduler: str | None = None,
     rrd: bool = False,
     retry_errors: bool = False,
+    max_points: int = DEFAULT_MAX_POINTS,
     progress: bool = True,
     on_outcome: Callable[[dict], None] | None = None,
 ) -> SweepSummary:
@@ -154,11 +158,12 @@ def run_sweep(
         scheduler: a Dask scheduler address; overrides ``workers``.
         rrd: write each point's recording to ``OUT/points/``.
         retry_errors: run again the points whose row has an error.
+        max_points: the largest grid expanded (``--max-points``); a larger one is a ConfigError.
         progress: show a progress bar when stderr is a terminal (tqdm).
         on_outcome: called with each outcome as it arrives (tests, benchmarks).
     """
     t0 = time.perf_counter()
-    p = plan(config_path, grid=grid, overrides=overrides)
+    p = plan(config_path, grid=grid, overrides=overrides, max_points=max_points)
     out = Path(out) if out is not None else default_sweep_out(config_path)
     _check_manifest(out, p)
     try:
