@@ -1,10 +1,12 @@
 """Domain exceptions, each a subclass of the builtin it refines.
 
 ``ConfigError`` and ``InputError`` are user errors: the CLI prints their one-line message and exits 2.
+``OutputError`` is an output that could not be written (disk full, directory in use by another run): one
+line, exit 1.
 """
 from __future__ import annotations
 
-__all__ = ["ConfigError", "InputError", "DivergenceError"]
+__all__ = ["ConfigError", "InputError", "OutputError", "DivergenceError"]
 
 
 class ConfigError(ValueError):
@@ -13,6 +15,10 @@ class ConfigError(ValueError):
 
 class InputError(ValueError):
     """An input file (log, CSV, trace) is unreadable, incomplete or non-finite."""
+
+
+class OutputError(OSError):
+    """An output could not be written (no space left, ``--out`` locked by another process); nothing was left."""
 
 
 class DivergenceError(RuntimeError):

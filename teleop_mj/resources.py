@@ -71,6 +71,8 @@ NETWORK_BYTES_PER_SLOT = 8 + 56
 FIXED_BYTES = 160 * MB
 #: Margin on the per-sample and delay-line terms (allocator rounding, the writers' buffers).
 SAFETY = 1.15
+#: Size of ``recording.rrd`` per byte of trace (fig03: 78.1 MB of recording for 32.0 MB of trace).
+RRD_BYTES_PER_TRACE_BYTE = 2.6
 #: Loop plus recording cost per sample, for the printed duration [µs].
 US_PER_STEP = 8.0
 
@@ -102,6 +104,10 @@ class Estimate:
     @property
     def total_mb(self) -> float:
         return self.total_bytes / MB
+
+    def output_bytes(self, *, rrd: bool = True) -> int:
+        """Estimated size of the run's files [bytes]: ``trace.npz`` (uncompressed) and ``recording.rrd``."""
+        return int(self.trace_bytes * (1 + (RRD_BYTES_PER_TRACE_BYTE if rrd else 0))) + 64 * 1024
 
     def summary(self) -> str:
         """One line, e.g. ``memory ~21.3 MB (limit sim.max_memory_mb = 2048), 10000 steps x 10 signals, ~0.08 s``."""

@@ -1,7 +1,10 @@
 """``teleop-mj compare CONFIG... [--set KEY=VALUE ...] [--metrics a,b,...]``: one row per config.
 
 Runs each experiment (no files written) and prints a Markdown table of its metrics, the architecture and
-whether it stayed stable: the tables of the README are made with it.
+whether it stayed stable: the tables of the README are made with it. A name given with ``--metrics`` that
+none of the configs reports is an error (exit 2, naming it and the known ones), found before the long
+runs by a probe of each config over a few samples (which metrics a run reports depends only on its
+architecture and config, not on its length).
 """
 from __future__ import annotations
 
@@ -9,8 +12,12 @@ import argparse
 from pathlib import Path
 
 from teleop_mj import config
+from teleop_mj.errors import ConfigError
 
-__all__ = ["register", "DEFAULT_METRICS", "table"]
+__all__ = ["register", "DEFAULT_METRICS", "table", "known_metrics"]
+
+#: Samples of the probe run that finds the metric names of a config.
+PROBE_STEPS = 8
 
 DEFAULT_METRICS = ("stable", "contact_force_rmse", "position_rmse", "max_penetration", "min_channel_energy",
                    "min_tank_m", "min_tank_s", "max_port_violation")
@@ -35,12 +42,32 @@ def _cell(value) -> str:
     return str(value)
 
 
-def table(paths: list[Path], overrides=(), metrics=DEFAULT_METRICS) -> str:
+def known_metrics(experiments) -> set[str]:
+    """The metric names the runs of ``experiments`` report, from a probe of each over a few samples."""
     from teleop_mj.sim import simulate
 
+    names: set[str] = set()
+    for exp in experiments:
+        probe = exp.model_copy(update={"sim": exp.sim.model_copy(update={"duration": PROBE_STEPS * exp.sim.dt})})
+        names.update(simulate(probe).metrics)
+    return names
+
+
+def table(paths: list[Path], overrides=(), metrics=DEFAULT_METRICS) -> str:
+    """The Markdown table. Raises ConfigError (before the runs) for a name in ``metrics`` that none of the
+    configs reports; the default names are shown where some config reports them."""
+    from teleop_mj.sim import simulate
+
+    experiments = [config.load(path, overrides) for path in paths]
+    if tuple(metrics) != DEFAULT_METRICS:
+        known = known_metrics(experiments)
+        unknown = [m for m in metrics if m not in known]
+        if unknown:
+            raise ConfigError(f"--metrics: unknown metric {', '.join(map(repr, unknown))} for these configs "
+                              f"(known: {', '.join(sorted(known))})")
     rows = []
-    for path in paths:
-        result = simulate(config.load(path, overrides))
+    for path, exp in zip(paths, experiments):
+        result = simulate(exp)
         rows.append((Path(path).stem, result.experiment.architecture.type, result.metrics))
     shown = [m for m in metrics if any(m in r[2] for r in rows)]
     lines = ["| config | architecture | " + " | ".join(shown) + " |", "|---|---|" + "---|" * len(shown)]

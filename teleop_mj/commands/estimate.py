@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj import estimation, logs
-from teleop_mj.outputs import default_out, staged
+from teleop_mj.outputs import check_out_dir, default_out, out_dir_arg, staged
 from teleop_mj.errors import ConfigError
 
 __all__ = ["register", "run", "ESTIMATOR_NAMES", "compute_estimates", "write_rrd", "position_unit",
@@ -49,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--p0", type=float, default=0.1, help="initial covariance scale (default 0.1, seed)")
     p.add_argument("--cutoff", type=float, default=5.0, help="Euler baseline low-pass cutoff [Hz] (default 5)")
     p.add_argument("--keep-leading-zeros", action="store_true", help="do not drop leading all-zero rows")
-    p.add_argument("--out", type=Path, help="output directory (default runs/<input stem>/)")
+    p.add_argument("--out", type=out_dir_arg, help="output directory (default runs/<input stem>/)")
     p.add_argument("--plot", action="store_true",
                    help="also write fig07_kalman_filter.png, fig08_kalman_predictor.png, fig09_kalman_smoother.png")
     p.add_argument("--unit", choices=("rad", "m"), default=None,
@@ -153,6 +153,8 @@ def plotting_available() -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = args.out if args.out is not None else default_out(Path(args.input).stem)
+    check_out_dir(out)  # before reading and filtering the log
     if getattr(args, "plot", False) and not plotting_available():
         return 1
     table = logs.read_table(args.input)
@@ -193,7 +195,6 @@ def run(args: argparse.Namespace) -> int:
     if rmse:
         report["rmse"] = rmse
 
-    out = args.out if args.out is not None else default_out(Path(args.input).stem)
     with staged(out) as tmp:
         np.savetxt(tmp / "estimates.csv", table_out, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
         (tmp / "estimation.json").write_text(json.dumps(report, indent=2) + "\n")

@@ -16,12 +16,14 @@ import sys
 import time
 from pathlib import Path
 
+from teleop_mj.outputs import check_out_dir, out_dir_arg
+
 __all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("gallery", help="render every configs/figNN_*.yaml as the seed's figure NN, with an index")
-    p.add_argument("--out", type=Path, default=Path("docs/gallery"), help="gallery directory (default docs/gallery)")
+    p.add_argument("--out", type=out_dir_arg, default=Path("docs/gallery"), help="gallery directory (default docs/gallery)")
     p.add_argument("--configs", type=Path, default=None,
                    help="where the figNN_*.yaml configs are (default: the project's configs/)")
     p.add_argument("--only", action="append", default=[], metavar="PATTERN",
@@ -29,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a key in every config (e.g. sim.duration=2 for a quick look)")
     p.add_argument("--dpi", type=int, default=None, help="resolution [dots per inch] (default 90)")
-    p.add_argument("--runs", type=Path, default=None, metavar="DIR",
+    p.add_argument("--runs", type=out_dir_arg, default=None, metavar="DIR",
                    help="also write each run's outputs (trace, metrics, config, recording) to DIR/<name>/")
     p.add_argument("--motor-log", default=None, metavar="PATH|sim|none",
                    help="log of seed figures 7-13 (default: ../shared/data/motor_logs/master_slave_500Hz.txt "
@@ -51,6 +53,9 @@ def _main(args: argparse.Namespace) -> int:
 
     if args.dpi is not None and not 10 <= args.dpi <= 600:
         raise InputError(f"--dpi: must be within 10..600 (got {args.dpi})")
+    check_out_dir(args.out)  # before rendering anything
+    if args.runs is not None:
+        check_out_dir(args.runs, option="--runs")
     configs = args.configs if args.configs is not None else gallery.ROOT / "configs"
     selected = gallery.discover(configs, only=args.only)
     with_motor = args.motor_log != "none" and bool(gallery.motor_stems(args.only))

@@ -24,7 +24,7 @@ import numpy as np
 
 from teleop_mj import analysis, config
 from teleop_mj.errors import ConfigError, InputError
-from teleop_mj.outputs import default_out, staged
+from teleop_mj.outputs import check_out_dir, default_out, out_dir_arg, staged
 
 __all__ = ["register", "hybrid_report", "write_figure", "ARCHITECTURES"]
 
@@ -50,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "force-sensor latency and mean-velocity ports")
     p.add_argument("--identify", action="store_true",
                    help="also identify H̄ from two multisine runs of the simulator (ALGORITHMS.md §1.5)")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config stem>/)")
+    p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config stem>/)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
 
@@ -148,6 +148,8 @@ def _check_grid(args: argparse.Namespace) -> None:
 def _main(args: argparse.Namespace) -> int:
     _check_grid(args)
     exp = config.load(args.config, args.overrides)
+    out = args.out if args.out is not None else default_out(Path(args.config).stem)
+    check_out_dir(out)  # before the analysis and the identification runs
     arch = exp.architecture.type
     if arch not in ARCHITECTURES:
         raise ConfigError(f"architecture.type: the hybrid analysis covers {', '.join(ARCHITECTURES)} (got {arch!r})")
@@ -169,7 +171,6 @@ def _main(args: argparse.Namespace) -> int:
             ident = identify(exp)
         except ValueError as exc:  # a diverging identification run is a property of the config
             raise ConfigError(f"architecture: {exc}") from None
-    out = args.out if args.out is not None else default_out(Path(args.config).stem)
     with staged(out) as tmp:
         (tmp / "hybrid.json").write_text(json.dumps(hybrid_report(result, ident), indent=1) + "\n")
         write_figure(tmp / "hybrid.png", result, ident, title=exp.name)

@@ -26,7 +26,7 @@ import numpy as np
 
 from teleop_mj import identification as idf
 from teleop_mj import logs
-from teleop_mj.outputs import default_out, staged
+from teleop_mj.outputs import check_out_dir, default_out, out_dir_arg, staged
 from teleop_mj.errors import ConfigError, InputError
 
 __all__ = ["register", "run"]
@@ -61,7 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--forgetting", type=float, default=0.999,
                    help="forgetting factor of the extra RLS run rls_forgetting, 0 < lam < 1 (default 0.999)")
     p.add_argument("--keep-leading-zeros", action="store_true", help="do not drop leading all-zero rows")
-    p.add_argument("--out", type=Path, help="output directory (default runs/<input stem>/)")
+    p.add_argument("--out", type=out_dir_arg, help="output directory (default runs/<input stem>/)")
     p.add_argument("--plot", action="store_true",
                    help="also write fig10_ls_fit.png, fig11_rls.png, fig12_adaptive.png, fig13_rls_forgetting.png")
     p.add_argument("--reference", type=float, nargs=2, metavar=("K", "TAU"), default=None,
@@ -103,6 +103,8 @@ def _write_plots(tmp: Path, args: argparse.Namespace, sig: logs.Signals, reg: id
 
 
 def run(args: argparse.Namespace) -> int:
+    out = args.out if args.out is not None else default_out(Path(args.input).stem)
+    check_out_dir(out)  # before reading the log and identifying
     _check_options(args)
     if args.plot:
         from teleop_mj.commands.estimate import plotting_available
@@ -156,7 +158,6 @@ def run(args: argparse.Namespace) -> int:
     report["adaptive"].update(gain=gain, normalized=args.normalized,  # type: ignore[union-attr]
                               gain_bound=bound)
 
-    out = args.out if args.out is not None else default_out(Path(args.input).stem)
     with staged(out) as tmp:
         (tmp / "identification.json").write_text(json.dumps(report, indent=2) + "\n")
         pngs = []

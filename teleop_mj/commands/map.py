@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from teleop_mj.outputs import out_dir_arg
+
 __all__ = ["register"]
 
 
@@ -24,18 +26,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="one panel per value of this swept key (default architecture.type)")
     p.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
                    help="fix another swept key to one value (repeatable)")
-    p.add_argument("--out", type=Path, default=None, help="PNG path (default DIR/map_<metric>__<x>__<y>.png)")
+    p.add_argument("--out", type=out_dir_arg, default=None, help="PNG path (default DIR/map_<metric>__<x>__<y>.png)")
     p.add_argument("--dpi", type=int, default=110)
     p.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
     from teleop_mj.config import parse_overrides
+    from teleop_mj.errors import ConfigError
+    from teleop_mj.outputs import check_out_dir
     from teleop_mj.sweep.stability_map import draw_map, map_data
 
     where = dict(parse_overrides(args.where))
     panels = map_data(args.sweep_dir, x=args.x, y=args.y, metric=args.metric, by=args.by, where=where)
     out = args.out or args.sweep_dir / f"map_{args.metric}__{args.x}__{args.y}.png"
+    if out.is_dir():
+        raise ConfigError(f"--out {out}: is a directory; give the PNG file to write")
+    check_out_dir(out.parent)  # before reading the table and drawing
     draw_map(panels, out, x=args.x, y=args.y, metric=args.metric, dpi=args.dpi)
     print(f"wrote {out} ({len(panels)} panel(s))")
     return 0

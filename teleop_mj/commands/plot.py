@@ -10,13 +10,15 @@ import argparse
 import sys
 from pathlib import Path
 
+from teleop_mj.outputs import check_out_dir, out_dir_arg
+
 __all__ = ["register"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="PNG figures of a run directory (positions, velocities, forces, ...)")
     p.add_argument("run_dir", type=Path, help="a directory written by teleop-mj run (holds trace.npz)")
-    p.add_argument("--out", type=Path, default=None, help="where to write the PNGs (default RUN_DIR)")
+    p.add_argument("--out", type=out_dir_arg, default=None, help="where to write the PNGs (default RUN_DIR)")
     p.add_argument("--dpi", type=int, default=None, help="resolution [dots per inch] (default 90)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
@@ -34,6 +36,7 @@ def _main(args: argparse.Namespace) -> int:
         from teleop_mj.errors import InputError
 
         raise InputError(f"--dpi: must be within 10..600 (got {args.dpi})")
+    check_out_dir(args.out if args.out is not None else args.run_dir)  # before drawing
     paths = plotting.plot_run(args.run_dir, args.out, **({"dpi": args.dpi} if args.dpi else {}))
     if not args.quiet:
         print(f"wrote {len(paths)} figure(s) to {paths[0].parent}/: " + ", ".join(p.name for p in paths))

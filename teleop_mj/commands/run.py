@@ -2,6 +2,9 @@
 
 Writes ``recording.rrd``, ``trace.npz``, ``metrics.json`` and ``config.yaml`` (resolved) into DIR
 (default ``runs/<config name>/``), all or nothing. A diverged run is a result: exit 0, ``stable`` false.
+Before simulating: the config, its memory estimate (``sim.max_memory_mb``), DIR (writable, not a file,
+not empty text) and the free space for the estimated outputs are checked, and DIR is locked for the run
+(a second run into it is refused): :mod:`teleop_mj.outputs`.
 """
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj import config
-from teleop_mj.outputs import default_out, staged
+from teleop_mj.outputs import check_free_space, check_out_dir, claimed, default_out, out_dir_arg, staged
 
 #: What ``run`` writes (CONTRACT.md).
 RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
@@ -27,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("config", help="experiment YAML file")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set channel.delay=400")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config name>/)")
+    p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config name>/)")
     p.add_argument("--no-rrd", action="store_true", help="skip the Rerun recording")
     p.add_argument("--connect", default=None, metavar="ADDRESS",
                    help="stream the run live to a running Rerun viewer (gRPC address, HOST:PORT or PORT)")
@@ -81,27 +84,38 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
 
 
 def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, rrd: bool = True,
-                   connect: str | None = None, spawn: bool = False):
-    """Load, simulate (streaming live to ``connect``/a spawned viewer if asked) and write one experiment."""
+                   connect: str | None = None, spawn: bool = False, after=None):
+    """Load, check, simulate (streaming live to ``connect``/a spawned viewer if asked) and write one
+    experiment; ``after(out)`` runs while DIR is still locked (``--plot``).
+
+    Raises:
+        ConfigError: a bad config, a run over ``sim.max_memory_mb``, or an unusable ``out`` (before any work).
+        OutputError: ``out`` is in use by another run, or its disk is too full for the estimated outputs.
+    """
     from teleop_mj.sim import Simulation
 
     exp = config.load(path, overrides)
     out = out if out is not None else default_out(exp.name)
+    check_out_dir(out)
     address = connect or exp.recording.connect
-    sim = Simulation(exp)
-    live = None
-    if address or spawn:
-        from teleop_mj.recording import LiveStream
+    sim = Simulation(exp)  # refuses a run over sim.max_memory_mb before allocating
+    check_free_space(out, sim.estimate.output_bytes(rrd=rrd and exp.recording.rerun))
+    with claimed(out):
+        live = None
+        if address or spawn:
+            from teleop_mj.recording import LiveStream
 
-        live = LiveStream(address, experiment=exp, x_ref=sim.operator.x_ref, extra=sim.coupling.signal_names,
-                          spawn=spawn)
-    try:
-        result = sim.run() if live is None else sim.run(on_block=live, block_steps=live.block_steps)
-    except BaseException:
-        if live is not None:
-            live.close()
-        raise
-    timing = write_outputs(out, result, rrd=rrd, live=live)
+            live = LiveStream(address, experiment=exp, x_ref=sim.operator.x_ref, extra=sim.coupling.signal_names,
+                              spawn=spawn)
+        try:
+            result = sim.run() if live is None else sim.run(on_block=live, block_steps=live.block_steps)
+        except BaseException:
+            if live is not None:
+                live.close()
+            raise
+        timing = write_outputs(out, result, rrd=rrd, live=live)
+        if after is not None:
+            after(out)
     return result, out, timing
 
 
@@ -122,8 +136,10 @@ def _main(args: argparse.Namespace) -> int:
         except ImportError as exc:
             print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
             return 1
+    paths = []
     result, out, timing = run_experiment(args.config, args.overrides, args.out, rrd=not args.no_rrd,
-                                         connect=args.connect, spawn=args.spawn)
+                                         connect=args.connect, spawn=args.spawn,
+                                         after=(lambda d: paths.extend(plotting.plot_run(d))) if args.plot else None)
     if not args.quiet:
         m = result.metrics
         arch = result.experiment.architecture.type
@@ -140,7 +156,6 @@ def _main(args: argparse.Namespace) -> int:
             print(f"  streamed live to {args.connect or result.experiment.recording.connect or 'the spawned viewer'}"
                   f" (final send {timing['live_s']:.3f} s)")
     if args.plot:
-        paths = plotting.plot_run(out)
         if not args.quiet:
             print(f"  figures: {', '.join(p.name for p in paths)}")
     return 0

@@ -4,13 +4,17 @@
 Runs every combination of the grid (first ``--grid`` slowest) and writes ``DIR/results.csv`` (default
 ``runs/<config stem>_sweep/``), one row per point, appended as points finish and sorted in grid order at
 the end; re-running the command runs only the missing points. A failing point is a row with an error, not
-a failed sweep: exit 0. Bad grid syntax or keys: exit 2, one line, nothing written. See docs/sweeps.md.
+a failed sweep: exit 0, and a line on stderr (also with ``--quiet``) says how many of the points failed.
+When no point of the grid succeeded the sweep failed: exit 1, with the first error. Bad grid syntax or
+keys, a grid over ``--max-points``: exit 2, one line, nothing written. See docs/sweeps.md.
 """
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
+from teleop_mj.outputs import out_dir_arg
 from teleop_mj.resources import DEFAULT_MAX_POINTS
 
 __all__ = ["register"]
@@ -27,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: the cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on a Dask distributed scheduler instead (needs teleop-mj[dask])")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config stem>_sweep/)")
+    p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config stem>_sweep/)")
     p.add_argument("--rrd", action="store_true", help="also write each point's recording to DIR/points/")
     p.add_argument("--retry-errors", action="store_true", help="run again the points whose row has an error")
     p.add_argument("--max-points", type=int, default=DEFAULT_MAX_POINTS, metavar="N",
@@ -47,4 +51,11 @@ def _main(args: argparse.Namespace) -> int:
         print(f"sweep: {s.total} points, {s.ran} run now ({where}), {s.skipped} already done; "
               f"{s.unstable} unstable, {s.errors} with errors; {s.wall_s:.1f} s")
         print(f"  wrote {s.out / 'results.csv'}")
+    if s.total and s.errors == s.total:
+        print(f"teleop-mj: error: sweep: all {s.total} points failed (first error: {s.first_error}); "
+              f"see {s.out / 'results.csv'}", file=sys.stderr)
+        return 1
+    if s.errors:
+        print(f"teleop-mj: warning: sweep: {s.errors} of {s.total} points failed (the error column of "
+              f"{s.out / 'results.csv'})", file=sys.stderr)
     return 0

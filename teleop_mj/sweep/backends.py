@@ -8,15 +8,27 @@ once and runs many points.
 - :class:`Serial`: this process, in order (``--workers 1``).
 - :class:`LocalPool`: ``concurrent.futures.ProcessPoolExecutor`` on the ``forkserver`` context (``spawn``
   where there is none); the fork server preloads the simulator, so a worker starts in milliseconds.
+  Workers die with the sweep: each watches the sweep's process (a pidfd, or polling where there is none)
+  and exits when it is gone, even after a SIGKILL that left no time to stop them, and asks the kernel for
+  SIGKILL when its own parent (the fork server) dies (``PR_SET_PDEATHSIG``); the fork server and the
+  resource tracker then exit as their last client goes. The fork server starts with ``PYTHONSAFEPATH``
+  (no current folder on ``sys.path``), so a user's ``concurrent.py`` or ``numpy.py`` in the working folder
+  is never imported by a worker; the package's own folder is put on ``PYTHONPATH`` when it is not
+  installed.
 - :class:`DaskBackend`: a running ``distributed`` scheduler (``--scheduler tcp://host:8786``), optional
   extra ``teleop-mj[dask]``. The workers must be able to import ``teleop_mj``.
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
+import select
 import signal
+import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
 from typing import Any, Iterator
 
 from teleop_mj.errors import ConfigError
@@ -28,10 +40,94 @@ __all__ = ["Backend", "Serial", "LocalPool", "DaskBackend", "default_workers", "
 Task = tuple[dict, Point]
 
 
-def _worker_init() -> None:
-    """Pool worker start: Ctrl-C is the parent's to handle (it cancels the pool), then warm the imports."""
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent_process() -> None:
+    """Ask the kernel to SIGKILL this process when its parent dies (Linux; a no-op elsewhere)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+
+
+def watch_owner(pid: int, *, poll_s: float = 0.5) -> threading.Thread | None:
+    """Exit this process (``os._exit(1)``) as soon as process ``pid`` is gone, from a daemon thread.
+
+    Waits on a pidfd (Linux >= 5.3: woken by the kernel, no polling), else polls ``os.kill(pid, 0)``
+    every ``poll_s`` seconds. Returns the thread, or None after exiting at once if ``pid`` is already gone.
+    """
+    try:
+        fd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        os._exit(1)
+    except (AttributeError, OSError):
+        fd = None
+
+    def wait_pidfd() -> None:
+        select.select([fd], [], [])  # readable when the process has exited
+        os._exit(1)
+
+    def poll() -> None:
+        while True:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:
+                pass
+            time.sleep(poll_s)
+
+    thread = threading.Thread(target=wait_pidfd if fd is not None else poll, name="teleop-mj-owner-watch",
+                              daemon=True)
+    thread.start()
+    return thread
+
+
+def _worker_init(owner: int) -> None:
+    """Pool worker start: Ctrl-C is the parent's to handle (it cancels the pool); die with the sweep
+    process ``owner`` and with the fork server; then warm the imports."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent_process()
+    if os.getppid() == 1:  # the parent died before the request above: nobody is left to serve
+        os._exit(1)
+    watch_owner(owner)
     warm()
+
+
+@contextlib.contextmanager
+def _safe_child_environment() -> Iterator[None]:
+    """Environment for the fork server's interpreter: no current folder on ``sys.path``
+    (``PYTHONSAFEPATH``, Python >= 3.11), and this package's folder on ``PYTHONPATH`` when it is not
+    importable without the current folder (a source checkout run as ``python -m``)."""
+    import teleop_mj
+
+    saved = {k: os.environ.get(k) for k in ("PYTHONSAFEPATH", "PYTHONPATH")}
+    os.environ["PYTHONSAFEPATH"] = "1"
+    root = str(Path(teleop_mj.__file__).resolve().parents[1])
+    parts = [p for p in (saved["PYTHONPATH"] or "").split(os.pathsep) if p]
+    if not any(Path(p).resolve() == Path(root) for p in parts if p) and not _installed(root):
+        os.environ["PYTHONPATH"] = os.pathsep.join([root] + parts)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _installed(root: str) -> bool:
+    """Whether ``root`` (the folder holding ``teleop_mj``) is one of the interpreter's own site folders."""
+    import site
+
+    sites = set(site.getsitepackages()) | {site.getusersitepackages()}
+    return any(Path(s).resolve() == Path(root) for s in sites if s)
 
 
 def default_workers() -> int:
@@ -51,8 +147,8 @@ class Backend:
     def run(self, tasks: list[Task], *, name: str, rrd_dir: str | None) -> Iterator[dict[str, Any]]:
         raise NotImplementedError
 
-    def close(self) -> None:
-        """Stop the workers; pending tasks are cancelled."""
+    def close(self, *, abort: bool = False) -> None:
+        """Stop the workers; pending tasks are cancelled (``abort``: running ones too, where possible)."""
 
     def __enter__(self) -> "Backend":
         return self
@@ -82,7 +178,12 @@ class LocalPool(Backend):
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         if ctx.get_start_method() == "forkserver":
             ctx.set_forkserver_preload(["teleop_mj.sim", "teleop_mj.sweep.point"])
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+            from multiprocessing import forkserver
+
+            with _safe_child_environment():
+                forkserver.ensure_running()  # started now, with the safe environment (not at the first submit)
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                                         initargs=(os.getpid(),))
 
     def run(self, tasks, *, name, rrd_dir):
         queue = iter(tasks)
@@ -104,7 +205,13 @@ class LocalPool(Backend):
             for future in done:
                 yield future.result()  # a broken pool raises here: the sweep stops, the rows stay
 
-    def close(self) -> None:
+    def close(self, *, abort: bool = False) -> None:
+        """Stop the pool; ``abort`` (SIGTERM, Ctrl-C, an error) kills the running points instead of
+        waiting for them (their rows are not written; a resumed sweep runs them again)."""
+        if abort:
+            for process in list(getattr(self._pool, "_processes", {}).values()):
+                with contextlib.suppress(OSError, AttributeError):
+                    process.kill()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
@@ -137,7 +244,7 @@ class DaskBackend(Backend):
         finally:
             self._client.cancel([f for f in futures if not f.done()])
 
-    def close(self) -> None:
+    def close(self, *, abort: bool = False) -> None:
         self._client.close()
 
 

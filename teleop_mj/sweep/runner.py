@@ -21,6 +21,7 @@ from typing import Any, Callable
 
 from teleop_mj import config, resources
 from teleop_mj.errors import ConfigError
+from teleop_mj.outputs import check_out_dir, claimed
 from teleop_mj.resources import DEFAULT_MAX_POINTS
 from teleop_mj.sweep.backends import Backend, make_backend
 from teleop_mj.sweep.grid import Axis, Point, format_value, parse_grid, point_key, points
@@ -62,7 +63,8 @@ class Plan:
 @dataclass(frozen=True)
 class SweepSummary:
     """What a sweep did. ``ran``: points run now; ``skipped``: already in the table; ``errors``/``unstable``:
-    among all rows of this grid; ``wall_s``: time of this invocation [s]."""
+    among all rows of this grid; ``wall_s``: time of this invocation [s]; ``first_error``: the message of
+    the first failed point in grid order ("" if none)."""
 
     out: Path
     total: int
@@ -73,6 +75,7 @@ class SweepSummary:
     wall_s: float
     backend: str
     workers: int
+    first_error: str = ""
 
 
 def _names_key(message: str, keys: tuple[str, ...]) -> bool:
@@ -165,6 +168,13 @@ def run_sweep(
     t0 = time.perf_counter()
     p = plan(config_path, grid=grid, overrides=overrides, max_points=max_points)
     out = Path(out) if out is not None else default_sweep_out(config_path)
+    check_out_dir(out)
+    with claimed(out):  # a second sweep (or run) into the same directory is refused
+        return _run(p, out, t0, workers=workers, scheduler=scheduler, rrd=rrd, retry_errors=retry_errors,
+                    progress=progress, on_outcome=on_outcome)
+
+
+def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors, progress, on_outcome) -> SweepSummary:
     _check_manifest(out, p)
     try:
         table = ResultsTable.open(out / RESULTS, p.params)
@@ -187,6 +197,7 @@ def run_sweep(
         rrd_dir = (out / "points").resolve()  # absolute: Dask workers have their own working directory
         rrd_dir.mkdir(exist_ok=True)
     bar = _progress(len(p.points), skipped) if progress and todo else None
+    aborted = True
     try:
         if backend is not None:
             for outcome in backend.run([(p.base, pt) for pt in todo], name=p.name,
@@ -196,9 +207,10 @@ def run_sweep(
                     bar.update()
                 if on_outcome is not None:
                     on_outcome(outcome)
+        aborted = False
     finally:
         if backend is not None:
-            backend.close()
+            backend.close(abort=aborted)  # SIGTERM, Ctrl-C, an error: stop the workers now
         if bar is not None:
             bar.close()
         table.finalize(keys)
@@ -213,4 +225,5 @@ def run_sweep(
         wall_s=time.perf_counter() - t0,
         backend=backend.name if backend is not None else "none",
         workers=backend.workers if backend is not None else 0,
+        first_error=next((r["error"] for r in rows if r.get("error")), ""),
     )
