@@ -38,11 +38,12 @@ def _main(args: argparse.Namespace) -> int:
     from teleop_mj.sweep.stability_map import draw_map, map_data
 
     where = dict(parse_overrides(args.where))
-    panels = map_data(args.sweep_dir, x=args.x, y=args.y, metric=args.metric, by=args.by, where=where)
     out = args.out or args.sweep_dir / f"map_{args.metric}__{args.x}__{args.y}.png"
-    if out.is_dir():
-        raise ConfigError(f"--out {out}: is a directory; give the PNG file to write")
-    check_out_dir(out.parent)  # before reading the table and drawing
+    if args.out is not None:  # the default lies in the sweep's own folder, checked when it is read
+        if out.is_dir():
+            raise ConfigError(f"--out {out}: is a directory; give the PNG file to write")
+        check_out_dir(out.parent)  # before reading the table and drawing
+    panels = map_data(args.sweep_dir, x=args.x, y=args.y, metric=args.metric, by=args.by, where=where)
     draw_map(panels, out, x=args.x, y=args.y, metric=args.metric, dpi=args.dpi)
     print(f"wrote {out} ({len(panels)} panel(s))")
     return 0
