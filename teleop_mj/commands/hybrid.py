@@ -27,7 +27,7 @@ import numpy as np
 
 from teleop_mj import analysis, config
 from teleop_mj.errors import ConfigError, InputError
-from teleop_mj.outputs import default_out, staged
+from teleop_mj.outputs import check_out_dir, default_out, out_dir_arg, staged
 
 __all__ = ["register", "hybrid_report", "write_figure", "ARCHITECTURES"]
 
@@ -60,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spring", type=float, nargs=2, default=None, metavar=("K_E", "B_E"),
                    help="--identify: the bilateral spring-damper at the slave [N/m], [N s/m] "
                         "(default 200 10, the seed's wall)")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config stem>/)")
+    p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config stem>/)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
 
@@ -170,6 +170,8 @@ def _check_grid(args: argparse.Namespace) -> None:
 def _main(args: argparse.Namespace) -> int:
     _check_grid(args)
     exp = config.load(args.config, args.overrides)
+    out = args.out if args.out is not None else default_out(Path(args.config).stem)
+    check_out_dir(out)  # before the analysis and the identification runs
     arch = exp.architecture.type
     if arch not in ARCHITECTURES:
         raise ConfigError(f"architecture.type: the hybrid analysis covers {', '.join(ARCHITECTURES)} (got {arch!r})")
@@ -194,7 +196,6 @@ def _main(args: argparse.Namespace) -> int:
             ident = identify(exp, terminations=Terminations(*hand, *spring))
         except ValueError as exc:  # a diverging identification run is a property of the config
             raise ConfigError(f"architecture: {exc}") from None
-    out = args.out if args.out is not None else default_out(Path(args.config).stem)
     with staged(out) as tmp:
         (tmp / "hybrid.json").write_text(json.dumps(hybrid_report(result, ident), indent=1) + "\n")
         write_figure(tmp / "hybrid.png", result, ident, title=exp.name)

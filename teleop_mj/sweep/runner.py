@@ -19,8 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from teleop_mj import config
+from teleop_mj import config, resources
 from teleop_mj.errors import ConfigError
+from teleop_mj.outputs import check_out_dir, claimed
+from teleop_mj.resources import DEFAULT_MAX_POINTS
 from teleop_mj.sweep.backends import Backend, make_backend
 from teleop_mj.sweep.grid import Axis, Point, format_value, parse_grid, point_key, points
 from teleop_mj.sweep.table import ResultsTable
@@ -62,7 +64,8 @@ class Plan:
 @dataclass(frozen=True)
 class SweepSummary:
     """What a sweep did. ``ran``: points run now; ``skipped``: already in the table; ``errors``/``unstable``:
-    among all rows of this grid; ``wall_s``: time of this invocation [s]."""
+    among all rows of this grid; ``wall_s``: time of this invocation [s]; ``first_error``: the message of
+    the first failed point in grid order ("" if none)."""
 
     out: Path
     total: int
@@ -73,6 +76,7 @@ class SweepSummary:
     wall_s: float
     backend: str
     workers: int
+    first_error: str = ""
 
 
 def _names_key(message: str, keys: tuple[str, ...]) -> bool:
@@ -80,23 +84,25 @@ def _names_key(message: str, keys: tuple[str, ...]) -> bool:
     return any(path == k or path.startswith(k + ".") or k.startswith(path + ".") for k in keys)
 
 
-def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = ()) -> Plan:
+def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = (),
+         max_points: int = DEFAULT_MAX_POINTS) -> Plan:
     """Resolve the config, apply ``--set``, parse the grid and check the fixed part of the config.
 
     Raises:
-        ConfigError: a missing/invalid file, a bad ``--set`` or ``--grid``, or a base config that is
-            invalid for a reason other than the swept keys (naming the key).
+        ConfigError: a missing/invalid file, a bad ``--set`` or ``--grid``, a grid of more than
+            ``max_points`` points, or a base config that is invalid (or over ``sim.max_memory_mb``) for a
+            reason other than the swept keys (naming the key).
     """
     path = Path(config_path)
     resolved = config._resolve_extends(path)  # the file first: a missing one is the first thing to say
     fixed = config.parse_overrides(list(overrides))
     base = config.apply_overrides(resolved, fixed)
-    axes = parse_grid(grid, data=base, fixed=tuple(k for k, _ in fixed))
+    axes = parse_grid(grid, data=base, fixed=tuple(k for k, _ in fixed), max_points=max_points)
     keys = tuple(a.key for a in axes)
     # A swept ``SECTION.type`` replaces the section point by point: the base's own errors inside it are moot.
     keys += tuple(k.rsplit(".", 1)[0] for k in keys if k.endswith(".type"))
     try:
-        config.load_dict(base, name=config.default_name(path))
+        resources.check(config.load_dict(base, name=config.default_name(path)))
     except ConfigError as exc:
         # The swept keys may be what makes the base valid (or invalid on purpose, point by point).
         foreign = [m for m in str(exc).split("; ") if not _names_key(m, keys)]
@@ -143,6 +149,7 @@ def run_sweep(
     scheduler: str | None = None,
     rrd: bool = False,
     retry_errors: bool = False,
+    max_points: int = DEFAULT_MAX_POINTS,
     progress: bool = True,
     on_outcome: Callable[[dict], None] | None = None,
 ) -> SweepSummary:
@@ -157,12 +164,20 @@ def run_sweep(
         scheduler: a Dask scheduler address; overrides ``workers``.
         rrd: write each point's recording to ``OUT/points/``.
         retry_errors: run again the points whose row has an error.
+        max_points: the largest grid expanded (``--max-points``); a larger one is a ConfigError.
         progress: show a progress bar when stderr is a terminal (tqdm).
         on_outcome: called with each outcome as it arrives (tests, benchmarks).
     """
     t0 = time.perf_counter()
-    p = plan(config_path, grid=grid, overrides=overrides)
+    p = plan(config_path, grid=grid, overrides=overrides, max_points=max_points)
     out = Path(out) if out is not None else default_sweep_out(config_path)
+    check_out_dir(out)
+    with claimed(out):  # a second sweep (or run) into the same directory is refused
+        return _run(p, out, t0, workers=workers, scheduler=scheduler, rrd=rrd, retry_errors=retry_errors,
+                    progress=progress, on_outcome=on_outcome)
+
+
+def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors, progress, on_outcome) -> SweepSummary:
     _check_manifest(out, p)
     try:
         table = ResultsTable.open(out / RESULTS, p.params)
@@ -185,6 +200,7 @@ def run_sweep(
         rrd_dir = (out / "points").resolve()  # absolute: Dask workers have their own working directory
         rrd_dir.mkdir(exist_ok=True)
     bar = _progress(len(p.points), skipped) if progress and todo else None
+    aborted = True
     try:
         if backend is not None:
             for outcome in backend.run([(p.base, pt) for pt in todo], name=p.name,
@@ -194,9 +210,10 @@ def run_sweep(
                     bar.update()
                 if on_outcome is not None:
                     on_outcome(outcome)
+        aborted = False
     finally:
         if backend is not None:
-            backend.close()
+            backend.close(abort=aborted)  # SIGTERM, Ctrl-C, an error: stop the workers now
         if bar is not None:
             bar.close()
         table.finalize(keys)
@@ -211,4 +228,5 @@ def run_sweep(
         wall_s=time.perf_counter() - t0,
         backend=backend.name if backend is not None else "none",
         workers=backend.workers if backend is not None else 0,
+        first_error=next((r["error"] for r in rows if r.get("error")), ""),
     )
