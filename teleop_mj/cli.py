@@ -12,7 +12,7 @@ import sys
 
 from teleop_mj.errors import ConfigError, InputError
 
-__all__ = ["main", "COMMANDS"]
+__all__ = ["main", "COMMANDS", "HELP", "build_parser", "summary_parser"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
 COMMANDS = (
@@ -32,18 +32,58 @@ COMMANDS = (
 )
 
 
+#: Each sub-command's one-line help, as its module registers it: ``teleop-mj --help`` lists these without
+#: importing any command (all of them pull in scipy, MuJoCo and matplotlib: ~1.5 s). A test checks that
+#: this table and the modules agree.
+HELP = {
+    "run": "run one experiment and write its recording, trace and metrics",
+    "validate": "check an experiment config (exit 0 valid, 2 invalid)",
+    "bench": "µs per step of each architecture against a bare mj_step loop",
+    "regress": "check (or --update) the regression file of every shipped config",
+    "estimate": "velocity/acceleration from a logged position: KF, predictor, steady state, RTS, Euler+LPF",
+    "identify": "DC-motor gain k and time constant tau from a voltage/position log (LS, RLS, gradient law)",
+    "hybrid": "hybrid matrices, transmitted impedance and Llewellyn stability",
+    "compare": "run several configs and print a Markdown table of their metrics",
+    "sweep": "run a grid of experiments in parallel into a resumable results.csv",
+    "map": "draw a stability / metric map of a sweep over two parameters (PNG)",
+    "bench_sweep": "sweep points/s on 1 vs N workers and the full-map wall time",
+    "plot": "PNG figures of a run directory (positions, velocities, forces, ...)",
+    "gallery": "render every configs/figNN_*.yaml as the seed's figure NN, with an index",
+}
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # argparse's default exits 2 too; keep it one line
         self.exit(2, f"teleop-mj: error: {message}\n")
 
 
+def _version() -> str:
+    from teleop_mj import __version__
+
+    return __version__
+
+
+def _top() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
+    parser = _Parser(prog="teleop-mj", description="MuJoCo-backed bilateral teleoperation simulator")
+    parser.add_argument("--version", action="version", version=f"teleop-mj {_version()}")
+    return parser, parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser with every sub-command, or only the module ``only`` (what ``main`` uses: importing
     every command would pull in scipy and matplotlib, ~1 s, on every call)."""
-    parser = _Parser(prog="teleop-mj", description="MuJoCo-backed bilateral teleoperation simulator")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser, sub = _top()
     for name in COMMANDS if only is None else (only,):
         importlib.import_module(f"teleop_mj.commands.{name}").register(sub)
+    return parser
+
+
+def summary_parser() -> argparse.ArgumentParser:
+    """The top-level parser alone (``--help``, ``--version``, an unknown command): every sub-command is
+    listed from :data:`HELP`, none is imported."""
+    parser, sub = _top()
+    for name in COMMANDS:
+        sub.add_parser(name.replace("_", "-"), help=HELP[name], add_help=False)
     return parser
 
 
@@ -56,7 +96,8 @@ def _command_module(argv: list[str]) -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser(_command_module(argv)).parse_args(argv)
+    module = _command_module(argv)
+    args = (build_parser(module) if module is not None else summary_parser()).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (ConfigError, InputError) as exc:

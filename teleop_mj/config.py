@@ -549,10 +549,14 @@ def load_dict(data: dict, *, name: str = "experiment") -> Experiment:
 
 
 def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Experiment:
-    """Load, merge, override and validate an experiment file. Raises ConfigError naming the key."""
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such config file")
+    """Load, merge, override and validate an experiment file. Raises ConfigError naming the key.
+
+    ``path`` may also name a shipped config (``NAME``, ``NAME.yaml``, ``configs/NAME.yaml``) when no such
+    file exists here: see :func:`teleop_mj.resources.resolve_config`.
+    """
+    from teleop_mj.resources import resolve_config
+
+    path = resolve_config(path)
     data = _resolve_extends(path)
     data = apply_overrides(data, parse_overrides(list(overrides)))
     experiment = load_dict(data, name=path.stem)

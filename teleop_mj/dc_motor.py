@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from teleop_mj.resources import models_dir
 
 __all__ = [
     "MODEL_PATH",
@@ -35,8 +36,8 @@ __all__ = [
     "prbs",
 ]
 
-#: The MJCF file (repository ``models/dc_motor/dc_motor.xml``).
-MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "dc_motor" / "dc_motor.xml"
+#: The MJCF file (``models/dc_motor/dc_motor.xml``, in the checkout or the installed package).
+MODEL_PATH = models_dir() / "dc_motor" / "dc_motor.xml"
 
 
 @dataclass(frozen=True)

@@ -442,10 +442,16 @@ def _rel(path: Path, start: Path) -> str:
 
 
 def _command_path(path: Path) -> str:
-    try:
-        return path.resolve().relative_to(ROOT).as_posix()
-    except ValueError:
-        return path.as_posix()
+    """A config's path as the index shows it: ``configs/...`` for a shipped one (also from a wheel, where
+    ``teleop-mj run configs/NAME.yaml`` finds it by name), else relative to the repository root."""
+    from teleop_mj.resources import configs_dir
+
+    for base, prefix in ((configs_dir().resolve(), "configs/"), (ROOT, "")):
+        try:
+            return prefix + path.resolve().relative_to(base).as_posix()
+        except ValueError:
+            continue
+    return path.as_posix()
 
 
 def _fmt(value: Any) -> str:

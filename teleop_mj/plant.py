@@ -18,10 +18,12 @@ import mujoco
 
 from teleop_mj.config import Experiment
 from teleop_mj.errors import ConfigError
+from teleop_mj.resources import models_dir
 
 __all__ = ["MODELS_DIR", "SCENE", "WALL_SOLIMP", "Plant", "build_model"]
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+#: The MJCF models: the checkout's ``models/`` or the installed package's (:mod:`teleop_mj.resources`).
+MODELS_DIR = models_dir()
 SCENE = MODELS_DIR / "teleop" / "scene.xml"
 
 #: Constant, tiny impedance: the constraint then follows solref's stiffness and damping exactly.

@@ -20,11 +20,12 @@ import mujoco
 
 from teleop_mj import architectures, config
 from teleop_mj.plant import Plant
+from teleop_mj.resources import configs_dir
 
 __all__ = ["register", "bare_loop_us", "architecture_us", "experiment_for"]
 
-SEED_BASE = Path(__file__).resolve().parents[2] / "configs" / "base" / "seed.yaml"
-MAIN_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "fig03_four_channel_contact_sine.yaml"
+SEED_BASE = configs_dir() / "base" / "seed.yaml"
+MAIN_CONFIG = configs_dir() / "fig03_four_channel_contact_sine.yaml"
 
 
 def register(sub: argparse._SubParsersAction) -> None:

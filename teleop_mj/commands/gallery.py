@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("gallery", help="render every configs/figNN_*.yaml as the seed's figure NN, with an index")
     p.add_argument("--out", type=Path, default=Path("docs/gallery"), help="gallery directory (default docs/gallery)")
     p.add_argument("--configs", type=Path, default=None,
-                   help="where the figNN_*.yaml configs are (default: the project's configs/)")
+                   help="where the figNN_*.yaml configs are (default: the shipped configs/)")
     p.add_argument("--only", action="append", default=[], metavar="PATTERN",
                    help="render only configs whose name matches (fnmatch, or a substring), repeatable")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -51,7 +51,9 @@ def _main(args: argparse.Namespace) -> int:
 
     if args.dpi is not None and not 10 <= args.dpi <= 600:
         raise InputError(f"--dpi: must be within 10..600 (got {args.dpi})")
-    configs = args.configs if args.configs is not None else gallery.ROOT / "configs"
+    from teleop_mj.resources import configs_dir
+
+    configs = args.configs if args.configs is not None else configs_dir()
     selected = gallery.discover(configs, only=args.only)
     with_motor = args.motor_log != "none" and bool(gallery.motor_stems(args.only))
     if not selected and not with_motor:

@@ -1,7 +1,7 @@
 """``teleop-mj regress [--update]``: the regression guard on every shipped config.
 
-Runs each ``configs/*.yaml`` (no recording) and compares its guarded metrics with
-``tests/regression.json``: contact-force error, position error, and the architecture's own guarded
+Runs each shipped ``configs/*.yaml`` (or the configs named: files or shipped names; no recording) and
+compares its guarded metrics with ``tests/regression.json``: contact-force error, position error, and the architecture's own guarded
 metrics (channel energy, tank minima, TDPA observer minima and port violation), within ``RTOL``/``ATOL``;
 ``stable`` and ``contact_samples`` exactly. ``--update`` rewrites the file from the current code: do it on purpose, and say why in the commit.
 """
@@ -27,14 +27,19 @@ RTOL, ATOL = 1e-4, 1e-9
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("regress", help="check (or --update) the regression file of every shipped config")
-    p.add_argument("configs", nargs="*", type=Path, help="configs to check (default: configs/*.yaml)")
+    p.add_argument("configs", nargs="*", type=Path,
+                   help="config files or shipped config names to check (default: every shipped configs/*.yaml)")
     p.add_argument("--update", action="store_true", help="rewrite tests/regression.json from this code")
-    p.add_argument("--file", type=Path, default=REGRESSION_FILE)
+    p.add_argument("--file", type=Path, default=None,
+                   help="the regression file (default: the checkout's tests/regression.json; a wheel has none)")
     p.set_defaults(func=_main)
 
 
 def shipped_configs() -> list[Path]:
-    return sorted((ROOT / "configs").glob("*.yaml"))
+    """Every shipped ``configs/*.yaml`` (the checkout's or the installed package's)."""
+    from teleop_mj.resources import shipped_configs as shipped
+
+    return shipped()
 
 
 def measure(path: Path) -> dict:
@@ -59,7 +64,22 @@ def compare(expected: dict, got: dict) -> list[str]:
 
 
 def _main(args: argparse.Namespace) -> int:
-    paths = args.configs or shipped_configs()
+    import sys
+
+    from teleop_mj.resources import configs_dir, resolve_config
+
+    if args.file is None:
+        if not REGRESSION_FILE.is_file() and not args.update:
+            raise config.ConfigError("--file: no regression file here (tests/regression.json comes with the "
+                                     "source checkout, not with an installed wheel): pass --file PATH")
+        args.file = REGRESSION_FILE
+    elif not args.update and not args.file.is_file():
+        raise config.ConfigError(f"--file {args.file}: no such regression file")
+    # Every named config is found before the first run: a typo is exit 2, not a failure after minutes.
+    paths = [resolve_config(p) for p in args.configs] or shipped_configs()
+    if not paths:  # an install without its configs must not pass having checked nothing
+        print(f"teleop-mj: error: no configs to check in {configs_dir()}", file=sys.stderr)
+        return 1
     stored = json.loads(args.file.read_text()) if args.file.exists() else {}
     failed = 0
     for path in paths:

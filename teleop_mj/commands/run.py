@@ -24,7 +24,8 @@ __all__ = ["register", "run_experiment", "write_outputs"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run one experiment and write its recording, trace and metrics")
-    p.add_argument("config", help="experiment YAML file")
+    p.add_argument("config", help="experiment YAML file, or the name of a shipped config (e.g. "
+                   "fig03_four_channel_contact_sine)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set channel.delay=400")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config name>/)")

@@ -10,7 +10,7 @@ __all__ = ["register"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="check an experiment config (exit 0 valid, 2 invalid)")
-    p.add_argument("config")
+    p.add_argument("config", help="experiment YAML file, or the name of a shipped config")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--print", dest="show", action="store_true", help="print the resolved config")
     p.set_defaults(func=_main)

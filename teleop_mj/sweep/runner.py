@@ -86,9 +86,9 @@ def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = ())
         ConfigError: a missing/invalid file, a bad ``--set`` or ``--grid``, or a base config that is
             invalid for a reason other than the swept keys (naming the key).
     """
-    path = Path(config_path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such config file")
+    from teleop_mj.resources import resolve_config
+
+    path = resolve_config(config_path)  # a file, or the name of a shipped config
     fixed = config.parse_overrides(list(overrides))
     base = config.apply_overrides(config._resolve_extends(path), fixed)
     axes = parse_grid(grid, data=base, fixed=tuple(k for k, _ in fixed))
