@@ -8,6 +8,12 @@ architecture has them, waves and energies) is stored in the file.
 
 Entity paths: ``plots/<panel>/<signal>``; the panel of a signal follows its name (:func:`panel_of`).
 
+Every recording the project writes (``run``, its live stream, ``estimate``, ``bench``, ``sweep --rrd``,
+``gallery --runs``) has the application id :data:`APPLICATION_ID` and its times on the one timeline
+:data:`TIMELINE`, and carries recording properties (:func:`send_properties`: the viewer's recording panel
+and a catalog's columns): its name, ``config`` (the config's name, the command, the architecture, ...) and
+``metrics`` (each scalar metric).
+
 3D scene (:mod:`teleop_mj.scene`): the MuJoCo geometry of every body is logged once, static, at
 ``scene/<body>/<geom>`` (boxes, capsules, ... from ``model.geom_*``); the moving bodies get a temporal
 ``Transform3D`` at ``scene/<body>`` (``scene/master``, ``scene/slave``; the wall's is static) at the
@@ -25,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import json
+import numbers
 import os
 import socket
 import sys
@@ -38,8 +45,15 @@ import numpy as np
 from teleop_mj.errors import InputError
 from teleop_mj.scene import FORCES as _FORCES
 
-__all__ = ["PANELS", "FORCE_SCALE", "panel_of", "entity_of", "write_rrd", "blueprint", "send_scene",
+__all__ = ["APPLICATION_ID", "TIMELINE", "PANELS", "FORCE_SCALE", "panel_of", "entity_of", "write_rrd",
+           "blueprint", "send_scene", "send_properties", "experiment_properties", "new_stream",
            "normalise_address", "has_display", "LiveStream"]
+
+#: The application id of every recording (the viewer groups recordings by it).
+APPLICATION_ID = "teleop-mj"
+
+#: The one timeline [s, as a duration]: simulated time for a run, the log's time for ``estimate``.
+TIMELINE = "sim_time"
 
 #: Length of the force arrows in the 3D scene per newton [m/N] (30 N -> 0.15 m).
 FORCE_SCALE = 0.005
@@ -66,6 +80,57 @@ _COLOURS = {
 def _recording_id(name: str) -> str:
     """A unique id per run (the viewer merges recordings that share one), readable by its experiment."""
     return f"{name}-{uuid.uuid4().hex[:12]}"
+
+
+def new_stream(name: str):
+    """A recording stream of the application :data:`APPLICATION_ID` with a unique id readable by ``name``;
+    the SDK's own properties (the start time) are sent with it."""
+    import rerun as rr
+
+    return rr.RecordingStream(APPLICATION_ID, recording_id=_recording_id(name), send_properties=True)
+
+
+def _scalars(values: dict) -> dict:
+    """The entries a property holds: bools, integers, reals, strings (None and containers are left out)."""
+    out = {}
+    for key, v in values.items():
+        if isinstance(v, (bool, str)):
+            out[key] = v
+        elif isinstance(v, numbers.Integral):
+            out[key] = int(v)
+        elif isinstance(v, numbers.Real):
+            out[key] = float(v)
+    return out
+
+
+def experiment_properties(experiment) -> dict:
+    """The ``config`` property of a run: the config's name, architecture, time step [s], duration [s],
+    channel delays [samples] and environment."""
+    sim = experiment.sim
+    d_ms, d_sm = experiment.channel.delays
+    return {"name": experiment.name, "architecture": experiment.architecture.type, "dt": sim.dt,
+            "duration": sim.duration, "delay_ms": d_ms, "delay_sm": d_sm,
+            "environment": experiment.environment.type}
+
+
+def send_properties(rec, *, name: str, command: str, config: dict | None = None, metrics: dict | None = None) -> None:
+    """The recording's properties, as the viewer's recording panel and a catalog show them.
+
+    Args:
+        name: the recording name (the config's name, or ``estimate <input>``).
+        command: the ``teleop-mj`` command that wrote it, stored in ``config``.
+        config: more ``config`` entries (scalars; see :func:`experiment_properties`); ``name`` defaults to
+            ``name``.
+        metrics: the ``metrics`` property (its scalar entries; None values are left out).
+    """
+    import rerun as rr
+
+    rec.send_recording_name(name)
+    rec.send_property("config", rr.AnyValues(**_scalars({"name": name, "command": command, **(config or {})})))
+    if metrics:
+        scalars = _scalars(metrics)
+        if scalars:
+            rec.send_property("metrics", rr.AnyValues(**scalars))
 
 
 def panel_of(name: str) -> str:
@@ -176,7 +241,7 @@ def _send_scene_frames(rec, scene, t: np.ndarray, signals: dict[str, np.ndarray]
 
     if idx.size == 0:
         return 0
-    times = [rr.TimeColumn("sim_time", duration=t[idx])]
+    times = [rr.TimeColumn(TIMELINE, duration=t[idx])]
     for body in scene.bodies:
         if body.joint is None or body.joint not in signals:
             continue
@@ -230,7 +295,7 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
     import rerun as rr
 
     t = np.asarray(signals["t"], dtype=float)
-    times = [rr.TimeColumn("sim_time", duration=t)]
+    times = [rr.TimeColumn(TIMELINE, duration=t)]
     skip = set(skip)
     panels = set()
     for sig, values in signals.items():
@@ -269,13 +334,18 @@ def write_rrd(
     connect: str | None = None,
     scene=None,
     scene_rate: float = 50.0,
+    command: str = "run",
+    properties: dict | None = None,
 ) -> Path:
     """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given).
 
     Args:
         signals: name -> (n,) array; must contain ``t`` [s].
         config_yaml: the resolved config, stored as a static text document at ``config``.
-        metrics: stored as JSON at ``metrics``.
+        metrics: stored as JSON at ``metrics``, and as the ``metrics`` recording property.
+        name: the recording name (the experiment's).
+        command: the ``teleop-mj`` command writing it (``config`` property).
+        properties: more ``config`` property entries (:func:`experiment_properties`).
         connect: gRPC address of a running viewer (e.g. ``rerun+http://127.0.0.1:9876/proxy``), sent the
             whole recording at the end (see :class:`LiveStream` for streaming during the run).
         scene: the run's :class:`~teleop_mj.scene.Scene`; None: no 3D view.
@@ -284,11 +354,12 @@ def write_rrd(
     import rerun as rr
 
     path = Path(path)
-    rec = rr.RecordingStream("teleop-mj", recording_id=_recording_id(name), send_properties=False)
+    rec = new_stream(name)
     sinks = [rr.FileSink(str(path))]
     if connect:
         sinks.append(rr.GrpcSink(connect))
     rec.set_sinks(*sinks)
+    send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
     panels = _send_series(rec, signals)
     _send_documents(rec, config_yaml, metrics)
     if scene is not None:
@@ -388,12 +459,14 @@ class LiveStream:
         self.blocks = 0  # blocks handed over by the loop
         self.sends = 0  # sends made by the sender thread (fewer than blocks when it merged some)
         self.frames = 0  # 3D frames sent
-        self._rec = rec = rr.RecordingStream("teleop-mj", recording_id=_recording_id(experiment.name),
-                                                  send_properties=False)
+        self._rec = rec = new_stream(experiment.name)
         if spawn:
             rec.spawn(connect=True)
         else:
             rec.set_sinks(rr.GrpcSink(self.url))
+        self._name = experiment.name
+        self._properties = experiment_properties(experiment)
+        send_properties(rec, name=self._name, command="run", config=self._properties)
         streamed = list(self.names) + (["x_ref"] if self.x_ref is not None else [])
         for sig in streamed:
             _style(rec, sig)
@@ -402,7 +475,7 @@ class LiveStream:
         panels = {panel_of(n) for n in streamed} | {panel_of(n) for n in extra}
         rec.send_blueprint(blueprint(panels, title=experiment.name, scene=self.scene is not None))
         if self.x_ref is not None:  # known in advance: one send, and the viewer shows where the run is going
-            times = [rr.TimeColumn("sim_time", duration=np.arange(self.x_ref.size) * self.dt)]
+            times = [rr.TimeColumn(TIMELINE, duration=np.arange(self.x_ref.size) * self.dt)]
             rec.send_columns(entity_of("x_ref"), indexes=times, columns=rr.Scalars.columns(scalars=self.x_ref))
         self._rows: list | None = None
         self._handed = 0  # samples handed over by the loop
@@ -450,7 +523,7 @@ class LiveStream:
             return
         block = np.array(rows[k0:k1], dtype=float).reshape(k1 - k0, len(self.names))
         t = np.arange(k0, k1) * self.dt
-        times = [rr.TimeColumn("sim_time", duration=t)]
+        times = [rr.TimeColumn(TIMELINE, duration=t)]
         rec = self._rec
         for j, sig in enumerate(self.names):
             rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=block[:, j]))
@@ -483,6 +556,7 @@ class LiveStream:
                 raise RuntimeError(f"live stream to {self.url or 'the spawned viewer'} failed") from self._error
             _send_series(self._rec, signals, skip=streamed)
             _send_documents(self._rec, config_yaml, metrics)
+            send_properties(self._rec, name=self._name, command="run", config=self._properties, metrics=metrics)
             self._rec.flush(timeout_sec=timeout)
         finally:
             self.close()

@@ -67,14 +67,15 @@ def bare_loop_us(experiment: config.Experiment) -> float:
 
 def architecture_us(experiment: config.Experiment) -> dict[str, float]:
     """Full-loop figures of one experiment: loop, collection and recording, per step [µs]."""
-    from teleop_mj.recording import write_rrd
+    from teleop_mj.recording import experiment_properties, write_rrd
     from teleop_mj.sim import simulate
 
     result = simulate(experiment)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         write_rrd(Path(tmp) / "b.rrd", result.signals, config_yaml=config.to_yaml(experiment),
-                  metrics=result.metrics, name=experiment.name)
+                  metrics=result.metrics, name=experiment.name, command="bench",
+                  properties=experiment_properties(experiment))
         rrd = time.perf_counter() - t0
     n = result.metrics["steps"]
     loop = result.timing["loop_s"] / n * 1e6

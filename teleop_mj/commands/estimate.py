@@ -80,15 +80,25 @@ def _model(args: argparse.Namespace, dt: float) -> estimation.ConstantAccelerati
     return estimation.ConstantAccelerationModel(dt=dt, q=args.q, r=args.r, p0=args.p0)
 
 
-def write_rrd(path: Path, t: np.ndarray, est: dict[str, np.ndarray], signals: logs.Signals) -> None:
-    """Save the seed's comparison plots (Figs. 7-9) as a Rerun recording at ``path``."""
+def write_rrd(path: Path, t: np.ndarray, est: dict[str, np.ndarray], signals: logs.Signals, *,
+              name: str = "estimate", config: dict | None = None, metrics: dict | None = None) -> None:
+    """Save the seed's comparison plots (Figs. 7-9) as a Rerun recording at ``path``.
+
+    The log's time [s] is on the project's one timeline (:data:`teleop_mj.recording.TIMELINE`); ``name``,
+    ``config`` and ``metrics`` (scalars) become the recording's properties
+    (:func:`teleop_mj.recording.send_properties`).
+    """
     import rerun as rr
     import rerun.blueprint as rrb
 
-    rec = rr.RecordingStream("teleop_mj_estimate")
+    from teleop_mj.recording import TIMELINE, new_stream, send_properties
+
+    rec = new_stream(name)
+    rec.set_sinks(rr.FileSink(str(path)))
+    send_properties(rec, name=name, command="estimate", config=config, metrics=metrics)
     colors = {"kf": (31, 119, 180), "kf_ss": (255, 127, 14), "kp": (44, 160, 44), "kp_ss": (214, 39, 40),
               "rts": (148, 103, 189), "euler_lpf": (127, 127, 127), "truth": (0, 0, 0), "measured": (0, 0, 0)}
-    times = rr.TimeColumn("time", duration=t)
+    times = rr.TimeColumn(TIMELINE, duration=t)
     series: dict[str, np.ndarray] = {}
     for i, state in enumerate(_STATES):
         for name, x in est.items():
@@ -115,8 +125,8 @@ def write_rrd(path: Path, t: np.ndarray, est: dict[str, np.ndarray], signals: lo
                                  view("acceleration", names, f"acceleration: {label}"), name=label))
     tabs.append(rrb.TimeSeriesView(origin="/position", name="position"))
     rec.send_blueprint(rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=True))
-    rec.save(str(path))
     rec.flush()
+    rec.disconnect()
 
 
 def position_unit(column: str, unit: str | None = None) -> str:
@@ -197,7 +207,12 @@ def run(args: argparse.Namespace) -> int:
     with staged(out) as tmp:
         np.savetxt(tmp / "estimates.csv", table_out, delimiter=",", header=",".join(header), comments="", fmt="%.10g")
         (tmp / "estimation.json").write_text(json.dumps(report, indent=2) + "\n")
-        write_rrd(tmp / "estimation.rrd", sig.t, est, sig)
+        props = {"input": str(args.input), "position": sig.names["position"], "samples": int(sig.t.size),
+                 "dt": sig.dt, "q": model.q, "r": model.r, "p0": model.p0, "cutoff_hz": args.cutoff}
+        scores = {"spectral_radius": ss.spectral_radius,
+                  **{f"{n}_{s}_rmse": v for n, by in rmse.items() for s, v in by.items()}}
+        write_rrd(tmp / "estimation.rrd", sig.t, est, sig, name=f"estimate {Path(args.input).stem}",
+                  config=props, metrics=scores)
         pngs = []
         if getattr(args, "plot", False):
             pngs = [p.name for p in _write_plots(tmp, args, sig, est, model)]

@@ -63,13 +63,14 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
             timing["files_s"] = time.perf_counter() - t0
             if rrd and exp.recording.rerun:
                 from teleop_mj import scene
-                from teleop_mj.recording import write_rrd
+                from teleop_mj.recording import experiment_properties, write_rrd
 
                 t0 = time.perf_counter()
                 rate = exp.recording.scene_rate
                 write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
                           name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
-                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0)
+                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0,
+                          properties=experiment_properties(exp))
                 timing["rrd_s"] = time.perf_counter() - t0
         if live is not None:
             t0 = time.perf_counter()

@@ -53,10 +53,11 @@ def evaluate(base: dict, point: Point, *, name: str, rrd_dir: str | None = None)
         result = simulate(experiment)
         out.update(stable=result.stable, reason=result.reason, metrics=dict(result.metrics))
         if rrd_dir is not None:
-            from teleop_mj.recording import write_rrd
+            from teleop_mj.recording import experiment_properties, write_rrd
 
+            props = {**experiment_properties(experiment), **{str(k): v for k, v in point}}  # the point's values
             write_rrd(Path(rrd_dir) / recording_name(point), result.signals, config_yaml=config.to_yaml(experiment),
-                      metrics=result.metrics, name=experiment.name)
+                      metrics=result.metrics, name=experiment.name, command="sweep", properties=props)
     except ConfigError as exc:
         out["error"] = str(exc)
     except Exception as exc:  # noqa: BLE001 - a failing point is a result, the sweep goes on
