@@ -209,23 +209,37 @@ def _stop(proc: subprocess.Popen) -> None:
             continue
 
 
-@pytest.fixture
-def web_viewer(tmp_path: Path):
-    """``rerun --serve-web``: the web viewer over HTTP and a gRPC server (as docs/viewer.md runs it)."""
+@pytest.fixture(params=["file", "connect"])
+def served(request, tmp_path: Path):
+    """A 1 s fig03 recording served by Rerun's web viewer, the two ways docs/viewer.md gives:
+    ``rerun --web-viewer FILE`` (file), or ``rerun --serve-web`` then ``teleop-mj run --connect`` (connect).
+
+    Yields (gRPC port, web port, the run's recording.rrd)."""
     if CHROMIUM is None:
         pytest.skip("no chromium here (Debian: apt-get install chromium)")
     pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[browser]')")
     exe = rerun_cli()
     if exe is None:
         pytest.skip("the rerun CLI is not installed")
+    out = tmp_path / "run"
     grpc, web = _free_port(), _free_port()
+    ports = ["--bind", "127.0.0.1", "--port", str(grpc), "--web-viewer-port", str(web)]
+    if request.param == "file":
+        assert main(["run", str(FIG3), "--set", "sim.duration=1", "--out", str(out), "--quiet"]) == 0
+        cmd = [exe, "--web-viewer", *ports, str(out / "recording.rrd")]
+    else:
+        cmd = [exe, "--serve-web", *ports]
     log = open(tmp_path / "server.log", "w")
-    proc = subprocess.Popen([exe, "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc), "--web-viewer-port",
-                             str(web)], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    # BROWSER=true: --web-viewer would also try to open a local browser; there is none to open here
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                            env={**os.environ, "BROWSER": "true"})
     try:
         if not (_listening(grpc, proc, 30) and _listening(web, proc, 30)):
-            pytest.fail(f"rerun --serve-web did not listen: {(tmp_path / 'server.log').read_text()[-500:]}")
-        yield grpc, web
+            pytest.fail(f"{' '.join(cmd)} did not listen: {(tmp_path / 'server.log').read_text()[-500:]}")
+        if request.param == "connect":
+            assert main(["run", str(FIG3), "--set", "sim.duration=1", "--out", str(out), "--quiet",
+                         "--connect", str(grpc)]) == 0
+        yield grpc, web, out / "recording.rrd"
     finally:
         _stop(proc)
         log.close()
@@ -233,14 +247,11 @@ def web_viewer(tmp_path: Path):
 
 @pytest.mark.slow
 @pytest.mark.browser
-def test_a_recording_opens_in_the_web_viewer_in_headless_chromium(web_viewer, tmp_path: Path):
+def test_a_recording_opens_in_the_web_viewer_in_headless_chromium(served, tmp_path: Path):
     from playwright.sync_api import sync_playwright
 
-    grpc, web = web_viewer
-    out = tmp_path / "run"
-    assert main(["run", str(FIG3), "--set", "sim.duration=1", "--out", str(out), "--quiet",
-                 "--connect", str(grpc)]) == 0
-    stored = read_recording(out / "recording.rrd")
+    grpc, web, rrd = served
+    stored = read_recording(rrd)
     assert stored["views"] == FIG3_VIEWS
 
     errors, stubbed, refused = [], [], []
