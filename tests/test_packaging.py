@@ -258,7 +258,9 @@ def venv(wheel, tmp_path_factory) -> Path:
     assert proc.returncode == 0, proc.stderr[-2000:]
     site = subprocess.run([str(env_dir / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                           capture_output=True, text=True, check=True).stdout.strip()
-    deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
+    # every site-packages this interpreter sees (its own, and any it reaches through .pth lines itself)
+    deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"],
+            *(p for p in sys.path if Path(p).name in ("site-packages", "dist-packages"))}
     (Path(site) / "_teleop_mj_deps.pth").write_text("".join(f"{d}\n" for d in sorted(deps)))
     return env_dir
 

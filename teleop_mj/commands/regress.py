@@ -69,7 +69,7 @@ def _main(args: argparse.Namespace) -> int:
     from teleop_mj.resources import configs_dir, resolve_config
 
     if args.file is None:
-        if not REGRESSION_FILE.is_file() and not args.update:
+        if not REGRESSION_FILE.is_file():
             raise config.ConfigError("--file: no regression file here (tests/regression.json comes with the "
                                      "source checkout, not with an installed wheel): pass --file PATH")
         args.file = REGRESSION_FILE
