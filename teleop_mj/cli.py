@@ -83,7 +83,10 @@ def summary_parser() -> argparse.ArgumentParser:
     listed from :data:`HELP`, none is imported."""
     parser, sub = _top()
     for name in COMMANDS:
-        sub.add_parser(name.replace("_", "-"), help=HELP[name], add_help=False)
+        if name in HELP:
+            sub.add_parser(name.replace("_", "-"), help=HELP[name], add_help=False)
+        else:  # a command not in the table yet: correct, only slower (tests/test_packaging.py flags it)
+            importlib.import_module(f"teleop_mj.commands.{name}").register(sub)
     return parser
 
 

@@ -132,8 +132,8 @@ def test_the_summary_help_lists_what_each_command_registers():
         sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
         return [(a.dest, a.help) for a in sub._choices_actions]
 
-    assert set(HELP) == set(COMMANDS)
-    assert helps(summary_parser()) == helps(build_parser())
+    assert set(HELP) == set(COMMANDS), "teleop_mj.cli.HELP needs one line per command in COMMANDS"
+    assert helps(summary_parser()) == helps(build_parser()), "teleop_mj.cli.HELP differs from a command's help"
 
 
 def _fresh(code: str) -> subprocess.CompletedProcess:
