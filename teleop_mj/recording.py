@@ -79,7 +79,7 @@ _COLOURS = {
 
 def _recording_id(name: str) -> str:
     """A unique id per run (the viewer merges recordings that share one), readable by its experiment."""
-    return f"{name}-{uuid.uuid4().hex[:12]}"
+    return f"{'_'.join(name.split())}-{uuid.uuid4().hex[:12]}"
 
 
 def new_stream(name: str):
@@ -119,8 +119,8 @@ def send_properties(rec, *, name: str, command: str, config: dict | None = None,
     Args:
         name: the recording name (the config's name, or ``estimate <input>``).
         command: the ``teleop-mj`` command that wrote it, stored in ``config``.
-        config: more ``config`` entries (scalars; see :func:`experiment_properties`); ``name`` defaults to
-            ``name``.
+        config: more ``config`` entries (scalars; see :func:`experiment_properties`); its ``name`` entry
+            defaults to the recording name.
         metrics: the ``metrics`` property (its scalar entries; None values are left out).
     """
     import rerun as rr

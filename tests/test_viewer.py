@@ -110,6 +110,10 @@ def test_estimate_shares_the_application_id_and_the_timeline(tmp_path: Path):
     rec = read_recording(out / "estimation.rrd")
     assert rec["application_id"] == APPLICATION_ID and rec["indexes"] == {TIMELINE}
     assert rec["name"] == "estimate trace"
+    import rerun.chunk as rc
+
+    (entry,) = rc.RrdReader(str(out / "estimation.rrd")).recordings()
+    assert entry.recording_id.startswith("estimate_trace-")  # unique per write, no blanks
     report = json.loads((out / "estimation.json").read_text())
     assert rec["properties"]["config"] == {
         "name": "estimate trace", "command": "estimate", "input": str(run / "trace.npz"), "position": "x_m",
@@ -118,8 +122,6 @@ def test_estimate_shares_the_application_id_and_the_timeline(tmp_path: Path):
             **{f"{n}_{s}_rmse": v for n, by in report["rmse"].items() for s, v in by.items()}}
     assert rec["properties"]["metrics"] == want and "kf_velocity_rmse" in want
     # the log's time on the shared timeline: the last sample at the trace's last time [ns]
-    import rerun.chunk as rc
-
     last = max(max(c.to_record_batch().column(TIMELINE).cast("int64").to_pylist())
                for c in rc.RrdReader(str(out / "estimation.rrd")).stream().to_chunks()
                if not c.is_static and TIMELINE in c.to_record_batch().schema.names)
