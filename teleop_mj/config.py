@@ -93,7 +93,7 @@ class SimConfig(Strict):
         force_bound: divergence bound on the actuator forces |tau_m|, |tau_s| [N] (the operator and wall
             forces follow from the positions, which ``bound`` covers).
         max_memory_mb: the most memory a run may need [MB], estimated from the config before anything is
-            allocated (:mod:`teleop_mj.resources`); a config over it is refused with one line.
+            allocated (:mod:`teleop_mj.shipped`); a config over it is refused with one line.
     """
 
     dt: Positive = 0.001
@@ -778,8 +778,12 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Exper
 
     Every file read (the experiment, what it ``extends``) must be a regular UTF-8 file of at most
     MAX_CONFIG_BYTES, nested at most MAX_DEPTH levels (:func:`read_text_file`, :func:`parse_yaml`).
+    ``path`` may also name a shipped config (``NAME``, ``NAME.yaml``, ``configs/NAME.yaml``) when no such
+    file exists here: see :func:`teleop_mj.shipped.resolve_config`.
     """
-    path = Path(path)
+    from teleop_mj.shipped import resolve_config
+
+    path = resolve_config(path)
     data = _resolve_extends(path)
     data = apply_overrides(data, parse_overrides(list(overrides)))
     experiment = load_dict(data, name=default_name(path))

@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("gallery", help="render every configs/figNN_*.yaml as the seed's figure NN, with an index")
     p.add_argument("--out", type=out_dir_arg, default=Path("docs/gallery"), help="gallery directory (default docs/gallery)")
     p.add_argument("--configs", type=Path, default=None,
-                   help="where the figNN_*.yaml configs are (default: the project's configs/)")
+                   help="where the figNN_*.yaml configs are (default: the shipped configs/)")
     p.add_argument("--only", action="append", default=[], metavar="PATTERN",
                    help="render only configs whose name matches (fnmatch, or a substring), repeatable")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -53,10 +53,12 @@ def _main(args: argparse.Namespace) -> int:
 
     if args.dpi is not None and not 10 <= args.dpi <= 600:
         raise InputError(f"--dpi: must be within 10..600 (got {args.dpi})")
+    from teleop_mj.shipped import configs_dir
+
     check_out_dir(args.out)  # before rendering anything
     if args.runs is not None:
         check_out_dir(args.runs, option="--runs")
-    configs = args.configs if args.configs is not None else gallery.ROOT / "configs"
+    configs = args.configs if args.configs is not None else configs_dir()
     selected = gallery.discover(configs, only=args.only)
     with_motor = args.motor_log != "none" and bool(gallery.motor_stems(args.only))
     if not selected and not with_motor:

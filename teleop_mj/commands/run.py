@@ -27,7 +27,8 @@ __all__ = ["register", "run_experiment", "write_outputs"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run one experiment and write its recording, trace and metrics")
-    p.add_argument("config", help="experiment YAML file")
+    p.add_argument("config", help="experiment YAML file, or the name of a shipped config (e.g. "
+                   "fig03_four_channel_contact_sine)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set channel.delay=400")
     p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config name>/)")
@@ -65,13 +66,14 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
             timing["files_s"] = time.perf_counter() - t0
             if rrd and exp.recording.rerun:
                 from teleop_mj import scene
-                from teleop_mj.recording import write_rrd
+                from teleop_mj.recording import experiment_properties, write_rrd
 
                 t0 = time.perf_counter()
                 rate = exp.recording.scene_rate
                 write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
                           name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
-                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0)
+                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0,
+                          properties=experiment_properties(exp))
                 timing["rrd_s"] = time.perf_counter() - t0
         if live is not None:
             t0 = time.perf_counter()

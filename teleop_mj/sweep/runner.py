@@ -93,7 +93,9 @@ def plan(config_path: str | Path, *, grid: list[str], overrides: list[str] = (),
             ``max_points`` points, or a base config that is invalid (or over ``sim.max_memory_mb``) for a
             reason other than the swept keys (naming the key).
     """
-    path = Path(config_path)
+    from teleop_mj.shipped import resolve_config
+
+    path = resolve_config(config_path)  # a file, or the name of a shipped config
     resolved = config._resolve_extends(path)  # the file first: a missing one is the first thing to say
     fixed = config.parse_overrides(list(overrides))
     base = config.apply_overrides(resolved, fixed)
