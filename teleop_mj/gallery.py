@@ -349,7 +349,9 @@ def _motor_argv(command: str, source: MotorSource, *, shown: bool) -> list[str]:
     argv = [command, path, "--position", source.position]
     if command == "identify":
         ref = "true" if source.simulated else "seed"
-        argv += ["--gain", f"{SEED_ADAPTIVE_GAIN:g}", "--reference", f"{SEED_K}", f"{SEED_TAU}",
+        # the seed's figures with the seed's pre-processing (it reproduces the seed's k, tau on the 500 Hz
+        # master log); the default, consistent preset is in docs/motor_identification.md
+        argv += ["--preset", "seed", "--gain", f"{SEED_ADAPTIVE_GAIN:g}", "--reference", f"{SEED_K}", f"{SEED_TAU}",
                  "--reference-name", ref]
     return argv + ["--plot"]
 
@@ -371,7 +373,8 @@ def _motor_metrics(command: str, report: dict[str, Any]) -> dict[int, dict[str, 
         }
     ls, rls, ad, fo = (report.get(m, {}) for m in ("ls", "rls", "adaptive", "rls_forgetting"))
     return {
-        10: {"ls_k": ls.get("k"), "ls_tau": ls.get("tau"), "ls_r2": ls.get("r2")},
+        10: {"preset": report.get("preset"), "ls_k": ls.get("k"), "ls_tau": ls.get("tau"), "ls_r2": ls.get("r2"),
+             "ls_valid": ls.get("valid")},
         11: {"rls_k": rls.get("k"), "rls_tau": rls.get("tau"), "rls_lam": rls.get("lam")},
         12: {"adaptive_gain": ad.get("gain"), "gain_bound": ad.get("gain_bound"),
              "max_step_gain": ad.get("max_step_gain"), "diverged": ad.get("diverged"),
@@ -390,7 +393,8 @@ def render_motor_figures(out_dir: str | Path, source: MotorSource, *, only: Iter
     """Draw the selected seed figures 7-13 from ``source`` into ``out_dir/<stem>.png``.
 
     Runs ``teleop-mj estimate --plot`` (figures 7-9) and ``teleop-mj identify --plot`` (10-13) in-process
-    (the identification with the seed's g = 0.54 and the seed's k, tau as reference lines) into
+    (the identification with the seed's pre-processing ``--preset seed``, the seed's g = 0.54 and the seed's
+    k, tau as reference lines) into
     ``runs_dir/motor_<command>/`` (a temporary directory without ``runs_dir``) and copies the pictures.
     A failing command fails its figures only. ``progress(entry)`` is called after each figure.
     """
@@ -412,7 +416,8 @@ def render_motor_figures(out_dir: str | Path, source: MotorSource, *, only: Iter
             error, user_error, metrics = "", False, {}
             try:
                 args = cli.build_parser().parse_args(_motor_argv(command, source, shown=False) + ["--out", str(job_out)])
-                with contextlib.redirect_stdout(io.StringIO()):
+                # the seed preset's fit warnings (R^2 < 0.9) are expected here: valid/warnings are in the json
+                with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
                     code = int(args.func(args) or 0)
                 if code != 0:
                     raise RuntimeError(f"teleop-mj {command} exited with {code}")

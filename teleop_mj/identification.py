@@ -10,7 +10,18 @@ Model (seed §4): ``tau dw/dt + w = k V``, rewritten linear in the parameters
 The regressor rows are ``phi(k) = [domega/dt(k), omega(k)]`` (shape (n, 2)) and the output is the voltage
 V (n,). :func:`motor_regressors` builds them from a logged position (Kalman estimates, notes §5.1) or a
 logged velocity; an optional low-pass filter is applied to V **and** to both regressors, so the linear
-relation is preserved (notes §5.2).
+relation is preserved (docs/algorithms.md §5.2).
+
+Pre-processing presets (:data:`PRESETS`, :class:`Preprocessing`):
+
+* ``consistent`` (the default): RTS smoother (zero lag) with R = the encoder's quantisation variance
+  ``step^2 / 12`` (:func:`encoder_resolution`), V and both regressors through the same zero-phase 5 Hz
+  Butterworth, and V paired as a zero-order hold (``voltage_timing="hold"``, see :func:`motor_regressors`).
+  It recovers k and tau of a motor nobody tuned it for (MuJoCo motor, k = 4.1, tau = 0.27 s: < 0.1 %;
+  exact zero-order-hold data: ~1e-4).
+* ``seed``: the seed's own (Kalman filter q = 1000, R = 1, V unfiltered, V(k) with the estimates of k). It
+  reproduces the seed's k = 15.68, tau = 1.249 on the 500 Hz master log, but the filter's ~0.5 Hz lag on
+  w and dw/dt and not on V biases it (docs/motor_identification.md).
 
 k is in [unit/s per V] (rad/s/V for the motor logs), tau in [s].
 """
@@ -27,6 +38,11 @@ from teleop_mj.errors import DivergenceError
 
 __all__ = [
     "Regressors",
+    "Preprocessing",
+    "PRESETS",
+    "DEFAULT_PRESET",
+    "VOLTAGE_TIMINGS",
+    "encoder_resolution",
     "IdentificationResult",
     "motor_regressors",
     "parameters_from_beta",
@@ -41,6 +57,83 @@ __all__ = [
 #: Batch estimators :func:`motor_regressors` accepts for position input.
 REGRESSOR_ESTIMATORS = ("kf", "kf_ss", "rts")
 
+#: How V(k) is paired with the regressors of sample k (see :func:`motor_regressors`).
+VOLTAGE_TIMINGS = ("hold", "sample")
+
+
+@dataclass(frozen=True)
+class Preprocessing:
+    """How the regressors are made from a log (the keyword arguments of :func:`motor_regressors`).
+
+    Attributes:
+        estimator: Kalman estimate of w and dw/dt from the position, one of :data:`REGRESSOR_ESTIMATORS`.
+        q: jerk noise intensity [(unit/s^3)^2].
+        r: position noise variance R [unit^2]; None: the quantisation variance ``step^2 / 12`` of the
+            logged position (:func:`encoder_resolution`).
+        p0: initial covariance scale.
+        cutoff_hz: zero-phase low-pass of V and of both regressors [Hz]; None: unfiltered.
+        filter_order: Butterworth order of that low-pass.
+        voltage_timing: ``"hold"`` or ``"sample"`` (see :func:`motor_regressors`).
+    """
+
+    estimator: str = "rts"
+    q: float = 1000.0
+    r: float | None = None
+    p0: float = 0.1
+    cutoff_hz: float | None = 5.0
+    filter_order: int = 2
+    voltage_timing: str = "hold"
+
+    def __post_init__(self) -> None:
+        if self.estimator not in REGRESSOR_ESTIMATORS:
+            raise ValueError(f"unknown estimator {self.estimator!r}; expected one of {', '.join(REGRESSOR_ESTIMATORS)}")
+        if self.voltage_timing not in VOLTAGE_TIMINGS:
+            raise ValueError(f"unknown voltage_timing {self.voltage_timing!r}; expected one of "
+                             f"{', '.join(VOLTAGE_TIMINGS)}")
+        for name in ("q", "p0", "r", "cutoff_hz"):
+            v = getattr(self, name)
+            if v is None and name in ("r", "cutoff_hz"):
+                continue
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.filter_order, int) and self.filter_order >= 1):
+            raise ValueError(f"filter_order must be an integer >= 1, got {self.filter_order!r}")
+
+    def as_kwargs(self) -> dict[str, object]:
+        """The keyword arguments of :func:`motor_regressors`."""
+        return {"estimator": self.estimator, "q": self.q, "r": self.r, "p0": self.p0,
+                "cutoff_hz": self.cutoff_hz, "filter_order": self.filter_order,
+                "voltage_timing": self.voltage_timing}
+
+
+#: Named pre-processings: ``consistent`` (the default) and the seed's (see the module docstring).
+PRESETS: dict[str, Preprocessing] = {
+    "consistent": Preprocessing(),
+    "seed": Preprocessing(estimator="kf", q=1000.0, r=1.0, p0=0.1, cutoff_hz=None, voltage_timing="sample"),
+}
+
+#: The preset ``teleop-mj identify`` uses without ``--preset``.
+DEFAULT_PRESET = "consistent"
+
+
+def encoder_resolution(position: np.ndarray) -> float:
+    """The position's quantisation step [unit]: its smallest non-zero sample-to-sample change, (n,) -> float.
+
+    Differences below 1e-12 of the largest |position| are taken as floating-point rounding, not steps. The
+    motor logs give 3.19579e-5 rad (= 2 pi / 196608). For a position that is not quantised this is only a
+    lower bound of its noise; pass R explicitly then.
+
+    Raises:
+        ValueError: the position never changes (no step to measure).
+    """
+    y = np.asarray(position, dtype=float)
+    d = np.abs(np.diff(y))
+    floor = 1e-12 * float(np.max(np.abs(y))) if y.size else 0.0
+    d = d[np.isfinite(d) & (d > floor)]
+    if d.size == 0:
+        raise ValueError("the position never changes: no quantisation step to measure")
+    return float(np.min(d))
+
 
 @dataclass(frozen=True)
 class Regressors:
@@ -52,6 +145,7 @@ class Regressors:
         phi: (n, 2) rows [domega/dt, omega].
         y: (n,) voltage [V] (filtered like phi when ``cutoff_hz`` was set).
         description: how they were made (source, estimator, filter), for reports.
+        r: the Kalman R used [unit^2] (NaN for velocity input).
     """
 
     t: np.ndarray
@@ -59,6 +153,7 @@ class Regressors:
     phi: np.ndarray
     y: np.ndarray
     description: str
+    r: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -292,25 +387,37 @@ def motor_regressors(
     voltage: np.ndarray,
     position: np.ndarray | None = None,
     velocity: np.ndarray | None = None,
-    estimator: str = "kf",
+    estimator: str = "rts",
     q: float = 1000.0,
-    r: float = 1.0,
+    r: float | None = None,
     p0: float = 0.1,
-    cutoff_hz: float | None = None,
+    cutoff_hz: float | None = 5.0,
     filter_order: int = 2,
+    voltage_timing: str = "hold",
 ) -> Regressors:
-    """Build phi = [domega/dt, omega] and y = V from logged data (notes §5.2).
+    """Build phi = [domega/dt, omega] and y = V from logged data (docs/algorithms.md §5.2).
+
+    The defaults are the ``consistent`` preset (:data:`PRESETS`); ``**PRESETS["seed"].as_kwargs()`` gives
+    the seed's pre-processing.
 
     With ``position``: omega and domega/dt are the velocity and acceleration states of the §5.1 Kalman
     ``estimator`` (``"kf"`` time-varying filter, as the seed; ``"kf_ss"``; ``"rts"`` smoother) with
-    parameters q, r, p0. With ``velocity`` (and no position): omega = velocity, domega/dt its central
-    difference (``numpy.gradient``).
+    parameters q, r, p0; ``r=None`` takes R = step^2/12, the variance of a uniform quantisation error, with
+    step = :func:`encoder_resolution` of the position. With ``velocity`` (and no position):
+    omega = velocity, domega/dt its central difference (``numpy.gradient``).
+
+    ``voltage_timing``: ``"sample"`` pairs V(k) with the regressors of sample k (the seed). ``"hold"``
+    treats V(k) as held over [t_k, t_k+1) (a zero-order hold, as a drive applies it) and pairs
+    y(k) = (V(k-1) + V(k)) / 2, the mean of V over [t_k - Ts/2, t_k + Ts/2), with the zero-lag (smoothed or
+    central-difference) regressors at t_k; y(0) = V(0). On exact zero-order-hold data the LS estimate is
+    then right to ~1e-4, where either single sample is off by about Ts/(2 tau) in tau (0.4 % at Ts = 2 ms,
+    tau = 0.27 s), the lag of a half-sample shift.
 
     ``cutoff_hz``: if set, V, omega and domega/dt all go through the same zero-phase Butterworth low-pass
     (``scipy.signal.filtfilt`` of order ``filter_order``), which keeps V = phi beta exact for the true
     signals (the filter is linear and time-invariant) while removing the noise and the steps' edges.
 
-    Caution: the Kalman estimates themselves are low-passed (about (q/r)^(1/6) rad/s), V is not; with the
+    Caution: the Kalman filter's estimates are low-passed (about (q/r)^(1/6) rad/s), V is not; with the
     seed's q = 1000, r = 1 that lag biases k upwards (see docs/motor_identification.md).
 
     Args:
@@ -319,7 +426,8 @@ def motor_regressors(
         position: (n,) angle [rad] (or any unit; k is then in unit/s/V).
         velocity: (n,) angular velocity [rad/s].
     Raises:
-        ValueError: neither or both of position/velocity, an unknown estimator, a bad cutoff.
+        ValueError: neither or both of position/velocity, an unknown estimator or timing, a bad cutoff, a
+            position that never changes with ``r=None``.
     """
     t = np.asarray(t, float)
     voltage = np.asarray(voltage, float)
@@ -327,21 +435,40 @@ def motor_regressors(
         raise ValueError("give exactly one of position and velocity")
     if t.ndim != 1 or t.size < 3:
         raise ValueError(f"t must be 1-D with at least 3 samples, got shape {t.shape}")
+    if voltage_timing not in VOLTAGE_TIMINGS:
+        raise ValueError(f"unknown voltage_timing {voltage_timing!r}; expected one of {', '.join(VOLTAGE_TIMINGS)}")
     dt = float(np.median(np.diff(t)))
     if position is not None:
         if estimator not in REGRESSOR_ESTIMATORS:
             raise ValueError(f"unknown estimator {estimator!r}; expected one of {', '.join(REGRESSOR_ESTIMATORS)}")
+        position = np.asarray(position, float)
+        r_note = ""
+        if r is None:
+            step = encoder_resolution(position)
+            r = step * step / 12.0
+            if not (math.isfinite(r) and r >= 1e-300):
+                raise ValueError(f"the position's quantisation step {step:.3g} gives R = step^2/12 = {r:.3g}, "
+                                 "out of range; pass r")
+            r_note = f" = step^2/12, step {step:.6g}"
         model = estimation.ConstantAccelerationModel(dt=dt, q=q, r=r, p0=p0)
         fn = {"kf": estimation.kalman_filter, "kf_ss": estimation.steady_state_filter,
               "rts": estimation.rts_smoother}[estimator]
-        x = fn(np.asarray(position, float), model)
+        x = fn(position, model)
         omega, domega = x[:, 1], x[:, 2]
-        desc = f"position -> {estimator} (q={q:g}, r={r:g}, p0={p0:g})"
+        desc = f"position -> {estimator} (q={q:g}, r={r:.4g}{r_note}, p0={p0:g})"
     else:
         omega = np.asarray(velocity, float)
         domega = np.gradient(omega, dt)
         desc = "velocity -> central difference"
-    y = voltage.copy()
+        r = math.nan
+    if voltage_timing == "hold":
+        # V(k) acts on [t_k, t_k+1): its mean over [t_k - Ts/2, t_k + Ts/2) matches the zero-lag estimates at t_k
+        y = voltage.copy()
+        y[1:] = 0.5 * (voltage[1:] + voltage[:-1])
+        desc += "; V as a zero-order hold, (V(k-1)+V(k))/2"
+    else:
+        y = voltage.copy()
+        desc += "; V(k)"
     if cutoff_hz is not None:
         nyquist = 0.5 / dt
         if not (0.0 < cutoff_hz < nyquist):
@@ -349,7 +476,7 @@ def motor_regressors(
         b, a = scipy.signal.butter(filter_order, cutoff_hz, fs=1.0 / dt)
         omega, domega, y = (scipy.signal.filtfilt(b, a, s) for s in (omega, domega, y))
         desc += f"; V and regressors zero-phase Butterworth({filter_order}) at {cutoff_hz:g} Hz"
-    return Regressors(t=t, dt=dt, phi=np.column_stack([domega, omega]), y=y, description=desc)
+    return Regressors(t=t, dt=dt, phi=np.column_stack([domega, omega]), y=y, description=desc, r=float(r))
 
 
 def simulate_motor_velocity(*, k: float, tau: float, voltage: np.ndarray, dt: float, omega0: float = 0.0) -> np.ndarray:

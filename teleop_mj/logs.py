@@ -19,17 +19,31 @@ sample where any of them is non-zero. ``drop_leading_zeros=False`` keeps them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import warnings
+import zipfile
+import zlib
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from teleop_mj.errors import InputError
 
-__all__ = ["SignalTable", "Signals", "read_table", "select_signals", "resolve_columns", "MIN_SAMPLES"]
+__all__ = ["SignalTable", "Signals", "read_table", "select_signals", "resolve_columns", "MIN_SAMPLES", "DT_RANGE",
+           "MAX_ABS"]
 
 #: Fewest samples :func:`select_signals` accepts by default.
 MIN_SAMPLES = 10
+
+#: Sample times [s] :func:`select_signals` accepts by default: outside, the time column is not in seconds
+#: (or is corrupt), and the estimators' T_s^3 ... T_s^5 terms would underflow or overflow.
+DT_RANGE = (1e-9, 1e6)
+
+#: Largest |value| :func:`select_signals` accepts by default: beyond it squares (variances, RMS) overflow.
+MAX_ABS = 1e150
+
+#: ``numpy`` dtype kinds read as numbers (bool, signed and unsigned integers, floats).
+_NUMERIC_KINDS = "biuf"
 
 
 @dataclass(frozen=True)
@@ -39,10 +53,13 @@ class SignalTable:
     Attributes:
         source: the file path, for messages.
         columns: name -> (n,) float array; every column has the same length.
+        unusable: name -> why it cannot be used (a ``.npz`` array that is not real numbers: text, complex,
+            dates); asking for it is an InputError, leaving it unused is fine.
     """
 
     source: str
     columns: dict[str, np.ndarray]
+    unusable: dict[str, str] = field(default_factory=dict)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -50,6 +67,8 @@ class SignalTable:
 
     def column(self, name: str) -> np.ndarray:
         """Return column ``name``; InputError naming the file, the column and the available names if absent."""
+        if name in self.unusable:
+            raise InputError(f"{self.source}: column {name!r} is not numeric ({self.unusable[name]})")
         if name not in self.columns:
             raise InputError(f"{self.source}: no column {name!r} (available: {', '.join(self.names)})")
         return self.columns[name]
@@ -79,13 +98,28 @@ class Signals:
     dropped_rows: int
 
 
-def _read_npz(path: Path) -> dict[str, np.ndarray]:
+def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """1-D real arrays of an ``.npz``, and the 1-D arrays that are not real numbers (name -> dtype)."""
+    with path.open("rb") as fh:
+        magic = fh.read(4)
+    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):  # np.load would try to unpickle anything else
+        raise InputError(f"{path}: cannot read (not an .npz archive: it does not start like a zip file)")
+    columns: dict[str, np.ndarray] = {}
+    unusable: dict[str, str] = {}
     with np.load(path, allow_pickle=False) as data:
-        return {k: np.asarray(data[k]) for k in data.files if np.asarray(data[k]).ndim == 1}
+        for k in data.files:
+            arr = np.asarray(data[k])
+            if arr.ndim != 1:
+                continue
+            if arr.dtype.kind in _NUMERIC_KINDS:
+                columns[k] = arr
+            else:
+                unusable[k] = f"{arr.dtype}, not real numbers"
+    return columns, unusable
 
 
 def _read_text(path: Path, *, delimiter: str | None) -> dict[str, np.ndarray]:
-    with path.open("r", encoding="utf-8", errors="strict") as fh:
+    with path.open("r", encoding="utf-8-sig", errors="strict") as fh:  # -sig: a leading BOM is not a name
         header = fh.readline()
         if not header.strip():
             raise InputError(f"{path}: empty file or empty header line")
@@ -94,7 +128,9 @@ def _read_text(path: Path, *, delimiter: str | None) -> dict[str, np.ndarray]:
         if any(not n for n in names) or len(set(names)) != len(names):
             raise InputError(f"{path}: bad header {header!r} (empty or repeated column names)")
         try:
-            values = np.loadtxt(fh, delimiter=delimiter, ndmin=2, dtype=float)
+            with warnings.catch_warnings():  # "input contained no data": reported below as too few samples
+                warnings.simplefilter("ignore", UserWarning)
+                values = np.loadtxt(fh, delimiter=delimiter, ndmin=2, dtype=float)
         except ValueError as exc:  # a non-numeric cell or a ragged row
             raise InputError(f"{path}: cannot parse numbers ({str(exc).splitlines()[0]})") from None
     if values.size == 0:
@@ -111,22 +147,26 @@ def read_table(path: str | Path) -> SignalTable:
         InputError: the file is missing or unreadable, or its columns have different lengths.
     """
     p = Path(path)
+    unusable: dict[str, str] = {}
     try:
         if p.suffix.lower() == ".npz":
-            columns = _read_npz(p)
+            columns, unusable = _read_npz(p)
         else:
             columns = _read_text(p, delimiter="," if p.suffix.lower() == ".csv" else None)
     except InputError:
         raise
+    except (zipfile.BadZipFile, zlib.error) as exc:  # a truncated or corrupt .npz
+        raise InputError(f"{p}: cannot read (truncated or corrupt .npz: {str(exc).splitlines()[0]})") from None
     except (OSError, UnicodeDecodeError, ValueError, EOFError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(f"{p}: cannot read ({reason})") from None
     lengths = {len(v) for v in columns.values()}
     if not columns:
-        raise InputError(f"{p}: no 1-D columns")
+        raise InputError(f"{p}: no 1-D numeric columns" + (f" ({', '.join(unusable)} are not numbers)" if unusable else ""))
     if len(lengths) != 1:
         raise InputError(f"{p}: columns have different lengths {sorted(lengths)}")
-    return SignalTable(source=str(p), columns={k: np.asarray(v, dtype=float) for k, v in columns.items()})
+    return SignalTable(source=str(p), columns={k: np.asarray(v, dtype=float) for k, v in columns.items()},
+                       unusable=unusable)
 
 
 def select_signals(
@@ -140,6 +180,8 @@ def select_signals(
     drop_leading_zeros: bool = True,
     min_samples: int = MIN_SAMPLES,
     uniform_rtol: float = 1e-3,
+    dt_range: tuple[float, float] = DT_RANGE,
+    max_abs: float = MAX_ABS,
 ) -> Signals:
     """Pick columns by name, drop leading zero rows, and validate.
 
@@ -150,10 +192,13 @@ def select_signals(
         drop_leading_zeros: drop the leading rows where all selected non-time columns are exactly 0.
         min_samples: fewest samples accepted (after dropping).
         uniform_rtol: largest accepted |dt_k - dt| / dt; the estimators assume a fixed sample time.
+        dt_range: (lowest, highest) accepted sample time [s] (:data:`DT_RANGE`).
+        max_abs: largest accepted |value| of a signal column (:data:`MAX_ABS`).
 
     Raises:
-        InputError: a missing column, NaN/inf, fewer than ``min_samples`` samples, non-increasing or
-            non-uniform time. The message names the file and the column.
+        InputError: a missing or non-numeric column, NaN/inf, fewer than ``min_samples`` samples,
+            non-increasing or non-uniform time, a sample time outside ``dt_range``, a value beyond ``max_abs``. The message names the
+            file and the column.
     """
     src = table.source
     roles = {"position": position, "velocity": velocity, "acceleration": acceleration, "voltage": voltage}
@@ -167,6 +212,10 @@ def select_signals(
         if bad.size:
             name = time if role == "time" else chosen[role]
             raise InputError(f"{src}: column {name!r} has NaN/inf at row {int(bad[0])}")
+    for role, arr in data.items():
+        if arr.size and float(np.max(np.abs(arr))) > max_abs:
+            raise InputError(f"{src}: column {chosen[role]!r} has values up to {float(np.max(np.abs(arr))):.3g}, "
+                             f"beyond {max_abs:g} (their squares overflow)")
     start = 0
     if drop_leading_zeros and t.size:
         nonzero = np.any(np.column_stack(list(data.values())) != 0.0, axis=1)
@@ -182,6 +231,9 @@ def select_signals(
         i = int(bad[0]) + start
         raise InputError(f"{src}: column {time!r} is not strictly increasing at row {i + 1}")
     dt = float(np.median(dts))
+    if not (math.isfinite(dt) and dt_range[0] <= dt <= dt_range[1]):
+        raise InputError(f"{src}: column {time!r} gives sample time {dt:.6g} s, outside [{dt_range[0]:g}, "
+                         f"{dt_range[1]:g}] s (is it in seconds?)")
     worst = int(np.argmax(np.abs(dts - dt)))
     if abs(dts[worst] - dt) > uniform_rtol * dt:
         raise InputError(
@@ -241,7 +293,7 @@ def resolve_columns(
     for given in (time, position, velocity, acceleration, voltage):
         if given is not None:
             table.column(given)  # a name the user gave must exist
-    names = set(table.names)
+    names = set(table.names) | set(table.unusable)  # a default found but not numeric is reported as such
     if time is None:
         time = next((n for n in _TIME_NAMES if n in names), None)
         if time is None:

@@ -83,8 +83,8 @@ def test_least_squares_recovers_motor_parameters_within_one_percent(motor_run: d
 
 def test_seed_default_kalman_tuning_biases_the_estimate(motor_run: dm.MotorRecording) -> None:
     # q = 1000, r = 1 low-passes omega and domega (~0.5 Hz) but not V: a documented pitfall, not a feature
-    reg = idf.motor_regressors(t=motor_run.t, voltage=motor_run.voltage, position=motor_run.position,
-                               estimator="kf_ss")
+    seed = {**idf.PRESETS["seed"].as_kwargs(), "estimator": "kf_ss"}
+    reg = idf.motor_regressors(t=motor_run.t, voltage=motor_run.voltage, position=motor_run.position, **seed)
     ls = idf.least_squares(reg.phi, reg.y)
     assert abs(ls.k / TRUE.k - 1.0) > 0.2
 
@@ -198,8 +198,10 @@ def test_regressors_need_exactly_one_source() -> None:
 def test_regressor_filter_is_applied_to_voltage_too() -> None:
     rec = dm.simulate_dc_motor(dm.prbs(4000, dt=DT, amplitude=1.0, min_hold_s=0.2,
                                        rng=np.random.default_rng(8)), dt=DT, counts_per_rev=None)
-    raw = idf.motor_regressors(t=rec.t, voltage=rec.voltage, velocity=rec.velocity)
-    filt = idf.motor_regressors(t=rec.t, voltage=rec.voltage, velocity=rec.velocity, cutoff_hz=3.0)
+    raw = idf.motor_regressors(t=rec.t, voltage=rec.voltage, velocity=rec.velocity, cutoff_hz=None,
+                               voltage_timing="sample")
+    filt = idf.motor_regressors(t=rec.t, voltage=rec.voltage, velocity=rec.velocity, cutoff_hz=3.0,
+                                voltage_timing="sample")
     assert not np.allclose(raw.y, filt.y)
     # the same linear filter on both sides keeps the relation (the residual error, ~1 %, is the central
     # difference at the PRBS edges, present without the filter too) ...

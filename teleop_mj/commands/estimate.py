@@ -23,7 +23,7 @@ import numpy as np
 
 from teleop_mj import estimation, logs
 from teleop_mj.outputs import default_out, staged
-from teleop_mj.errors import ConfigError
+from teleop_mj.errors import ConfigError, InputError
 
 __all__ = ["register", "run", "ESTIMATOR_NAMES", "compute_estimates", "write_rrd", "position_unit",
            "plotting_available"]
@@ -161,8 +161,16 @@ def run(args: argparse.Namespace) -> int:
     sig = logs.select_signals(table, time=cols["time"], position=cols["position"], velocity=cols["velocity"],
                               acceleration=cols["acceleration"], drop_leading_zeros=not args.keep_leading_zeros)
     model = _model(args, sig.dt)
-    est = compute_estimates(sig.position, model, cutoff_hz=args.cutoff)
-    ss = estimation.steady_state_gain(model)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # reported below as non-finite estimates
+            est = compute_estimates(sig.position, model, cutoff_hz=args.cutoff)
+            ss = estimation.steady_state_gain(model)
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:  # numerically degenerate input
+        raise InputError(f"{args.input}: cannot estimate ({str(exc).splitlines()[0]})") from None
+    bad = [name for name, x in est.items() if not np.all(np.isfinite(x))]
+    if bad:
+        raise InputError(f"{args.input}: the {', '.join(bad)} estimates are not finite (position values up to "
+                         f"{float(np.max(np.abs(sig.position))):.3g} overflow)")
 
     header = ["t"] + [f"{n}_{s}" for n in ESTIMATOR_NAMES for s in _STATES]
     table_out = np.column_stack([sig.t] + [est[n] for n in ESTIMATOR_NAMES])

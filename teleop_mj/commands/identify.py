@@ -1,13 +1,24 @@
 """``teleop-mj identify INPUT``: DC-motor k and tau by LS, RLS and the gradient law (notes §5.2, seed §4).
 
 Model V = (tau/k) dw/dt + (1/k) w. The regressors come from the §5.1 Kalman estimates of the logged
-position (``--estimator``, default ``kf`` as the seed), or from a logged velocity when ``--velocity`` is
-given without ``--position``. ``--cutoff HZ`` low-passes V and the regressors alike (zero phase).
+position, or from a logged velocity when ``--velocity`` is given without ``--position``. The pre-processing
+is a preset (:data:`teleop_mj.identification.PRESETS`, docs/algorithms.md §5.2):
 
-Prints a table and writes ``identification.json`` into ``--out DIR`` (default ``runs/<input stem>/``) with,
-for each of ``ls``, ``rls``, ``adaptive``: ``k``, ``tau``, ``beta``, ``r2`` and ``nrmse`` of V (fit quality),
-plus ``diverged``, ``reason``, ``max_step_gain`` and ``violations`` for ``adaptive``, and ``rls_forgetting``:
-RLS again with the forgetting factor ``--forgetting`` (default 0.999).
+* ``--preset consistent`` (the default): RTS smoother with R = the encoder's quantisation variance
+  step^2/12, the same zero-phase 5 Hz low-pass on V and on both regressors, V paired as a zero-order hold;
+* ``--preset seed``: the seed's Kalman filter q = 1000, R = 1, V unfiltered (reproduces k = 15.68,
+  tau = 1.249 on the 500 Hz master log, and is biased, docs/motor_identification.md).
+
+``--estimator``, ``--q``, ``--r``, ``--p0``, ``--cutoff`` (``none``: unfiltered) and ``--voltage-timing``
+override single fields of the preset.
+
+Prints a table and writes ``identification.json`` into ``--out DIR`` (default ``runs/<input stem>/``) with
+``preset`` and ``preprocessing`` (the fields used, R included), for each of ``ls``, ``rls``, ``adaptive``:
+``k``, ``tau``, ``beta``, ``r2`` and ``nrmse`` of V (fit quality) and ``valid``, plus ``diverged``,
+``reason``, ``max_step_gain`` and ``violations`` for ``adaptive``, and ``rls_forgetting``: RLS again with
+the forgetting factor ``--forgetting`` (default 0.999). A method is not ``valid`` when k <= 0, tau <= 0,
+R^2 < 0.9 (:data:`MIN_R2`), a value is not finite or the gradient law diverged; each such finding is a line
+of ``warnings`` and is printed on stderr. A voltage that never changes is an input error (no excitation).
 
 ``--plot`` also writes the seed's figures 10-13 as PNGs (:mod:`teleop_mj.estimation_plots`):
 ``fig10_ls_fit.png`` (V measured vs ls prediction, and w vs the ls model's response to V),
@@ -18,8 +29,10 @@ reference lines (e.g. the seed's ``15.226487 1.212946``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +42,10 @@ from teleop_mj import logs
 from teleop_mj.outputs import default_out, staged
 from teleop_mj.errors import ConfigError, InputError
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "MIN_R2", "fit_warnings"]
+
+#: Below this R^2 of V a fit is flagged (``valid`` false, a warning).
+MIN_R2 = 0.9
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,13 +59,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--position", help="position column (default: first of position, x_m, M_POS)")
     p.add_argument("--velocity", help="velocity column; used as the source only without --position")
     p.add_argument("--voltage", help="voltage column (default: the position's companion, e.g. M_POS -> M_VOLT)")
-    p.add_argument("--estimator", choices=idf.REGRESSOR_ESTIMATORS, default="kf",
-                   help="Kalman estimate used for w and dw/dt (default kf, as the seed)")
-    p.add_argument("--q", type=float, default=1000.0, help="Kalman jerk noise intensity (default 1000)")
-    p.add_argument("--r", type=float, default=1.0, help="Kalman measurement noise variance (default 1)")
-    p.add_argument("--p0", type=float, default=0.1, help="Kalman initial covariance scale (default 0.1)")
-    p.add_argument("--cutoff", type=float, default=None,
-                   help="zero-phase low-pass [Hz] applied to V and the regressors alike (default none)")
+    p.add_argument("--preset", choices=tuple(idf.PRESETS), default=idf.DEFAULT_PRESET,
+                   help="pre-processing: consistent (default; RTS, R from the quantisation, 5 Hz on V and "
+                        "regressors) or seed (Kalman filter q=1000 R=1, V unfiltered)")
+    p.add_argument("--estimator", choices=idf.REGRESSOR_ESTIMATORS, default=None,
+                   help="Kalman estimate used for w and dw/dt (default: the preset's, rts or kf)")
+    p.add_argument("--q", type=float, default=None, help="Kalman jerk noise intensity (default: the preset's, 1000)")
+    p.add_argument("--r", type=float, default=None,
+                   help="Kalman measurement noise variance (default: the preset's; consistent: the position's "
+                        "quantisation step^2/12; seed: 1)")
+    p.add_argument("--p0", type=float, default=None, help="Kalman initial covariance scale (default: the preset's, 0.1)")
+    p.add_argument("--cutoff", type=_cutoff, default=None, metavar="HZ|none",
+                   help="zero-phase low-pass [Hz] applied to V and the regressors alike, or none "
+                        "(default: the preset's; consistent 5, seed none)")
+    p.add_argument("--voltage-timing", choices=idf.VOLTAGE_TIMINGS, default=None,
+                   help="hold: V(k) held over [t_k, t_k+1), paired as (V(k-1)+V(k))/2; sample: V(k) as is "
+                        "(default: the preset's; consistent hold, seed sample)")
     p.add_argument("--lam", type=float, default=1.0, help="RLS forgetting factor, 0 < lam <= 1 (default 1)")
     p.add_argument("--delta", type=float, default=1e3, help="RLS initial covariance P0 = delta I (default 1e3)")
     p.add_argument("--gain", type=float, default=None,
@@ -70,6 +95,55 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+_NO_CUTOFF = "none"
+
+
+def _cutoff(text: str) -> float | str:
+    """``--cutoff``: a number [Hz] or ``none`` (checked with the other options in :func:`_check_options`)."""
+    if text.strip().lower() == _NO_CUTOFF:
+        return _NO_CUTOFF
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number [Hz] or none, got {text!r}") from None
+
+
+def preprocessing(args: argparse.Namespace) -> idf.Preprocessing:
+    """The preset of ``--preset`` with the fields given on the command line replaced."""
+    base = idf.PRESETS[args.preset]
+    changes: dict[str, object] = {}
+    for name in ("estimator", "q", "r", "p0"):
+        if getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    if args.cutoff is not None:
+        changes["cutoff_hz"] = None if args.cutoff == _NO_CUTOFF else args.cutoff
+    if args.voltage_timing is not None:
+        changes["voltage_timing"] = args.voltage_timing
+    return dataclasses.replace(base, **changes)  # type: ignore[arg-type]
+
+
+def fit_warnings(name: str, res: idf.IdentificationResult, *, min_r2: float = MIN_R2) -> list[str]:
+    """Why the estimate of method ``name`` is not to be trusted (empty: ``valid``).
+
+    Flags k <= 0 or tau <= 0 (not a stable first-order motor with the sign of the data), R^2 of V below
+    ``min_r2`` (the model explains V poorly), a value that is not finite, and a diverged gradient law.
+    """
+    found = []
+    if res.diverged:
+        found.append(f"{name}: the gradient law diverged ({res.reason})")
+    if not (math.isfinite(res.k) and math.isfinite(res.tau)):
+        if not res.diverged:
+            found.append(f"{name}: k or tau is not finite")
+        return found
+    if res.k <= 0.0:
+        found.append(f"{name}: k = {res.k:.4g} <= 0")
+    if res.tau <= 0.0:
+        found.append(f"{name}: tau = {res.tau:.4g} s <= 0")
+    if not (math.isfinite(res.r2) and res.r2 >= min_r2):
+        found.append(f"{name}: R^2 of V = {res.r2:.3f} < {min_r2:g} (the first-order model explains the voltage poorly)")
+    return found
+
+
 def _check_options(args: argparse.Namespace) -> None:
     if not (0.0 < args.lam <= 1.0):
         raise ConfigError(f"--lam must be in (0, 1], got {args.lam!r}")
@@ -77,13 +151,13 @@ def _check_options(args: argparse.Namespace) -> None:
         raise ConfigError(f"--forgetting must be in (0, 1), got {args.forgetting!r}")
     if args.reference is not None and not all(math.isfinite(v) and v > 0.0 for v in args.reference):
         raise ConfigError(f"--reference K TAU must be finite numbers > 0, got {args.reference!r}")
-    for name in ("q", "r", "p0", "delta"):
+    for name in ("delta",):
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0.0):
             raise ConfigError(f"--{name} must be a finite number > 0, got {v!r}")
-    for name in ("gain", "cutoff", "gain_fraction"):
+    for name in ("gain", "cutoff", "gain_fraction", "q", "r", "p0"):
         v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and v > 0.0):
+        if v is not None and v != _NO_CUTOFF and not (math.isfinite(v) and v > 0.0):
             raise ConfigError(f"--{name.replace('_', '-')} must be a finite number > 0, got {v!r}")
 
 
@@ -102,8 +176,28 @@ def _write_plots(tmp: Path, args: argparse.Namespace, sig: logs.Signals, reg: id
         normalized=args.normalized, reference=reference, velocity_unit=f"{unit}/s", subtitle=subtitle)
 
 
+def _check_signals(source: str, sig: logs.Signals) -> None:
+    """Input errors found before any work: no motion, no excitation."""
+    moving = sig.position if sig.position is not None else sig.velocity
+    if sig.velocity is not None and sig.position is None:
+        still = not np.any(moving != 0.0)
+    else:
+        still = float(np.ptp(moving)) == 0.0
+    if still:
+        raise InputError(f"{source}: the motor does not move (column {sig.names.get('position') or sig.names.get('velocity')!r} "
+                         "is constant): nothing to identify")
+    volts = sig.voltage
+    if float(np.ptp(volts)) <= 1e-12 * max(1.0, float(np.max(np.abs(volts)))):
+        raise InputError(f"{source}: no excitation: column {sig.names['voltage']!r} is constant "
+                         f"({float(volts[0]):g} V), so k and tau cannot be told apart")
+
+
 def run(args: argparse.Namespace) -> int:
     _check_options(args)
+    try:
+        pre = preprocessing(args)
+    except ValueError as exc:
+        raise ConfigError(f"--preset {args.preset}: {exc}") from None
     if args.plot:
         from teleop_mj.commands.estimate import plotting_available
 
@@ -123,13 +217,21 @@ def run(args: argparse.Namespace) -> int:
         voltage=cols["voltage"],
         drop_leading_zeros=not args.keep_leading_zeros,
     )
-    if args.cutoff is not None and args.cutoff >= 0.5 / sig.dt:
-        raise ConfigError(f"--cutoff {args.cutoff:g} Hz is not below the Nyquist frequency {0.5 / sig.dt:g} Hz")
-    reg = idf.motor_regressors(
-        t=sig.t, voltage=sig.voltage, position=sig.position, velocity=sig.velocity,
-        estimator=args.estimator, q=args.q, r=args.r, p0=args.p0, cutoff_hz=args.cutoff,
-    )
-    if not np.all(np.isfinite(reg.phi)) or np.max(np.abs(reg.phi)) < 1e-12:
+    if pre.cutoff_hz is not None and pre.cutoff_hz >= 0.5 / sig.dt:
+        raise ConfigError(f"--cutoff {pre.cutoff_hz:g} Hz is not below the Nyquist frequency {0.5 / sig.dt:g} Hz"
+                          + ("" if args.cutoff is not None else f" (preset {args.preset}; pass --cutoff)"))
+    _check_signals(str(args.input), sig)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # reported below as non-finite regressors
+            reg = idf.motor_regressors(t=sig.t, voltage=sig.voltage, position=sig.position,
+                                       velocity=sig.velocity, **pre.as_kwargs())
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:  # numerically degenerate input
+        raise InputError(f"{args.input}: cannot estimate the regressors ({str(exc).splitlines()[0]})") from None
+    if not np.all(np.isfinite(reg.phi)) or not np.all(np.isfinite(reg.y)):
+        source = sig.position if sig.position is not None else sig.velocity
+        raise InputError(f"{args.input}: the regressors are not finite ({sig.names.get('position') or sig.names['velocity']} "
+                         f"values up to {float(np.max(np.abs(source))):.3g} overflow)")
+    if np.max(np.abs(reg.phi)) < 1e-12:
         raise InputError(f"{args.input}: the motor does not move (velocity and acceleration regressors are all "
                          "zero): nothing to identify")
     bound = idf.gradient_gain_bound(reg.phi, dt=reg.dt, normalized=args.normalized)
@@ -140,17 +242,25 @@ def run(args: argparse.Namespace) -> int:
         "adaptive": idf.gradient_adaptive(reg.phi, reg.y, gain=gain, dt=reg.dt, normalized=args.normalized),
         "rls_forgetting": idf.recursive_least_squares(reg.phi, reg.y, lam=args.forgetting, delta=args.delta),
     }
+    warnings: list[str] = []
     report: dict[str, object] = {
         "input": str(args.input),
         "columns": sig.names,
         "samples": int(sig.t.size),
         "dropped_leading_rows": sig.dropped_rows,
         "dt": sig.dt,
+        "preset": args.preset,
+        "preprocessing": {**dataclasses.asdict(pre), "r": None if not math.isfinite(reg.r) else reg.r,
+                          "r_from_quantisation": pre.r is None and sig.position is not None},
         "regressors": reg.description,
         "model": "V = (tau/k) dw/dt + (1/k) w, beta = [tau/k, 1/k]",
+        "min_r2": MIN_R2,
     }
     for name, res in results.items():
-        report[name] = res.summary()
+        found = fit_warnings(name, res)
+        warnings += found
+        report[name] = {**res.summary(), "valid": not found}
+    report["warnings"] = warnings
     report["rls"].update(lam=args.lam, delta=args.delta)  # type: ignore[union-attr]
     report["rls_forgetting"].update(lam=args.forgetting, delta=args.delta)  # type: ignore[union-attr]
     report["adaptive"].update(gain=gain, normalized=args.normalized,  # type: ignore[union-attr]
@@ -163,12 +273,16 @@ def run(args: argparse.Namespace) -> int:
         if args.plot:
             pngs = [p.name for p in _write_plots(tmp, args, sig, reg, results, gain=gain, bound=bound)]
 
-    print(f"identify: {sig.t.size} samples, dt={sig.dt:g} s, {reg.description}")
+    print(f"identify: {sig.t.size} samples, dt={sig.dt:g} s, preset {args.preset}: {reg.description}")
     print(f"  {'method':14s} {'k':>12s} {'tau [s]':>12s} {'R^2':>9s} {'NRMSE':>9s}  note")
     for name, res in results.items():
         note = ("DIVERGED: " + res.reason) if res.diverged else ""
         if name == "adaptive":
             note = f"g={gain:.4g} " + note
+        if not report[name]["valid"] and not res.diverged:  # type: ignore[index]
+            note = (note + " not valid, see warnings").strip()
         print(f"  {name:14s} {res.k:12.6g} {res.tau:12.6g} {res.r2:9.4f} {res.nrmse:9.4f}  {note}".rstrip())
     print(f"wrote {out}/identification.json" + "".join(f", {p}" for p in pngs))
+    for line in warnings:
+        print(f"teleop-mj: warning: {line}", file=sys.stderr)
     return 0

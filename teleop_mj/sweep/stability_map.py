@@ -37,28 +37,59 @@ class MapData:
 
 
 def read_results(sweep_dir: Path) -> tuple[list[str], list[dict[str, Any]], dict]:
-    """The parameter columns, the rows (cells parsed) and the manifest of a sweep directory."""
+    """The parameter columns, the rows (cells parsed) and the manifest of a sweep directory.
+
+    A truncated last line (a killed sweep) is dropped; any other malformed content is an input error.
+
+    Raises:
+        InputError: no ``results.csv``; a file that is not UTF-8 CSV text with a ``stable`` column and
+            distinct column names; a malformed row before the last; no complete row; a ``sweep.json`` that
+            is not a JSON object.
+    """
     sweep_dir = Path(sweep_dir)
     file = sweep_dir / RESULTS
     if not file.is_file():
         raise InputError(f"{file}: no such file (run teleop-mj sweep first)")
-    with open(file, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None or "stable" not in header:
-            raise InputError(f"{file}: not a sweep results table (no stable column)")
-        rows = [{h: parse_cell(c) for h, c in zip(header, cells)} for cells in reader if len(cells) == len(header)]
+    try:
+        with open(file, newline="", encoding="utf-8") as fh:
+            lines = list(csv.reader(fh))
+    except (UnicodeDecodeError, csv.Error) as exc:  # random bytes, NUL characters
+        raise InputError(f"{file}: not a sweep results table ({str(exc).splitlines()[0]})") from None
+    except OSError as exc:
+        raise InputError(f"{file}: cannot read ({exc.strerror or exc})") from None
+    header = lines[0] if lines else None
+    if header is None or "stable" not in header:
+        raise InputError(f"{file}: not a sweep results table (no stable column)")
+    if len(set(header)) != len(header) or not all(header):
+        raise InputError(f"{file}: not a sweep results table (empty or repeated column names)")
+    body = lines[1:]
+    for number, cells in enumerate(body[:-1], start=2):
+        if len(cells) != len(header):
+            raise InputError(f"{file}: line {number} has {len(cells)} cells, the header {len(header)}")
+    rows = [{h: parse_cell(c) for h, c in zip(header, cells)} for cells in body if len(cells) == len(header)]
+    if not rows:
+        raise InputError(f"{file}: no complete row (no point has finished yet)")
     params = header[: header.index(OUTCOME_COLUMNS[0])]
     manifest_file = sweep_dir / MANIFEST
-    manifest = json.loads(manifest_file.read_text()) if manifest_file.exists() else {}
+    manifest: Any = {}
+    if manifest_file.exists():
+        try:
+            manifest = json.loads(manifest_file.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise InputError(f"{manifest_file}: not a sweep manifest ({str(exc).splitlines()[0]})") from None
+        if not isinstance(manifest, dict):
+            raise InputError(f"{manifest_file}: not a sweep manifest (not a JSON object)")
     return params, rows, manifest
 
 
 def _numeric(key: str, values: list[Any]) -> np.ndarray:
     try:
-        return np.array(sorted({float(v) for v in values}), dtype=float)
+        out = np.array(sorted({float(v) for v in values}), dtype=float)
     except (TypeError, ValueError):
         raise InputError(f"--x/--y {key}: values are not numbers") from None
+    if not np.all(np.isfinite(out)):
+        raise InputError(f"--x/--y {key}: values are not finite numbers ({', '.join(f'{v:g}' for v in out if not np.isfinite(v))})")
+    return out
 
 
 def map_data(
@@ -110,7 +141,8 @@ def map_data(
     xs = _numeric(x, [r[x] for r in rows])
     ys = _numeric(y, [r[y] for r in rows])
     if panel_key is None:
-        arch = (manifest.get("base", {}).get("architecture") or {})
+        base = manifest.get("base", {})
+        arch = (base.get("architecture") if isinstance(base, dict) else None) or {}
         arch = arch.get("type", "") if isinstance(arch, dict) else arch
         groups = {str(arch or Path(sweep_dir).name): rows}
     else:
