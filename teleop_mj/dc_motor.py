@@ -8,9 +8,9 @@ a ``motor`` actuator of gear G with ctrl = V [V]:
     J\\dot\\omega + b\\,\\omega = G V \\iff \\tau\\dot\\omega + \\omega = k V,\\qquad \\tau = J/b,\\ k = G/b
 
 (seed §4 model). :func:`load_dc_motor` picks b (``damping``) and sets J = tau b and G = k b through
-``mujoco.MjSpec``. MuJoCo's Euler integrator treats joint damping implicitly, so one step of size h gives
-w+ = (w + h G V / J) / (1 + h b / J): a discrete pole 1/(1 + h/tau) instead of exp(-h/tau), a relative
-difference of about (h/tau)^2 / 2 (4e-7 at h = 1 ms, tau = 1.2 s).
+``mujoco.MjSpec``. The model integrates with RK4: V is held over each step, so the samples are the continuous
+motor's under a zero-order hold, w(i+1) = a w(i) + k (1 - a) V(i) with a = exp(-h/tau), to ~1e-10 (Euler, implicit
+in damping and semi-implicit in position, is off by ~h/tau: 0.4 % at h = 2 ms, tau = 0.27 s).
 
 The encoder reads ``round((theta + n) / res) * res`` with Gaussian noise n ~ N(0, noise_std^2) from a seeded
 ``numpy.random.Generator`` and resolution ``res = 2 pi / counts_per_rev`` (the motor logs step by
@@ -79,7 +79,8 @@ class MotorRecording:
         t: (n,) [s].
         position: (n,) encoder reading [rad] (quantised, noisy).
         velocity: (n,) true angular velocity [rad/s].
-        acceleration: (n,) true angular acceleration [rad/s^2] under V(i) (from MuJoCo's qacc).
+        acceleration: (n,) true angular acceleration [rad/s^2] at t_i under V(i) (MuJoCo's qacc, right-hand
+            derivative).
         voltage: (n,) applied V(i), held over [t_i, t_i + dt) [V].
         true_position: (n,) noiseless angle [rad].
         parameters: the motor constants used.
@@ -176,8 +177,9 @@ def simulate_dc_motor(
         theta[i] = data.qpos[0]
         omega[i] = data.qvel[0]
         data.ctrl[0] = v[i]
+        mujoco.mj_forward(model, data)
+        acc[i] = data.qacc[0]  # at (theta_i, w_i, V_i); after an RK4 step qacc holds a later stage's
         mujoco.mj_step(model, data)
-        acc[i] = data.qacc[0]  # acceleration computed at (theta_i, w_i, V_i) during this step
     measured = theta + (rng.normal(0.0, noise_std, n) if noise_std > 0.0 else 0.0)
     if counts_per_rev is not None:
         res = 2.0 * math.pi / counts_per_rev

@@ -74,6 +74,8 @@ class Preprocessing:
         cutoff_hz: zero-phase low-pass of V and of both regressors [Hz]; None: unfiltered.
         filter_order: Butterworth order of that low-pass.
         voltage_timing: ``"hold"`` or ``"sample"`` (see :func:`motor_regressors`).
+        trim_cycles: with a low-pass, drop ``trim_cycles / cutoff_hz`` seconds at each end (the start-up
+            transients of the filter and of the smoother); 0 keeps every sample.
     """
 
     estimator: str = "rts"
@@ -83,6 +85,7 @@ class Preprocessing:
     cutoff_hz: float | None = 5.0
     filter_order: int = 2
     voltage_timing: str = "hold"
+    trim_cycles: float = 2.5
 
     def __post_init__(self) -> None:
         if self.estimator not in REGRESSOR_ESTIMATORS:
@@ -98,18 +101,21 @@ class Preprocessing:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if not (isinstance(self.filter_order, int) and self.filter_order >= 1):
             raise ValueError(f"filter_order must be an integer >= 1, got {self.filter_order!r}")
+        if not (math.isfinite(self.trim_cycles) and self.trim_cycles >= 0.0):
+            raise ValueError(f"trim_cycles must be a finite number >= 0, got {self.trim_cycles!r}")
 
     def as_kwargs(self) -> dict[str, object]:
         """The keyword arguments of :func:`motor_regressors`."""
         return {"estimator": self.estimator, "q": self.q, "r": self.r, "p0": self.p0,
                 "cutoff_hz": self.cutoff_hz, "filter_order": self.filter_order,
-                "voltage_timing": self.voltage_timing}
+                "voltage_timing": self.voltage_timing, "trim_cycles": self.trim_cycles}
 
 
 #: Named pre-processings: ``consistent`` (the default) and the seed's (see the module docstring).
 PRESETS: dict[str, Preprocessing] = {
     "consistent": Preprocessing(),
-    "seed": Preprocessing(estimator="kf", q=1000.0, r=1.0, p0=0.1, cutoff_hz=None, voltage_timing="sample"),
+    "seed": Preprocessing(estimator="kf", q=1000.0, r=1.0, p0=0.1, cutoff_hz=None, voltage_timing="sample",
+                          trim_cycles=0.0),
 }
 
 #: The preset ``teleop-mj identify`` uses without ``--preset``.
@@ -146,6 +152,7 @@ class Regressors:
         y: (n,) voltage [V] (filtered like phi when ``cutoff_hz`` was set).
         description: how they were made (source, estimator, filter), for reports.
         r: the Kalman R used [unit^2] (NaN for velocity input).
+        trimmed: samples dropped at each end (``trim_cycles``); ``t``, ``phi`` and ``y`` hold the rest.
     """
 
     t: np.ndarray
@@ -154,6 +161,7 @@ class Regressors:
     y: np.ndarray
     description: str
     r: float = math.nan
+    trimmed: int = 0
 
 
 @dataclass(frozen=True)
@@ -394,6 +402,7 @@ def motor_regressors(
     cutoff_hz: float | None = 5.0,
     filter_order: int = 2,
     voltage_timing: str = "hold",
+    trim_cycles: float = 2.5,
 ) -> Regressors:
     """Build phi = [domega/dt, omega] and y = V from logged data (docs/algorithms.md §5.2).
 
@@ -416,6 +425,10 @@ def motor_regressors(
     ``cutoff_hz``: if set, V, omega and domega/dt all go through the same zero-phase Butterworth low-pass
     (``scipy.signal.filtfilt`` of order ``filter_order``), which keeps V = phi beta exact for the true
     signals (the filter is linear and time-invariant) while removing the noise and the steps' edges.
+    The relation does not hold near the ends, where the filter (``filtfilt`` pads by odd extension) and
+    the smoother (from its prior) start up: ``trim_cycles / cutoff_hz`` seconds are dropped at each end
+    (at most a quarter of the log each; none without a cutoff). On exact zero-order-hold data this takes
+    the LS error in tau from ~1e-3 to ~4e-5 (5 Hz, 500 Hz sampling).
 
     Caution: the Kalman filter's estimates are low-passed (about (q/r)^(1/6) rad/s), V is not; with the
     seed's q = 1000, r = 1 that lag biases k upwards (see docs/motor_identification.md).
@@ -476,7 +489,15 @@ def motor_regressors(
         b, a = scipy.signal.butter(filter_order, cutoff_hz, fs=1.0 / dt)
         omega, domega, y = (scipy.signal.filtfilt(b, a, s) for s in (omega, domega, y))
         desc += f"; V and regressors zero-phase Butterworth({filter_order}) at {cutoff_hz:g} Hz"
-    return Regressors(t=t, dt=dt, phi=np.column_stack([domega, omega]), y=y, description=desc, r=float(r))
+    if not (math.isfinite(trim_cycles) and trim_cycles >= 0.0):
+        raise ValueError(f"trim_cycles must be a finite number >= 0, got {trim_cycles!r}")
+    trim = 0
+    if cutoff_hz is not None and trim_cycles > 0.0:
+        trim = min(int(round(trim_cycles / cutoff_hz / dt)), t.size // 4)
+        desc += f"; {trim} samples ({trim * dt:.3g} s) dropped at each end"
+    keep = slice(trim, t.size - trim)
+    phi = np.column_stack([domega, omega])
+    return Regressors(t=t[keep], dt=dt, phi=phi[keep], y=y[keep], description=desc, r=float(r), trimmed=trim)
 
 
 def simulate_motor_velocity(*, k: float, tau: float, voltage: np.ndarray, dt: float, omega0: float = 0.0) -> np.ndarray:

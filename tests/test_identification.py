@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -47,10 +48,11 @@ def test_mujoco_motor_obeys_first_order_model() -> None:
     rec = dm.simulate_dc_motor(volts, dt=DT, parameters=p, counts_per_rev=None)
     # exactly tau dw/dt + w = k V at every sample (qacc is the right-hand derivative under V(i))
     np.testing.assert_allclose(p.tau * rec.acceleration + rec.velocity, p.k * volts, atol=1e-9)
-    # and the velocity follows the exact ZOH response up to the implicit-Euler pole error
+    # and (RK4, V held over the step) velocity and angle are the exact zero-order-hold response
     w = idf.simulate_motor_velocity(k=p.k, tau=p.tau, voltage=volts, dt=DT)
-    np.testing.assert_allclose(rec.velocity, w, rtol=0, atol=2e-3 * p.k * 1.5)
-    assert rec.velocity[1499] == pytest.approx(p.k * 1.5 * (1 - math.exp(-1.499 / 0.3)), rel=2e-3)
+    np.testing.assert_allclose(rec.velocity, w, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rec.true_position, _exact_zoh_motor(volts, k=p.k, tau=p.tau, dt=DT), rtol=0, atol=1e-8)
+    assert rec.velocity[1499] == pytest.approx(p.k * 1.5 * (1 - math.exp(-1.499 / 0.3)), rel=1e-9)
 
 
 def test_encoder_is_quantised_and_noise_is_seeded() -> None:
@@ -201,7 +203,7 @@ def test_regressor_filter_is_applied_to_voltage_too() -> None:
     raw = idf.motor_regressors(t=rec.t, voltage=rec.voltage, velocity=rec.velocity, cutoff_hz=None,
                                voltage_timing="sample")
     filt = idf.motor_regressors(t=rec.t, voltage=rec.voltage, velocity=rec.velocity, cutoff_hz=3.0,
-                                voltage_timing="sample")
+                                voltage_timing="sample", trim_cycles=0.0)
     assert not np.allclose(raw.y, filt.y)
     # the same linear filter on both sides keeps the relation (the residual error, ~1 %, is the central
     # difference at the PRBS edges, present without the filter too) ...
@@ -210,3 +212,109 @@ def test_regressor_filter_is_applied_to_voltage_too() -> None:
     # ... while filtering only the regressors breaks it
     one_sided = idf.least_squares(filt.phi, raw.y)
     assert one_sided.k / TRUE.k > 1.2 and one_sided.tau / TRUE.tau > 1.2
+
+
+# ------------------------------------------------------------------------------------------ presets (issue 12.3)
+
+UNTUNED = dm.DCMotorParameters(k=4.1, tau=0.27)  # a motor nobody tuned the defaults for
+RES = 2 * math.pi / 196608  # the motor logs' (and the MuJoCo encoder's) quantisation step [rad]
+SHARED_500HZ = [base / "data" / "motor_logs" / "master_slave_500Hz.txt"
+                for base in (Path(__file__).resolve().parents[2] / "shared", Path("/work/shared"))]
+
+
+@pytest.fixture(scope="module")
+def untuned_run() -> dm.MotorRecording:
+    """20 s of the MuJoCo motor at 500 Hz (like the 500 Hz log), quantised encoder with a little noise."""
+    rng = np.random.default_rng(41)
+    volts = dm.random_steps(10000, dt=2e-3, amplitude=2.5, hold_s=0.5, rng=rng)
+    return dm.simulate_dc_motor(volts, dt=2e-3, parameters=UNTUNED, noise_std=1e-5, rng=rng)
+
+
+def _ls(rec_t, volts, position, **kwargs) -> idf.IdentificationResult:
+    reg = idf.motor_regressors(t=rec_t, voltage=volts, position=position, **kwargs)
+    return idf.least_squares(reg.phi, reg.y)
+
+
+def test_default_preprocessing_recovers_an_untuned_mujoco_motor(untuned_run: dm.MotorRecording) -> None:
+    rec = untuned_run
+    ls = _ls(rec.t, rec.voltage, rec.position)  # the library defaults = the consistent preset
+    # measured: 6e-6 in k, 4e-5 in tau
+    assert ls.k == pytest.approx(UNTUNED.k, rel=2e-4) and ls.tau == pytest.approx(UNTUNED.tau, rel=5e-4)
+    assert ls.r2 > 0.999
+    assert idf.PRESETS[idf.DEFAULT_PRESET] == idf.Preprocessing()
+    # pairing V(k) as a sample (the seed's timing) instead of a hold lags tau by about Ts/2: 0.4 % here
+    sample = _ls(rec.t, rec.voltage, rec.position, voltage_timing="sample")
+    assert abs(sample.tau / UNTUNED.tau - 1) > 2e-3
+    # the seed's pre-processing is far off on this motor, and its fit says so (R^2 < 0.9)
+    seed = _ls(rec.t, rec.voltage, rec.position, **idf.PRESETS["seed"].as_kwargs())
+    assert abs(seed.k / UNTUNED.k - 1) > 0.3 and seed.r2 < 0.9
+
+
+def _exact_zoh_motor(volts: np.ndarray, *, k: float, tau: float, dt: float) -> np.ndarray:
+    """Angle samples of tau w' + w = k V under a zero-order-held V, by the closed-form discretisation
+    (docs/algorithms.md §0, written out here independently of the library): with a = exp(-dt/tau),
+    w+ = a w + k (1 - a) V and theta+ = theta + tau (1 - a) w + k (dt - tau (1 - a)) V."""
+    a = math.exp(-dt / tau)
+    theta = np.zeros(volts.size)
+    w = 0.0
+    for i in range(volts.size - 1):
+        theta[i + 1] = theta[i] + tau * (1 - a) * w + k * (dt - tau * (1 - a)) * volts[i]
+        w = a * w + k * (1 - a) * volts[i]
+    return theta
+
+
+def test_exact_zero_order_hold_data_is_identified_to_1e4_and_a_one_sample_shift_is_not() -> None:
+    dt = 2e-3
+    rng = np.random.default_rng(12)
+    volts = dm.random_steps(10000, dt=dt, amplitude=2.5, hold_s=0.5, rng=rng)
+    theta = np.round(_exact_zoh_motor(volts, k=UNTUNED.k, tau=UNTUNED.tau, dt=dt) / RES) * RES  # encoder
+    t = np.arange(volts.size) * dt
+    ls = _ls(t, volts, theta)  # measured: 6e-6 in k, 4e-5 in tau
+    assert ls.k == pytest.approx(UNTUNED.k, rel=1e-4) and ls.tau == pytest.approx(UNTUNED.tau, rel=2e-4)
+    # V(k-1) paired with the regressors of k (a one-sample shift): 0.4 % off in tau, 0.06 % in k
+    previous = np.r_[volts[0], volts[:-1]]
+    shifted = _ls(t, previous, theta, voltage_timing="sample")
+    assert abs(shifted.tau / UNTUNED.tau - 1) > 3e-3 and abs(shifted.k / UNTUNED.k - 1) > 3e-4
+    # and V(k) itself is half a sample late the other way
+    late = _ls(t, volts, theta, voltage_timing="sample")
+    assert abs(late.tau / UNTUNED.tau - 1) > 3e-3
+
+
+def test_encoder_resolution_and_r_from_the_quantisation(untuned_run: dm.MotorRecording) -> None:
+    y = 0.25 + RES * np.array([0, 0, 3, 5, 4, 4, 9, -2])  # an offset is not a step
+    assert idf.encoder_resolution(y) == pytest.approx(RES, rel=1e-9)
+    with pytest.raises(ValueError, match="never changes"):
+        idf.encoder_resolution(np.full(5, 0.3))
+    reg = idf.motor_regressors(t=untuned_run.t, voltage=untuned_run.voltage, position=untuned_run.position)
+    assert reg.r == pytest.approx(RES**2 / 12, rel=1e-6) and "step^2/12" in reg.description
+    explicit = idf.motor_regressors(t=untuned_run.t, voltage=untuned_run.voltage, position=untuned_run.position,
+                                    r=1e-6)
+    assert explicit.r == 1e-6 and not np.allclose(explicit.phi, reg.phi)
+
+
+def test_preprocessing_rejects_unknown_names_and_bad_numbers() -> None:
+    with pytest.raises(ValueError, match="'ukf'"):
+        idf.Preprocessing(estimator="ukf")
+    with pytest.raises(ValueError, match="voltage_timing"):
+        idf.Preprocessing(voltage_timing="late")
+    with pytest.raises(ValueError, match="cutoff_hz"):
+        idf.Preprocessing(cutoff_hz=0.0)
+    with pytest.raises(ValueError, match="r must be"):
+        idf.Preprocessing(r=-1.0)
+    t = np.arange(10) * DT
+    with pytest.raises(ValueError, match="voltage_timing"):
+        idf.motor_regressors(t=t, voltage=t, velocity=t, voltage_timing="late")
+
+
+@pytest.mark.skipif(not any(p.is_file() for p in SHARED_500HZ), reason="shared motor logs not on this machine")
+def test_seed_preset_reproduces_the_seed_on_the_500hz_master_log() -> None:
+    from teleop_mj import logs
+
+    path = next(p for p in SHARED_500HZ if p.is_file())
+    sig = logs.select_signals(logs.read_table(path), time="TIME", position="M_POS", voltage="M_VOLT")
+    seed = _ls(sig.t, sig.voltage, sig.position, **idf.PRESETS["seed"].as_kwargs())
+    assert seed.k == pytest.approx(15.68, abs=0.005) and seed.tau == pytest.approx(1.249, abs=5e-4)
+    assert seed.r2 < 0.9  # and the fit is poor: the warning the CLI prints
+    consistent = _ls(sig.t, sig.voltage, sig.position)
+    assert consistent.r2 > 0.9 and consistent.k == pytest.approx(11.25, abs=0.01)
+    assert consistent.tau == pytest.approx(0.965, abs=1e-3)

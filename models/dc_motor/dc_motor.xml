@@ -8,7 +8,10 @@
   ctrl is the voltage V [V]; the motor actuator applies the torque G V.
 -->
 <mujoco model="dc_motor">
-  <option timestep="0.001" integrator="Euler" gravity="0 0 0"/>
+  <!-- RK4: with ctrl held over the step, the samples are those of the continuous motor under a zero-order
+       hold to ~1e-10 (Euler's semi-implicit position and implicit damping are off by ~h/tau, 0.4 % at
+       h = 2 ms, tau = 0.27 s, which an identification sees) -->
+  <option timestep="0.001" integrator="RK4" gravity="0 0 0"/>
   <worldbody>
     <body name="rotor">
       <!-- symmetric inertia so that MuJoCo's A + B >= C check holds; only the z entry matters -->
