@@ -100,21 +100,21 @@ class Signals:
 
 def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """1-D real arrays of an ``.npz``, and the 1-D arrays that are not real numbers (name -> dtype)."""
-    with path.open("rb") as fh:
-        magic = fh.read(4)
-    if magic not in (b"PK\x03\x04", b"PK\x05\x06"):  # np.load would try to unpickle anything else
-        raise InputError(f"{path}: cannot read (not an .npz archive: it does not start like a zip file)")
     columns: dict[str, np.ndarray] = {}
     unusable: dict[str, str] = {}
-    with np.load(path, allow_pickle=False) as data:
-        for k in data.files:
-            arr = np.asarray(data[k])
-            if arr.ndim != 1:
-                continue
-            if arr.dtype.kind in _NUMERIC_KINDS:
-                columns[k] = arr
-            else:
-                unusable[k] = f"{arr.dtype}, not real numbers"
+    with path.open("rb") as fh:  # our handle: np.load leaks its own when the archive is corrupt
+        if fh.read(4) not in (b"PK\x03\x04", b"PK\x05\x06"):  # np.load would try to unpickle anything else
+            raise InputError(f"{path}: cannot read (not an .npz archive: it does not start like a zip file)")
+        fh.seek(0)
+        with np.load(fh, allow_pickle=False) as data:
+            for k in data.files:
+                arr = np.asarray(data[k])
+                if arr.ndim != 1:
+                    continue
+                if arr.dtype.kind in _NUMERIC_KINDS:
+                    columns[k] = arr
+                else:
+                    unusable[k] = f"{arr.dtype}, not real numbers"
     return columns, unusable
 
 
