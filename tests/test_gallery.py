@@ -174,3 +174,16 @@ def test_the_committed_gallery_covers_every_shipped_config():
         assert png.stat().st_size < 200_000, png
         total += png.stat().st_size
     assert total < 150_000 * max(len(SHIPPED), 1)
+
+
+def test_identification_figures_use_the_seed_preset(tmp_path: Path):
+    """Figures 10-13 reproduce the seed's, so they keep its pre-processing (``--preset seed``); the default
+    consistent preset is what docs/motor_identification.md recommends."""
+    out = tmp_path / "g"
+    assert main(["gallery", "--out", str(out), "--only", "fig10_*", "--motor-log", "sim", "--quiet"]) == 0
+    rows = _motor_rows((out / "README.md").read_text())
+    assert "`teleop-mj identify dc_motor_sim.npz --position position --preset seed " in rows[10], rows[10]
+    metrics = json.loads((out / "gallery.json").read_text())["fig10_ls_fit"]["metrics"]
+    assert metrics["preset"] == "seed"
+    # the seed's tuning on a motor with the seed's k: biased by > 20 % and flagged (R^2 < 0.9)
+    assert abs(metrics["ls_k"] / gallery.SEED_K - 1) > 0.2 and metrics["ls_valid"] is False
