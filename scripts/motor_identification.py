@@ -32,15 +32,14 @@ R_QUANT = ENCODER_STEP**2 / 12.0  # variance of uniform quantisation
 class Preprocessing:
     label: str
     source: str  # "position" or "velocity"
-    estimator: str
-    r: float
-    cutoff_hz: float | None
+    preset: idf.Preprocessing
 
 
 PREPROCESSING = (
-    Preprocessing("A: seed (KF q=1e3 R=1, V unfiltered)", "position", "kf", 1.0, None),
-    Preprocessing("B: RTS R=quantisation, 5 Hz on V and regressors", "position", "rts", R_QUANT, 5.0),
-    Preprocessing("C: drive velocity *_VEL, 5 Hz on V and regressors", "velocity", "kf", 1.0, 5.0),
+    Preprocessing("A: `--preset seed` (KF q=1e3 R=1, V unfiltered)", "position", idf.PRESETS["seed"]),
+    Preprocessing("B: default `consistent` (RTS R=quantisation, 5 Hz on V and regressors, V held)", "position",
+                  idf.PRESETS["consistent"]),
+    Preprocessing("C: drive velocity *_VEL, as B", "velocity", idf.PRESETS["consistent"]),
 )
 
 
@@ -64,7 +63,7 @@ def identify_all(log_dir: Path) -> list[str]:
                     t=sig.t, voltage=sig.voltage,
                     position=sig.position if pre.source == "position" else None,
                     velocity=sig.velocity if pre.source == "velocity" else None,
-                    estimator=pre.estimator, r=pre.r, cutoff_hz=pre.cutoff_hz)
+                    **pre.preset.as_kwargs())
                 ls = idf.least_squares(reg.phi, reg.y)
                 rls = idf.recursive_least_squares(reg.phi, reg.y, lam=1.0, delta=1e3)
                 bound = idf.gradient_gain_bound(reg.phi, dt=reg.dt)
@@ -105,19 +104,33 @@ def bench(n: int = 200_000) -> list[str]:
     return rows
 
 
+def _kept_bench(path: Path) -> tuple[list[str], str, str]:
+    """The bench rows, Python version and machine of an existing report (for ``--keep-bench``)."""
+    text = path.read_text()
+    section = text[text.index("## In-loop estimators"):]
+    rows = [line for line in section.splitlines() if line.startswith("| `")]
+    platform_line = section.split("Python\n", 1)[1].split(", on a 2-core", 1)[0]
+    python, machine = platform_line.split(", ", 1)
+    return rows, python, machine
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--logs", type=Path, default=Path("/work/shared/data/motor_logs"))
     ap.add_argument("--out", type=Path, default=Path("docs/motor_identification.md"))
+    ap.add_argument("--keep-bench", action="store_true",
+                    help="keep the timing table (and its platform line) of the existing --out file: timings on a "
+                         "loaded machine would not be representative")
     args = ap.parse_args()
+    kept = _kept_bench(args.out) if args.keep_bench else None
     id_rows = identify_all(args.logs)
-    bench_rows = bench()
+    bench_rows = kept[0] if kept else bench()
     template = (Path(__file__).with_name("motor_identification_template.md")).read_text()
     text = template.format(
         id_rows="\n".join(id_rows),
         bench_rows="\n".join(bench_rows),
-        python=platform.python_version(),
-        machine=f"{platform.machine()}, {platform.processor() or 'unknown CPU'}",
+        python=kept[1] if kept else platform.python_version(),
+        machine=kept[2] if kept else f"{platform.machine()}, {platform.processor() or 'unknown CPU'}",
         r_quant=f"{R_QUANT:.3g}",
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -17,8 +17,8 @@ Pre-processing presets (:data:`PRESETS`, :class:`Preprocessing`):
 * ``consistent`` (the default): RTS smoother (zero lag) with R = the encoder's quantisation variance
   ``step^2 / 12`` (:func:`encoder_resolution`), V and both regressors through the same zero-phase 5 Hz
   Butterworth, and V paired as a zero-order hold (``voltage_timing="hold"``, see :func:`motor_regressors`).
-  It recovers k and tau of a motor nobody tuned it for (MuJoCo motor, k = 4.1, tau = 0.27 s: < 0.1 %;
-  exact zero-order-hold data: ~1e-4).
+  It recovers k and tau of a motor nobody tuned it for (MuJoCo motor, k = 4.1, tau = 0.27 s, 500 Hz, and
+  exact zero-order-hold data alike: 6e-6 in k, 4e-5 in tau).
 * ``seed``: the seed's own (Kalman filter q = 1000, R = 1, V unfiltered, V(k) with the estimates of k). It
   reproduces the seed's k = 15.68, tau = 1.249 on the 500 Hz master log, but the filter's ~0.5 Hz lag on
   w and dw/dt and not on V biases it (docs/motor_identification.md).
@@ -419,8 +419,8 @@ def motor_regressors(
     treats V(k) as held over [t_k, t_k+1) (a zero-order hold, as a drive applies it) and pairs
     y(k) = (V(k-1) + V(k)) / 2, the mean of V over [t_k - Ts/2, t_k + Ts/2), with the zero-lag (smoothed or
     central-difference) regressors at t_k; y(0) = V(0). On exact zero-order-hold data the LS estimate is
-    then right to ~1e-4, where either single sample is off by about Ts/(2 tau) in tau (0.4 % at Ts = 2 ms,
-    tau = 0.27 s), the lag of a half-sample shift.
+    then right to ~4e-5, where either single sample, half a sample early or late, is off by 0.7 % in tau and
+    0.35 % in k (measured at Ts = 2 ms, tau = 0.27 s; the error grows with Ts/tau).
 
     ``cutoff_hz``: if set, V, omega and domega/dt all go through the same zero-phase Butterworth low-pass
     (``scipy.signal.filtfilt`` of order ``filter_order``), which keeps V = phi beta exact for the true

@@ -242,7 +242,7 @@ def test_default_preprocessing_recovers_an_untuned_mujoco_motor(untuned_run: dm.
     assert ls.k == pytest.approx(UNTUNED.k, rel=2e-4) and ls.tau == pytest.approx(UNTUNED.tau, rel=5e-4)
     assert ls.r2 > 0.999
     assert idf.PRESETS[idf.DEFAULT_PRESET] == idf.Preprocessing()
-    # pairing V(k) as a sample (the seed's timing) instead of a hold lags tau by about Ts/2: 0.4 % here
+    # pairing V(k) as a sample (the seed's timing) instead of a hold: half a sample late, 0.7 % in tau here
     sample = _ls(rec.t, rec.voltage, rec.position, voltage_timing="sample")
     assert abs(sample.tau / UNTUNED.tau - 1) > 2e-3
     # the seed's pre-processing is far off on this motor, and its fit says so (R^2 < 0.9)
@@ -271,7 +271,7 @@ def test_exact_zero_order_hold_data_is_identified_to_1e4_and_a_one_sample_shift_
     t = np.arange(volts.size) * dt
     ls = _ls(t, volts, theta)  # measured: 6e-6 in k, 4e-5 in tau
     assert ls.k == pytest.approx(UNTUNED.k, rel=1e-4) and ls.tau == pytest.approx(UNTUNED.tau, rel=2e-4)
-    # V(k-1) paired with the regressors of k (a one-sample shift): 0.4 % off in tau, 0.06 % in k
+    # V(k-1) paired with the regressors of k (a one-sample shift): 0.7 % off in tau, 0.35 % in k
     previous = np.r_[volts[0], volts[:-1]]
     shifted = _ls(t, previous, theta, voltage_timing="sample")
     assert abs(shifted.tau / UNTUNED.tau - 1) > 3e-3 and abs(shifted.k / UNTUNED.k - 1) > 3e-4
