@@ -245,6 +245,7 @@ def test_identify_cutoff_none_and_short_logs_are_not_trimmed_away(main, motor_np
     assert main(["identify", str(motor_npz), "--out", str(tmp_path / "d")]) == 0
     report = json.loads((tmp_path / "d" / "identification.json").read_text())
     assert "500 samples (0.5 s) dropped at each end" in report["regressors"]  # 2.5 / 5 Hz at 1 kHz
+    assert report["preprocessing"]["trimmed_samples_each_end"] == 500 and report["samples"] == 3000
 
 
 # ------------------------------------------------------------------------------------------ issue 13.2: input faults

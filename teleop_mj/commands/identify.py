@@ -13,7 +13,7 @@ is a preset (:data:`teleop_mj.identification.PRESETS`, docs/algorithms.md §5.2)
 override single fields of the preset.
 
 Prints a table and writes ``identification.json`` into ``--out DIR`` (default ``runs/<input stem>/``) with
-``preset`` and ``preprocessing`` (the fields used, R included), for each of ``ls``, ``rls``, ``adaptive``:
+``preset`` and ``preprocessing`` (the fields used, R and the samples trimmed at each end included), for each of ``ls``, ``rls``, ``adaptive``:
 ``k``, ``tau``, ``beta``, ``r2`` and ``nrmse`` of V (fit quality) and ``valid``, plus ``diverged``,
 ``reason``, ``max_step_gain`` and ``violations`` for ``adaptive``, and ``rls_forgetting``: RLS again with
 the forgetting factor ``--forgetting`` (default 0.999). A method is not ``valid`` when k <= 0, tau <= 0,
@@ -251,7 +251,8 @@ def run(args: argparse.Namespace) -> int:
         "dt": sig.dt,
         "preset": args.preset,
         "preprocessing": {**dataclasses.asdict(pre), "r": None if not math.isfinite(reg.r) else reg.r,
-                          "r_from_quantisation": pre.r is None and sig.position is not None},
+                          "r_from_quantisation": pre.r is None and sig.position is not None,
+                          "trimmed_samples_each_end": reg.trimmed},
         "regressors": reg.description,
         "model": "V = (tau/k) dw/dt + (1/k) w, beta = [tau/k, 1/k]",
         "min_r2": MIN_R2,
