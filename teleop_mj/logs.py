@@ -162,7 +162,8 @@ def read_table(path: str | Path) -> SignalTable:
         raise InputError(f"{p}: cannot read ({reason})") from None
     lengths = {len(v) for v in columns.values()}
     if not columns:
-        raise InputError(f"{p}: no 1-D numeric columns" + (f" ({', '.join(unusable)} are not numbers)" if unusable else ""))
+        extra = f" ({', '.join(unusable)} are not numbers)" if unusable else ""
+        raise InputError(f"{p}: no 1-D numeric columns{extra}")
     if len(lengths) != 1:
         raise InputError(f"{p}: columns have different lengths {sorted(lengths)}")
     return SignalTable(source=str(p), columns={k: np.asarray(v, dtype=float) for k, v in columns.items()},
@@ -197,8 +198,8 @@ def select_signals(
 
     Raises:
         InputError: a missing or non-numeric column, NaN/inf, fewer than ``min_samples`` samples,
-            non-increasing or non-uniform time, a sample time outside ``dt_range``, a value beyond ``max_abs``. The message names the
-            file and the column.
+            non-increasing or non-uniform time, a sample time outside ``dt_range``, a value beyond
+            ``max_abs``. The message names the file and the column.
     """
     src = table.source
     roles = {"position": position, "velocity": velocity, "acceleration": acceleration, "voltage": voltage}

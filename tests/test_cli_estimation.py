@@ -278,10 +278,12 @@ def _faulty_inputs(tmp: Path, good: Path) -> dict[str, tuple[Path, str]]:
     repeated = data["t"].copy()
     repeated[500] = repeated[499]
     npz("repeated", "column 't' is not strictly increasing at row 500", t=repeated)
-    npz("text_column", "column 'position' is not numeric (<U", position=np.array([f"{v:.6f}" for v in data["position"]]))
+    npz("text_column", "column 'position' is not numeric (<U",
+        position=np.array([f"{v:.6f}" for v in data["position"]]))
     npz("complex_column", "column 'position' is not numeric (complex128", position=data["position"] + 1j)
     npz("huge_values", "column 'position' has values up to", position=data["position"] * 1e300)
-    csv_text = "t,position,voltage\n" + "".join(f"{i * 1e-3},{i * 1e-4},{'x1' if i == 7 else 1.0}\n" for i in range(100))
+    cells = "".join(f"{i * 1e-3},{i * 1e-4},{'x1' if i == 7 else 1.0}\n" for i in range(100))
+    csv_text = "t,position,voltage\n" + cells
     (tmp / "text_cell.csv").write_text(csv_text)
     out["text_cell"] = (tmp / "text_cell.csv", "cannot parse numbers (could not convert string 'x1'")
     return out

@@ -13,8 +13,9 @@ is a preset (:data:`teleop_mj.identification.PRESETS`, docs/algorithms.md §5.2)
 override single fields of the preset.
 
 Prints a table and writes ``identification.json`` into ``--out DIR`` (default ``runs/<input stem>/``) with
-``preset`` and ``preprocessing`` (the fields used, R and the samples trimmed at each end included), for each of ``ls``, ``rls``, ``adaptive``:
-``k``, ``tau``, ``beta``, ``r2`` and ``nrmse`` of V (fit quality) and ``valid``, plus ``diverged``,
+``preset`` and ``preprocessing`` (the fields used, R and the samples trimmed at each end included), for
+each of ``ls``, ``rls``, ``adaptive``: ``k``, ``tau``, ``beta``, ``r2`` and ``nrmse`` of V (fit quality)
+and ``valid``, plus ``diverged``,
 ``reason``, ``max_step_gain`` and ``violations`` for ``adaptive``, and ``rls_forgetting``: RLS again with
 the forgetting factor ``--forgetting`` (default 0.999). A method is not ``valid`` when k <= 0, tau <= 0,
 R^2 < 0.9 (:data:`MIN_R2`), a value is not finite or the gradient law diverged; each such finding is a line
@@ -68,7 +69,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--r", type=float, default=None,
                    help="Kalman measurement noise variance (default: the preset's; consistent: the position's "
                         "quantisation step^2/12; seed: 1)")
-    p.add_argument("--p0", type=float, default=None, help="Kalman initial covariance scale (default: the preset's, 0.1)")
+    p.add_argument("--p0", type=float, default=None,
+                   help="Kalman initial covariance scale (default: the preset's, 0.1)")
     p.add_argument("--cutoff", type=_cutoff, default=None, metavar="HZ|none",
                    help="zero-phase low-pass [Hz] applied to V and the regressors alike, or none "
                         "(default: the preset's; consistent 5, seed none)")
@@ -140,7 +142,8 @@ def fit_warnings(name: str, res: idf.IdentificationResult, *, min_r2: float = MI
     if res.tau <= 0.0:
         found.append(f"{name}: tau = {res.tau:.4g} s <= 0")
     if not (math.isfinite(res.r2) and res.r2 >= min_r2):
-        found.append(f"{name}: R^2 of V = {res.r2:.3f} < {min_r2:g} (the first-order model explains the voltage poorly)")
+        found.append(f"{name}: R^2 of V = {res.r2:.3f} < {min_r2:g} "
+                     "(the first-order model explains the voltage poorly)")
     return found
 
 
@@ -184,8 +187,8 @@ def _check_signals(source: str, sig: logs.Signals) -> None:
     else:
         still = float(np.ptp(moving)) == 0.0
     if still:
-        raise InputError(f"{source}: the motor does not move (column {sig.names.get('position') or sig.names.get('velocity')!r} "
-                         "is constant): nothing to identify")
+        column = sig.names.get("position") or sig.names.get("velocity")
+        raise InputError(f"{source}: the motor does not move (column {column!r} is constant): nothing to identify")
     volts = sig.voltage
     if float(np.ptp(volts)) <= 1e-12 * max(1.0, float(np.max(np.abs(volts)))):
         raise InputError(f"{source}: no excitation: column {sig.names['voltage']!r} is constant "
@@ -229,8 +232,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.input}: cannot estimate the regressors ({str(exc).splitlines()[0]})") from None
     if not np.all(np.isfinite(reg.phi)) or not np.all(np.isfinite(reg.y)):
         source = sig.position if sig.position is not None else sig.velocity
-        raise InputError(f"{args.input}: the regressors are not finite ({sig.names.get('position') or sig.names['velocity']} "
-                         f"values up to {float(np.max(np.abs(source))):.3g} overflow)")
+        column = sig.names.get("position") or sig.names["velocity"]
+        raise InputError(f"{args.input}: the regressors are not finite ({column} values up to "
+                         f"{float(np.max(np.abs(source))):.3g} overflow)")
     if np.max(np.abs(reg.phi)) < 1e-12:
         raise InputError(f"{args.input}: the motor does not move (velocity and acceleration regressors are all "
                          "zero): nothing to identify")

@@ -88,7 +88,8 @@ def _numeric(key: str, values: list[Any]) -> np.ndarray:
     except (TypeError, ValueError):
         raise InputError(f"--x/--y {key}: values are not numbers") from None
     if not np.all(np.isfinite(out)):
-        raise InputError(f"--x/--y {key}: values are not finite numbers ({', '.join(f'{v:g}' for v in out if not np.isfinite(v))})")
+        bad = ", ".join(f"{v:g}" for v in out if not np.isfinite(v))
+        raise InputError(f"--x/--y {key}: values are not finite numbers ({bad})")
     return out
 
 
