@@ -8,6 +8,10 @@ Plants (ALGORITHMS.md §0)::
 damping, in acceleration units) and a tiny constant impedance, ``solref = (-Ke * w, -Be * w)`` with
 ``w = dof_invweight0`` (1 / M_s for a prismatic joint) gives a force of ``Ke * penetration + Be * v_s``
 (clamped >= 0) to about 0.01 % for every integrator and solver.
+
+Contact detection is switched off (``mjDSBL_CONTACT``) when no pair of geoms can ever touch
+(:func:`can_collide`): the scene's geoms are visual only (``contype = conaffinity = 0``) and the wall is a
+joint limit, not a contact, so the trace is bit-identical and each ``mj_step`` skips the collision pass.
 """
 from __future__ import annotations
 
@@ -15,11 +19,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 from teleop_mj.config import Experiment
 from teleop_mj.errors import ConfigError
 
-__all__ = ["MODELS_DIR", "SCENE", "WALL_SOLIMP", "Plant", "build_model"]
+__all__ = ["MODELS_DIR", "SCENE", "WALL_SOLIMP", "Plant", "build_model", "can_collide"]
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 SCENE = MODELS_DIR / "teleop" / "scene.xml"
@@ -35,8 +40,28 @@ _INTEGRATORS = {
 }
 
 
+def can_collide(model: mujoco.MjModel) -> bool:
+    """True if the model could ever produce a contact.
+
+    That is: an explicit ``<contact><pair>``, a flex, or two geoms on different bodies whose bitmasks pass
+    MuJoCo's filter (``contype_i & conaffinity_j`` or ``contype_j & conaffinity_i`` nonzero). Conservative:
+    ``<exclude>`` pairs and the parent-child filter are ignored, so it may say True where MuJoCo would
+    find no contact, never the reverse.
+    """
+    if model.npair or model.nflex:
+        return True
+    ct = model.geom_contype.astype(np.int64)
+    ca = model.geom_conaffinity.astype(np.int64)
+    body = model.geom_bodyid
+    match = ((ct[:, None] & ca[None, :]) | (ct[None, :] & ca[:, None])) != 0
+    return bool(np.any(match & (body[:, None] != body[None, :])))
+
+
 def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjModel:
-    """Compile the scene with the experiment's masses, damping, wall and time step."""
+    """Compile the scene with the experiment's masses, damping, wall and time step.
+
+    Contact detection is disabled (``mjDSBL_CONTACT``) when :func:`can_collide` is False.
+    """
     spec = mujoco.MjSpec.from_file(str(scene))
     spec.option.timestep = experiment.sim.dt / experiment.sim.substeps
     spec.option.integrator = _INTEGRATORS[experiment.sim.integrator]
@@ -70,6 +95,9 @@ def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjMode
         w = model.dof_invweight0[model.jnt_dofadr[jid]]
         model.jnt_solref[jid] = (-env.stiffness * w, -env.damping * w)
         model.jnt_solimp[jid] = WALL_SOLIMP
+    if not can_collide(model):
+        # Nothing to detect: the collision pass is pure cost (measured by ``teleop-mj bench``).
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     return model
 
 

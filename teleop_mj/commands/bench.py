@@ -3,9 +3,10 @@
 For every registered architecture, the seed's contact scenario (``configs/base/seed.yaml`` with the
 architecture's registry example) is simulated and recorded; the figure is (loop + trace collection +
 Rerun recording) / steps. The bare loop runs on the same compiled model: read positions and velocities,
-write a PD force, ``mj_step``. Then a 60 s experiment at 1 kHz is simulated and written (trace, metrics,
-config, recording) and its wall time reported, with interpreter start-up and imports measured
-separately in a fresh process.
+write a PD force, ``mj_step``; it is also timed with MuJoCo's contact detection switched back on, to show
+what disabling it (``mjDSBL_CONTACT``, :func:`teleop_mj.plant.can_collide`) saves. Then a 60 s
+experiment at 1 kHz is simulated and written (trace, metrics, config, recording) and its wall time
+reported, with interpreter start-up and imports measured separately in a fresh process.
 """
 from __future__ import annotations
 
@@ -44,10 +45,16 @@ def experiment_for(name: str, *, duration: float) -> config.Experiment:
     return config.load_dict(data, name=f"bench_{name}")
 
 
-def bare_loop_us(experiment: config.Experiment) -> float:
-    """µs per step of the reference loop on the same model (positions, velocities, PD force, mj_step)."""
+def bare_loop_us(experiment: config.Experiment, *, contact: bool = False) -> float:
+    """µs per step of the reference loop on the same model (positions, velocities, PD force, mj_step).
+
+    ``contact=True`` turns MuJoCo's contact detection back on (the plant disables it when no geom can
+    collide, :func:`teleop_mj.plant.can_collide`), to measure what that saves.
+    """
     plant = Plant(experiment)
     m, d = plant.model, plant.data
+    if contact:
+        m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     ix = plant.index
     qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
     iqm, iqs, idm, ids, itm, its = ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s
@@ -109,6 +116,16 @@ def _main(args: argparse.Namespace) -> int:
         flag = "" if best["stable"] else "  (diverged: fewer steps)"
         print(f"{name:<16}{bare:>14.2f}{best['loop_us']:>14.2f}{best['loop_us'] / bare:>11.2f}"
               f"{best['full_us']:>14.2f}{best['full_us'] / bare:>11.2f}{flag}")
+
+    # Contact detection off (the plant's choice: no geom can collide) against on, same model, interleaved.
+    exp = experiment_for(names[0], duration=args.duration)
+    ons, offs = [], []
+    for _ in range(args.repeat):
+        ons.append(bare_loop_us(exp, contact=True))
+        offs.append(bare_loop_us(exp))
+    on, off = min(ons), min(offs)
+    print(f"\nbare mj_step loop, contact detection on: {on:.2f} µs/step, off (mjDSBL_CONTACT, as run): "
+          f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
 
     from teleop_mj.commands.run import write_outputs
     from teleop_mj.sim import simulate
