@@ -23,6 +23,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import array
+
 import numpy as np
 
 from teleop_mj.config import ChannelConfig
@@ -131,13 +133,16 @@ class NetworkLine:
         self.delay = int(delays.max()) if len(delays) else 0
         self._size = self.delay + 1
         self._slots: list[list] = [[] for _ in range(self._size)]
-        self._arrive = (np.arange(len(delays)) + delays).tolist()
-        self._lost = self.lost.tolist()
+        # Compact per-packet tables (8 and 1 bytes per sample; lists would take ~36 and 8): a memoryview
+        # of int64 and bytes both index to Python ints.
+        self._arrive = memoryview(np.arange(len(delays), dtype=np.int64) + delays.astype(np.int64))
+        self._lost = self.lost.tobytes()
         self._hold = policy == "hold"
         self._held, self._combine = held, combine
         self._last = idle
         self._last_seq = -1
-        self.age: list[int] = []  # k - seq of the packet in use at each sample (-1: none yet)
+        #: k - seq of the packet in use at sample k (-1: none yet), float64, written in place.
+        self.age = array.array("d", bytes(8 * len(delays)))
 
     def transfer(self, k: int, packet: Any) -> Any:
         if not self._lost[k]:
@@ -153,9 +158,9 @@ class NetworkLine:
                 self._last_seq = newest
                 out = fresh[0] if len(fresh) == 1 else self._combine(fresh)
                 self._last = out
-                self.age.append(k - newest)
+                self.age[k] = k - newest
                 return out
-        self.age.append(k - self._last_seq if self._last_seq >= 0 else -1)
+        self.age[k] = k - self._last_seq if self._last_seq >= 0 else -1
         if self._hold and self._last_seq >= 0:
             held = self._held(self._last)
             self._last = held
@@ -163,7 +168,7 @@ class NetworkLine:
         return self.idle
 
     def stats(self, steps: int) -> dict[str, np.ndarray]:
-        return {"age": np.asarray(self.age[:steps], dtype=float)}
+        return {"age": np.frombuffer(self.age, dtype=float)[:steps]}
 
 
 def create(cfg: ChannelConfig, *, direction: str, delay: int, latency: int, idle: Any, steps: int,

@@ -1,7 +1,9 @@
 """The human operator: the seed's human-intention PID, or an open-loop force.
 
 The operator acts on the master with f_h [N] along +x (the ``f_h`` actuator of the scene). Profiles are
-evaluated for the whole run before the loop (vectorised), so the loop only indexes a list.
+evaluated for the whole run before the loop (vectorised) into float64 arrays (8 bytes per sample); the
+loop indexes them through a ``memoryview``, which gives Python floats (a list would take 32 bytes per
+sample, an ndarray index a numpy scalar).
 """
 from __future__ import annotations
 
@@ -51,12 +53,12 @@ class PidHuman:
     def __init__(self, cfg: PidOperator, *, dt: float, steps: int) -> None:
         self.cfg = cfg
         self.dt = dt
-        self.x_ref = evaluate(cfg.reference, np.arange(steps) * dt).tolist()
+        self.x_ref = evaluate(cfg.reference, np.arange(steps) * dt)  # (steps,) [m], also the recorded signal
         self.reset()
 
     def reset(self) -> None:
         """Zero the integral. ``force`` is a closure over plain floats (the loop calls it every sample)."""
-        x_ref, kp, ki, kd, dt = self.x_ref, self.cfg.kp, self.cfg.ki, self.cfg.kd, self.dt
+        x_ref, kp, ki, kd, dt = memoryview(self.x_ref), self.cfg.kp, self.cfg.ki, self.cfg.kd, self.dt
         integral = 0.0
 
         def force(k: int, x_m: float, v_m: float) -> float:
@@ -76,13 +78,14 @@ class ForceHuman:
 
     def __init__(self, cfg: ForceOperator, *, dt: float, steps: int) -> None:
         self.cfg = cfg
-        self.profile = evaluate(cfg.profile, np.arange(steps) * dt).tolist()
+        self.profile = evaluate(cfg.profile, np.arange(steps) * dt)  # (steps,) [N]
+        self._at = memoryview(self.profile)
 
     def reset(self) -> None:
         pass
 
     def force(self, k: int, x_m: float, v_m: float) -> float:
-        return self.profile[k]
+        return self._at[k]
 
 
 def create(cfg: PidOperator | ForceOperator, *, dt: float, steps: int) -> PidHuman | ForceHuman:

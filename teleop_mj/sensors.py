@@ -31,8 +31,9 @@ class SideSensor:
         self.cfg = cfg
         self.dt = float(dt)
         self.ideal = cfg.ideal
-        self._pos_noise = rng.normal(0.0, cfg.position_noise, steps).tolist() if cfg.position_noise else None
-        self._force_noise = rng.normal(0.0, cfg.force_noise, steps).tolist() if cfg.force_noise else None
+        # memoryviews of the float64 draws: Python floats per index at 8 bytes per sample (a list: 32).
+        self._pos_noise = memoryview(rng.normal(0.0, cfg.position_noise, steps)) if cfg.position_noise else None
+        self._force_noise = memoryview(rng.normal(0.0, cfg.force_noise, steps)) if cfg.force_noise else None
         self._q = cfg.position_resolution
         est = cfg.estimator
         if est.type == "ideal":

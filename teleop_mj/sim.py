@@ -12,12 +12,22 @@ One sample k, at t = k dt (all forces held over [k, k+1), ALGORITHMS.md §0)::
     record (x, v, f_h, f_e, tau) at k; stop cleanly if out of bounds
 
 Mutable state lives in MjData, the channel's queues, the estimators, the operator's integral and the
-coupling; everything else is fixed at construction. Nothing is logged per step: the trace is kept in
-Python lists and turned into arrays at the end.
+coupling; everything else is fixed at construction. Nothing is logged per step.
+
+Storage, in bounded memory: the final arrays are allocated before the loop, one float64 table
+(signals, steps) per group (the base signals, the measured ones), whose rows are the returned signals (no
+copy at the end). The loop writes each sample's row into a small chunk of :data:`CHUNK` rows with one
+``struct.pack_into`` call (no Python object survives the sample); after each block of samples the chunk is
+copied, transposed, into the table (:class:`_Table`), and so are the coupling's own signals
+(:meth:`~teleop_mj.architectures.Coupling.flush`). A run thus needs little more than its final arrays:
+8 bytes per sample and signal (``t``, the 8 base signals and ``x_ref``: 80 B/sample), where a list of
+per-sample tuples took ~584 B/sample. The same block boundaries drive the ``on_block`` hook (live
+streaming) and the progress report, so neither costs anything per sample.
 """
 from __future__ import annotations
 
 import itertools
+import struct
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator
@@ -28,14 +38,40 @@ from teleop_mj import architectures, channel, operator
 from teleop_mj.config import Experiment
 from teleop_mj.metrics import compute_metrics
 from teleop_mj.plant import Plant
+from teleop_mj.progress import Progress
 from teleop_mj.sensors import SideSensor
 
-__all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS"]
+__all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK"]
 
 #: Signals every run records (contract), in the order of the per-sample row.
 BASE_SIGNALS = ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s")
 #: Extra signals when a side's sensors are not ideal: what the controllers saw.
 MEASURED_SIGNALS = ("x_m_meas", "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas")
+#: Samples per storage chunk (a power of two: the loop indexes it with ``k & (CHUNK - 1)``). 4096 rows of
+#: 8 doubles are 256 KiB; a block copy then costs ~10 µs, once per 4096 samples.
+CHUNK = 4096
+
+
+class _Table:
+    """Final storage of one group of 8 per-sample signals: the (8, steps) float64 table and its chunk.
+
+    The loop writes sample k as ``pack(view, (k & mask) << 6, v0, ..., v7)``: one row of 8 doubles
+    (64 bytes) of the (CHUNK, 8) chunk. :meth:`flush` copies rows k0..k1-1 (within one chunk) into
+    columns k0..k1-1 of ``table``; ``table[j, :n]`` is then signal j, contiguous.
+    """
+
+    def __init__(self, steps: int, width: int = 8) -> None:
+        if width != 8:  # the loop's ``<< 6`` is the 64-byte row
+            raise ValueError("a _Table holds 8 signals")
+        self.table = np.empty((width, steps))
+        self.chunk = np.zeros((min(CHUNK, max(steps, 1)), width))  # k < steps: k & mask stays inside
+        self.mask = CHUNK - 1
+        self.view = memoryview(self.chunk).cast("B")  # bytes, for pack_into's offsets
+        self.pack = struct.Struct(f"{width}d").pack_into
+
+    def flush(self, k0: int, k1: int) -> None:
+        j = k0 & self.mask
+        self.table[:, k0:k1] = self.chunk[j:j + k1 - k0].T
 
 
 @dataclass(frozen=True)
@@ -76,8 +112,8 @@ class Simulation:
         self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
         # environment.type force: an exogenous f_e(t), applied to the slave as -f_e (held over the sample).
         env = e.environment
-        self.environment_force = (
-            operator.evaluate(env.profile, np.arange(self.steps) * self.dt).tolist()
+        self.environment_force = (  # a memoryview: Python floats per index, 8 bytes per sample
+            memoryview(operator.evaluate(env.profile, np.arange(self.steps) * self.dt))
             if env.type == "force" and env.profile is not None else None
         )
         self.sensor_m = SideSensor(e.sensors.master, dt=self.dt, steps=self.steps, rng=self.rng_master)
@@ -89,16 +125,34 @@ class Simulation:
         self.ch_sm = channel.create(e.channel, direction="sm", delay=d_sm, idle=c.idle_slave, rng=rng_sm, **common)
         self._ran = False
 
-    def run(self, *, on_block: Callable[[int, int, list], None] | None = None, block_steps: int = 0) -> Result:
+    def trace_bytes(self) -> int:
+        """Bytes the run's final arrays take when it completes: 8 per sample and signal.
+
+        The signals: ``t``, the base signals, ``x_ref`` (pid operator), the measured signals (non-ideal
+        sensors), the coupling's own and the channels' ``age`` (non-ideal channel). The run's memory is
+        this plus a fixed part (interpreter, libraries, MuJoCo: ~170 MB for ``teleop-mj run``).
+        """
+        n = 1 + len(BASE_SIGNALS) + (self.operator.x_ref is not None) + len(self.coupling.signal_names)
+        n += 0 if (self.sensor_m.ideal and self.sensor_s.ideal) else len(MEASURED_SIGNALS)
+        n += (not self.ch_ms.ideal) + (not self.ch_sm.ideal)
+        return 8 * n * self.steps
+
+    def run(self, *, on_block: Callable[[int, int, np.ndarray], None] | None = None, block_steps: int = 0,
+            progress: Progress | None = None) -> Result:
         """Simulate to the end (or to divergence).
 
         Args:
             on_block: optional hook, called as ``on_block(k0, k1, rows)`` each time samples ``k0 .. k1-1``
                 are done: every ``block_steps`` samples and once for the last (possibly partial) block,
-                also when the run diverges. ``rows`` is the loop's list of per-sample tuples in
-                :data:`BASE_SIGNALS` order (read it, do not modify it). Its time counts in ``us_per_step``.
-                None (default): the loop is exactly the plain loop, with no per-block work at all.
+                also when the run diverges. ``rows`` is the run's (steps, 8) float64 trace in
+                :data:`BASE_SIGNALS` order, a view of the final arrays: rows ``0 .. k1-1`` are final, the
+                later ones not yet written (read it, do not modify it). Its time counts in ``us_per_step``.
             block_steps: samples per block (>= 1) when ``on_block`` is given.
+            progress: updated with the samples done after every block (:data:`CHUNK` samples, or
+                ``block_steps`` if smaller) and closed at the end; None: no report.
+
+        ``timing``: ``loop_s`` the loop, ``collect_s`` the copies of the blocks into the final arrays (made
+        during the loop, one per block) and the metrics after it.
         """
         if on_block is not None and block_steps < 1:
             raise ValueError(f"block_steps: must be >= 1 with on_block (got {block_steps})")
@@ -143,16 +197,37 @@ class Simulation:
         ss.reset(x_s, v_s)
         f_e = float(sensordata[ife])
         coupling.reset((x_m, v_m, 0.0, 0.0), (x_s, v_s, 0.0, f_e))
-        coupling.allocate(steps)
+        coupling.allocate(steps, chunk=CHUNK)
 
-        rows: list[tuple] = []
-        append = rows.append
-        meas_rows: list[tuple] | None = None if ideal else []
+        base = _Table(steps)
+        pack, view, mask = base.pack, base.view, base.mask
+        meas = None if ideal else _Table(steps)
+        pack_meas, view_meas = (None, None) if meas is None else (meas.pack, meas.view)
+        rows = base.table.T  # what on_block sees: (steps, 8), row k = sample k
         reason = "completed"
         vm_prev, vs_prev = v_m, v_s
         inv_dt = 1.0 / dt
+        flushed = 0  # samples copied into the final arrays
+        flush_s = 0.0  # time spent copying [s]
 
-        ks = range(steps) if on_block is None else _blocks(steps, block_steps, on_block, rows)
+        def end_block(k0: int, k1: int) -> None:
+            """Samples k0 .. k1-1 are done: copy them into the final arrays, then the hook and progress."""
+            nonlocal flushed, flush_s
+            t = time.perf_counter()
+            base.flush(k0, k1)
+            if meas is not None:
+                meas.flush(k0, k1)
+            coupling.flush(k0, k1)
+            flushed = k1
+            flush_s += time.perf_counter() - t
+            if on_block is not None and (k1 % block_steps == 0 or k1 == steps):
+                on_block((k1 - 1) // block_steps * block_steps, k1, rows)
+            if progress is not None:
+                progress.update(k1)
+
+        # The blocks' ranges are iterated in C (chain): the Python generator runs once per block only.
+        ks = itertools.chain.from_iterable(_blocks(steps, CHUNK, block_steps if on_block else 0, end_block))
+        k = -1
         t0 = time.perf_counter()
         for k in ks:
             x_m = qpos_at(iqm)
@@ -168,7 +243,7 @@ class Simulation:
             else:
                 meas_m = measure_m(k, x_m, v_m, f_h)
                 meas_s = measure_s(k, x_s, v_s, f_e)
-                meas_rows.append(meas_m + meas_s)
+                pack_meas(view_meas, (k & mask) << 6, *meas_m, *meas_s)
             if passthrough:
                 rx_s = meas_m
                 rx_m = meas_s
@@ -187,31 +262,40 @@ class Simulation:
             else:
                 mj_step(model, data, nstep)
             f_e = sensor_at(ife) if f_ext is None else sensor_at(ife) + f_ext[k]
-            append((x_m, x_s, v_m, v_s, f_h, f_e, tau_m, tau_s))
+            pack(view, (k & mask) << 6, x_m, x_s, v_m, v_s, f_h, f_e, tau_m, tau_s)  # row k of the chunk
             # NaN fails every comparison, so this also catches non-finite values.
             if not (-bound < x_m < bound and -bound < x_s < bound and -fbound < tau_m < fbound and -fbound < tau_s < fbound):
                 reason = f"diverged at t = {k * dt:.4f} s (sample {k}): left sim.bound / sim.force_bound"
                 break
-        if on_block is not None and reason != "completed":  # the block cut short by the divergence
-            on_block((len(rows) - 1) // block_steps * block_steps, len(rows), rows)
-        loop_time = time.perf_counter() - t0
-        n = len(rows)
+        n = k + 1  # the row of sample k is recorded before the bound check
+        if flushed < n:  # the block cut short by a divergence
+            t = time.perf_counter()
+            base.flush(flushed, n)
+            if meas is not None:
+                meas.flush(flushed, n)
+            coupling.flush(flushed, n)
+            flush_s += time.perf_counter() - t
+            if on_block is not None:
+                on_block((n - 1) // block_steps * block_steps, n, rows)
+        loop_time = time.perf_counter() - t0 - flush_s
+        if progress is not None:
+            progress.update(n)
+            progress.close()
         if reason == "completed" and plant.bad_qacc():
             reason = "diverged: MuJoCo reported a bad acceleration (mjWARN_BADQACC)"
         stable = reason == "completed"
 
         t1 = time.perf_counter()
-        width = len(BASE_SIGNALS)
-        table = np.fromiter(itertools.chain.from_iterable(rows), dtype=float, count=n * width).reshape(n, width)
+        # Views of the final tables: no copy (a diverged run's views keep the whole allocation, whose
+        # unwritten pages the OS never had to provide).
         signals: dict[str, np.ndarray] = {"t": np.arange(n) * dt}
         for j, name in enumerate(BASE_SIGNALS):
-            signals[name] = table[:, j].copy()
+            signals[name] = base.table[j, :n]
         if human.x_ref is not None:
-            signals["x_ref"] = np.asarray(human.x_ref[:n], dtype=float)
-        if meas_rows is not None:
-            mt = np.array(meas_rows, dtype=float).reshape(-1, len(MEASURED_SIGNALS))[:n]
+            signals["x_ref"] = human.x_ref[:n]
+        if meas is not None:
             for j, name in enumerate(MEASURED_SIGNALS):
-                signals[name] = mt[:, j].copy()
+                signals[name] = meas.table[j, :n]
         signals.update(coupling.signals(n))
         for tag, line in (("ms", self.ch_ms), ("sm", self.ch_sm)):
             for key, values in line.stats(n).items():
@@ -220,16 +304,23 @@ class Simulation:
         metrics.update(coupling.metrics(signals))
         metrics["steps"] = n
         metrics["us_per_step"] = loop_time / max(n, 1) * 1e6
-        timing = {"loop_s": loop_time, "collect_s": time.perf_counter() - t1}
+        timing = {"loop_s": loop_time, "collect_s": flush_s + time.perf_counter() - t1}
         return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
 
 
-def _blocks(steps: int, block_steps: int, on_block: Callable[[int, int, list], None], rows: list) -> Iterator[int]:
-    """``range(steps)``, calling ``on_block(k0, k1, rows)`` when the loop asks for the first sample after a
-    block (so the block's rows have been appended) and after the last one."""
-    for k0 in range(0, steps, block_steps):
-        yield from range(k0, min(k0 + block_steps, steps))
-        on_block(k0, len(rows), rows)
+def _blocks(steps: int, chunk: int, every: int, end: Callable[[int, int], None]) -> Iterator[range]:
+    """The ranges of samples that cover ``range(steps)``, cut at every multiple of ``chunk`` and of ``every``
+    (0: none); ``end(k0, k1)`` runs when the next range is asked for, i.e. when the loop has finished
+    sample k1 - 1 and asks for sample k1 (and after the last range). A loop that breaks never gets it
+    for its last, partial range."""
+    k0 = 0
+    while k0 < steps:
+        k1 = min(steps, (k0 // chunk + 1) * chunk)
+        if every:
+            k1 = min(k1, (k0 // every + 1) * every)
+        yield range(k0, k1)
+        end(k0, k1)
+        k0 = k1
 
 
 def simulate(experiment: Experiment) -> Result:

@@ -311,13 +311,13 @@ class _PureTwoLayer(TwoLayer):
         tau_tl = law(x, v, f, self._data[tag])
         tau, out = side.step(x, v, rx[0], rx[1], tau_tl)
         self._out[tag] = (k, out, x, v, f)
-        sig = self._signals
-        sig[f"H_{tag}"][k], sig[f"tau_{tag}_tl"][k], sig[f"E_delivered_{tag}"][k] = side.h, tau_tl, side.delivered
+        sig, i = self._signals, k & self._index_mask  # the simulator's chunked buffers (Coupling.allocate)
+        sig[f"H_{tag}"][i], sig[f"tau_{tag}_tl"][i], sig[f"E_delivered_{tag}"][i] = side.h, tau_tl, side.delivered
         if tag == "m":
-            sig["E_tlc"][k] = side.tlc_energy
+            sig["E_tlc"][i] = side.tlc_energy
         else:
             m = self.master
-            sig["E_flight"][k] = (m.sent - side.received) + (side.sent - m.received)
+            sig["E_flight"][i] = (m.sent - side.received) + (side.sent - m.received)
         return tau
 
 

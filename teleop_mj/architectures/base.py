@@ -23,8 +23,11 @@ Over a lossy or jittery channel (:mod:`teleop_mj.channel`) a sample may see no n
 then applies ``loss_policy`` (hold the last packet, as ``held`` re-delivers it, or deliver ``idle``), and
 several packets arriving together are merged by ``combine``.
 
-Extra signals (waves, tank levels, ...) are recorded by the coupling itself into preallocated lists
-(``allocate``) and returned by ``signals()``; nothing is logged per step.
+Extra signals (waves, tank levels, ...) are recorded by the coupling itself into preallocated buffers
+(``allocate``) and returned by ``signals()``; nothing is logged per step. In the simulator the buffers are
+lists of one chunk of samples, written at ``k & mask`` (``self._index_mask``, bound into the per-sample
+code by ``allocate``) and copied into the final float64 arrays after every block (``flush``), so a long run
+holds its extra signals at 8 bytes per sample each.
 """
 from __future__ import annotations
 
@@ -58,6 +61,8 @@ class Coupling(ABC):
     def __init__(self, *, dt: float) -> None:
         self.dt = float(dt)
         self._signals: dict[str, list[float]] = {}
+        self._arrays: dict[str, np.ndarray] | None = None
+        self._index_mask = -1  # k & -1 == k: whole-run buffers
 
     @property
     @abstractmethod
@@ -86,12 +91,37 @@ class Coupling(ABC):
     def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
         """Called once before sample 0 with the initial measurements."""
 
-    def allocate(self, steps: int) -> None:
-        """Preallocate the extra signal buffers for ``steps`` samples."""
-        self._signals = {name: [0.0] * steps for name in self.signal_names}
+    def allocate(self, steps: int, *, chunk: int = 0) -> None:
+        """Preallocate the extra signals of a run of ``steps`` samples.
+
+        The per-sample code writes sample k of signal ``name`` as ``self._signals[name][k & mask]`` with
+        ``mask = self._index_mask``. ``chunk = 0`` (a coupling driven by hand): the lists hold the whole
+        run and ``mask = -1`` (so the index is k). ``chunk`` a power of two (the simulator): the lists hold
+        ``chunk`` samples, ``mask = chunk - 1``, and :meth:`flush` must copy every block into the final
+        (steps,) arrays before the lists wrap around. Subclasses that bind the buffers into closures do so
+        after calling this.
+        """
+        if chunk and chunk & (chunk - 1):
+            raise ValueError(f"chunk: must be a power of two (got {chunk})")
+        size = min(chunk, steps) if chunk else steps
+        self._index_mask = chunk - 1 if chunk else -1
+        self._signals = {name: [0.0] * size for name in self.signal_names}
+        self._arrays = {name: np.empty(steps) for name in self.signal_names} if chunk else None
+
+    def flush(self, k0: int, k1: int) -> None:
+        """Copy samples ``k0 .. k1-1`` (inside one chunk) from the buffers into the final arrays."""
+        if self._arrays is None:
+            return
+        j = k0 & self._index_mask
+        arrays = self._arrays
+        for name, buf in self._signals.items():
+            arrays[name][k0:k1] = buf[j:j + k1 - k0]
 
     def signals(self, steps: int) -> dict[str, np.ndarray]:
-        """The extra signals of the first ``steps`` samples, as float arrays (n,)."""
+        """The extra signals of the first ``steps`` samples, as float arrays (n,) (views of the final
+        arrays when chunked: every sample must have been flushed)."""
+        if self._arrays is not None:
+            return {name: arr[:steps] for name, arr in self._arrays.items()}
         return {name: np.asarray(buf[:steps], dtype=float) for name, buf in self._signals.items()}
 
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:

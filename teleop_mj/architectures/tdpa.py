@@ -208,9 +208,11 @@ class Tdpa(Coupling):
         viol = self.violations
         # Signal buffers, bound once by allocate (bind_signals): no dict lookup per sample.
         s_in_m = s_out_m = s_obs_m = s_tl_m = s_in_s = s_out_s = s_obs_s = s_tl_s = []
+        mask = -1  # sample k is written at k & mask (Coupling.allocate)
 
-        def bind_signals(sig: dict[str, list[float]]) -> None:
-            nonlocal s_in_m, s_out_m, s_obs_m, s_tl_m, s_in_s, s_out_s, s_obs_s, s_tl_s
+        def bind_signals(sig: dict[str, list[float]], index_mask: int) -> None:
+            nonlocal s_in_m, s_out_m, s_obs_m, s_tl_m, s_in_s, s_out_s, s_obs_s, s_tl_s, mask
+            mask = index_mask
             s_in_m, s_out_m, s_obs_m, s_tl_m = sig["E_in_m"], sig["E_out_m"], sig["E_obs_m"], sig["tau_m_tl"]
             s_in_s, s_out_s, s_obs_s, s_tl_s = sig["E_in_s"], sig["E_out_s"], sig["E_obs_s"], sig["tau_s_tl"]
 
@@ -258,10 +260,11 @@ class Tdpa(Coupling):
                     tau = -b / den
             tau_pm = tau
             pred_m = vdt
-            s_in_m[k] = e_in_m
-            s_out_m[k] = e_out_m
-            s_obs_m[k] = obs
-            s_tl_m[k] = tau_tl
+            i = k & mask
+            s_in_m[i] = e_in_m
+            s_out_m[i] = e_out_m
+            s_obs_m[i] = obs
+            s_tl_m[i] = tau_tl
             return tau
 
         def act_slave(k: int, meas: Measurement, rx: Packet) -> float:
@@ -282,10 +285,11 @@ class Tdpa(Coupling):
                     tau = -b / den
             tau_ps = tau
             pred_s = vdt
-            s_in_s[k] = e_in_s
-            s_out_s[k] = e_out_s
-            s_obs_s[k] = obs
-            s_tl_s[k] = tau_tl
+            i = k & mask
+            s_in_s[i] = e_in_s
+            s_out_s[i] = e_out_s
+            s_obs_s[i] = obs
+            s_tl_s[i] = tau_tl
             return tau
 
         def reset(meas_m: Measurement, meas_s: Measurement) -> None:
@@ -308,9 +312,9 @@ class Tdpa(Coupling):
     def idle_slave(self) -> Packet:
         return IDLE_PACKET
 
-    def allocate(self, steps: int) -> None:
-        super().allocate(steps)
-        self._bind_signals(self._signals)
+    def allocate(self, steps: int, *, chunk: int = 0) -> None:
+        super().allocate(steps, chunk=chunk)
+        self._bind_signals(self._signals, self._index_mask)
 
     def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
         raise NotImplementedError

@@ -313,7 +313,7 @@ def _side_laws(side: TankSide, other: TankSide, demand: tuple, *, master: bool):
     ``act(k, meas, rx)`` is, in order: accept the packet if its sequence number is new
     (:meth:`TankSide.receive`, and the remote data with it), the transparency demand (``demand``, see
     :class:`TwoLayer`), :meth:`TankSide.step` on ``side`` inlined, the packet for k+1 and the records.
-    ``bind(h, tau_tl, delivered, fourth)`` sets the signal buffers; ``fourth`` gets E_tlc (master) or
+    ``bind(h, tau_tl, delivered, fourth, mask)`` sets the signal buffers (sample k at ``k & mask``); ``fourth`` gets E_tlc (master) or
     E_flight (slave, which runs after the master in every sample, so ``other`` is up to date).
     The side's constants are read from ``side`` here, once.
     """
@@ -335,10 +335,12 @@ def _side_laws(side: TankSide, other: TankSide, demand: tuple, *, master: bool):
     out: Packet = IDLE_PACKET  # built by act at k, emitted at k+1 (latency 1)
     r_x = r_v = r_f = 0.0  # newest remote data accepted (zeros before the first packet)
     rec_h = rec_tl = rec_dl = rec_4 = []  # signal buffers (bind)
+    mask = -1  # sample k is written at k & mask (Coupling.allocate)
 
-    def bind(h: list, tl: list, dl: list, fourth: list) -> None:
-        nonlocal rec_h, rec_tl, rec_dl, rec_4
+    def bind(h: list, tl: list, dl: list, fourth: list, index_mask: int) -> None:
+        nonlocal rec_h, rec_tl, rec_dl, rec_4, mask
         rec_h, rec_tl, rec_dl, rec_4 = h, tl, dl, fourth
+        mask = index_mask
 
     def emit(k: int, meas: Measurement) -> Packet:
         return out
@@ -396,15 +398,16 @@ def _side_laws(side: TankSide, other: TankSide, demand: tuple, *, master: bool):
         side.x_prev = x
 
         out = (k, sent_now, x, v, f)
-        rec_h[k] = h
-        rec_tl[k] = tau_tl
-        rec_dl[k] = delivered
+        i = k & mask
+        rec_h[i] = h
+        rec_tl[i] = tau_tl
+        rec_dl[i] = delivered
         if master:
-            rec_4[k] = tlc_energy
+            rec_4[i] = tlc_energy
         else:
             # Observer only (no controller reads it): sent by either side and not yet accepted by the other,
             # including the packets waiting for emission at k+1 (and any a lossy channel dropped).
-            rec_4[k] = (other.sent - received) + (sent - other.received)
+            rec_4[i] = (other.sent - received) + (sent - other.received)
         return tau
 
     return emit, act, bind
@@ -458,12 +461,12 @@ class TwoLayer(Coupling):
         self.act_master = act_m  # type: ignore[method-assign]
         self.act_slave = act_s  # type: ignore[method-assign]
 
-    def allocate(self, steps: int) -> None:
-        super().allocate(steps)
+    def allocate(self, steps: int, *, chunk: int = 0) -> None:
+        super().allocate(steps, chunk=chunk)
         # The per-sample writes index these lists directly (a dict lookup each would cost ~10% of the step).
-        sig = self._signals
-        self._bind_m(sig["H_m"], sig["tau_m_tl"], sig["E_delivered_m"], sig["E_tlc"])
-        self._bind_s(sig["H_s"], sig["tau_s_tl"], sig["E_delivered_s"], sig["E_flight"])
+        sig, mask = self._signals, self._index_mask
+        self._bind_m(sig["H_m"], sig["tau_m_tl"], sig["E_delivered_m"], sig["E_tlc"], mask)
+        self._bind_s(sig["H_s"], sig["tau_s_tl"], sig["E_delivered_s"], sig["E_flight"], mask)
 
     @property
     def idle_master(self) -> Packet:

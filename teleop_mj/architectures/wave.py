@@ -271,6 +271,7 @@ class _Wave(Coupling):
         tx_m: Packet = (0.0, 0.0)  # packets built in act_* at k, emitted at k+1 (latency 1)
         tx_s: Packet = (0.0,)
         s_um = s_vm = s_us = s_vs = s_e = s_vsd = s_vmd = []  # signal buffers (allocate)
+        mask = -1  # sample k is written at k & mask (Coupling.allocate)
 
         def reset_state(meas_m: Measurement, meas_s: Measurement) -> None:
             nonlocal uf, vf, x_sd, x_md, p_m, energy, tx_m, tx_s
@@ -281,8 +282,9 @@ class _Wave(Coupling):
             tx_m = (0.0, meas_m[0])
             tx_s = (0.0,)
 
-        def bind_signals(sig: dict[str, list[float]]) -> None:
-            nonlocal s_um, s_vm, s_us, s_vs, s_e, s_vsd, s_vmd
+        def bind_signals(sig: dict[str, list[float]], index_mask: int) -> None:
+            nonlocal s_um, s_vm, s_us, s_vs, s_e, s_vsd, s_vmd, mask
+            mask = index_mask
             s_um, s_vm = sig["wave_u_m"], sig["wave_v_m"]
             s_us, s_vs = sig["wave_u_s"], sig["wave_v_s"]
             s_e, s_vsd = sig["E_channel"], sig["v_sd"]
@@ -313,10 +315,11 @@ class _Wave(Coupling):
             v_out = ir * f - u  # v_s = sqrt(2/b) F_s - u_s
             tx_s = (v_out,)
             energy += dt * (p_m - f * xd)
-            s_us[k] = u
-            s_vs[k] = v_out
-            s_e[k] = energy
-            s_vsd[k] = xd
+            i = k & mask
+            s_us[i] = u
+            s_vs[i] = v_out
+            s_e[i] = energy
+            s_vsd[i] = xd
             return f
 
         def act_master_pf(k: int, meas: Measurement, rx: Packet) -> float:
@@ -328,8 +331,9 @@ class _Wave(Coupling):
             u = r * v + w  # u_m = sqrt(2b) xdot_m + v_m
             tx_m = (u, x)
             p_m = f * v
-            s_um[k] = u
-            s_vm[k] = w
+            i = k & mask
+            s_um[i] = u
+            s_vm[i] = w
             return -f - bm * v
 
         def act_master_pp(k: int, meas: Measurement, rx: Packet) -> float:
@@ -345,9 +349,10 @@ class _Wave(Coupling):
             u = ir * f - w  # u_m = sqrt(2/b) F_m - v_m
             tx_m = (u, x)
             p_m = f * xd
-            s_um[k] = u
-            s_vm[k] = w
-            s_vmd[k] = xd
+            i = k & mask
+            s_um[i] = u
+            s_vm[i] = w
+            s_vmd[i] = xd
             return -f
 
         self._reset_state = reset_state
@@ -368,9 +373,9 @@ class _Wave(Coupling):
     def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
         self._reset_state(meas_m, meas_s)
 
-    def allocate(self, steps: int) -> None:
-        super().allocate(steps)
-        self._bind_signals(self._signals)
+    def allocate(self, steps: int, *, chunk: int = 0) -> None:
+        super().allocate(steps, chunk=chunk)
+        self._bind_signals(self._signals, self._index_mask)
 
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
         e = signals["E_channel"]

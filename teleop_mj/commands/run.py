@@ -2,6 +2,9 @@
 
 Writes ``recording.rrd``, ``trace.npz``, ``metrics.json`` and ``config.yaml`` (resolved) into DIR
 (default ``runs/<config name>/``), all or nothing. A diverged run is a result: exit 0, ``stable`` false.
+A run whose loop takes longer than :data:`~teleop_mj.progress.RUN_PROGRESS_AFTER` seconds reports its
+progress on stderr (:mod:`teleop_mj.progress`: a bar on a terminal, a line every 10 % otherwise), unless
+``--quiet``.
 """
 from __future__ import annotations
 
@@ -35,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(needs a display)")
     p.add_argument("--plot", action="store_true",
                    help="also draw the run's PNG figures into the output directory (needs matplotlib)")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success (no progress either)")
     p.set_defaults(func=_main)
 
 
@@ -81,8 +84,13 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
 
 
 def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, rrd: bool = True,
-                   connect: str | None = None, spawn: bool = False):
-    """Load, simulate (streaming live to ``connect``/a spawned viewer if asked) and write one experiment."""
+                   connect: str | None = None, spawn: bool = False, progress: bool = False):
+    """Load, simulate (streaming live to ``connect``/a spawned viewer if asked) and write one experiment.
+
+    ``progress``: report the loop's progress on stderr once it has run for
+    :data:`~teleop_mj.progress.RUN_PROGRESS_AFTER` seconds.
+    """
+    from teleop_mj.progress import RUN_PROGRESS_AFTER, Progress
     from teleop_mj.sim import Simulation
 
     exp = config.load(path, overrides)
@@ -95,8 +103,13 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
 
         live = LiveStream(address, experiment=exp, x_ref=sim.operator.x_ref, extra=sim.coupling.signal_names,
                           spawn=spawn)
+    bar = (Progress(sim.steps, desc=f"run {exp.name}", unit="samples", after=RUN_PROGRESS_AFTER)
+           if progress else None)
     try:
-        result = sim.run() if live is None else sim.run(on_block=live, block_steps=live.block_steps)
+        if live is None:
+            result = sim.run(progress=bar)
+        else:
+            result = sim.run(on_block=live, block_steps=live.block_steps, progress=bar)
     except BaseException:
         if live is not None:
             live.close()
@@ -123,7 +136,7 @@ def _main(args: argparse.Namespace) -> int:
             print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
             return 1
     result, out, timing = run_experiment(args.config, args.overrides, args.out, rrd=not args.no_rrd,
-                                         connect=args.connect, spawn=args.spawn)
+                                         connect=args.connect, spawn=args.spawn, progress=not args.quiet)
     if not args.quiet:
         m = result.metrics
         arch = result.experiment.architecture.type
