@@ -341,7 +341,7 @@ class LiveStream:
 
     Use it as the simulation loop's hook: ``sim.run(on_block=live, block_steps=live.block_steps)``, then
     ``live.finish(...)`` with the finished trace. The hook only queues ``(k0, k1)``: a sender thread turns
-    ``rows[k0:k1]`` into columns and sends them (the Rerun SDK encodes and sends outside the GIL), so the
+    ``rows[k0:k1]`` (rows of the run's (steps, 8) trace array) into columns and sends them (the Rerun SDK encodes and sends outside the GIL), so the
     loop itself pays about a microsecond per block. When the sender falls behind, it merges the queued
     blocks into one send.
 
@@ -404,7 +404,7 @@ class LiveStream:
         if self.x_ref is not None:  # known in advance: one send, and the viewer shows where the run is going
             times = [rr.TimeColumn("sim_time", duration=np.arange(self.x_ref.size) * self.dt)]
             rec.send_columns(entity_of("x_ref"), indexes=times, columns=rr.Scalars.columns(scalars=self.x_ref))
-        self._rows: list | None = None
+        self._rows: np.ndarray | None = None
         self._handed = 0  # samples handed over by the loop
         self._sent = 0  # samples sent (or skipped after an error)
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
@@ -412,9 +412,9 @@ class LiveStream:
         self._thread = threading.Thread(target=self._sender, name="teleop-mj-live", daemon=True)
         self._thread.start()
 
-    def __call__(self, k0: int, k1: int, rows: list) -> None:
-        """The loop's hook: samples ``k0 .. k1-1`` (``rows[k0:k1]``, tuples in ``BASE_SIGNALS`` order) are done."""
-        self._rows = rows  # the loop only appends to it; the sender reads the finished slice
+    def __call__(self, k0: int, k1: int, rows: np.ndarray) -> None:
+        """The loop's hook: samples ``k0 .. k1-1`` (``rows[k0:k1]``, (steps, 8) in ``BASE_SIGNALS`` order) are done."""
+        self._rows = rows  # the loop writes only later rows; the sender reads the finished slice
         self._handed = k1
         self._queue.put((k0, k1))
         self.blocks += 1
@@ -443,7 +443,7 @@ class LiveStream:
                     self._error = exc
             self._sent = k1
 
-    def _send(self, k0: int, k1: int, rows: list) -> None:
+    def _send(self, k0: int, k1: int, rows: np.ndarray) -> None:
         import rerun as rr
 
         if k1 <= k0:

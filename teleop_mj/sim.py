@@ -32,16 +32,19 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator
 
+from pathlib import Path
+
 import numpy as np
 
 from teleop_mj import architectures, channel, operator
 from teleop_mj.config import Experiment
+from teleop_mj.errors import ConfigError
 from teleop_mj.metrics import compute_metrics
 from teleop_mj.plant import Plant
 from teleop_mj.progress import Progress
 from teleop_mj.sensors import SideSensor
 
-__all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK"]
+__all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK", "available_memory"]
 
 #: Signals every run records (contract), in the order of the per-sample row.
 BASE_SIGNALS = ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s")
@@ -109,6 +112,12 @@ class Simulation:
         self.rng_master, self.rng_slave, self.rng_operator, self.rng_extra, rng_ms, rng_sm = rngs
         self.plant = Plant(e)
         self.coupling = architectures.create(e)
+        # Before anything of the run's length is allocated: a trace that cannot fit is bad input (exit 2),
+        # not a MemoryError (or the OOM killer) minutes into the run.
+        need, avail = self.trace_bytes(), available_memory()
+        if avail is not None and need > avail:
+            raise ConfigError(f"sim.duration: {e.sim.duration:g} s is {self.steps} samples, whose trace needs "
+                              f"{need / 2**30:.1f} GiB; only {avail / 2**30:.1f} GiB of memory is available")
         self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
         # environment.type force: an exogenous f_e(t), applied to the slave as -f_e (held over the sample).
         env = e.environment
@@ -132,9 +141,10 @@ class Simulation:
         sensors), the coupling's own and the channels' ``age`` (non-ideal channel). The run's memory is
         this plus a fixed part (interpreter, libraries, MuJoCo: ~170 MB for ``teleop-mj run``).
         """
-        n = 1 + len(BASE_SIGNALS) + (self.operator.x_ref is not None) + len(self.coupling.signal_names)
-        n += 0 if (self.sensor_m.ideal and self.sensor_s.ideal) else len(MEASURED_SIGNALS)
-        n += (not self.ch_ms.ideal) + (not self.ch_sm.ideal)
+        e = self.experiment
+        n = 1 + len(BASE_SIGNALS) + (e.operator.type == "pid") + len(self.coupling.signal_names)
+        n += 0 if (e.sensors.master.ideal and e.sensors.slave.ideal) else len(MEASURED_SIGNALS)
+        n += 0 if e.channel.ideal else 2
         return 8 * n * self.steps
 
     def run(self, *, on_block: Callable[[int, int, np.ndarray], None] | None = None, block_steps: int = 0,
@@ -306,6 +316,28 @@ class Simulation:
         metrics["us_per_step"] = loop_time / max(n, 1) * 1e6
         timing = {"loop_s": loop_time, "collect_s": flush_s + time.perf_counter() - t1}
         return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory a new allocation can get without swapping: Linux's ``MemAvailable``, capped by a
+    cgroup v2 limit if there is one; None where neither can be read."""
+    avail = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+                break
+    except (OSError, ValueError):
+        return None
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit != "max":
+            used = int(Path("/sys/fs/cgroup/memory.current").read_text())
+            free = int(limit) - used
+            avail = free if avail is None else min(avail, free)
+    except (OSError, ValueError):
+        pass
+    return avail
 
 
 def _blocks(steps: int, chunk: int, every: int, end: Callable[[int, int], None]) -> Iterator[range]:

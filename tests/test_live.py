@@ -26,11 +26,12 @@ class Blocks:
 
     def __init__(self) -> None:
         self.calls: list[tuple[int, int]] = []
-        self.rows: list[tuple] = []
+        self.rows: list[np.ndarray] = []
 
-    def __call__(self, k0: int, k1: int, rows: list) -> None:
+    def __call__(self, k0: int, k1: int, rows: np.ndarray) -> None:
         self.calls.append((k0, k1))
-        self.rows.extend(rows[k0:k1])
+        assert rows.shape[1] == 8 and rows.dtype == np.float64  # the run's (steps, 8) trace
+        self.rows.extend(np.array(rows[k0:k1]))  # copied now: what the hook saw at the call
 
 
 def test_the_hook_sees_every_sample_once_in_blocks_and_changes_nothing():

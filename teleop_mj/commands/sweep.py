@@ -3,8 +3,10 @@
 
 Runs every combination of the grid (first ``--grid`` slowest) and writes ``DIR/results.csv`` (default
 ``runs/<config stem>_sweep/``), one row per point, appended as points finish and sorted in grid order at
-the end; re-running the command runs only the missing points. A failing point is a row with an error, not
-a failed sweep: exit 0. Bad grid syntax or keys: exit 2, one line, nothing written. See docs/sweeps.md.
+the end; re-running the command runs only the missing points. Progress goes to stderr (a bar on a
+terminal, a line every 10 % of the points otherwise) unless ``--quiet``. A failing point is a row with an
+error, not a failed sweep: exit 0. Bad grid syntax or keys: exit 2, one line, nothing written. See
+docs/sweeps.md.
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/<config stem>_sweep/)")
     p.add_argument("--rrd", action="store_true", help="also write each point's recording to DIR/points/")
     p.add_argument("--retry-errors", action="store_true", help="run again the points whose row has an error")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success (no progress either)")
     p.set_defaults(func=_main)
 
 
@@ -36,7 +38,7 @@ def _main(args: argparse.Namespace) -> int:
     from teleop_mj.sweep import run_sweep
 
     s = run_sweep(args.config, grid=args.grid, overrides=args.overrides, out=args.out, workers=args.workers,
-                  scheduler=args.scheduler, rrd=args.rrd, retry_errors=args.retry_errors)
+                  scheduler=args.scheduler, rrd=args.rrd, retry_errors=args.retry_errors, progress=not args.quiet)
     if not args.quiet:
         where = f"{s.backend}, {s.workers} worker(s)" if s.ran else "nothing to run"
         print(f"sweep: {s.total} points, {s.ran} run now ({where}), {s.skipped} already done; "

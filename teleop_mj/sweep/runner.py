@@ -13,7 +13,6 @@ raised as :class:`~teleop_mj.errors.ConfigError` *before* the output directory i
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any, Callable
 
 from teleop_mj import config
 from teleop_mj.errors import ConfigError
+from teleop_mj.progress import Progress
 from teleop_mj.sweep.backends import Backend, make_backend
 from teleop_mj.sweep.grid import Axis, Point, format_value, parse_grid, point_key, points
 from teleop_mj.sweep.table import ResultsTable
@@ -119,15 +119,9 @@ def _check_manifest(out: Path, p: Plan) -> None:
                           f"not {', '.join(p.params)}; use another --out")
 
 
-def _progress(total: int, initial: int) -> Any:
-    """A tqdm bar (with ETA) on stderr when it is a terminal and tqdm is installed, else None."""
-    if not sys.stderr.isatty():
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, initial=initial, unit="pt", desc="sweep", file=sys.stderr, dynamic_ncols=True)
+def _progress(total: int, initial: int) -> Progress:
+    """The sweep's progress on stderr from the start: a bar on a terminal, a line every 10 % otherwise."""
+    return Progress(total, initial=initial, unit="pt", desc="sweep")
 
 
 def run_sweep(
@@ -154,7 +148,8 @@ def run_sweep(
         scheduler: a Dask scheduler address; overrides ``workers``.
         rrd: write each point's recording to ``OUT/points/``.
         retry_errors: run again the points whose row has an error.
-        progress: show a progress bar when stderr is a terminal (tqdm).
+        progress: report progress on stderr (:mod:`teleop_mj.progress`: a bar on a terminal, a line every
+            10 % of the points otherwise); the CLI's ``--quiet`` turns it off.
         on_outcome: called with each outcome as it arrives (tests, benchmarks).
     """
     t0 = time.perf_counter()
@@ -188,7 +183,7 @@ def run_sweep(
                                        rrd_dir=str(rrd_dir) if rrd_dir else None):
                 table.add(point_key(outcome["point"]), outcome)
                 if bar is not None:
-                    bar.update()
+                    bar.update(bar.done + 1)
                 if on_outcome is not None:
                     on_outcome(outcome)
     finally:

@@ -1,0 +1,127 @@
+"""Long runs in bounded memory: a run needs little more than its final arrays (8 bytes per sample and signal).
+
+The memory is measured with tracemalloc (numpy reports its buffers to it), as the growth of the peak between
+a short and a long run divided by the extra samples: the fixed part (model, chunks, imports) cancels. The
+reference it is compared with is computed independently, from the arrays the run returned.
+"""
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from teleop_mj import sim as sim_module
+from teleop_mj.cli import main
+from teleop_mj.errors import ConfigError
+from teleop_mj.sim import CHUNK, Simulation, simulate
+from conftest import CONFIGS, experiment
+
+
+def _peak(exp) -> tuple[int, int, int]:
+    """(samples, tracemalloc peak of construction + run [B], bytes of the returned arrays)."""
+    tracemalloc.start()
+    try:
+        result = Simulation(exp).run()
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return result.metrics["steps"], peak, sum(a.nbytes for a in result.signals.values())
+
+
+def _per_sample(short: float, long: float, **sections) -> tuple[float, float, float]:
+    """(peak growth per extra sample, final arrays per sample, peak per sample of the long run) [B]."""
+    _peak(experiment(sim={"duration": 0.05}, **sections))  # warm-up: lazy imports, caches
+    n1, p1, _ = _peak(experiment(sim={"duration": short}, **sections))
+    n2, p2, final = _peak(experiment(sim={"duration": long}, **sections))
+    return (p2 - p1) / (n2 - n1), final / n2, p2 / n2
+
+
+@pytest.mark.slow
+def test_a_long_run_needs_little_more_than_its_final_arrays():
+    """Four-channel, pid operator: t, the 8 base signals and x_ref are 80 B/sample. The peak grows by at most
+    100 B per sample (measured ~97: the arrays and the metrics' temporaries at the end; the list of
+    per-sample tuples it replaced took ~584), and a 60 s run peaks under 130 B per sample in all."""
+    slope, final, total = _per_sample(10.0, 60.0)
+    assert final == 80.0
+    assert slope <= 1.25 * final, f"{slope:.1f} B/sample"
+    assert total <= 130.0, f"{total:.1f} B/sample"
+
+
+@pytest.mark.slow
+def test_coupling_measured_and_channel_signals_are_bounded_too():
+    """Two-layer PF with noisy sensors over a lossy, jittery line: the coupling's 8 signals, the 8 measured
+    ones and the channels' ages add 8 B/sample each; the growth stays within 50 % of the final arrays
+    (measured +34 %: the inputs drawn before the run, i.e. both lines' per-packet delays, arrival times
+    and loss flags and the sensor noise, ~68 B/sample, and the metrics' temporaries)."""
+    sections = dict(architecture={"type": "two_layer_pf"},
+                    sensors={"master": {"position_noise": 1e-4}, "slave": {"force_noise": 0.05}},
+                    channel={"delay": 10, "loss": 0.1, "jitter": {"type": "uniform", "max": 3}})
+    slope, final, _ = _per_sample(5.0, 15.0, **sections)  # both longer than a chunk (equal fixed parts)
+    assert final == 8 * (9 + 1 + 8 + 8 + 2)  # t + base, x_ref, measured, coupling, two ages
+    assert slope <= 1.5 * final, f"{slope:.1f} B/sample against {final:.1f} B/sample of arrays"
+
+
+def test_trace_bytes_counts_the_returned_arrays():
+    for sections in ({}, {"architecture": {"type": "scattering_pp"}, "channel": {"delay": 5}},
+                     {"operator": {"type": "force", "profile": {"type": "constant", "value": 1.0}}}):
+        exp = experiment(sim={"duration": 0.3}, **sections)
+        s = Simulation(exp)
+        expected = s.trace_bytes()
+        assert sum(a.nbytes for a in s.run().signals.values()) == expected
+
+
+def test_signals_are_contiguous_float64_rows_of_the_final_tables():
+    r = simulate(experiment(sim={"duration": 0.5}))
+    for name in ("x_m", "tau_s", "x_ref", "t"):
+        a = r.signals[name]
+        assert a.dtype == np.float64 and a.flags.c_contiguous and a.shape == (500,)
+
+
+@pytest.mark.parametrize("block_steps", [1, 1000, 3 * CHUNK])
+def test_block_boundaries_do_not_change_a_bit(block_steps):
+    """Another block structure (flushes every sample, every 1000, or every 3 chunks) over a run that spans
+    several chunks and does not end on a boundary: every signal identical to the plain run's. Noisy
+    sensors (measured table), a wave coupling (its own chunk lists) and a lossy line (ages) included."""
+    exp = experiment(sim={"duration": (2 * CHUNK + 1234) / 1000}, architecture={"type": "scattering_pf"},
+                     sensors={"master": {"position_noise": 1e-4}}, channel={"delay": 7, "loss": 0.2})
+    plain = simulate(exp)
+    seen: list[tuple[int, int]] = []
+    hooked = Simulation(exp).run(on_block=lambda k0, k1, rows: seen.append((k0, k1)), block_steps=block_steps)
+    n = 2 * CHUNK + 1234
+    assert seen[-1][1] == n and [k1 for _, k1 in seen] == sorted({*range(block_steps, n, block_steps), n})
+    assert plain.signals.keys() == hooked.signals.keys() and len(plain.signals) > 20
+    for key in plain.signals:
+        np.testing.assert_array_equal(plain.signals[key], hooked.signals[key], err_msg=key)
+
+
+def test_divergence_mid_chunk_keeps_every_recorded_sample():
+    """A run that leaves its bounds after the first chunk: the partial chunk is in the trace, and it equals
+    the same samples of a run that stops just before (the loop is causal)."""
+    def pf_stiff_wall(duration: float):  # contact at 5.5 s (the reference starts at 4 s), then divergence
+        return experiment(architecture={"type": "pf"}, environment={"stiffness": 1e5},
+                          sim={"duration": duration, "force_bound": 150}, operator={"reference": {"start": 4.0}})
+
+    exp = pf_stiff_wall(10.0)
+    r = simulate(exp)
+    n = r.metrics["steps"]
+    assert not r.stable and CHUNK < n < exp.sim.steps and n % CHUNK
+    short = simulate(pf_stiff_wall((n - 1) / 1000))
+    assert short.stable and short.metrics["steps"] == n - 1
+    for key in ("x_m", "x_s", "f_e", "tau_m"):
+        np.testing.assert_array_equal(r.signals[key][: n - 1], short.signals[key], err_msg=key)
+    assert np.isfinite(r.signals["x_m"][: n - 1]).all()
+
+
+def test_a_trace_that_cannot_fit_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    """Bad input, not a MemoryError minutes in: exit 2, one line naming sim.duration, nothing written."""
+    monkeypatch.setattr(sim_module, "available_memory", lambda: 10 * 2**20)  # 10 MiB
+    with pytest.raises(ConfigError, match="sim.duration"):
+        Simulation(experiment(sim={"duration": 20.0}))  # 20 000 samples x 80 B = 1.5 MiB: fits
+        Simulation(experiment(sim={"duration": 200.0}))  # 15 MiB: does not
+    out = tmp_path / "run"
+    assert main(["run", str(CONFIGS / "fig03_four_channel_contact_sine.yaml"), "--set", "sim.duration=200",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sim.duration" in err[0] and "GiB" in err[0]
+    assert not out.exists()
