@@ -67,9 +67,9 @@ class Progress:
             self._draw()
         else:
             tenth = (10 * done) // self.total
-            if tenth >= self._next_tenth:
+            if tenth >= self._next_tenth:  # one line per 10 % step crossed, with the exact percentage
                 self._next_tenth = tenth + 1
-                self._line(tenth * 10)
+                self._line((100 * done) // self.total)
 
     def close(self) -> None:
         """Finish the output: the bar ends on its own line; nothing is written if nothing was shown."""

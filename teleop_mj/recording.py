@@ -225,14 +225,22 @@ def _style(rec, sig: str) -> None:
     rec.log(entity_of(sig), _series_style(sig), static=True)
 
 
+#: Samples per ``send_columns`` call when a finished trace is sent, each block flushed before the next: the
+#: SDK then holds one block at a time, and writing a recording needs ~25 MB whatever the trace's length
+#: (one call per signal for the whole trace held ~385 B per sample: 220 MiB for 600 s at 1 kHz). Also
+#: faster (600 000 samples: 1.1 s against 3.5 s).
+SEND_BLOCK = 16384
+
+
 def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True) -> set[str]:
-    """Every 1-D series of the trace (but ``skip``) as one column each; returns the panels used."""
+    """Every 1-D series of the trace (but ``skip``), sent as columns in blocks of :data:`SEND_BLOCK` samples;
+    returns the panels used."""
     import rerun as rr
 
     t = np.asarray(signals["t"], dtype=float)
-    times = [rr.TimeColumn("sim_time", duration=t)]
     skip = set(skip)
     panels = set()
+    series = []
     for sig, values in signals.items():
         if sig == "t":
             continue
@@ -244,7 +252,15 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
             continue
         if style:
             _style(rec, sig)
-        rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=values))
+        series.append((sig, values))
+    blocks = range(0, t.size, SEND_BLOCK) if t.size > SEND_BLOCK else (0,)
+    for k0 in blocks:
+        k1 = k0 + SEND_BLOCK if t.size > SEND_BLOCK else t.size
+        times = [rr.TimeColumn("sim_time", duration=t[k0:k1])]
+        for sig, values in series:
+            rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=values[k0:k1]))
+        if t.size > SEND_BLOCK:
+            rec.flush()  # the block reaches the sinks before the next one is built
     return panels
 
 

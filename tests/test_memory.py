@@ -125,3 +125,49 @@ def test_a_trace_that_cannot_fit_is_refused_before_the_run(tmp_path, monkeypatch
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "sim.duration" in err[0] and "GiB" in err[0]
     assert not out.exists()
+
+
+def test_a_recording_written_in_blocks_reads_back_whole(tmp_path, monkeypatch):
+    """write_rrd sends a long trace in blocks (here of 1000 samples): every value, at its time, read back."""
+    from teleop_mj import recording
+    from test_cli import _scalars
+
+    monkeypatch.setattr(recording, "SEND_BLOCK", 1000)
+    r = simulate(experiment(sim={"duration": 2.5}))
+    path = recording.write_rrd(tmp_path / "r.rrd", r.signals, config_yaml="a: 1", metrics={}, name="blocks")
+    logged = _scalars(path)
+    for sig in ("x_m", "f_e", "tau_s", "x_ref"):
+        np.testing.assert_array_equal(logged["/" + recording.entity_of(sig)], r.signals[sig], err_msg=sig)
+
+
+_RRD_RSS = """
+import resource, sys
+import numpy as np
+import rerun  # imported before the measure: the SDK alone takes ~100 MB
+from teleop_mj.recording import write_rrd
+n = int(sys.argv[2])
+signals = {"t": np.arange(n) * 1e-3}
+signals.update({name: np.random.default_rng(0).random(n) for name in
+                ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s", "x_ref")})
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+write_rrd(sys.argv[1], signals, config_yaml="a: 1", metrics={}, name="rss")
+print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) * 1024)
+"""
+
+
+@pytest.mark.slow
+def test_writing_a_long_recording_needs_bounded_memory(tmp_path):
+    """The peak RSS added by writing 1.2 M samples of 9 signals stays under 60 MB (sending each signal whole
+    added ~385 B/sample, 460 MB here; in blocks it is ~25 MB whatever the length)."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    proc = subprocess.run([sys.executable, "-c", _RRD_RSS, str(tmp_path / "big.rrd"), "1200000"],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    added = int(proc.stdout.strip().splitlines()[-1])
+    assert added < 60e6, f"{added / 1e6:.0f} MB"
