@@ -30,9 +30,8 @@ import itertools
 import struct
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterator
-
 from pathlib import Path
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -220,8 +219,8 @@ class Simulation:
         flushed = 0  # samples copied into the final arrays
         flush_s = 0.0  # time spent copying [s]
 
-        def end_block(k0: int, k1: int) -> None:
-            """Samples k0 .. k1-1 are done: copy them into the final arrays, then the hook and progress."""
+        def flush(k0: int, k1: int) -> None:
+            """Copy samples k0 .. k1-1 (inside one chunk) into the final arrays."""
             nonlocal flushed, flush_s
             t = time.perf_counter()
             base.flush(k0, k1)
@@ -230,6 +229,10 @@ class Simulation:
             coupling.flush(k0, k1)
             flushed = k1
             flush_s += time.perf_counter() - t
+
+        def end_block(k0: int, k1: int) -> None:
+            """Samples k0 .. k1-1 are done: into the final arrays, then the hook and the progress."""
+            flush(k0, k1)
             if on_block is not None and (k1 % block_steps == 0 or k1 == steps):
                 on_block((k1 - 1) // block_steps * block_steps, k1, rows)
             if progress is not None:
@@ -279,12 +282,7 @@ class Simulation:
                 break
         n = k + 1  # the row of sample k is recorded before the bound check
         if flushed < n:  # the block cut short by a divergence
-            t = time.perf_counter()
-            base.flush(flushed, n)
-            if meas is not None:
-                meas.flush(flushed, n)
-            coupling.flush(flushed, n)
-            flush_s += time.perf_counter() - t
+            flush(flushed, n)
             if on_block is not None:
                 on_block((n - 1) // block_steps * block_steps, n, rows)
         loop_time = time.perf_counter() - t0 - flush_s

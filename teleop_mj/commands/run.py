@@ -113,6 +113,8 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
     except BaseException:
         if live is not None:
             live.close()
+        if bar is not None:
+            bar.close()  # end the bar's line before the error message
         raise
     timing = write_outputs(out, result, rrd=rrd, live=live)
     return result, out, timing
