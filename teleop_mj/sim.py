@@ -206,7 +206,7 @@ class Simulation:
         ss.reset(x_s, v_s)
         f_e = float(sensordata[ife])
         coupling.reset((x_m, v_m, 0.0, 0.0), (x_s, v_s, 0.0, f_e))
-        coupling.allocate(steps, chunk=CHUNK)
+        coupling.allocate(steps, chunk=CHUNK if coupling.chunked_signals else 0)
 
         base = _Table(steps)
         pack, view, mask = base.pack, base.view, base.mask

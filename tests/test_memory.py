@@ -171,3 +171,31 @@ def test_writing_a_long_recording_needs_bounded_memory(tmp_path):
     assert proc.returncode == 0, proc.stderr
     added = int(proc.stdout.strip().splitlines()[-1])
     assert added < 60e6, f"{added / 1e6:.0f} MB"
+
+
+def test_a_coupling_without_chunked_signals_keeps_whole_run_buffers():
+    """A coupling that writes its signals at k (``chunked_signals`` False, the default) still gets lists
+    as long as the run, past the first chunk."""
+    from teleop_mj.architectures.four_channel import FourChannel, gains_of
+
+    class Echo(FourChannel):
+        signal_names = ("tau_m_echo",)
+
+        def __init__(self, gains, *, dt):
+            super().__init__(gains, dt=dt)
+            law = self.act_master
+
+            def act_master(k, meas, rx):
+                tau = law(k, meas, rx)
+                self._signals["tau_m_echo"][k] = tau
+                return tau
+
+            self.act_master = act_master
+
+    exp = experiment(sim={"duration": (CHUNK + 777) / 1000})
+    sim = Simulation(exp)
+    sim.coupling = Echo(gains_of(exp), dt=exp.sim.dt)
+    assert not sim.coupling.chunked_signals
+    r = sim.run()
+    assert r.metrics["steps"] == CHUNK + 777
+    np.testing.assert_array_equal(r.signals["tau_m_echo"], r.signals["tau_m"])

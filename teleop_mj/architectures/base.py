@@ -24,10 +24,11 @@ then applies ``loss_policy`` (hold the last packet, as ``held`` re-delivers it, 
 several packets arriving together are merged by ``combine``.
 
 Extra signals (waves, tank levels, ...) are recorded by the coupling itself into preallocated buffers
-(``allocate``) and returned by ``signals()``; nothing is logged per step. In the simulator the buffers are
-lists of one chunk of samples, written at ``k & mask`` (``self._index_mask``, bound into the per-sample
-code by ``allocate``) and copied into the final float64 arrays after every block (``flush``), so a long run
-holds its extra signals at 8 bytes per sample each.
+(``allocate``) and returned by ``signals()``; nothing is logged per step. A coupling that writes sample k
+at ``k & self._index_mask`` declares ``chunked_signals = True``: the simulator then gives it lists of one
+chunk of samples, copied into the final float64 arrays after every block (``flush``), so a long run holds
+its extra signals at 8 bytes per sample each. Otherwise (the default) the lists hold the whole run and
+are indexed by k (32 bytes per sample and signal while the run lasts).
 """
 from __future__ import annotations
 
@@ -54,6 +55,9 @@ class Coupling(ABC):
 
     latency: ClassVar[int] = 0
     signal_names: ClassVar[tuple[str, ...]] = ()
+    #: True if the per-sample code writes sample k of its signals at ``k & self._index_mask`` (see
+    #: :meth:`allocate`): the simulator then stores them in chunks (bounded memory).
+    chunked_signals: ClassVar[bool] = False
     #: What the receiver does when no new packet arrived (``channel.on_loss: default``): ``hold`` the last
     #: packet (as ``held`` re-delivers it) or ``zero`` (deliver the idle packet).
     loss_policy: ClassVar[str] = "hold"

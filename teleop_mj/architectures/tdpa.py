@@ -185,6 +185,7 @@ class Tdpa(Coupling):
     """
 
     signal_names = SIGNALS
+    chunked_signals = True  # the closures write sample k at k & mask
 
     def __init__(self, law: FourChannel, *, pc: str, a_max: float, delays: tuple[int, int] | None,
                  dt: float) -> None:

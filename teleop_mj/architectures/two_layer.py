@@ -436,6 +436,7 @@ class TwoLayer(Coupling):
 
     latency: ClassVar[int] = 1
     signal_names: ClassVar[tuple[str, ...]] = SIGNALS
+    chunked_signals: ClassVar[bool] = True  # the closures write sample k at k & mask
 
     def __init__(self, layer: TransparencyLayer, cfg: PassivityConfig, *, dt: float) -> None:
         super().__init__(dt=dt)

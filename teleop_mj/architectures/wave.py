@@ -223,6 +223,7 @@ class _Wave(Coupling):
     """
 
     latency: ClassVar[int] = 1  # the sent wave depends on the wave received in the same sample
+    chunked_signals: ClassVar[bool] = True  # the closures write sample k at k & mask
     signal_names: ClassVar[tuple[str, ...]] = (
         "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "v_sd",
     )
