@@ -20,10 +20,9 @@ delivers ``held(last)``, ``zero`` delivers ``idle``.
 """
 from __future__ import annotations
 
+import array
 from pathlib import Path
 from typing import Any, Callable, Sequence
-
-import array
 
 import numpy as np
 
