@@ -50,7 +50,7 @@ BASE_SIGNALS = ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s")
 #: Extra signals when a side's sensors are not ideal: what the controllers saw.
 MEASURED_SIGNALS = ("x_m_meas", "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas")
 #: Samples per storage chunk (a power of two: the loop indexes it with ``k & (CHUNK - 1)``). 4096 rows of
-#: 8 doubles are 256 KiB; a block copy then costs ~10 µs, once per 4096 samples.
+#: 8 doubles are 256 KiB; the transposed block copy costs a few ns per sample, once per 4096 samples.
 CHUNK = 4096
 
 
