@@ -290,14 +290,22 @@ def _style(rec, sig: str) -> None:
     rec.log(entity_of(sig), _series_style(sig), static=True)
 
 
+#: Samples per ``send_columns`` call when a finished trace is sent, each block flushed before the next: the
+#: SDK then holds one block at a time, and writing a recording needs ~25 MB whatever the trace's length
+#: (one call per signal for the whole trace held ~385 B per sample: 220 MiB for 600 s at 1 kHz). Also
+#: faster (600 000 samples: 1.1 s against 3.5 s).
+SEND_BLOCK = 16384
+
+
 def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True) -> set[str]:
-    """Every 1-D series of the trace (but ``skip``) as one column each; returns the panels used."""
+    """Every 1-D series of the trace (but ``skip``), sent as columns in blocks of :data:`SEND_BLOCK` samples;
+    returns the panels used."""
     import rerun as rr
 
     t = np.asarray(signals["t"], dtype=float)
-    times = [rr.TimeColumn(TIMELINE, duration=t)]
     skip = set(skip)
     panels = set()
+    series = []
     for sig, values in signals.items():
         if sig == "t":
             continue
@@ -309,7 +317,15 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
             continue
         if style:
             _style(rec, sig)
-        rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=values))
+        series.append((sig, values))
+    blocks = range(0, t.size, SEND_BLOCK) if t.size > SEND_BLOCK else (0,)
+    for k0 in blocks:
+        k1 = k0 + SEND_BLOCK if t.size > SEND_BLOCK else t.size
+        times = [rr.TimeColumn(TIMELINE, duration=t[k0:k1])]
+        for sig, values in series:
+            rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=values[k0:k1]))
+        if t.size > SEND_BLOCK:
+            rec.flush()  # the block reaches the sinks before the next one is built
     return panels
 
 
@@ -412,7 +428,7 @@ class LiveStream:
 
     Use it as the simulation loop's hook: ``sim.run(on_block=live, block_steps=live.block_steps)``, then
     ``live.finish(...)`` with the finished trace. The hook only queues ``(k0, k1)``: a sender thread turns
-    ``rows[k0:k1]`` into columns and sends them (the Rerun SDK encodes and sends outside the GIL), so the
+    ``rows[k0:k1]`` (rows of the run's (steps, 8) trace array) into columns and sends them (the Rerun SDK encodes and sends outside the GIL), so the
     loop itself pays about a microsecond per block. When the sender falls behind, it merges the queued
     blocks into one send.
 
@@ -477,7 +493,7 @@ class LiveStream:
         if self.x_ref is not None:  # known in advance: one send, and the viewer shows where the run is going
             times = [rr.TimeColumn(TIMELINE, duration=np.arange(self.x_ref.size) * self.dt)]
             rec.send_columns(entity_of("x_ref"), indexes=times, columns=rr.Scalars.columns(scalars=self.x_ref))
-        self._rows: list | None = None
+        self._rows: np.ndarray | None = None
         self._handed = 0  # samples handed over by the loop
         self._sent = 0  # samples sent (or skipped after an error)
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
@@ -485,9 +501,9 @@ class LiveStream:
         self._thread = threading.Thread(target=self._sender, name="teleop-mj-live", daemon=True)
         self._thread.start()
 
-    def __call__(self, k0: int, k1: int, rows: list) -> None:
-        """The loop's hook: samples ``k0 .. k1-1`` (``rows[k0:k1]``, tuples in ``BASE_SIGNALS`` order) are done."""
-        self._rows = rows  # the loop only appends to it; the sender reads the finished slice
+    def __call__(self, k0: int, k1: int, rows: np.ndarray) -> None:
+        """The loop's hook: samples ``k0 .. k1-1`` (``rows[k0:k1]``, (steps, 8) in ``BASE_SIGNALS`` order) are done."""
+        self._rows = rows  # the loop writes only later rows; the sender reads the finished slice
         self._handed = k1
         self._queue.put((k0, k1))
         self.blocks += 1
@@ -516,7 +532,7 @@ class LiveStream:
                     self._error = exc
             self._sent = k1
 
-    def _send(self, k0: int, k1: int, rows: list) -> None:
+    def _send(self, k0: int, k1: int, rows: np.ndarray) -> None:
         import rerun as rr
 
         if k1 <= k0:

@@ -5,6 +5,9 @@ Writes ``recording.rrd``, ``trace.npz``, ``metrics.json`` and ``config.yaml`` (r
 Before simulating: the config, its memory estimate (``sim.max_memory_mb``), DIR (writable, not a file,
 not empty text) and the free space for the estimated outputs are checked, and DIR is locked for the run
 (a second run into it is refused): :mod:`teleop_mj.outputs`.
+A run whose loop takes longer than :data:`~teleop_mj.progress.RUN_PROGRESS_AFTER` seconds reports its
+progress on stderr (:mod:`teleop_mj.progress`: a bar on a terminal, a line every 10 % otherwise), unless
+``--quiet``.
 """
 from __future__ import annotations
 
@@ -39,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(needs a display)")
     p.add_argument("--plot", action="store_true",
                    help="also draw the run's PNG figures into the output directory (needs matplotlib)")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success (no progress either)")
     p.set_defaults(func=_main)
 
 
@@ -86,14 +89,16 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
 
 
 def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, rrd: bool = True,
-                   connect: str | None = None, spawn: bool = False, after=None):
+                   connect: str | None = None, spawn: bool = False, after=None, progress: bool = False):
     """Load, check, simulate (streaming live to ``connect``/a spawned viewer if asked) and write one
-    experiment; ``after(out)`` runs while DIR is still locked (``--plot``).
+    experiment; ``after(out)`` runs while DIR is still locked (``--plot``). ``progress``: report the loop's
+    progress on stderr once it has run for :data:`~teleop_mj.progress.RUN_PROGRESS_AFTER` seconds.
 
     Raises:
         ConfigError: a bad config, a run over ``sim.max_memory_mb``, or an unusable ``out`` (before any work).
         OutputError: ``out`` is in use by another run, or its disk is too full for the estimated outputs.
     """
+    from teleop_mj.progress import RUN_PROGRESS_AFTER, Progress
     from teleop_mj.sim import Simulation
 
     exp = config.load(path, overrides)
@@ -109,11 +114,18 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
 
             live = LiveStream(address, experiment=exp, x_ref=sim.operator.x_ref, extra=sim.coupling.signal_names,
                               spawn=spawn)
+        bar = (Progress(sim.steps, desc=f"run {exp.name}", unit="samples", after=RUN_PROGRESS_AFTER)
+               if progress else None)
         try:
-            result = sim.run() if live is None else sim.run(on_block=live, block_steps=live.block_steps)
+            if live is None:
+                result = sim.run(progress=bar)
+            else:
+                result = sim.run(on_block=live, block_steps=live.block_steps, progress=bar)
         except BaseException:
             if live is not None:
                 live.close()
+            if bar is not None:
+                bar.close()  # end the bar's line before the error message
             raise
         timing = write_outputs(out, result, rrd=rrd, live=live)
         if after is not None:
@@ -140,7 +152,7 @@ def _main(args: argparse.Namespace) -> int:
             return 1
     paths = []
     result, out, timing = run_experiment(args.config, args.overrides, args.out, rrd=not args.no_rrd,
-                                         connect=args.connect, spawn=args.spawn,
+                                         connect=args.connect, spawn=args.spawn, progress=not args.quiet,
                                          after=(lambda d: paths.extend(plotting.plot_run(d))) if args.plot else None)
     if not args.quiet:
         m = result.metrics
