@@ -7,7 +7,7 @@ channel:
 architecture:
   type: scattering_pp
   b: 25.0
-  # The notes' default master PD (16, 10) is so compliant in series with the channel that the slave
+  # The reference default master PD (docs/algorithms.md §0) (16, 10) is so compliant in series with the channel that the slave
   # never reaches the wall at 0.8 m in the seed's scenario; the figures use the slave's gains on both sides.
   b_m: 64.0
   k_m: 40.0

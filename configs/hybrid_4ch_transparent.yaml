@@ -1,7 +1,7 @@
 # Transparent four-channel: C1 = Zs + Cs, C4 = -(Zm + Cm), C2 = 1 + Cmf, C3 = 1 + Csf with the full mass
 # feed-forward (gamma = 1). Then H̄ = [[0, 1], [-1, 0]], Zt = Ze and eta = 1 (marginal) in continuous time.
 # Do not `run` it: with backward-difference accelerations gamma = 1 diverges in the sampled loop
-# (ALGORITHMS.md §1.1); `--set architecture.gamma=0.9` gives the implementable variant.
+# (docs/algorithms.md §1.1); `--set architecture.gamma=0.9` gives the implementable variant.
 description: "Hybrid analysis: transparent four-channel with full mass feed-forward (gamma = 1): ideal matrices in continuous time; diverges when run in the sampled loop (documented)."
 extends: base/hybrid.yaml
 name: hybrid_4ch_transparent

@@ -1,5 +1,5 @@
 # Reference position-position: C1 = Cs, C4 = -Cm, C2 = C3 = 0. Llewellyn eta_min = 1.0019 over
-# w in [0.1, 1e3] rad/s: absolutely stable (ALGORITHMS.md §1.4).
+# w in [0.1, 1e3] rad/s: absolutely stable (docs/algorithms.md §1.4).
 description: "Hybrid analysis: reference position-position; Llewellyn eta_min 1.0019, absolutely stable."
 extends: base/hybrid.yaml
 name: hybrid_pp

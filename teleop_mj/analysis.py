@@ -3,7 +3,7 @@
 Everything is evaluated with plain numpy at s = jω (continuous time) or z = exp(jω T_s) (discrete time,
 the simulator's sampled loop); no python-control.
 
-**Loop equations** (ALGORITHMS.md §0, §1.1). Plants ``Z_m v_m = f_h + tau_m`` and
+**Loop equations** (docs/algorithms.md §0, §1.1). Plants ``Z_m v_m = f_h + tau_m`` and
 ``Z_s v_s = tau_s - f_e`` with ``Z = M s + D``; control laws with the remote quantities delayed by the
 channel, ``d = exp(-s T)``, ``T = channel.delay * sim.dt`` (each way)::
 
@@ -14,7 +14,7 @@ so the delay enters exactly as ``C_1..C_4 -> d C_1..d C_4`` (the four channels, 
 of each side's law); ``Z``, ``C_m``, ``C_s``, ``C_mf``, ``C_sf`` are local and undelayed. These effective
 operators are collected in :class:`ChannelOperators`, and every matrix below is a closed form in them.
 
-**Lawrence hybrid (immittance) matrix** (seed §2.2, ALGORITHMS.md §1.3, verified there with sympy)::
+**Lawrence hybrid (immittance) matrix** (seed §2.2, docs/algorithms.md §1.3, verified there with sympy)::
 
     [f_h; -v_s] = H̄ [v_m; f_e],   Δ = (1+C_mf) Z_cs - C_3 C_4,   Z_cm = Z_m + C_m, Z_cs = Z_s + C_s
     H̄11 = (Z_cm Z_cs + C_1 C_4)/Δ          H̄12 = (C_2 Z_cs - C_4 (1+C_sf))/Δ
@@ -23,7 +23,7 @@ operators are collected in :class:`ChannelOperators`, and every matrix below is 
 Ideal (perfect transparency): H̄ = [[0, 1], [-1, 0]].
 
 **The seed's "Hannaford" matrix** (seed §2.3) ``[f_h; v_m] = H [v_s; -f_e]`` is a *chain* (ABCD) form,
-ideal ``[[0, -1], [1, 0]]``; it follows from H̄ by (ALGORITHMS.md §1.3)::
+ideal ``[[0, -1], [1, 0]]``; it follows from H̄ by (docs/algorithms.md §1.3)::
 
     H11 = -H̄11/H̄21,  H12 = det H̄/H̄21,  H21 = -1/H̄21,  H22 = H̄22/H̄21
 
@@ -31,7 +31,7 @@ ideal ``[[0, -1], [1, 0]]``; it follows from H̄ by (ALGORITHMS.md §1.3)::
 
     Z_t = f_h / v_m = (H̄11 + det H̄ Z_e) / (1 + H̄22 Z_e)
 
-**Llewellyn's absolute stability** (Llewellyn 1952; Hashtrudi-Zaad & Salcudean 2001; ALGORITHMS.md §1.4)
+**Llewellyn's absolute stability** (Llewellyn 1952; Hashtrudi-Zaad & Salcudean 2001; docs/algorithms.md §1.4)
 on H̄ (never on the chain form): (1) H̄11, H̄22 have no poles in the open right half plane (discrete: outside
 the unit disc) and boundary poles are simple with real positive residue (discrete: residue r at p with
 r/p real positive, the image of the continuous condition under the bilinear map); (2) Re H̄11 >= 0,
@@ -42,7 +42,7 @@ denominator roots are the poles (:class:`PoleCheck`). Conditions (2), (3) are ch
 In continuous time with a delay the entries are not rational (exp(-sT)); the pole condition is then taken
 from the discrete-time model of the same loop, where the delay is the exact z^-N (``PoleCheck.domain``).
 
-**Discrete time** (the simulator's loop, ALGORITHMS.md §0): each device is integrated exactly under a
+**Discrete time** (the simulator's loop, docs/algorithms.md §0): each device is integrated exactly under a
 zero-order hold, so with ``e = exp(-D T_s / M)``, ``b = (1 - e)/D`` the held force u(k) gives
 ``v(k+1) = e v(k) + b u(k)`` and ``x(k+1) = x(k) + α v(k) + β u(k)`` (``α = M(1-e)/D``,
 ``β = (T_s - α)/D``; ``D = 0``: ``b = T_s/M``, ``α = T_s``, ``β = T_s²/2M``). Hence, on velocity,
@@ -178,7 +178,7 @@ class PlantDiscretization:
 
     @classmethod
     def zoh(cls, mass: float, damping: float, dt: float) -> "PlantDiscretization":
-        """Exact ZOH integration of M a + D v = u over one sample dt [s] (ALGORITHMS.md §0)."""
+        """Exact ZOH integration of M a + D v = u over one sample dt [s] (docs/algorithms.md §0)."""
         if damping == 0.0:
             return cls(e=1.0, b=dt / mass, alpha=dt, beta=dt * dt / (2.0 * mass))
         e = float(np.exp(-damping * dt / mass))
@@ -353,7 +353,7 @@ def channel_operators(
         port_velocity: discrete only. ``sample``: the port flows are the sampled velocities v(k) (what the
             simulator records; use it to compare with identification). ``mean``: the mean velocity of the
             sample, (x(k+1) - x(k))/dt, which pairs with the held force so that f(k) (x(k+1) - x(k)) is the
-            exact work of the sample (ALGORITHMS.md §0) -- the energy-consistent ports for Llewellyn's test.
+            exact work of the sample (docs/algorithms.md §0) -- the energy-consistent ports for Llewellyn's test.
             With ``sample`` a passive mass already looks active near Nyquist (half-sample misalignment).
         plants: discrete only, (master, slave) one-sample maps; default the exact ZOH of Z_m, Z_s
             (:meth:`PlantDiscretization.mujoco` gives the simulator's integrator).
@@ -434,7 +434,7 @@ def lawrence_matrix(ops: ChannelOperators) -> np.ndarray:
 def chain_from_lawrence(hbar: np.ndarray) -> np.ndarray:
     """The seed's "Hannaford" chain matrix H from H̄: [f_h; v_m] = H [v_s; -f_e].
 
-    H11 = -H̄11/H̄21, H12 = det H̄/H̄21, H21 = -1/H̄21, H22 = H̄22/H̄21 (ALGORITHMS.md §1.3).
+    H11 = -H̄11/H̄21, H12 = det H̄/H̄21, H21 = -1/H̄21, H22 = H̄22/H̄21 (docs/algorithms.md §1.3).
 
     Args:
         hbar: (n, 2, 2) complex. Returns: (n, 2, 2) complex; undefined (inf/nan) where H̄21 = 0.

@@ -1,7 +1,7 @@
 """The ``teleop-mj`` command line.
 
 Each sub-command lives in ``teleop_mj/commands/<name>.py`` and exposes ``register(subparsers)``, which adds
-its parser and sets ``func`` to a callable ``(args) -> int``. Exit codes (docs/CONTRACT): 0 done, 2 bad
+its parser and sets ``func`` to a callable ``(args) -> int``. Exit codes (docs/contract.md): 0 done, 2 bad
 config or input (one line naming the key or value, no traceback), 1 anything else; an output that cannot
 be written (full disk, ``--out`` in use) is one line too, exit 1. SIGTERM is turned into an exception, so
 the command cleans up as on any error (staging folders, locks, sweep workers) and exits 143; Ctrl-C: 130.

@@ -12,7 +12,7 @@ A section whose ``type`` changes is replaced, not merged, by ``extends``, ``--se
 YAML is refused beyond ``MAX_DEPTH`` levels or ``MAX_NODES`` values before it is built
 (:func:`read_text_file`, :func:`parse_yaml`), so a device, a binary or a deeply nested file is one line too.
 
-The key names are part of the public contract (docs: ``CONTRACT.md``). Architectures bring their own
+The key names are part of the public contract (docs: ``docs/contract.md``). Architectures bring their own
 config models through the registry (:mod:`teleop_mj.architectures`), so ``architecture`` is validated by the
 model that its ``type`` names.
 """
@@ -140,7 +140,7 @@ class EnvironmentConfig(Strict):
     ``force``: no wall; an exogenous environment force f_e(t) = ``profile``(t) [N] (the force the slave
     applies to the environment, so the environment pushes the slave with -f_e), held over each sample and
     read by the slave's force sensor like the wall force. Used to excite the environment port (hybrid
-    identification, ALGORITHMS.md §1.5).
+    identification, docs/algorithms.md §1.5).
     ``spring``: no wall; a bilateral linear spring-damper about ``position`` (it pushes and pulls), plus the
     optional exogenous ``profile``: f_e(k) = Ke (x_s(k) - position) + Be v_s(k) + profile(t_k) [N], computed
     from the sampled state and held over the sample (a passive environment termination for the hybrid

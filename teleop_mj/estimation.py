@@ -1,4 +1,4 @@
-"""Velocity and acceleration estimation from sampled positions (notes §5.1, seed §3).
+"""Velocity and acceleration estimation from sampled positions (docs/algorithms.md §5.1, seed §3).
 
 The model is the seed's constant-acceleration ("white jerk") model, state ``x = [p, v, a]``:
 
@@ -8,7 +8,7 @@ The model is the seed's constant-acceleration ("white jerk") model, state ``x = 
     A_d = \\begin{bmatrix}1&T_s&T_s^2/2\\\\0&1&T_s\\\\0&0&1\\end{bmatrix},\\
     B_d = [T_s^3/6,\\ T_s^2/2,\\ T_s]^T,\\ C=[1\\ 0\\ 0],\\ Q = q B_d B_d^T,\\ R = r.
 
-Defaults (seed §3): ``q = 1000``, ``r = 1``, ``P0 = 0.1 I``, ``x0 = [y0, 0, 0]``. Following notes §5.1, ``(x0, P0)``
+Defaults (seed §3): ``q = 1000``, ``r = 1``, ``P0 = 0.1 I``, ``x0 = [y0, 0, 0]``. Following docs/algorithms.md §5.1, ``(x0, P0)``
 is the *prior* ``(x(0|-1), P(0|-1))``: the first measurement is used at k = 0.
 
 Two families live here:
@@ -25,7 +25,7 @@ Two families live here:
   once per sample. Filters return x(k|k); predictors return the a-priori estimate x(k|k-1), i.e. what was
   known *before* y(k) arrived (a one-sample computational delay); y(k) only affects the next call.
 
-Caution (notes §5.1): with ``r = 1`` and positions in rad or m the filter bandwidth is about
+Caution (docs/algorithms.md §5.1): with ``r = 1`` and positions in rad or m the filter bandwidth is about
 ``(q/r)**(1/6)`` rad/s (~0.5 Hz at the defaults): heavy smoothing. Scale ``r`` to the real sensor noise.
 """
 from __future__ import annotations
@@ -74,7 +74,7 @@ def _positive(name: str, value: float) -> float:
 
 @dataclass(frozen=True)
 class ConstantAccelerationModel:
-    """The seed's constant-acceleration model (notes §5.1).
+    """The seed's constant-acceleration model (docs/algorithms.md §5.1).
 
     Args:
         dt: sample time T_s [s].
@@ -135,7 +135,7 @@ class ConstantAccelerationModel:
 
 @dataclass(frozen=True)
 class SteadyStateGain:
-    """Steady-state Kalman quantities (notes §5.1).
+    """Steady-state Kalman quantities (docs/algorithms.md §5.1).
 
     Attributes:
         gain: (3,) filter gain K_inf = P C^T (C P C^T + R)^-1.
@@ -153,7 +153,7 @@ class SteadyStateGain:
 
 
 def steady_state_gain(model: ConstantAccelerationModel) -> SteadyStateGain:
-    """Solve the predictor DARE by duality: ``solve_discrete_are(A.T, C.T, Q, R)`` (notes §5.1).
+    """Solve the predictor DARE by duality: ``solve_discrete_are(A.T, C.T, Q, R)`` (docs/algorithms.md §5.1).
 
     Reference at T_s = 1 ms, q = 1000, R = 1: K_inf = [0.0063046, 0.0199369, 0.0315229].
     """
@@ -205,7 +205,7 @@ class FilterPass:
 def filter_pass(y: np.ndarray, model: ConstantAccelerationModel) -> FilterPass:
     """Run filterpy's ``KalmanFilter`` (Joseph-form update) over ``y`` (n,).
 
-    Per sample k (notes §5.1): S = C P C^T + R, K = P C^T S^-1, x(k|k) = x(k|k-1) + K (y_k - C x(k|k-1)),
+    Per sample k (docs/algorithms.md §5.1): S = C P C^T + R, K = P C^T S^-1, x(k|k) = x(k|k-1) + K (y_k - C x(k|k-1)),
     P(k|k) = (I-KC) P (I-KC)^T + K R K^T; then x(k+1|k) = A x(k|k), P(k+1|k) = A P(k|k) A^T + Q.
     """
     y = _as_positions(y)
@@ -233,14 +233,14 @@ def filter_pass(y: np.ndarray, model: ConstantAccelerationModel) -> FilterPass:
 
 
 def kalman_filter(y: np.ndarray, model: ConstantAccelerationModel) -> np.ndarray:
-    """Time-varying Kalman filter estimates x(k|k), shape (n, 3) (notes §5.1)."""
+    """Time-varying Kalman filter estimates x(k|k), shape (n, 3) (docs/algorithms.md §5.1)."""
     return filter_pass(y, model).x_post
 
 
 def kalman_predictor(y: np.ndarray, model: ConstantAccelerationModel) -> np.ndarray:
     """Time-varying one-step predictor, row k = x(k|k-1) (uses y up to k-1), shape (n, 3).
 
-    Written in the predictor form of notes §5.1 (independent of :func:`filter_pass`, so that the
+    Written in the predictor form of docs/algorithms.md §5.1 (independent of :func:`filter_pass`, so that the
     invariant x(k+1|k) = A x(k|k) is a real check):
     K̄_k = A P C^T S^-1, x(k+1|k) = A x(k|k-1) + K̄_k (y_k - C x(k|k-1)),
     P(k+1|k) = A P A^T - K̄_k S K̄_k^T + Q.
@@ -271,7 +271,7 @@ def _steady_state_priors(y: np.ndarray, model: ConstantAccelerationModel, ss: St
 
 
 def steady_state_filter(y: np.ndarray, model: ConstantAccelerationModel) -> np.ndarray:
-    """Steady-state filter x(k|k) = A x(k-1|k-1) + K_inf (y_k - C A x(k-1|k-1)), shape (n, 3) (notes §5.1)."""
+    """Steady-state filter x(k|k) = A x(k-1|k-1) + K_inf (y_k - C A x(k-1|k-1)), shape (n, 3) (docs/algorithms.md §5.1)."""
     y = _as_positions(y)
     ss = steady_state_gain(model)
     priors = _steady_state_priors(y, model, ss)
@@ -279,7 +279,7 @@ def steady_state_filter(y: np.ndarray, model: ConstantAccelerationModel) -> np.n
 
 
 def steady_state_predictor(y: np.ndarray, model: ConstantAccelerationModel) -> np.ndarray:
-    """Steady-state predictor, row k = x(k|k-1) with gain A K_inf, shape (n, 3) (notes §5.1)."""
+    """Steady-state predictor, row k = x(k|k-1) with gain A K_inf, shape (n, 3) (docs/algorithms.md §5.1)."""
     y = _as_positions(y)
     return _steady_state_priors(y, model, steady_state_gain(model))
 
@@ -287,7 +287,7 @@ def steady_state_predictor(y: np.ndarray, model: ConstantAccelerationModel) -> n
 def rts_smooth_pass(fp: FilterPass, model: ConstantAccelerationModel) -> tuple[np.ndarray, np.ndarray]:
     """RTS smoother over a forward pass; returns x(k|n) (n, 3) and P(k|n) (n, 3, 3).
 
-    For k = n-2..0 (notes §5.1, Rauch-Tung-Striebel 1965):
+    For k = n-2..0 (docs/algorithms.md §5.1, Rauch-Tung-Striebel 1965):
     G_k = P(k|k) A^T P(k+1|k)^-1, x(k|n) = x(k|k) + G_k (x(k+1|n) - x(k+1|k)),
     P(k|n) = P(k|k) + G_k (P(k+1|n) - P(k+1|k)) G_k^T.
     filterpy 2.0's ``rts_smoother`` has the G_k^T factor (the public MATLAB code omits it); the test suite
@@ -368,7 +368,7 @@ class _TimeVaryingKalman:
         self.reset(0.0)
 
     def reset(self, y0: float) -> None:
-        # prior (x(0|-1), P(0|-1)) = ([y0, 0, 0], p0 I), notes §5.1
+        # prior (x(0|-1), P(0|-1)) = ([y0, 0, 0], p0 I), docs/algorithms.md §5.1
         self.x0, self.x1, self.x2 = float(y0), 0.0, 0.0
         self.p00 = self.p11 = self.p22 = self.p0
         self.p01 = self.p02 = self.p12 = 0.0
@@ -411,7 +411,7 @@ class _TimeVaryingKalman:
 
 
 class KalmanFilterEstimator(_TimeVaryingKalman):
-    """Causal time-varying Kalman filter; ``update(y_k)`` returns x(k|k) (notes §5.1).
+    """Causal time-varying Kalman filter; ``update(y_k)`` returns x(k|k) (docs/algorithms.md §5.1).
 
     Args:
         dt: sample time [s]; q, r, p0: as in :class:`ConstantAccelerationModel`.
@@ -427,7 +427,7 @@ class KalmanFilterEstimator(_TimeVaryingKalman):
 class KalmanPredictorEstimator(_TimeVaryingKalman):
     """Causal time-varying one-step predictor; ``update(y_k)`` returns the a-priori x(k|k-1).
 
-    y_k is used for the next call's estimate x(k+1|k) = A x(k|k) (notes §5.1 predictor form). The first
+    y_k is used for the next call's estimate x(k+1|k) = A x(k|k) (docs/algorithms.md §5.1 predictor form). The first
     call after ``reset(y0)`` returns the prior [y0, 0, 0].
     """
 
@@ -479,7 +479,7 @@ class SteadyStateFilterEstimator(_SteadyStateKalman):
 class SteadyStatePredictorEstimator(_SteadyStateKalman):
     """Causal steady-state predictor; ``update(y_k)`` returns the a-priori x(k|k-1), then advances.
 
-    x(k+1|k) = A x(k|k-1) + A K_inf (y_k - x_0(k|k-1)) (notes §5.1).
+    x(k+1|k) = A x(k|k-1) + A K_inf (y_k - x_0(k|k-1)) (docs/algorithms.md §5.1).
     """
 
     __slots__ = ()

@@ -1,4 +1,4 @@
-"""Gray-box DC-motor identification by LS, RLS and the gradient adaptive law (notes §5.2, seed §4).
+"""Gray-box DC-motor identification by LS, RLS and the gradient adaptive law (docs/algorithms.md §5.2, seed §4).
 
 Model (seed §4): ``tau dw/dt + w = k V``, rewritten linear in the parameters
 
@@ -8,7 +8,7 @@ Model (seed §4): ``tau dw/dt + w = k V``, rewritten linear in the parameters
     k = 1/\\beta_2,\\quad \\tau = \\beta_1/\\beta_2 .
 
 The regressor rows are ``phi(k) = [domega/dt(k), omega(k)]`` (shape (n, 2)) and the output is the voltage
-V (n,). :func:`motor_regressors` builds them from a logged position (Kalman estimates, notes §5.1) or a
+V (n,). :func:`motor_regressors` builds them from a logged position (Kalman estimates, docs/algorithms.md §5.1) or a
 logged velocity; an optional low-pass filter is applied to V **and** to both regressors, so the linear
 relation is preserved (docs/algorithms.md §5.2).
 
@@ -253,7 +253,7 @@ def _result(method: str, beta: np.ndarray, phi: np.ndarray, y: np.ndarray, **ext
 
 
 def least_squares(phi: np.ndarray, y: np.ndarray) -> IdentificationResult:
-    """Batch LS: beta = argmin ||phi beta - y||^2, by ``numpy.linalg.lstsq`` (notes §5.2)."""
+    """Batch LS: beta = argmin ||phi beta - y||^2, by ``numpy.linalg.lstsq`` (docs/algorithms.md §5.2)."""
     phi, y = _check_data(phi, y)
     beta = np.linalg.lstsq(phi, y, rcond=None)[0]
     return _result("ls", beta, phi, y)
@@ -267,7 +267,7 @@ def recursive_least_squares(
     delta: float = 1e3,
     beta0: np.ndarray | None = None,
 ) -> IdentificationResult:
-    """RLS with forgetting factor (seed §4, notes §5.2).
+    """RLS with forgetting factor (seed §4, docs/algorithms.md §5.2).
 
     Per sample: e = y - phi^T beta, K = P phi / (lam + phi^T P phi), beta += K e,
     P = (P - K phi^T P) / lam (symmetrised). Start beta = beta0 (default 0), P = delta I.
@@ -308,7 +308,7 @@ def recursive_least_squares(
 
 
 def gradient_gain_bound(phi: np.ndarray, *, dt: float, normalized: bool = False) -> float:
-    """Largest gain g with Ts g |phi(k)|^2 < 2 at every sample (notes §5.2); the normalised law's bound
+    """Largest gain g with Ts g |phi(k)|^2 < 2 at every sample (docs/algorithms.md §5.2); the normalised law's bound
     uses |phi|^2 / (1 + |phi|^2)."""
     n2 = np.sum(np.asarray(phi, float) ** 2, axis=1)
     if normalized:
@@ -330,8 +330,8 @@ def gradient_adaptive(
     """Gradient adaptive law (seed §4): beta(k) = beta(k-1) + Ts g phi(k) e(k), e(k) = y(k) - phi(k)^T beta(k-1).
 
     The a-posteriori error is (1 - Ts g |phi(k)|^2) e(k), so 0 < Ts g |phi(k)|^2 < 2 at every sample is
-    sufficient for stability (notes §5.2). The law is not scale invariant; ``normalized=True`` uses
-    phi e / (1 + |phi|^2) instead [notes §5.2, OWN].
+    sufficient for stability (docs/algorithms.md §5.2). The law is not scale invariant; ``normalized=True`` uses
+    phi e / (1 + |phi|^2) instead [docs/algorithms.md §5.2, OWN].
 
     Divergence is reported, never hidden: ``diverged`` is set when the step gain reaches 2 at some sample
     (``violations`` counts them; beta is still reported, but is not trustworthy), or when beta becomes

@@ -1,6 +1,6 @@
 """The physical plant: master, slave and wall as one MuJoCo model, configured from the experiment.
 
-Plants (ALGORITHMS.md §0)::
+Plants (docs/algorithms.md §0)::
 
     M_m dv_m/dt + D_m v_m = f_h + tau_m          M_s dv_s/dt + D_s v_s = tau_s - f_e
 

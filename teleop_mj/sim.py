@@ -1,6 +1,6 @@
 """The simulation loop: plant, operator, sensors, channel and coupling, sample by sample.
 
-One sample k, at t = k dt (all forces held over [k, k+1), ALGORITHMS.md §0)::
+One sample k, at t = k dt (all forces held over [k, k+1), docs/algorithms.md §0)::
 
     x, v        <- MuJoCo state at k (qpos, qvel)
     f_h         <- operator(k, x_m, v_m)

@@ -1,6 +1,6 @@
 """Hybrid two-port analysis, identification through the simulator, and the ``hybrid`` command.
 
-References: ALGORITHMS.md §1.2-1.6 (closed forms verified there with sympy, the Llewellyn reference table,
+References: docs/algorithms.md §1.2-1.6 (closed forms verified there with sympy, the Llewellyn reference table,
 the identification procedure), the seed's §2.2/§2.3 formulas, an independent per-frequency linear solve of
 the loop equations, and a pure-Python sampled loop written from the time-domain control laws.
 """
@@ -28,7 +28,7 @@ from teleop_mj.hybrid_identification import (
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 
-# ALGORITHMS.md §0 reference parameters.
+# docs/algorithms.md §0 reference parameters.
 ZM, ZS = Impedance(0.5, 0.3), Impedance(2.0, 1.2)
 CM, CS = Impedance(0.0, 16.0, 10.0), Impedance(0.0, 64.0, 40.0)
 PP = FourChannelGains(ZM, ZS, CM, CS, c1=CS, c2=0.0, c3=0.0, c4=-CM)
@@ -39,7 +39,7 @@ REF_F = np.geomspace(0.1, 1.0e3, 2000) / (2 * np.pi)
 
 
 def transparent(zm: Impedance, zs: Impedance, cm: Impedance, cs: Impedance, cmf: float, csf: float) -> FourChannelGains:
-    """Perfect-transparency gains (ALGORITHMS.md §1.2)."""
+    """Perfect-transparency gains (docs/algorithms.md §1.2)."""
     c1 = Impedance(zs.mass + cs.mass, zs.damping + cs.damping, zs.stiffness + cs.stiffness)
     c4 = -Impedance(zm.mass + cm.mass, zm.damping + cm.damping, zm.stiffness + cm.stiffness)
     return FourChannelGains(zm, zs, cm, cs, c1=c1, c2=1.0 + cmf, c3=1.0 + csf, c4=c4, c_mf=cmf, c_sf=csf)
@@ -201,7 +201,7 @@ def test_llewellyn_ideal_is_exactly_marginal() -> None:
     ids=["pp", "pf", "4ch"],
 )
 def test_llewellyn_reference_table(gains: FourChannelGains, table: float, tol: float, stable: bool) -> None:
-    """ALGORITHMS.md §1.4, continuous time, no delay, w in [0.1, 1e3] rad/s; tol = the table's rounding."""
+    """docs/algorithms.md §1.4, continuous time, no delay, w in [0.1, 1e3] rad/s; tol = the table's rounding."""
     lw = A.analyze(gains, REF_F).llewellyn
     assert abs(lw.eta_min - table) <= tol, lw.eta_min
     assert lw.absolutely_stable is stable
@@ -282,7 +282,7 @@ def test_mujoco_plant_map_matches_mj_step() -> None:
 
 
 def _reference_loop(g: FourChannelGains, plants, f_h: np.ndarray, f_e: np.ndarray, *, dt: float, delay: int):
-    """The sampled loop written from the time-domain laws (ALGORITHMS.md §1.1), in plain Python.
+    """The sampled loop written from the time-domain laws (docs/algorithms.md §1.1), in plain Python.
 
     Remote (x, v, a, f) packets arrive ``delay`` samples late; accelerations are backward differences of
     the sampled velocity; the slave's force sensor reads the previous sample's f_e; forces are held.
@@ -356,7 +356,7 @@ def test_environment_force_rejects_a_profile_on_a_wall() -> None:
 
 
 def test_identified_hybrid_matrix_matches_the_analytic_one() -> None:
-    """Non-ideal 4CH (C1 = Cs, C4 = -Cm, C2 = C3 = 1), no delay, through MuJoCo (ALGORITHMS.md §1.6)."""
+    """Non-ideal 4CH (C1 = Cs, C4 = -Cm, C2 = C3 = 1), no delay, through MuJoCo (docs/algorithms.md §1.6)."""
     exp = config.load(CONFIGS / "hybrid_4ch.yaml")
     r = identify(exp)
     assert r.stable and np.all(r.condition < 10)

@@ -1,4 +1,4 @@
-"""Tests for teleop_mj.estimation (notes §5.1): reference numbers, invariants, and the two forms agreeing."""
+"""Tests for teleop_mj.estimation (docs/algorithms.md §5.1): reference numbers, invariants, and the two forms agreeing."""
 from __future__ import annotations
 
 import math
@@ -33,7 +33,7 @@ def rmse(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def test_steady_state_gain_matches_reference_numbers() -> None:
     ss = est.steady_state_gain(MODEL)
-    # notes §5.1, Ts = 1 ms, q = 1000, R = 1
+    # docs/algorithms.md §5.1, Ts = 1 ms, q = 1000, R = 1
     np.testing.assert_allclose(ss.gain, [0.0063046, 0.0199369, 0.0315229], atol=6e-8)
     assert ss.spectral_radius == pytest.approx(0.998420, abs=1e-6)
     assert ss.P_prior[0, 0] == pytest.approx(0.006345, abs=1e-6)
@@ -57,7 +57,7 @@ def test_time_varying_gain_tends_to_steady_state_gain() -> None:
     gains = est.filter_pass(y, MODEL).gain  # the gain sequence does not depend on y
     np.testing.assert_allclose(gains[-1], ss.gain, rtol=1e-9)
     rel = np.max(np.abs(gains - ss.gain) / np.abs(ss.gain), axis=1)
-    # notes §5.1: within 0.1 % after 2007 samples from P0 = 0.1 I (first entry; the convergence
+    # docs/algorithms.md §5.1: within 0.1 % after 2007 samples from P0 = 0.1 I (first entry; the convergence
     # overshoots slightly, so it leaves the band again and stays inside from sample 2538 on)
     assert int(np.argmax(rel < 1e-3)) == 2007
     assert np.all(rel[2538:] < 1e-3) and rel[2537] >= 1e-3
@@ -105,7 +105,7 @@ def test_steady_state_filter_joins_time_varying_filter() -> None:
 
 
 def _reference_rts(fp: est.FilterPass, A: np.ndarray, Q: np.ndarray, *, transpose_factor: bool = True):
-    """Independent RTS (notes §5.1), written from the equations; ``transpose_factor=False`` is the PUB bug."""
+    """Independent RTS (docs/algorithms.md §5.1), written from the equations; ``transpose_factor=False`` is the PUB bug."""
     xs, Ps = fp.x_post.copy(), fp.P_post.copy()
     for k in range(len(xs) - 2, -1, -1):
         P_pred = A @ fp.P_post[k] @ A.T + Q

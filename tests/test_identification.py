@@ -1,4 +1,4 @@
-"""Tests for teleop_mj.identification and teleop_mj.dc_motor (notes §5.2)."""
+"""Tests for teleop_mj.identification and teleop_mj.dc_motor (docs/algorithms.md §5.2)."""
 from __future__ import annotations
 
 import math

@@ -92,7 +92,7 @@ def test_sensor_noise_and_quantisation_statistics():
 
 @pytest.mark.parametrize("gamma", [1.0, 0.99])
 def test_full_mass_feedforward_diverges_and_stops_cleanly(gamma):
-    """ALGORITHMS.md §1.1: gamma in {1, 0.99} with backward-difference accelerations diverges."""
+    """docs/algorithms.md §1.1: gamma in {1, 0.99} with backward-difference accelerations diverges."""
     exp = experiment(architecture={"type": "four_channel", "gamma": gamma})
     r = simulate(exp)
     assert not r.stable and not r.metrics["stable"]

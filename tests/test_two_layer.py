@@ -1,4 +1,4 @@
-"""Two-layer approach (Franken et al. 2011; ALGORITHMS.md §3): energy bookkeeping, passivity, saturation.
+"""Two-layer approach (Franken et al. 2011; docs/algorithms.md §3): energy bookkeeping, passivity, saturation.
 
 The invariants (§3.7) are checked on full simulations: the bookkeeping identity to round-off, tanks >= 0
 under strict saturation, the passivity bound on the energy the actuators deliver, and the Ke = 3000 N/m,
@@ -305,7 +305,7 @@ def test_without_initial_energy_the_applied_forces_are_cut(name):
 
 
 def _stiff(arch: dict) -> config.Experiment:
-    """Ke = 3000 N/m, 100 samples each way, lightly damped devices (ALGORITHMS.md §0 reference values) and a
+    """Ke = 3000 N/m, 100 samples each way, lightly damped devices (docs/algorithms.md §0 reference values) and a
     soft operator (PD, no integral) holding a reference 0.2 m behind the wall."""
     return experiment(
         architecture=arch, channel={"delay": 100},

@@ -1,4 +1,4 @@
-"""Wave-variable couplings (ALGORITHMS.md §2.5 invariants, seed §5): energy identity, passivity of the
+"""Wave-variable couplings (docs/algorithms.md §2.5 invariants, seed §5): energy identity, passivity of the
 wave-domain filter, encoder round trip, static force reflection, direction, reflection coefficients,
 the energy-limited drift correction, and the seed §5.3 comparison at 400 samples of delay."""
 from __future__ import annotations
@@ -33,7 +33,7 @@ def in_flight(s: dict, n: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Energy (ALGORITHMS.md §2.3, §2.4)
+# Energy (docs/algorithms.md §2.3, §2.4)
 
 
 @pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
@@ -231,7 +231,7 @@ def test_rejected_b_is_exit_2_and_writes_nothing(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Encoders and decoders (ALGORITHMS.md §2.1, §2.5)
+# Encoders and decoders (docs/algorithms.md §2.1, §2.5)
 
 
 def test_pure_encoders_round_trip():
@@ -269,7 +269,7 @@ def test_re_encoding_the_trace_returns_the_waves(name):
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Static reflection and direction (ALGORITHMS.md §2.5)
+# Static reflection and direction (docs/algorithms.md §2.5)
 
 
 @pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
@@ -303,7 +303,7 @@ def test_free_motion_slave_follows_in_the_same_direction(name):
 
 
 def test_seed_literal_slave_formula_would_drive_the_slave_backwards():
-    """ALGORITHMS.md §2.2: solving the seed's definitions literally, xdot_r = (F_r - sqrt(2b) u_r)/b, a
+    """docs/algorithms.md §2.2: solving the seed's definitions literally, xdot_r = (F_r - sqrt(2b) u_r)/b, a
     positive master wave (master moving forward, F_s = 0) commands a negative slave velocity; §2.1 does not."""
     u_s = wave.pf_master(0.5, 0.0, B)[1]  # master moving at +0.5 m/s, nothing returned yet
     literal = (0.0 - math.sqrt(2 * B) * u_s) / B
@@ -313,7 +313,7 @@ def test_seed_literal_slave_formula_would_drive_the_slave_backwards():
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Reflections and impedance matching (ALGORITHMS.md §2.4)
+# Reflections and impedance matching (docs/algorithms.md §2.4)
 
 
 def _clamped_slave(matching: str, k_s: float, u: list[float]) -> np.ndarray:
@@ -374,7 +374,7 @@ def test_matching_owns_its_gains():
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Position drift (ALGORITHMS.md §2.4, fix 2)
+# Position drift (docs/algorithms.md §2.4, fix 2)
 
 
 def test_limit_correction_never_grows_the_wave():

@@ -1,6 +1,6 @@
 <!--
   A DC motor as a rotor on a hinge: J dw/dt + b w = G V, i.e. tau dw/dt + w = k V with
-  tau = J / b and k = G / b  (seed §4, notes §5.2).
+  tau = J / b and k = G / b  (seed §4, docs/algorithms.md §5.2).
 
   The numbers below are the seed's k = 15.226487 rad/s/V, tau = 1.212946 s with b = 1e-3 N m s/rad:
   J = tau b = 1.212946e-3 kg m^2, G = k b = 1.5226487e-2 N m/V. teleop_mj.dc_motor.load_dc_motor()

@@ -16,7 +16,7 @@ tuple ``meas = (x, v, a, f)`` (position [m], velocity [m/s], acceleration [m/s^2
 depends on the packet received in the same sample (wave variables, energy packets) computes it in
 ``act_*`` and emits it at the next sample; it declares ``latency = 1`` and the simulator then builds the
 channel with ``delay - latency`` samples, so the end-to-end delay is still exactly ``channel.delay``
-(ALGORITHMS.md §0: a value sent at k is used at k + N). Such couplings need ``channel.delay >= 1``
+(docs/algorithms.md §0: a value sent at k is used at k + N). Such couplings need ``channel.delay >= 1``
 (``min_delay`` on their config).
 
 Over a lossy or jittery channel (:mod:`teleop_mj.channel`) a sample may see no new packet: the channel

@@ -1,7 +1,7 @@
 """Lawrence's four-channel architecture with local force loops, and the plain PP and PF couplings.
 
 Control laws (Lawrence 1993; local force loops C_mf = C6, C_sf = C5 after Hashtrudi-Zaad & Salcudean;
-ALGORITHMS.md §1.1), remote quantities delayed by the channel::
+docs/algorithms.md §1.1), remote quantities delayed by the channel::
 
     tau_m = -C_m{v_m} - C_4{v_s} + C_mf f_h - C_2 f_e
     tau_s = -C_s{v_s} + C_1{v_m} + C_3 f_h - C_sf f_e
@@ -10,12 +10,12 @@ with C_m = B_m + K_m/s and C_s = B_s + K_s/s acting on velocity (so K on positio
 C_1, C_4 velocity operators of the form ``mass*s + damping + stiffness/s`` (:class:`Impedance`): they act
 on the remote (acceleration, velocity, position). C_2, C_3, C_mf, C_sf are force gains.
 
-Perfect transparency (seed §2, ALGORITHMS.md §1.2)::
+Perfect transparency (seed §2, docs/algorithms.md §1.2)::
 
     C_1 = Z_s + C_s,  C_2 = 1 + C_mf,  C_3 = 1 + C_sf,  C_4 = -(Z_m + C_m),   Z = M s + D
 
 The mass feed-forward needs accelerations estimated from past samples; with backward differences the full
-feed-forward (gamma = 1, and 0.99) diverges in discrete time (ALGORITHMS.md §1.1), so ``gamma`` scales it
+feed-forward (gamma = 1, and 0.99) diverges in discrete time (docs/algorithms.md §1.1), so ``gamma`` scales it
 (default 0.9).
 
 Special cases: PP is C_1 = C_s, C_4 = -C_m, C_2 = C_3 = 0; PF is C_1 = C_s, C_2 = force gain, C_3 = C_4 = 0.
@@ -82,7 +82,7 @@ class FourChannelGains:
 
 
 class _Local(Strict):
-    """Local controllers C_m = b_m + k_m/s and C_s = b_s + k_s/s (defaults: ALGORITHMS.md §0)."""
+    """Local controllers C_m = b_m + k_m/s and C_s = b_s + k_s/s (defaults: docs/algorithms.md §0)."""
 
     b_m: NonNegative = 16.0
     k_m: NonNegative = 10.0

@@ -3,7 +3,7 @@
 Ryu & Hannaford, "Time domain passivity control of haptic interfaces", IEEE T-RA 18(1), 2002 (one-port
 observer/controller); Ryu, Artigas, Preusche, "A passive bilateral control scheme for a teleoperator with
 time-varying communication delay", Mechatronics 20(7), 2010 (two-port across a delay: input/output energy
-per port, E_in transmitted); ALGORITHMS.md §4. Both recalled from the literature [LIT]; the ZOH-exact
+per port, E_in transmitted); docs/algorithms.md §4. Both recalled from the literature [LIT]; the ZOH-exact
 increment and the strict variant are this project's (§4 "Which ΔE", §3.4).
 
 **Ports.** One port per actuator: the controller (transparency law + channel) does work on the master

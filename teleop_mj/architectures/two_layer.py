@@ -1,7 +1,7 @@
 """The two-layer approach: a swappable transparency layer on top of an energy-tank passivity layer.
 
 Franken, Stramigioli, Misra, Secchi, Macchelli, "Bilateral Telemanipulation With Time Delays: A Two-Layer
-Approach Combining Passivity and Transparency", IEEE T-RO 27(4), 2011; seed report §6; ALGORITHMS.md §3.
+Approach Combining Passivity and Transparency", IEEE T-RO 27(4), 2011; seed report §6; docs/algorithms.md §3.
 
 **Passivity layer** (one tank per side, energy in J). The actuator force tau(k-1) is held over [k-1, k)
 (ZOH), so the energy that left the tank into the device over that sample is exactly (§3.1)

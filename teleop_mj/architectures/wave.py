@@ -2,10 +2,10 @@
 
 Sources: G. Niemeyer and J.-J. E. Slotine, "Stable adaptive teleoperation", IEEE J. Oceanic Eng. 16(1),
 1991 (and "Telemanipulation with time delays", IJRR 23(9), 2004); the equations used here are the
-consistent set of ALGORITHMS.md §2.1, not the seed's literal slave formulas (§2.2: read literally they
+consistent set of docs/algorithms.md §2.1, not the seed's literal slave formulas (§2.2: read literally they
 drive the slave opposite to the master).
 
-Ports and waves (ALGORITHMS.md §2.1), characteristic impedance ``b`` [N s/m], both flows along +x::
+Ports and waves (docs/algorithms.md §2.1), characteristic impedance ``b`` [N s/m], both flows along +x::
 
     master port (xdot_ml, F_m): F_m is the force the channel exerts against the master;
                                 power into the channel  P_m = F_m xdot_ml
@@ -15,14 +15,14 @@ Ports and waves (ALGORITHMS.md §2.1), characteristic impedance ``b`` [N s/m], b
     u = (F + b xdot) / sqrt(2 b)   (master -> slave),   v = (F - b xdot) / sqrt(2 b)   (slave -> master)
     F xdot = (u^2 - v^2) / 2,      u_s(k) = u_m(k - N),  v_m(k) = v_s(k - N)          [u, v in sqrt(W)]
 
-Encoders / decoders (ALGORITHMS.md §2.1 table)::
+Encoders / decoders (docs/algorithms.md §2.1 table)::
 
     PF master (velocity in):  F_m = b xdot_m + sqrt(2b) v_m,   u_m = sqrt(2b) xdot_m + v_m,   tau_m = -F_m
     PP master (force in):     xdot_md = (F_m - sqrt(2b) v_m)/b, u_m = sqrt(2/b) F_m - v_m,     tau_m = -F_m
     slave (force in):         xdot_sd = (sqrt(2b) u_s - F_s)/b, v_s = sqrt(2/b) F_s - u_s,     tau_s = F_s
 
 The local PD controllers on the desired positions (backward Euler, x_d(k) = x_d(k-1) + Ts xdot_d(k))
-close an algebraic loop with the decoders; it is solved in closed form (ALGORITHMS.md §2.1)::
+close an algebraic loop with the decoders; it is solved in closed form (docs/algorithms.md §2.1)::
 
     slave:  F_s = B_s (xdot_sd - xdot_s) + K_s (x_sd - x_s),  G_s = B_s + K_s Ts,
             c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s),        F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s)
@@ -33,9 +33,9 @@ Mapping to the seed's notation (seed §5, l = master, r = slave): the master for
 u_l = u_m, v_l = v_m, xdot_l = xdot_m (PF) or xdot_md (PP), F_l = F_m. The seed's slave formulas
 ``u_r = sqrt(2/b) F_r - v_r``, ``xdot_r = -(F_r - sqrt(2b) v_r)/b`` are ours with the labels swapped: the
 seed's v_r is our *received* u_s, its u_r our *sent* v_s, its xdot_r our xdot_sd (physical direction) and
-F_r = F_s (ALGORITHMS.md §2.2). Niemeyer–Slotine's v = (b xdot - F)/sqrt(2b) only flips the sign of v.
+F_r = F_s (docs/algorithms.md §2.2). Niemeyer–Slotine's v = (b xdot - F)/sqrt(2b) only flips the sign of v.
 
-Channel energy (ALGORITHMS.md §2.3), computed from the sampled port powers, not from the waves::
+Channel energy (docs/algorithms.md §2.3), computed from the sampled port powers, not from the waves::
 
     E(k) = Ts sum_{j<=k} (F_m xdot_ml - F_s xdot_sd)(j) = (Ts/2) sum_{j=k-N+1}^{k} (u_m(j)^2 + v_s(j)^2) >= 0
 
@@ -54,15 +54,15 @@ Nyquist grows when :func:`nyquist_gain` > 1 (seed scenario: b > ~250 N s/m): rep
 
 Options (``architecture.``; all off by default):
 
-* ``wave_filter_hz``: first-order low-pass on the *received* waves, in the wave domain (ALGORITHMS.md §2.4):
+* ``wave_filter_hz``: first-order low-pass on the *received* waves, in the wave domain (docs/algorithms.md §2.4):
   ``w_f(k) = a w_f(k-1) + (1 - a) w(k)``, ``a = exp(-2 pi f_c Ts)``, at rest initially. |G| <= 1, so the
   filter only removes wave energy and the channel stays passive (E(k) >= energy in flight >= 0).
   ``wave_filter_at`` chooses the received waves it acts on (both, slave: u_s, master: v_m).
-* ``impedance_matching``: make the terminations look like ``b`` to the arriving waves (ALGORITHMS.md §2.4):
+* ``impedance_matching``: make the terminations look like ``b`` to the arriving waves (docs/algorithms.md §2.4):
   ``slave`` sets the slave velocity damping B_s = b (clamped slave: Gamma = (G_s - b)/(G_s + b) = K_s Ts /
   (2 b + K_s Ts) ~ 0); ``both`` also matches the master: B_m = b in PP (same argument with the master held),
   local damping b_m = b in PF (this lowers but does not cancel the reflection of a mass-dominated master).
-* ``drift_gain`` lambda_d [1/s]: the energy-limited position-drift correction (ALGORITHMS.md §2.4, fix 2):
+* ``drift_gain`` lambda_d [1/s]: the energy-limited position-drift correction (docs/algorithms.md §2.4, fix 2):
   the master also sends x_m; the slave forms ``u_s' = u_s + sqrt(b/2) lambda_d (x_m(k-N) - x_sd(k-1))`` and
   keeps it only within ``[-|u_s|, |u_s|]`` (clipped otherwise), so sum u_s'^2 <= sum u_s^2: still passive.
 
@@ -128,7 +128,7 @@ def slave_port(u_s: float, c_s: float, g_s: float, b: float) -> tuple[float, flo
     """Slave decoder with its PD loop closed: returns (F_s [N], xdot_sd [m/s], v_s [sqrt(W)]).
 
     F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s), with G_s = B_s + K_s Ts and
-    c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s) (ALGORITHMS.md §2.1).
+    c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s) (docs/algorithms.md §2.1).
     """
     r = math.sqrt(2.0 * b)
     f = (g_s * r * u_s + b * c_s) / (b + g_s)
@@ -136,7 +136,7 @@ def slave_port(u_s: float, c_s: float, g_s: float, b: float) -> tuple[float, flo
 
 
 def reflection(z: float, b: float) -> float:
-    """Reflection coefficient Gamma = (Z - b)/(Z + b) of a termination F = Z xdot (ALGORITHMS.md §2.4)."""
+    """Reflection coefficient Gamma = (Z - b)/(Z + b) of a termination F = Z xdot (docs/algorithms.md §2.4)."""
     return (z - b) / (z + b)
 
 
@@ -149,7 +149,7 @@ def filter_coefficient(cutoff_hz: float | None, dt: float) -> float:
 
 
 def limit_correction(u: float, delta: float) -> float:
-    """u + delta clipped to [-|u|, |u|]: a correction that never adds wave energy (ALGORITHMS.md §2.4)."""
+    """u + delta clipped to [-|u|, |u|]: a correction that never adds wave energy (docs/algorithms.md §2.4)."""
     w = u + delta
     m = abs(u)
     return m if w > m else (-m if w < -m else w)
@@ -309,7 +309,7 @@ class _WaveConfig(Strict):
     """Common keys of ``scattering_pf`` / ``scattering_pp`` (``architecture.``).
 
     Attributes:
-        b: characteristic wave impedance [N s/m] (ALGORITHMS.md §0: 25).
+        b: characteristic wave impedance [N s/m] (docs/algorithms.md §0: 25).
         b_s, k_s: slave PD on the desired position, i.e. velocity PI [N s/m], [N/m].
         wave_filter_hz: cutoff [Hz] of the first-order low-pass on received waves; absent: no filter.
         wave_filter_at: which received waves it filters: ``both``, ``slave`` (u_s) or ``master`` (v_m).
@@ -319,7 +319,7 @@ class _WaveConfig(Strict):
             not passive; for demonstration only). Default: a missing wave is a zero wave.
     """
 
-    min_delay: ClassVar[int] = 1  # the wave loop is algebraic with N = 0 (ALGORITHMS.md §0)
+    min_delay: ClassVar[int] = 1  # the wave loop is algebraic with N = 0 (docs/algorithms.md §0)
 
     b: Positive = 25.0
     b_s: NonNegative = 64.0
@@ -390,7 +390,7 @@ class ScatteringPFConfig(_WaveConfig):
 class ScatteringPPConfig(_WaveConfig):
     """``architecture.type: scattering_pp``: force in at both ends, velocity PI at both ends.
 
-    b_m, k_m: master PD on its desired position x_md [N s/m], [N/m] (ALGORITHMS.md §0: 16, 10).
+    b_m, k_m: master PD on its desired position x_md [N s/m], [N/m] (docs/algorithms.md §0: 16, 10).
     """
 
     type: Literal["scattering_pp"]

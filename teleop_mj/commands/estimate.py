@@ -28,7 +28,7 @@ from teleop_mj.errors import ConfigError, InputError
 __all__ = ["register", "run", "ESTIMATOR_NAMES", "compute_estimates", "write_rrd", "position_unit",
            "plotting_available"]
 
-#: Column-name prefixes of ``estimates.csv`` (docs/CONTRACT), in order.
+#: Column-name prefixes of ``estimates.csv`` (docs/contract.md), in order.
 ESTIMATOR_NAMES = ("kf", "kf_ss", "kp", "kp_ss", "rts", "euler_lpf")
 _STATES = ("position", "velocity", "acceleration")
 

@@ -34,7 +34,7 @@ __all__ = ["register", "hybrid_report", "write_figure", "ARCHITECTURES"]
 #: Architectures with a four-channel hybrid model.
 ARCHITECTURES = ("four_channel", "pp", "pf")
 _ENTRIES = ("h11", "h12", "h21", "h22")
-# The ALGORITHMS.md §1.4 reference range, ω in [0.1, 1e3] rad/s.
+# The docs/algorithms.md §1.4 reference range, ω in [0.1, 1e3] rad/s.
 _FMIN, _FMAX = 0.1 / (2 * math.pi), 1.0e3 / (2 * math.pi)
 
 

@@ -1,4 +1,4 @@
-"""``teleop-mj identify INPUT``: DC-motor k and tau by LS, RLS and the gradient law (notes §5.2, seed §4).
+"""``teleop-mj identify INPUT``: DC-motor k and tau by LS, RLS and the gradient law (docs/algorithms.md §5.2, seed §4).
 
 Model V = (tau/k) dw/dt + (1/k) w. The regressors come from the §5.1 Kalman estimates of the logged
 position, or from a logged velocity when ``--velocity`` is given without ``--position``. The pre-processing

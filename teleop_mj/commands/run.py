@@ -22,7 +22,7 @@ import numpy as np
 from teleop_mj import config
 from teleop_mj.outputs import check_free_space, check_out_dir, claimed, default_out, out_dir_arg, staged
 
-#: What ``run`` writes (CONTRACT.md).
+#: What ``run`` writes (docs/contract.md).
 RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
 
 __all__ = ["register", "run_experiment", "write_outputs"]
