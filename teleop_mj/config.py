@@ -25,6 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from teleop_mj.errors import ConfigError
 
 __all__ = [
+    "DEFAULT_WORKSPACE",
     "Strict",
     "SimConfig",
     "DeviceConfig",
@@ -78,7 +79,9 @@ class SimConfig(Strict):
         seed: seed of the run's ``np.random.Generator`` (sensor noise, channel, excitation).
         substeps: MuJoCo steps per control sample (physics step = dt / substeps).
         integrator: MuJoCo integrator.
-        bound: divergence bound on |x_m|, |x_s| [m]; beyond it (or non-finite) the run stops, ``stable`` false.
+        bound: numerical safety bound on |x_m|, |x_s| [m]; the divergence bound on positions is the device's
+            ``workspace`` (``master.workspace``, ``slave.workspace``), intersected with (-bound, bound).
+            Beyond it (or non-finite) the run stops, ``stable`` false, ``stability`` ``diverged``.
         force_bound: divergence bound on the actuator forces |tau_m|, |tau_s| [N] (the operator and wall
             forces follow from the positions, which ``bound`` covers).
     """
@@ -96,11 +99,41 @@ class SimConfig(Strict):
         return int(round(self.duration / self.dt))
 
 
+#: Default travel of either device's slide joint [m] (``master.workspace``, ``slave.workspace``): room for
+#: the seed's 1 m sine with overshoot (the largest excursion of a shipped run that settles is 1.9 m, the
+#: drifting wave-variable master of fig23_scattering_pf_delay400).
+DEFAULT_WORKSPACE = (-2.5, 2.5)
+
+
 class DeviceConfig(Strict):
-    """A 1-DoF prismatic device: M dv/dt + D v = force. mass [kg], damping [N s/m]."""
+    """A 1-DoF prismatic device: M dv/dt + D v = force.
+
+    Attributes:
+        mass: [kg].
+        damping: [N s/m].
+        workspace: ``[min, max]`` travel of the joint [m], containing the start position 0. Leaving it is
+            divergence: the run stops there and ``stability`` is ``diverged``. It is a bound, not an end
+            stop: the joint stays free, so the dynamics inside are unchanged.
+    """
 
     mass: Positive
     damping: NonNegative
+    workspace: tuple[float, float] = DEFAULT_WORKSPACE
+
+    @field_validator("workspace", mode="before")
+    @classmethod
+    def _pair(cls, value: Any) -> Any:
+        return tuple(value) if isinstance(value, list) else value
+
+    @field_validator("workspace")
+    @classmethod
+    def _range(cls, value: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = value
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ValueError(f"must be finite (got [{lo}, {hi}])")
+        if not lo < 0.0 < hi:
+            raise ValueError(f"must contain the start position 0 m, as [min < 0, max > 0] (got [{lo}, {hi}])")
+        return value
 
 
 class MasterConfig(DeviceConfig):

@@ -2,16 +2,42 @@
 
 Contract names: ``contact_force_rmse`` (RMS of f_h - f_e over the samples in contact, the samples where
 the wall force is positive; None when there is none), ``position_rmse`` (RMS of x_m - x_s over the run),
-``max_penetration`` (max of x_s - wall position, >= 0) [m], ``contact_samples``, ``stable``.
+``max_penetration`` (max of x_s - wall position, >= 0) [m], ``contact_samples``, ``stable``,
+``stability`` and ``stability_reason`` (:func:`classify_stability`).
 The simulator adds ``steps`` and ``us_per_step``; couplings add their own.
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["compute_metrics", "rms", "rms_ratio"]
+__all__ = [
+    "compute_metrics",
+    "rms",
+    "rms_ratio",
+    "classify_stability",
+    "Stability",
+    "STABILITY_CLASSES",
+    "WINDOW_FRACTION",
+    "MIN_WINDOW_S",
+    "DECAY_RATIO",
+    "MOTION_FLOOR",
+]
+
+#: The classes of :func:`classify_stability`; ``stable`` is true for the first only.
+STABILITY_CLASSES = ("settled", "oscillating", "diverged")
+#: Length of each of the two compared windows, as a fraction of the run (the last quarter and the one before).
+WINDOW_FRACTION = 0.25
+#: Shortest window the oscillation test accepts [s]; below it the run is too short to judge.
+MIN_WINDOW_S = 0.5
+#: The motion "does not decay" when its RMS over the last window is at least this fraction of the window
+#: before's (a mode decaying slower than this per window is, over the run, sustained).
+DECAY_RATIO = 0.5
+#: Velocity fluctuation under which a run is at rest whatever the ratio [m/s RMS] (sensor noise, round-off).
+MOTION_FLOOR = 2.0e-2
 
 
 def rms(x: np.ndarray) -> float:
@@ -24,7 +50,149 @@ def rms_ratio(applied: np.ndarray, demanded: np.ndarray) -> float | None:
     return rms(applied) / den if den > 0 else None
 
 
-def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stable: bool) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Stability:
+    """The outcome of :func:`classify_stability`.
+
+    Attributes:
+        label: one of :data:`STABILITY_CLASSES`.
+        reason: one line: the stop reason for ``diverged``, else the figures the test compared.
+        late, early: velocity fluctuation over the last window and the window before [m/s RMS]
+            (NaN when not measured).
+        window_s: length of each window [s] (0 when not measured).
+        period_s: the input period removed from the motion [s] (0: constant input, NaN: not measured).
+    """
+
+    label: str
+    reason: str
+    late: float = float("nan")
+    early: float = float("nan")
+    window_s: float = 0.0
+    period_s: float = float("nan")
+
+
+def _inputs(experiment, t: np.ndarray) -> list[tuple[np.ndarray, float | None]]:
+    """The exogenous inputs sampled at ``t``, each with its profile's period [s] (None: not periodic).
+
+    The operator's reference (``pid``) or force profile (``force``) and the environment's force profile
+    (``environment.type: force``). Sensor noise, channel loss and jitter are not inputs here: they are
+    judged through the floor.
+    """
+    from teleop_mj.operator import evaluate
+
+    op = experiment.operator
+    profiles = [op.reference if op.type == "pid" else op.profile]
+    env = experiment.environment
+    if env.type == "force" and env.profile is not None:
+        profiles.append(env.profile)
+    out = []
+    for p in profiles:
+        period = None
+        if p.type == "sine" and p.frequency > 0:
+            period = 1.0 / p.frequency
+        elif p.type == "multisine":
+            period = p.period / math.gcd(*p.harmonics)
+        out.append((evaluate(p, t), period))
+    return out
+
+
+def _shifted(x: np.ndarray, lag: float, k0: int, k1: int) -> np.ndarray:
+    """x at samples k - lag for k in [k0, k1), linearly interpolated (lag >= 0 in samples, k0 - lag >= 0)."""
+    i = int(math.floor(lag))
+    frac = lag - i
+    a = x[k0 - i:k1 - i]
+    if frac == 0.0:
+        return a
+    return (1.0 - frac) * a + frac * x[k0 - i - 1:k1 - i - 1]
+
+
+def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reason: str) -> Stability:
+    """Settled, sustained oscillation (limit cycle) or diverged.
+
+    * ``diverged``: the run stopped early (``stop_reason`` is not ``"completed"``): a position left its
+      device's ``workspace`` (or ``sim.bound``), an actuator force left ``sim.force_bound``, or MuJoCo
+      reported a bad acceleration.
+    * Otherwise the motion over the last part of the run is compared with the window before it. Each window
+      is :data:`WINDOW_FRACTION` of the run (the last quarter and the quarter before), at least
+      :data:`MIN_WINDOW_S`. The motion is the deviation from the forced steady state, which the exogenous
+      inputs (the operator's reference or force profile, an environment force profile) decide over the two
+      windows: if they are constant there the steady state is rest and the deviation is the velocity
+      itself, d(t) = v(t); if they repeat with period T (sine, multisine) the steady state is T-periodic and
+      d(t) = v(t) - v(t - T) (linear interpolation when T is not a whole number of samples; the windows
+      shrink, down to the minimum, so that t - T stays inside the run). The fluctuation of a window is
+
+      .. math:: a(W) = \\sqrt{\\operatorname{mean}_W\\big((d_m - \\bar d_m)^2 + (d_s - \\bar d_s)^2\\big)}
+
+      [m/s RMS], with the window means removed (a steady drift is not an oscillation; it is divergence
+      once it leaves the workspace). ``oscillating`` when :math:`a(W_2) > a_0` and
+      :math:`a(W_2) \\ge \\rho\\, a(W_1)`, with the floor :math:`a_0` = :data:`MOTION_FLOOR` = 0.02 m/s and
+      :math:`\\rho` = :data:`DECAY_RATIO` = 0.5; else ``settled``.
+    * When the inputs are neither constant nor periodic over the windows (a chirp, a sine whose period
+      does not fit twice in the run's second half) or the run is shorter than two minimum windows, the
+      motion cannot be told from the forced response: the class is ``settled`` (bounded) and the reason
+      says ``oscillation not assessed`` and why.
+
+    Args:
+        experiment: the resolved config (inputs, dt).
+        signals: the trace; uses ``v_m``, ``v_s`` (n,) [m/s].
+        stop_reason: the simulator's ``Result.reason``.
+    """
+    if stop_reason != "completed":
+        return Stability("diverged", stop_reason)
+    v_m, v_s = np.asarray(signals["v_m"], dtype=float), np.asarray(signals["v_s"], dtype=float)
+    n = len(v_m)
+    dt = experiment.sim.dt
+    t = np.arange(n) * dt
+    min_w = max(int(math.ceil(MIN_WINDOW_S / dt)), 2)
+    w = int(round(WINDOW_FRACTION * n))
+    if w < min_w:
+        return Stability("settled", f"bounded; oscillation not assessed (a run of {n * dt:g} s is shorter "
+                                    f"than two {MIN_WINDOW_S:g} s windows)")
+    inputs = _inputs(experiment, t)
+    changing = [(u, p) for u, p in inputs if np.ptp(u[n - 2 * w:]) != 0.0]
+    lag = 0.0
+    if changing:
+        periods = {p for _, p in changing}
+        if None in periods or len(periods) > 1:
+            return Stability("settled", "bounded; oscillation not assessed (the inputs over the last half of "
+                                        "the run are neither constant nor of one period)")
+        period = periods.pop()
+        lag = period / dt
+        w = min(w, (n - int(math.ceil(lag))) // 2)  # t - T stays in the run: n - 2w - ceil(lag) >= 0
+        if w < min_w:
+            return Stability("settled", f"bounded; oscillation not assessed (the input period {period:g} s "
+                                        f"and two {MIN_WINDOW_S:g} s windows do not fit in {n * dt:g} s)")
+        for u, _ in changing:
+            ref = _shifted(u, lag, n - 2 * w, n)
+            if not np.allclose(u[n - 2 * w:], ref, rtol=0.0, atol=1e-3 * (1.0 + float(np.max(np.abs(u))))):
+                return Stability("settled", f"bounded; oscillation not assessed (the inputs do not repeat "
+                                            f"with period {period:g} s over the last part of the run)")
+
+    def fluctuation(k0: int, k1: int) -> float:
+        total = 0.0
+        for v in (v_m, v_s):
+            d = v[k0:k1] - _shifted(v, lag, k0, k1) if lag else v[k0:k1]
+            total += float(np.mean(np.square(d - np.mean(d))))
+        return math.sqrt(total)
+
+    late, early = fluctuation(n - w, n), fluctuation(n - 2 * w, n - w)
+    span = w * dt
+    what = "velocity" if not lag else f"deviation from the {lag * dt:g} s-periodic response"
+    base = dict(late=late, early=early, window_s=span, period_s=lag * dt)
+    ratio = late / early if early > 0 else math.inf
+    if late <= MOTION_FLOOR:
+        return Stability("settled", f"at rest: {what} fluctuation {late:.3g} m/s RMS over the last "
+                                    f"{span:g} s <= floor {MOTION_FLOOR:g} m/s", **base)
+    if ratio < DECAY_RATIO:
+        return Stability("settled", f"decaying: {what} fluctuation {late:.3g} m/s RMS over the last {span:g} s, "
+                                    f"{ratio:.3g} x the {span:g} s before (< {DECAY_RATIO:g})", **base)
+    return Stability("oscillating", f"sustained: {what} fluctuation {late:.3g} m/s RMS over the last "
+                                    f"{span:g} s, {ratio:.3g} x the {span:g} s before (>= {DECAY_RATIO:g}, "
+                                    f"above the {MOTION_FLOOR:g} m/s floor)", **base)
+
+
+def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: str) -> dict[str, Any]:
+    """The contract metrics of a trace (see the module docstring); ``stop_reason`` is ``Result.reason``."""
     f_h, f_e, x_m, x_s = signals["f_h"], signals["f_e"], signals["x_m"], signals["x_s"]
     contact = f_e > 0.0
     n_contact = int(np.count_nonzero(contact))
@@ -33,10 +201,13 @@ def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stable: bool)
         penetration = max(float(np.max(x_s - env.position)), 0.0)
     else:
         penetration = 0.0
+    cls = classify_stability(experiment, signals, stop_reason=stop_reason)
     return {
         "contact_force_rmse": rms(f_h[contact] - f_e[contact]) if n_contact else None,
         "position_rmse": rms(x_m - x_s) if len(x_m) else None,
         "max_penetration": penetration,
         "contact_samples": n_contact,
-        "stable": bool(stable),
+        "stable": cls.label == "settled",
+        "stability": cls.label,
+        "stability_reason": cls.reason,
     }

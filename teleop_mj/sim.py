@@ -9,7 +9,7 @@ One sample k, at t = k dt (all forces held over [k, k+1), ALGORITHMS.md §0)::
     rx          <- channel.transfer(k, tx)          # packets sent channel.delay samples ago
     tau_m/s     <- coupling.act_*(k, meas, rx)
     mj_step     (ctrl = tau_m, tau_s, f_h)          # MuJoCo integrates and produces f_e(k)
-    record (x, v, f_h, f_e, tau) at k; stop cleanly if out of bounds
+    record (x, v, f_h, f_e, tau) at k; stop cleanly if out of bounds (a device's workspace, sim.force_bound)
 
 Mutable state lives in MjData, the channel's queues, the estimators, the operator's integral and the
 coupling; everything else is fixed at construction. Nothing is logged per step: the trace is kept in
@@ -46,8 +46,11 @@ class Result:
         experiment: the resolved config.
         signals: name -> (n,) array; ``t`` [s], positions [m], velocities [m/s], forces [N], and extras.
         metrics: name -> value (see :mod:`teleop_mj.metrics`).
-        stable: False when the run left its bounds (then ``signals`` stop at the last good sample).
-        reason: why the run stopped ("completed" or what diverged).
+        stable: True only when the run settled (``metrics["stability"] == "settled"``); False when it
+            oscillates or diverged (left a device's workspace, ``sim.bound`` or ``sim.force_bound``: then
+            ``signals`` stop at the sample that left).
+        reason: why the run stopped ("completed" or what diverged); the class and its reason are
+            ``metrics["stability"]`` and ``metrics["stability_reason"]`` (:mod:`teleop_mj.metrics`).
     """
 
     experiment: Experiment
@@ -56,6 +59,11 @@ class Result:
     stable: bool
     reason: str
     timing: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def stability(self) -> str:
+        """``settled``, ``oscillating`` or ``diverged`` (:func:`teleop_mj.metrics.classify_stability`)."""
+        return self.metrics["stability"]
 
 
 class Simulation:
@@ -116,7 +124,8 @@ class Simulation:
         iqm, iqs, idm, ids = ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s
         itm, its, ifh, ife = ix.tau_m, ix.tau_s, ix.f_h, ix.f_e
         nstep = plant.nstep
-        bound, fbound = e.sim.bound, e.sim.force_bound
+        fbound = e.sim.force_bound
+        (lo_m, hi_m), (lo_s, hi_s) = _position_bounds(e)
 
         import mujoco
 
@@ -189,8 +198,8 @@ class Simulation:
             f_e = sensor_at(ife) if f_ext is None else sensor_at(ife) + f_ext[k]
             append((x_m, x_s, v_m, v_s, f_h, f_e, tau_m, tau_s))
             # NaN fails every comparison, so this also catches non-finite values.
-            if not (-bound < x_m < bound and -bound < x_s < bound and -fbound < tau_m < fbound and -fbound < tau_s < fbound):
-                reason = f"diverged at t = {k * dt:.4f} s (sample {k}): left sim.bound / sim.force_bound"
+            if not (lo_m < x_m < hi_m and lo_s < x_s < hi_s and -fbound < tau_m < fbound and -fbound < tau_s < fbound):
+                reason = f"diverged at t = {k * dt:.4f} s (sample {k}): " + _what_left(e, x_m, x_s, tau_m, tau_s)
                 break
         if on_block is not None and reason != "completed":  # the block cut short by the divergence
             on_block((len(rows) - 1) // block_steps * block_steps, len(rows), rows)
@@ -198,7 +207,6 @@ class Simulation:
         n = len(rows)
         if reason == "completed" and plant.bad_qacc():
             reason = "diverged: MuJoCo reported a bad acceleration (mjWARN_BADQACC)"
-        stable = reason == "completed"
 
         t1 = time.perf_counter()
         width = len(BASE_SIGNALS)
@@ -216,12 +224,32 @@ class Simulation:
         for tag, line in (("ms", self.ch_ms), ("sm", self.ch_sm)):
             for key, values in line.stats(n).items():
                 signals[f"channel_{tag}_{key}"] = values
-        metrics = compute_metrics(e, signals, stable=stable)
+        metrics = compute_metrics(e, signals, stop_reason=reason)
+        stable = metrics["stable"]
         metrics.update(coupling.metrics(signals))
         metrics["steps"] = n
         metrics["us_per_step"] = loop_time / max(n, 1) * 1e6
         timing = {"loop_s": loop_time, "collect_s": time.perf_counter() - t1}
         return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
+
+
+def _position_bounds(e: Experiment) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The open intervals x_m and x_s must stay in [m]: each device's workspace within (-sim.bound, sim.bound)."""
+    b = e.sim.bound
+    return tuple((max(lo, -b), min(hi, b)) for lo, hi in (e.master.workspace, e.slave.workspace))
+
+
+def _what_left(e: Experiment, x_m: float, x_s: float, tau_m: float, tau_s: float) -> str:
+    """Which bound the last sample crossed, for the stop reason (called once, after the loop broke)."""
+    for side, x, (lo, hi), ws in (("master", x_m, _position_bounds(e)[0], e.master.workspace),
+                                  ("slave", x_s, _position_bounds(e)[1], e.slave.workspace)):
+        if not lo < x < hi:
+            key = f"{side}.workspace" if (lo, hi) == tuple(ws) else "sim.bound"
+            return f"x_{side[0]} = {x:.4g} m left the {side}'s range ({lo:g}, {hi:g}) m ({key})"
+    for side, tau in (("m", tau_m), ("s", tau_s)):
+        if not -e.sim.force_bound < tau < e.sim.force_bound:
+            return f"tau_{side} = {tau:.4g} N left sim.force_bound ({e.sim.force_bound:g} N)"
+    return "left its bounds"  # unreachable: the loop broke on one of the above
 
 
 def _blocks(steps: int, block_steps: int, on_block: Callable[[int, int, list], None], rows: list) -> Iterator[int]:
