@@ -87,6 +87,7 @@ __all__ = [
     "llewellyn",
     "analyze",
     "analyze_experiment",
+    "contact_loop_poles",
 ]
 
 Domain = Literal["continuous", "discrete"]
@@ -799,3 +800,59 @@ def analyze_experiment(
         g, frequency_hz, domain=domain, dt=sim.dt, delay_samples=experiment.channel.delay,
         port_velocity=port_velocity, plants=plants, environment=environment,
     )
+
+
+# --------------------------------------------------------------------------------------------------------
+# Closed-loop poles in contact (the stability boundary of the sampled loop against a wall)
+
+
+def contact_loop_poles(experiment: Any) -> np.ndarray:
+    """Poles (in z) of the simulator's sampled closed loop with the slave held in contact with the wall.
+
+    The loop of :func:`_rational_operators` (channel delay z^-N on the remote quantities, the slave's
+    force sensor one sample late, the plants as the simulator's MuJoCo integrator) closed on both ports:
+    the wall linearised in contact, ``f_e = Z_e v_s`` with ``Z_e = B_e + K_e Q_s(z)`` (penetration =
+    position), and the operator ``f_h = -Z_h v_m + exogenous`` with ``Z_h = 0`` for ``operator.type:
+    force`` and ``Z_h = kd + (kp + ki dt/(z - 1)) Q_m(z)`` for the PID (forward-Euler integral). The
+    homogeneous loop equations::
+
+        (Z_m + C_m + (1 + C_mf) Z_h) V_m + (C_4 + C_2 Z_e) V_s = 0
+        -(C_1 - C_3 Z_h) V_m + (Z_s + C_s + (1 + C_sf) Z_e) V_s = 0
+
+    (``C_1..C_4``, ``C_sf`` carrying their delays and latencies) give the characteristic equation
+    ``det = 0``; the poles are the zeros of that rational function after cancelling the factors it shares
+    with its denominator. The loop is asymptotically stable in contact iff every pole is inside the unit
+    circle. It describes the run only while the slave stays on the wall: outside, the unilateral wall
+    lets go and the motion is a limit cycle or diverges (:func:`teleop_mj.metrics.classify_stability`).
+
+    Args:
+        experiment: a validated four_channel / pp / pf experiment with ``environment.type: wall``.
+
+    Returns:
+        (n,) complex poles.
+
+    Raises:
+        ValueError: another architecture or environment.
+    """
+    arch = experiment.architecture.type
+    if arch not in ("four_channel", "pp", "pf"):
+        raise ValueError(f"architecture.type: the contact loop covers four_channel, pp, pf (got {arch!r})")
+    env, sim, op = experiment.environment, experiment.sim, experiment.operator
+    if env.type != "wall":
+        raise ValueError(f"environment.type: the contact loop needs a wall (got {env.type!r})")
+    g = gains_of(experiment)
+    plants = tuple(
+        PlantDiscretization.mujoco(z.mass, z.damping, sim.dt, substeps=sim.substeps, integrator=sim.integrator)
+        for z in (g.z_m, g.z_s)
+    )
+    o = _rational_operators(g, domain="discrete", dt=sim.dt, delay_samples=experiment.channel.delay, plants=plants)
+    q_m, q_s = plants[0].position(), plants[1].position()
+    z_e = env.damping + env.stiffness * q_s
+    if op.type == "pid":
+        z_h = op.kd + (op.kp + op.ki * _Rational([sim.dt], [1.0, -1.0])) * q_m
+    else:
+        z_h = _Rational([0.0])
+    det = ((o["z_m"] + o["c_m"] + (1.0 + o["c_mf"]) * z_h) * (o["z_s"] + o["c_s"] + (1.0 + o["c_sf"]) * z_e)
+           + (o["c1"] - o["c3"] * z_h) * (o["c4"] + o["c2"] * z_e))
+    _, zeros, _ = _reduced(det, (0.0, 1.0, plants[0].e, plants[1].e))
+    return zeros
