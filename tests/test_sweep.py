@@ -221,8 +221,8 @@ def test_map_draws_one_panel_per_architecture(tmp_path: Path):
     panels = map_data(out, x="channel.delay", y="environment.stiffness")
     assert [p.title for p in panels] == ["pp", "pf"]
     pf = panels[1]
-    assert pf.state.shape == (2, 2) and pf.state[1, 1] == "unstable"  # 1e5 N/m, 40 samples
-    assert pf.state[0, 0] == "stable" and pf.metric[0, 0] > 0
+    assert pf.state.shape == (2, 2) and pf.state[1, 1] == "diverged"  # 1e5 N/m, 40 samples: force bound
+    assert pf.state[0, 0] == "settled" and pf.metric[0, 0] > 0
     png = tmp_path / "map.png"
     assert main(["map", str(out), "--x", "channel.delay", "--y", "environment.stiffness", "--out", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

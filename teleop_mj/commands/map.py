@@ -1,8 +1,8 @@
 """``teleop-mj map DIR --x KEY --y KEY [--metric NAME] [--by KEY] [--where KEY=VALUE ...] [--out PNG]``.
 
 Draws a sweep's ``results.csv`` as a stability map over two swept parameters: one panel per value of
-``--by`` (default ``architecture.type``), stable points coloured by ``--metric`` (default
-``contact_force_rmse``), unstable ones dark. Writes ``DIR/map_<metric>__<x>__<y>.png`` unless ``--out``.
+``--by`` (default ``architecture.type``), settled points coloured by ``--metric`` (default
+``contact_force_rmse``), oscillating ones orange, diverged ones dark. Writes ``DIR/map_<metric>__<x>__<y>.png`` unless ``--out``.
 Needs matplotlib (``teleop-mj[plot]``). See docs/sweeps.md.
 """
 from __future__ import annotations
@@ -18,8 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("sweep_dir", type=Path, help="a sweep output directory (holding results.csv)")
     p.add_argument("--x", required=True, metavar="KEY", help="swept key on the horizontal axis")
     p.add_argument("--y", required=True, metavar="KEY", help="swept key on the vertical axis")
-    p.add_argument("--metric", default="contact_force_rmse", help="metric coloured in stable cells "
-                   "(default contact_force_rmse; 'stable' for stability only)")
+    p.add_argument("--metric", default="contact_force_rmse", help="metric coloured in settled cells "
+                   "(default contact_force_rmse; 'stable' for the three classes only)")
     p.add_argument("--by", default="architecture.type", metavar="KEY",
                    help="one panel per value of this swept key (default architecture.type)")
     p.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",

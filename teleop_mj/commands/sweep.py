@@ -40,6 +40,7 @@ def _main(args: argparse.Namespace) -> int:
     if not args.quiet:
         where = f"{s.backend}, {s.workers} worker(s)" if s.ran else "nothing to run"
         print(f"sweep: {s.total} points, {s.ran} run now ({where}), {s.skipped} already done; "
-              f"{s.unstable} unstable, {s.errors} with errors; {s.wall_s:.1f} s")
+              f"{s.unstable} unstable ({s.oscillating} oscillating, {s.diverged} diverged), "
+              f"{s.errors} with errors; {s.wall_s:.1f} s")
         print(f"  wrote {s.out / 'results.csv'}")
     return 0

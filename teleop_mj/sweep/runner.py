@@ -60,8 +60,9 @@ class Plan:
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """What a sweep did. ``ran``: points run now; ``skipped``: already in the table; ``errors``/``unstable``:
-    among all rows of this grid; ``wall_s``: time of this invocation [s]."""
+    """What a sweep did. ``ran``: points run now; ``skipped``: already in the table; ``errors``/``unstable``
+    (not settled) and, of those, ``oscillating``/``diverged``: among all rows of this grid; ``wall_s``: time
+    of this invocation [s]."""
 
     out: Path
     total: int
@@ -72,6 +73,8 @@ class SweepSummary:
     wall_s: float
     backend: str
     workers: int
+    oscillating: int = 0
+    diverged: int = 0
 
 
 def _names_key(message: str, keys: tuple[str, ...]) -> bool:
@@ -208,4 +211,6 @@ def run_sweep(
         wall_s=time.perf_counter() - t0,
         backend=backend.name if backend is not None else "none",
         workers=backend.workers if backend is not None else 0,
+        oscillating=sum(r.get("stability") == "oscillating" for r in rows),
+        diverged=sum(r.get("stability") == "diverged" for r in rows),
     )

@@ -1,9 +1,11 @@
 """Stability maps: a sweep's ``results.csv`` drawn over two of its parameters.
 
-One panel per value of ``by`` (default ``architecture.type``: one per architecture). Each cell is a point:
-stable points are coloured by the metric (logarithmic colour scale when the metric is positive and spans
-more than two decades), unstable points are dark grey with a cross, failed points (an error) are hatched,
-missing points are blank. Axes are the numeric parameter values (cells centred on them), so uneven grids
+One panel per value of ``by`` (default ``architecture.type``: one per architecture). Each cell is a point,
+in one of three colours by its ``stability`` class (:func:`teleop_mj.metrics.classify_stability`): settled
+points are coloured by the metric (logarithmic colour scale when the metric is positive and spans more
+than two decades), oscillating points (a sustained limit cycle) are orange, diverged points dark grey;
+failed points (an error) are hatched, missing points are blank. A white line follows the border of the
+settled region. Axes are the numeric parameter values (cells centred on them), so uneven grids
 are drawn to scale. Needs matplotlib (``teleop-mj[plot]``); the figure is rendered with the Agg backend.
 """
 from __future__ import annotations
@@ -21,13 +23,19 @@ from teleop_mj.sweep.grid import format_value
 from teleop_mj.sweep.runner import MANIFEST, RESULTS
 from teleop_mj.sweep.table import OUTCOME_COLUMNS, TIMING_COLUMNS, parse_cell
 
-__all__ = ["MapData", "read_results", "map_data", "draw_map"]
+__all__ = ["MapData", "read_results", "map_data", "draw_map", "SETTLED_COLOUR", "OSCILLATING_COLOUR",
+           "DIVERGED_COLOUR"]
+
+#: The three classes' colours (settled cells take the metric's colour scale when there is one).
+SETTLED_COLOUR = "#9fd39f"
+OSCILLATING_COLOUR = "#f08c28"
+DIVERGED_COLOUR = "#3a3a3a"
 
 
 @dataclass(frozen=True)
 class MapData:
-    """The cells of one panel. ``metric`` is (ny, nx) with NaN where not stable or missing; ``state`` is
-    (ny, nx) of ``"stable"``, ``"unstable"``, ``"error"`` or ``""`` (missing)."""
+    """The cells of one panel. ``metric`` is (ny, nx) with NaN where not settled or missing; ``state`` is
+    (ny, nx) of ``"settled"``, ``"oscillating"``, ``"diverged"``, ``"error"`` or ``""`` (missing)."""
 
     title: str
     x: np.ndarray
@@ -47,6 +55,9 @@ def read_results(sweep_dir: Path) -> tuple[list[str], list[dict[str, Any]], dict
         header = next(reader, None)
         if header is None or "stable" not in header:
             raise InputError(f"{file}: not a sweep results table (no stable column)")
+        if "stability" not in header:
+            raise InputError(f"{file}: written by an older teleop-mj (no stability column: its stable column "
+                             f"meant bounded); run the sweep again into another --out")
         rows = [{h: parse_cell(c) for h, c in zip(header, cells)} for cells in reader if len(cells) == len(header)]
     params = header[: header.index(OUTCOME_COLUMNS[0])]
     manifest_file = sweep_dir / MANIFEST
@@ -74,7 +85,7 @@ def map_data(
 
     Args:
         x, y: parameter columns for the horizontal and vertical axes.
-        metric: column coloured in stable cells.
+        metric: column coloured in settled cells.
         by: a parameter column giving one panel per value; if it is not a parameter (e.g.
             ``architecture.type`` when one architecture was swept), a single panel titled from the base config.
         where: fixed values for the other parameters (``{"master.mass": 0.5}``); every other parameter must
@@ -125,12 +136,12 @@ def map_data(
             i, j = int(np.searchsorted(ys, float(r[y]))), int(np.searchsorted(xs, float(r[x])))
             if r.get("error"):
                 state[i, j] = "error"
-            elif r.get("stable") is True:
-                state[i, j] = "stable"
+            elif r.get("stability") == "settled":
+                state[i, j] = "settled"
                 m = r.get(metric)
-                value[i, j] = float(m) if isinstance(m, (int, float)) else np.nan
+                value[i, j] = float(m) if isinstance(m, (int, float)) and not isinstance(m, bool) else np.nan
             else:
-                state[i, j] = "unstable"
+                state[i, j] = "oscillating" if r.get("stability") == "oscillating" else "diverged"
         panels.append(MapData(title=title, x=xs, y=ys, metric=value, state=state))
     return panels
 
@@ -156,7 +167,7 @@ def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, 
 
     finite = np.concatenate([p.metric[np.isfinite(p.metric)] for p in panels])
     norm = None
-    if finite.size and metric != "stable":
+    if finite.size and metric not in ("stable", "stability"):
         lo, hi = float(finite.min()), float(finite.max())
         if lo > 0 and hi / lo > 100:
             norm = LogNorm(lo, hi)
@@ -169,24 +180,30 @@ def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, 
         xe, ye = _edges(p.x), _edges(p.y)
         if norm is not None:
             mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(p.metric), cmap="viridis", norm=norm)
-        else:  # no metric to show: stable cells in a single colour
-            ax.pcolormesh(xe, ye, np.ma.masked_where(p.state != "stable", np.ones(p.state.shape)),
-                          cmap=ListedColormap(["#9fd39f"]), vmin=0, vmax=1)
-        unstable = np.ma.masked_where(p.state != "unstable", np.ones(p.state.shape))
-        ax.pcolormesh(xe, ye, unstable, cmap=ListedColormap(["#3a3a3a"]), vmin=0, vmax=1)
+        else:  # no metric to show: settled cells in a single colour
+            ax.pcolormesh(xe, ye, np.ma.masked_where(p.state != "settled", np.ones(p.state.shape)),
+                          cmap=ListedColormap([SETTLED_COLOUR]), vmin=0, vmax=1)
+        for cls, colour in (("oscillating", OSCILLATING_COLOUR), ("diverged", DIVERGED_COLOUR)):
+            cells = np.ma.masked_where(p.state != cls, np.ones(p.state.shape))
+            ax.pcolormesh(xe, ye, cells, cmap=ListedColormap([colour]), vmin=0, vmax=1)
         err = np.ma.masked_where(p.state != "error", np.ones(p.state.shape))
         ax.pcolor(xe, ye, err, cmap=ListedColormap(["white"]), hatch="///", edgecolor="#c03030", vmin=0, vmax=1)
-        stable = (p.state == "stable").astype(float)
-        if 0 < stable.sum() < stable.size and min(stable.shape) > 1:
-            ax.contour(p.x, p.y, stable, levels=[0.5], colors="white", linewidths=1.2)
-        ax.set_title(f"{p.title}: {int((p.state == 'stable').sum())}/{p.state.size} stable", fontsize=10)
+        settled = (p.state == "settled").astype(float)
+        if 0 < settled.sum() < settled.size and min(settled.shape) > 1:
+            ax.contour(p.x, p.y, settled, levels=[0.5], colors="white", linewidths=1.2)
+        counts = {c: int((p.state == c).sum()) for c in ("settled", "oscillating", "diverged")}
+        ax.set_title(f"{p.title}: {counts['settled']}/{p.state.size} settled, {counts['oscillating']} "
+                     f"oscillating, {counts['diverged']} diverged", fontsize=9)
         ax.set_xlabel(x)
         ax.set_ylabel(y)
     if mesh is not None:
-        fig.colorbar(mesh, ax=axes[0].tolist(), label=f"{metric} (stable points)", shrink=0.9)
-    handles = [Patch(color="#3a3a3a", label="unstable"),
+        fig.colorbar(mesh, ax=axes[0].tolist(), label=f"{metric} (settled points)", shrink=0.9)
+    handles = [Patch(color=OSCILLATING_COLOUR, label="oscillating (sustained limit cycle)"),
+               Patch(color=DIVERGED_COLOUR, label="diverged (left the workspace or a bound)"),
                Patch(facecolor="white", edgecolor="#c03030", hatch="///", label="error")]
-    fig.legend(handles=handles, loc="outside lower center", fontsize=8, frameon=False, ncol=2)
+    if mesh is None:
+        handles.insert(0, Patch(color=SETTLED_COLOUR, label="settled"))
+    fig.legend(handles=handles, loc="outside lower center", fontsize=8, frameon=False, ncol=len(handles))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)

@@ -3,7 +3,9 @@
 Columns, in order::
 
     <grid key 1>, <grid key 2>, ...          the point's parameters (canonical text, floats by repr)
-    stable, reason                           run outcome (``true``/``false``; "completed" or what diverged)
+    stable, reason                           run outcome (``true`` only when settled; "completed" or what diverged)
+    stability, stability_reason              the class (``settled`` | ``oscillating`` | ``diverged``) and why
+                                             (:func:`teleop_mj.metrics.classify_stability`)
     contact_force_rmse, position_rmse, max_penetration, contact_samples, steps
                                              the contract metrics, then any architecture metric
                                              (``min_channel_energy``, ``min_tank_m``, ...) in order of appearance
@@ -31,7 +33,7 @@ from teleop_mj.sweep.grid import format_value
 
 __all__ = ["ResultsTable", "CONTRACT_METRICS", "TIMING_COLUMNS", "OUTCOME_COLUMNS", "parse_cell"]
 
-OUTCOME_COLUMNS = ("stable", "reason")
+OUTCOME_COLUMNS = ("stable", "reason", "stability", "stability_reason")
 CONTRACT_METRICS = ("contact_force_rmse", "position_rmse", "max_penetration", "contact_samples", "steps")
 TIMING_COLUMNS = ("us_per_step", "wall_s")
 _SKIP = set(OUTCOME_COLUMNS) | set(TIMING_COLUMNS)
@@ -89,10 +91,16 @@ class ResultsTable:
         if header is None:
             return table
         n = len(params)
-        if tuple(header[:n]) != table.params or header[n:n + 2] != list(OUTCOME_COLUMNS):
+        if tuple(header[:n]) != table.params or header[n:n + 2] != list(OUTCOME_COLUMNS[:2]):
             raise ValueError(f"{path}: its parameter columns are {', '.join(header[:n]) or 'none'}, "
                              f"not {', '.join(params)}")
-        table.metrics = [c for c in header[n + 2:] if c not in TIMING_COLUMNS and c != "error"]
+        k = len(OUTCOME_COLUMNS)
+        if header[n:n + k] != list(OUTCOME_COLUMNS):
+            # Written before the stability classes: its ``stable`` meant "bounded", so mixing rows would
+            # mix two meanings.
+            raise ValueError(f"{path}: written by an older teleop-mj (no {', '.join(OUTCOME_COLUMNS[2:])} "
+                             f"columns; its stable column meant bounded)")
+        table.metrics = [c for c in header[n + k:] if c not in TIMING_COLUMNS and c != "error"]
         for cells in reader:
             if len(cells) != len(header):
                 continue  # malformed (should not happen: rows are single lines): run the point again
@@ -111,13 +119,16 @@ class ResultsTable:
 
         Args:
             key: the point's canonical values (:func:`~teleop_mj.sweep.grid.point_key`).
-            outcome: ``stable``, ``reason``, ``metrics`` (name -> value), ``wall_s``, ``error``.
+            outcome: ``stable``, ``reason``, ``metrics`` (name -> value, with ``stability`` and
+                ``stability_reason`` when it ran), ``wall_s``, ``error``.
         """
         metrics = outcome.get("metrics") or {}
         new = [m for m in metrics if m not in self.metrics and m not in _SKIP]
         row = dict(zip(self.params, key))
         row["stable"] = format_value(outcome.get("stable"))
         row["reason"] = _one_line(outcome.get("reason") or "")
+        row["stability"] = str(metrics.get("stability") or "")
+        row["stability_reason"] = _one_line(metrics.get("stability_reason") or "")
         for name, value in metrics.items():
             if name not in OUTCOME_COLUMNS:
                 row[name] = format_value(value)
