@@ -170,7 +170,7 @@ def _title(info: RunInfo) -> str:
     m = info.metrics
     tail = []
     if "stable" in m:
-        tail.append("stable" if m["stable"] else "DIVERGED")
+        tail.append("settled" if m["stable"] else str(m.get("stability", "diverged")).upper())
     for key, label in (("contact_force_rmse", "force RMSE"), ("position_rmse", "position RMSE")):
         v = m.get(key)
         if isinstance(v, (int, float)) and not isinstance(v, bool):

@@ -187,9 +187,10 @@ def test_plain_pf_diverges_on_the_stiff_wall():
     # Default PF gains (no master damping): the slave is flung more than 2 m off the wall.
     r = run_config("tdpa_off_pf_stiff_wall_delay100", "architecture.b_m=0.0", "sim.bound=2.0")
     assert not r.stable and "diverged" in r.reason
-    # With the master damping tdpa_pf uses: a limit cycle that never decays, fed by generated energy.
+    # With the master damping tdpa_pf uses: a limit cycle that never decays, fed by generated energy. It stays
+    # bounded, and is not stable: a sustained oscillation.
     r = run_config("tdpa_off_pf_stiff_wall_delay100")
-    assert r.stable
+    assert not r.stable and r.stability == "oscillating", r.metrics["stability_reason"]
     assert late(r, "v_m") > 2.0 and late(r, "f_e") > 50.0
     assert generated_energy(r) > 100.0
 
@@ -197,7 +198,10 @@ def test_plain_pf_diverges_on_the_stiff_wall():
 @pytest.mark.parametrize("variant", ["tdpa_pf_stiff_wall_delay100", "tdpa_pf_stiff_wall_delay100_strict"])
 def test_tdpa_holds_the_stiff_wall(variant):
     r = run_config(variant, "sim.bound=2.0")
-    assert r.stable
+    # The predictive PC settles. The strict one keeps the slave bouncing on the wall (f_e 19-43 N) to the end
+    # of the 20 s at an undiminished 0.19 m/s RMS: bounded and passive, but a sustained oscillation.
+    expected = "oscillating" if variant.endswith("_strict") else "settled"
+    assert r.stability == expected, r.metrics["stability_reason"]
     assert late(r, "v_m") < 0.5  # the master is no longer thrown about
     assert np.max(np.abs(r.signals["x_s"])) < 0.85  # the slave stays near the wall at 0.8 m
     assert generated_energy(r) <= r.metrics["max_port_violation"] + ROUND  # passive up to the overshoot

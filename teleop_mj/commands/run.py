@@ -128,11 +128,11 @@ def _main(args: argparse.Namespace) -> int:
         m = result.metrics
         arch = result.experiment.architecture.type
         print(f"{result.experiment.name}: {arch}, {m['steps']} steps, {result.reason}")
-        for key in ("contact_force_rmse", "position_rmse", "max_penetration", "contact_samples", "stable",
-                    "us_per_step"):
+        shown = ("contact_force_rmse", "position_rmse", "max_penetration", "contact_samples", "stable",
+                 "stability", "stability_reason", "us_per_step")
+        for key in shown:
             print(f"  {key:<20} {_fmt(m.get(key))}")
-        extra = [k for k in m if k not in ("contact_force_rmse", "position_rmse", "max_penetration",
-                                           "contact_samples", "stable", "us_per_step", "steps")]
+        extra = [k for k in m if k not in shown + ("steps",)]
         for key in extra:
             print(f"  {key:<20} {_fmt(m[key])}")
         print(f"  wrote {out}/ (loop {result.timing['loop_s']:.3f} s, recording {timing.get('rrd_s', 0):.3f} s)")
