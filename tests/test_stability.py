@@ -220,3 +220,70 @@ def test_leaving_the_workspace_stops_at_the_first_sample_outside():
 def test_a_bad_workspace_is_a_config_error(value, message):
     with pytest.raises(ConfigError, match=message.replace(".", r"\.")):
         config.load(CONFIGS / "map_soft_hand.yaml", [f"slave.workspace={value}"])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The sweep table and the map: three classes, three colours
+
+
+def _three_class_sweep(out):
+    from teleop_mj.sweep import run_sweep
+
+    # PF pushed into a wall at 5 cm, 9 or 10 samples of delay: 200 N/m settles, 800 N/m bounces (the
+    # boundary is ~406 N/m at 10 samples), 1e5 N/m drives the actuators past the 300 N force bound.
+    overrides = ["environment.position=0.05", "sim.duration=4", "sim.force_bound=300",
+                 "operator={type: force, profile: {type: constant, value: 10.0}}"]
+    grid = ["channel.delay=9,10", "environment.stiffness=200.0,800.0,100000.0"]
+    return run_sweep(CONFIGS / "pf_contact_sine.yaml", grid=grid, overrides=overrides, out=out, workers=1,
+                     progress=False)
+
+
+def test_sweep_table_and_map_carry_the_three_classes(tmp_path):
+    import csv
+
+    import matplotlib.image
+
+    from teleop_mj.cli import main
+    from teleop_mj.sweep.stability_map import DIVERGED_COLOUR, OSCILLATING_COLOUR, map_data
+
+    out = tmp_path / "s"
+    summary = _three_class_sweep(out)
+    assert (summary.unstable, summary.oscillating, summary.diverged) == (4, 2, 2)
+    with open(out / "results.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][:7] == ["channel.delay", "environment.stiffness", "stable", "reason", "stability",
+                           "stability_reason", "contact_force_rmse"]
+    table = [dict(zip(rows[0], r)) for r in rows[1:]]
+    assert [(r["stable"], r["stability"]) for r in table[:3]] == [("true", "settled"), ("false", "oscillating"),
+                                                                   ("false", "diverged")]
+    assert table[1]["reason"] == "completed" and table[1]["stability_reason"].startswith("sustained")
+    assert table[2]["reason"].startswith("diverged") and "sim.force_bound" in table[2]["stability_reason"]
+
+    (panel,) = map_data(out, x="channel.delay", y="environment.stiffness")
+    assert panel.state.tolist() == [["settled"] * 2, ["oscillating"] * 2, ["diverged"] * 2]
+    assert np.all(np.isfinite(panel.metric[0])) and np.all(np.isnan(panel.metric[1:]))
+    png = tmp_path / "map.png"
+    assert main(["map", str(out), "--x", "channel.delay", "--y", "environment.stiffness", "--out", str(png)]) == 0
+    pixels = matplotlib.image.imread(png)[..., :3]
+    for colour in (OSCILLATING_COLOUR, DIVERGED_COLOUR):
+        rgb = np.array([int(colour[i:i + 2], 16) / 255 for i in (1, 3, 5)])
+        assert np.mean(np.all(np.abs(pixels - rgb) < 0.02, axis=-1)) > 0.02, colour  # a real area of the figure
+
+
+def test_a_table_from_before_the_classes_is_refused(tmp_path, capsys):
+    from teleop_mj.cli import main
+    from teleop_mj.errors import ConfigError
+    from teleop_mj.sweep.table import OUTCOME_COLUMNS
+
+    out = tmp_path / "s"
+    _three_class_sweep(out)
+    with open(out / "results.csv", newline="") as fh:
+        rows = [line.split(",") for line in fh.read().splitlines()]
+    drop = [rows[0].index(c) for c in OUTCOME_COLUMNS[2:]]
+    old = "\n".join(",".join(c for j, c in enumerate(r) if j not in drop) for r in rows[:2]) + "\n"
+    (out / "results.csv").write_text(old)  # header and first row only (no comma inside those cells)
+    assert main(["map", str(out), "--x", "channel.delay", "--y", "environment.stiffness"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "older teleop-mj" in err[0] and "no stability column" in err[0]
+    with pytest.raises(ConfigError, match="older teleop-mj"):
+        _three_class_sweep(out)

@@ -203,7 +203,8 @@ def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, 
                Patch(facecolor="white", edgecolor="#c03030", hatch="///", label="error")]
     if mesh is None:
         handles.insert(0, Patch(color=SETTLED_COLOUR, label="settled"))
-    fig.legend(handles=handles, loc="outside lower center", fontsize=8, frameon=False, ncol=len(handles))
+    fig.legend(handles=handles, loc="outside lower center", fontsize=8, frameon=False,
+               ncol=len(handles) if n > 1 else 2)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
