@@ -233,7 +233,7 @@ def identify(
         simulate: ``experiment -> Result`` (default :func:`teleop_mj.sim.simulate`).
 
     Raises:
-        ValueError: an architecture without a hybrid model, or a run that diverged.
+        ValueError: an architecture without a hybrid model, or a run that diverged or oscillates.
     """
     import time
 
@@ -246,7 +246,8 @@ def identify(
     seconds = time.perf_counter() - t0
     stable = bool(r1.stable and r2.stable)
     if not stable:
-        raise ValueError(f"identification run diverged: {r1.reason if not r1.stable else r2.reason}")
+        bad = r1 if not r1.stable else r2  # diverged, or a limit cycle that spoils the periodic steady state
+        raise ValueError(f"identification run {bad.stability}: {bad.metrics['stability_reason']}")
     h, cond = estimate_hybrid(r1.signals, r2.signals, period=ex.period, skip=ex.transient_periods, harmonics=ex.harmonics)
     f = ex.frequency_hz(experiment.sim.dt)
     cont = analysis.analyze_experiment(e1, f, domain="continuous").lawrence
