@@ -34,8 +34,11 @@ WINDOW_FRACTION = 0.25
 #: Shortest window the oscillation test accepts [s]; below it the run is too short to judge.
 MIN_WINDOW_S = 0.5
 #: The motion "does not decay" when its RMS over the last window is at least this fraction of the window
-#: before's (a mode decaying slower than this per window is, over the run, sustained).
-DECAY_RATIO = 0.5
+#: before's: a decay time constant w / ln(1/0.8) = 4.5 windows, longer than the run (4 windows). Chosen
+#: between what the README's maps measured (10 s runs): limit cycles that still bounce after 40 s had
+#: ratios >= 0.82 (RMS over a window that is not a whole number of cycles jitters), slow transients
+#: that settle by 40 s had 0.50-0.77.
+DECAY_RATIO = 0.8
 #: Velocity fluctuation under which a run is at rest whatever the ratio [m/s RMS] (sensor noise, round-off).
 MOTION_FLOOR = 2.0e-2
 
@@ -126,7 +129,8 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
       [m/s RMS], with the window means removed (a steady drift is not an oscillation; it is divergence
       once it leaves the workspace). ``oscillating`` when :math:`a(W_2) > a_0` and
       :math:`a(W_2) \\ge \\rho\\, a(W_1)`, with the floor :math:`a_0` = :data:`MOTION_FLOOR` = 0.02 m/s and
-      :math:`\\rho` = :data:`DECAY_RATIO` = 0.5; else ``settled``.
+      :math:`\\rho` = :data:`DECAY_RATIO` = 0.8 (a decay time constant longer than the run); else
+      ``settled``. A transient slower than that is classed ``oscillating``: run longer to tell.
     * When the inputs are neither constant nor periodic over the windows (a chirp, a sine whose period
       does not fit twice in the run's second half) or the run is shorter than two minimum windows, the
       motion cannot be told from the forced response: the class is ``settled`` (bounded) and the reason

@@ -41,7 +41,7 @@ def test_sustained_cycle_under_a_constant_input_oscillates():
     assert "sustained" in c.reason
 
 
-@pytest.mark.parametrize("ratio,label", [(0.4, "settled"), (0.6, "oscillating")])
+@pytest.mark.parametrize("ratio,label", [(0.7, "settled"), (0.9, "oscillating")])
 def test_decay_ratio_is_the_boundary(ratio, label):
     """A mode whose RMS shrinks by ``ratio`` per 2 s window: settled just below DECAY_RATIO, not just above."""
     sigma = -math.log(ratio) / 2.0

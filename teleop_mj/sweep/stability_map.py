@@ -3,7 +3,7 @@
 One panel per value of ``by`` (default ``architecture.type``: one per architecture). Each cell is a point,
 in one of three colours by its ``stability`` class (:func:`teleop_mj.metrics.classify_stability`): settled
 points are coloured by the metric (logarithmic colour scale when the metric is positive and spans more
-than two decades), oscillating points (a sustained limit cycle) are orange, diverged points dark grey;
+than two decades), oscillating points (motion that does not decay: a limit cycle) are orange, diverged points dark grey;
 failed points (an error) are hatched, missing points are blank. A white line follows the border of the
 settled region. Axes are the numeric parameter values (cells centred on them), so uneven grids
 are drawn to scale. Needs matplotlib (``teleop-mj[plot]``); the figure is rendered with the Agg backend.
@@ -198,7 +198,7 @@ def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, 
         ax.set_ylabel(y)
     if mesh is not None:
         fig.colorbar(mesh, ax=axes[0].tolist(), label=f"{metric} (settled points)", shrink=0.9)
-    handles = [Patch(color=OSCILLATING_COLOUR, label="oscillating (sustained limit cycle)"),
+    handles = [Patch(color=OSCILLATING_COLOUR, label="oscillating (motion not decaying)"),
                Patch(color=DIVERGED_COLOUR, label="diverged (left the workspace or a bound)"),
                Patch(facecolor="white", edgecolor="#c03030", hatch="///", label="error")]
     if mesh is None:
