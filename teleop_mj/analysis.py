@@ -806,30 +806,67 @@ def analyze_experiment(
 # Closed-loop poles in contact (the stability boundary of the sampled loop against a wall)
 
 
+class _ZFrac:
+    """num(z) / (z^a (z - 1)^b): every operator of the sampled loop has a denominator of this form (delays
+    z^-N, backward differences (z - 1)/z, positions and integrals 1/(z - 1)). Sums take the least common
+    denominator exactly (exponents, not products), so no spurious cluster of roots at z = 1 or 0 is built
+    into the characteristic polynomial."""
+
+    __slots__ = ("num", "a", "b")
+
+    def __init__(self, num: Any, a: int = 0, b: int = 0) -> None:
+        self.num = np.atleast_1d(np.asarray(num, dtype=float))
+        self.a, self.b = a, b
+
+    def _raise(self, a: int, b: int) -> np.ndarray:
+        num = np.r_[self.num, np.zeros(a - self.a)]
+        for _ in range(b - self.b):
+            num = np.polymul(num, [1.0, -1.0])
+        return num
+
+    def __add__(self, other: "_ZFrac") -> "_ZFrac":
+        a, b = max(self.a, other.a), max(self.b, other.b)
+        x, y = self._raise(a, b), other._raise(a, b)
+        n = max(x.size, y.size)
+        return _ZFrac(np.pad(x, (n - x.size, 0)) + np.pad(y, (n - y.size, 0)), a, b)
+
+    def __mul__(self, other: "_ZFrac | float") -> "_ZFrac":
+        if not isinstance(other, _ZFrac):
+            return _ZFrac(self.num * float(other), self.a, self.b)
+        return _ZFrac(np.polymul(self.num, other.num), self.a + other.a, self.b + other.b)
+
+    __rmul__ = __mul__
+
+    def zero(self) -> bool:
+        return not np.any(self.num != 0.0)
+
+
 def contact_loop_poles(experiment: Any) -> np.ndarray:
     """Poles (in z) of the simulator's sampled closed loop with the slave held in contact with the wall.
 
-    The loop of :func:`_rational_operators` (channel delay z^-N on the remote quantities, the slave's
-    force sensor one sample late, the plants as the simulator's MuJoCo integrator) closed on both ports:
-    the wall linearised in contact, ``f_e = Z_e v_s`` with ``Z_e = B_e + K_e Q_s(z)`` (penetration =
-    position), and the operator ``f_h = -Z_h v_m + exogenous`` with ``Z_h = 0`` for ``operator.type:
-    force`` and ``Z_h = kd + (kp + ki dt/(z - 1)) Q_m(z)`` for the PID (forward-Euler integral). The
-    homogeneous loop equations::
+    The loop of :func:`channel_operators` in discrete time (channel delay z^-N on the remote quantities,
+    the slave's force sensor one sample late on the f_e the controllers read, accelerations by backward
+    difference, the plants as the simulator's MuJoCo integrator) closed on both ports: the wall linearised
+    in contact, ``f_e = Z_e v_s`` with ``Z_e = B_e + K_e Q_s(z)`` (penetration = position), and the
+    operator ``f_h = -Z_h v_m + exogenous`` with ``Z_h = 0`` for ``operator.type: force`` and
+    ``Z_h = kd + (kp + ki dt/(z - 1)) Q_m(z)`` for the PID (forward-Euler integral). The homogeneous loop
+    equations::
 
         (Z_m + C_m + (1 + C_mf) Z_h) V_m + (C_4 + C_2 Z_e) V_s = 0
         -(C_1 - C_3 Z_h) V_m + (Z_s + C_s + (1 + C_sf) Z_e) V_s = 0
 
     (``C_1..C_4``, ``C_sf`` carrying their delays and latencies) give the characteristic equation
-    ``det = 0``; the poles are the zeros of that rational function after cancelling the factors it shares
-    with its denominator. The loop is asymptotically stable in contact iff every pole is inside the unit
-    circle. It describes the run only while the slave stays on the wall: outside, the unilateral wall
-    lets go and the motion is a limit cycle or diverges (:func:`teleop_mj.metrics.classify_stability`).
+    ``det = 0``. Every operator is ``num(z) / (z^a (z - 1)^b)``; over their least common denominator the
+    numerator of ``det`` is the characteristic polynomial (a factor z - 1 it shares with the denominator
+    is cancelled). The loop is asymptotically stable in contact iff every pole is inside the unit circle.
+    It describes the run only while the slave stays on the wall: beyond the boundary the unilateral wall
+    lets go and the motion becomes a limit cycle or diverges (:func:`teleop_mj.metrics.classify_stability`).
 
     Args:
         experiment: a validated four_channel / pp / pf experiment with ``environment.type: wall``.
 
     Returns:
-        (n,) complex poles.
+        (n,) complex poles, n = the loop's order (e.g. 2 N + 4 for PF with a pushing operator).
 
     Raises:
         ValueError: another architecture or environment.
@@ -840,19 +877,44 @@ def contact_loop_poles(experiment: Any) -> np.ndarray:
     env, sim, op = experiment.environment, experiment.sim, experiment.operator
     if env.type != "wall":
         raise ValueError(f"environment.type: the contact loop needs a wall (got {env.type!r})")
-    g = gains_of(experiment)
-    plants = tuple(
-        PlantDiscretization.mujoco(z.mass, z.damping, sim.dt, substeps=sim.substeps, integrator=sim.integrator)
+    g, dt, n = gains_of(experiment), sim.dt, experiment.channel.delay
+    pm, ps = (
+        PlantDiscretization.mujoco(z.mass, z.damping, dt, substeps=sim.substeps, integrator=sim.integrator)
         for z in (g.z_m, g.z_s)
     )
-    o = _rational_operators(g, domain="discrete", dt=sim.dt, delay_samples=experiment.channel.delay, plants=plants)
-    q_m, q_s = plants[0].position(), plants[1].position()
-    z_e = env.damping + env.stiffness * q_s
+
+    def position(p: PlantDiscretization) -> _ZFrac:  # Q(z) = (alpha + beta (z - e)/b)/(z - 1)
+        return _ZFrac([p.beta / p.b, p.alpha - p.beta * p.e / p.b], 0, 1)
+
+    def impedance(c: Impedance, q: _ZFrac) -> _ZFrac:  # mass (z - 1)/(z dt) + damping + stiffness Q(z)
+        return _ZFrac([c.mass / dt, -c.mass / dt], 1, 0) + _ZFrac([c.damping]) + q * c.stiffness
+
+    q_m, q_s = position(pm), position(ps)
+    delay, late = _ZFrac([1.0], n, 0), _ZFrac([1.0], n + 1, 0)
+    z_e = _ZFrac([env.damping]) + q_s * env.stiffness
+    z_h = None
     if op.type == "pid":
-        z_h = op.kd + (op.kp + op.ki * _Rational([sim.dt], [1.0, -1.0])) * q_m
-    else:
-        z_h = _Rational([0.0])
-    det = ((o["z_m"] + o["c_m"] + (1.0 + o["c_mf"]) * z_h) * (o["z_s"] + o["c_s"] + (1.0 + o["c_sf"]) * z_e)
-           + (o["c1"] - o["c3"] * z_h) * (o["c4"] + o["c2"] * z_e))
-    _, zeros, _ = _reduced(det, (0.0, 1.0, plants[0].e, plants[1].e))
-    return zeros
+        z_h = _ZFrac([op.kd]) + q_m * op.kp + (q_m * _ZFrac([op.ki * dt], 0, 1) if op.ki else _ZFrac([0.0]))
+
+    def total(*terms: _ZFrac | None) -> _ZFrac:
+        kept = [t for t in terms if t is not None and not t.zero()]
+        if not kept:
+            return _ZFrac([0.0])
+        out = kept[0]
+        for t in kept[1:]:
+            out = out + t
+        return out
+
+    master = total(_ZFrac([1.0 / pm.b, -pm.e / pm.b]), impedance(g.c_m, q_m),
+                   None if z_h is None else z_h * (1.0 + g.c_mf))
+    slave = total(_ZFrac([1.0 / ps.b, -ps.e / ps.b]), impedance(g.c_s, q_s), z_e,
+                  z_e * _ZFrac([g.c_sf], 1, 0) if g.c_sf else None)
+    forward = total(delay * impedance(g.c1, q_m), None if z_h is None or not g.c3 else z_h * delay * (-g.c3))
+    back = total(delay * impedance(g.c4, q_s), z_e * late * g.c2 if g.c2 else None)
+    det = master * slave
+    if not (forward.zero() or back.zero()):  # a zero product would only raise the common denominator
+        det = det + forward * back
+    num, b = np.trim_zeros(det.num, "f"), det.b
+    while b > 0 and _vanishes(num, 1.0):
+        num, b = np.polydiv(num, [1.0, -1.0])[0], b - 1
+    return np.roots(num / np.max(np.abs(num))).astype(complex)

@@ -287,3 +287,18 @@ def test_a_table_from_before_the_classes_is_refused(tmp_path, capsys):
     assert len(err) == 1 and "older teleop-mj" in err[0] and "no stability column" in err[0]
     with pytest.raises(ConfigError, match="older teleop-mj"):
         _three_class_sweep(out)
+
+
+def test_contact_loop_poles_of_the_hand_equal_a_local_master_impedance():
+    """Two forms of one loop: PP with the soft PID hand (kp 50, kd 2) against the general four-channel with
+    that hand folded into its local master controller (b_m 16 + 2, k_m 10 + 50) and a pushing operator."""
+    push = "operator={type: force, profile: {type: constant, value: 10.0}}"
+    folded = ("architecture={type: four_channel, transparent: false, b_m: 18.0, k_m: 60.0, "
+              "c1: {damping: 64.0, stiffness: 40.0}, c4: {damping: -16.0, stiffness: -10.0}}")
+    for delay in (0, 7, 30):
+        common = [f"channel.delay={delay}", "environment.stiffness=1000.0"]
+        a = contact_loop_poles(config.load(CONFIGS / "map_soft_hand.yaml", ["architecture.type=pp", *common]))
+        b = contact_loop_poles(config.load(CONFIGS / "map_soft_hand.yaml", [folded, push, *common]))
+        assert len(a) == len(b) == 2 * delay + 6
+        np.testing.assert_allclose(np.sort(np.abs(a)), np.sort(np.abs(b)), rtol=0, atol=1e-7)
+        assert np.max(np.abs(a)) < 1.0
