@@ -24,6 +24,7 @@ __all__ = [
     "WINDOW_FRACTION",
     "MIN_WINDOW_S",
     "DECAY_RATIO",
+    "PEAK_FRACTION",
     "MOTION_FLOOR",
 ]
 
@@ -39,6 +40,11 @@ MIN_WINDOW_S = 0.5
 #: ratios >= 0.82 (RMS over a window that is not a whole number of cycles jitters), slow transients
 #: that settle by 40 s had 0.50-0.77.
 DECAY_RATIO = 0.8
+#: ... or when it is still at least this fraction of the largest earlier window's (the run's peak motion):
+#: an irregular limit cycle (bounces of uneven size) can have a window ratio below DECAY_RATIO without
+#: coming down. On the same maps: limit cycles >= 0.24 of their peak window when their ratio was >= 0.8,
+#: >= 0.47 when it was not; transients that settle by 40 s <= 0.26.
+PEAK_FRACTION = 0.4
 #: Velocity fluctuation under which a run is at rest whatever the ratio [m/s RMS] (sensor noise, round-off).
 MOTION_FLOOR = 2.0e-2
 
@@ -62,6 +68,7 @@ class Stability:
         reason: one line: the stop reason for ``diverged``, else the figures the test compared.
         late, early: velocity fluctuation over the last window and the window before [m/s RMS]
             (NaN when not measured).
+        peak: the largest fluctuation of the windows before the last [m/s RMS] (NaN when not measured).
         window_s: length of each window [s] (0 when not measured).
         period_s: the input period removed from the motion [s] (0: constant input, NaN: not measured).
     """
@@ -70,6 +77,7 @@ class Stability:
     reason: str
     late: float = float("nan")
     early: float = float("nan")
+    peak: float = float("nan")
     window_s: float = 0.0
     period_s: float = float("nan")
 
@@ -127,10 +135,13 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
       .. math:: a(W) = \\sqrt{\\operatorname{mean}_W\\big((d_m - \\bar d_m)^2 + (d_s - \\bar d_s)^2\\big)}
 
       [m/s RMS], with the window means removed (a steady drift is not an oscillation; it is divergence
-      once it leaves the workspace). ``oscillating`` when :math:`a(W_2) > a_0` and
-      :math:`a(W_2) \\ge \\rho\\, a(W_1)`, with the floor :math:`a_0` = :data:`MOTION_FLOOR` = 0.02 m/s and
-      :math:`\\rho` = :data:`DECAY_RATIO` = 0.8 (a decay time constant longer than the run); else
-      ``settled``. A transient slower than that is classed ``oscillating``: run longer to tell.
+      once it leaves the workspace). ``oscillating`` when :math:`a(W_2) > a_0` and either
+      :math:`a(W_2) \\ge \\rho\\, a(W_1)` or :math:`a(W_2) \\ge \\kappa \\max_j a(W_j)` over all the earlier
+      windows W_j (the same length, back to the start of the run), with the floor :math:`a_0` =
+      :data:`MOTION_FLOOR` = 0.02 m/s, :math:`\\rho` = :data:`DECAY_RATIO` = 0.8 (a decay time constant
+      longer than the run) and :math:`\\kappa` = :data:`PEAK_FRACTION` = 0.4 (it has not come down from the
+      run's peak motion); else ``settled``. A transient slower than that is classed ``oscillating``: run
+      longer to tell.
     * When the inputs are neither constant nor periodic over the windows (a chirp, a sine whose period
       does not fit twice in the run's second half) or the run is shorter than two minimum windows, the
       motion cannot be told from the forced response: the class is ``settled`` (bounded) and the reason
@@ -180,19 +191,25 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
         return math.sqrt(total)
 
     late, early = fluctuation(n - w, n), fluctuation(n - 2 * w, n - w)
+    # The earlier windows, back to the start of the run (or to one period after it): the reference for
+    # "has the motion come down at all" (the response to the operator's step, the first bounces).
+    peak, k1 = early, n - 2 * w
+    while k1 - w >= int(math.ceil(lag)):
+        peak = max(peak, fluctuation(k1 - w, k1))
+        k1 -= w
     span = w * dt
     what = "velocity" if not lag else f"deviation from the {lag * dt:g} s-periodic response"
-    base = dict(late=late, early=early, window_s=span, period_s=lag * dt)
+    base = dict(late=late, early=early, peak=peak, window_s=span, period_s=lag * dt)
     ratio = late / early if early > 0 else math.inf
+    of_peak = late / peak if peak > 0 else math.inf
+    head = f"{what} fluctuation {late:.3g} m/s RMS over the last {span:g} s"
     if late <= MOTION_FLOOR:
-        return Stability("settled", f"at rest: {what} fluctuation {late:.3g} m/s RMS over the last "
-                                    f"{span:g} s <= floor {MOTION_FLOOR:g} m/s", **base)
-    if ratio < DECAY_RATIO:
-        return Stability("settled", f"decaying: {what} fluctuation {late:.3g} m/s RMS over the last {span:g} s, "
-                                    f"{ratio:.3g} x the {span:g} s before (< {DECAY_RATIO:g})", **base)
-    return Stability("oscillating", f"sustained: {what} fluctuation {late:.3g} m/s RMS over the last "
-                                    f"{span:g} s, {ratio:.3g} x the {span:g} s before (>= {DECAY_RATIO:g}, "
-                                    f"above the {MOTION_FLOOR:g} m/s floor)", **base)
+        return Stability("settled", f"at rest: {head} <= floor {MOTION_FLOOR:g} m/s", **base)
+    figures = (f"{ratio:.3g} x the {span:g} s before, {of_peak:.3g} x the largest earlier {span:g} s window")
+    if ratio >= DECAY_RATIO or of_peak >= PEAK_FRACTION:
+        return Stability("oscillating", f"sustained: {head}, {figures} (>= {DECAY_RATIO:g} or >= {PEAK_FRACTION:g}, "
+                                        f"above the {MOTION_FLOOR:g} m/s floor)", **base)
+    return Stability("settled", f"decaying: {head}, {figures} (< {DECAY_RATIO:g} and < {PEAK_FRACTION:g})", **base)
 
 
 def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: str) -> dict[str, Any]:

@@ -11,7 +11,7 @@ import pytest
 from teleop_mj import config
 from teleop_mj.analysis import PlantDiscretization, contact_loop_poles
 from teleop_mj.errors import ConfigError
-from teleop_mj.metrics import DECAY_RATIO, MOTION_FLOOR, classify_stability
+from teleop_mj.metrics import DECAY_RATIO, MOTION_FLOOR, PEAK_FRACTION, classify_stability
 from teleop_mj.sim import simulate
 from conftest import CONFIGS, experiment
 
@@ -50,6 +50,18 @@ def test_decay_ratio_is_the_boundary(ratio, label):
     assert c.late / c.early == pytest.approx(ratio, rel=0.02)
     assert (c.late / c.early < DECAY_RATIO) == (label == "settled")
     assert c.label == label
+
+
+@pytest.mark.parametrize("amplitudes,label", [
+    ((5.5, 5.8, 7.6, 5.8), "oscillating"),  # uneven bounces: last/previous 0.76 < 0.8, but 0.76 of the peak
+    ((1.2, 0.3, 0.3, 0.22), "settled"),  # a slow tail after the first response: 0.73 and 0.18 of the peak
+])
+def test_a_window_ratio_below_the_threshold_is_not_enough_to_settle(amplitudes, label):
+    c = _classify(np.repeat(amplitudes, 2000) * math.sqrt(2) * np.sin(2 * np.pi * 3.0 * T))
+    assert c.late / c.early == pytest.approx(amplitudes[3] / amplitudes[2], rel=0.01)
+    assert c.late / c.early < DECAY_RATIO
+    assert c.peak == pytest.approx(max(amplitudes[:3]), rel=0.01)
+    assert (c.late / c.peak >= PEAK_FRACTION) == (label == "oscillating") and c.label == label
 
 
 @pytest.mark.parametrize("rms,label", [(0.7 * MOTION_FLOOR, "settled"), (1.4 * MOTION_FLOOR, "oscillating")])
