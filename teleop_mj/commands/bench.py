@@ -78,7 +78,8 @@ def architecture_us(experiment: config.Experiment) -> dict[str, float]:
     n = result.metrics["steps"]
     loop = result.timing["loop_s"] / n * 1e6
     total = (result.timing["loop_s"] + result.timing["collect_s"] + rrd) / n * 1e6
-    return {"loop_us": loop, "full_us": total, "steps": n, "stable": result.stable}
+    # "stable" here: ran every step (the per-step figures of a shorter, diverged run are flagged)
+    return {"loop_us": loop, "full_us": total, "steps": n, "stable": result.reason == "completed"}
 
 
 def _startup_s() -> float:
