@@ -289,11 +289,15 @@ def test_a_table_from_before_the_classes_is_refused(tmp_path, capsys):
 
     out = tmp_path / "s"
     _three_class_sweep(out)
+    import csv
+    import io
+
     with open(out / "results.csv", newline="") as fh:
-        rows = [line.split(",") for line in fh.read().splitlines()]
+        rows = list(csv.reader(fh))
     drop = [rows[0].index(c) for c in OUTCOME_COLUMNS[2:]]
-    old = "\n".join(",".join(c for j, c in enumerate(r) if j not in drop) for r in rows[:2]) + "\n"
-    (out / "results.csv").write_text(old)  # header and first row only (no comma inside those cells)
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows([[c for j, c in enumerate(r) if j not in drop] for r in rows])
+    (out / "results.csv").write_text(buf.getvalue())  # the same rows without the class columns
     assert main(["map", str(out), "--x", "channel.delay", "--y", "environment.stiffness"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "older teleop-mj" in err[0] and "no stability column" in err[0]
