@@ -347,8 +347,8 @@ def identify(
         simulate: ``experiment -> Result`` (default :func:`teleop_mj.sim.simulate`).
 
     Raises:
-        ValueError: an architecture without a hybrid model, a run that diverged, or one that did not
-            reach its periodic steady state (residual > :data:`MAX_RESIDUAL`).
+        ValueError: an architecture without a hybrid model, a run that diverged or oscillates, or one that
+            did not reach its periodic steady state (residual > :data:`MAX_RESIDUAL`).
     """
     import time
 
@@ -362,10 +362,10 @@ def identify(
     seconds = time.perf_counter() - t0
     stable = bool(r1.stable and r2.stable)
     if not stable:
-        raise ValueError(f"identification run diverged with hand K_h = {term.hand_stiffness:g} N/m, "
+        bad = r1 if not r1.stable else r2  # diverged, or a limit cycle that spoils the periodic steady state
+        raise ValueError(f"identification run {bad.stability} with hand K_h = {term.hand_stiffness:g} N/m, "
                          f"B_h = {term.hand_damping:g} N s/m, environment K_e = {term.environment_stiffness:g} "
-                         f"N/m, B_e = {term.environment_damping:g} N s/m: "
-                         f"{r1.reason if not r1.stable else r2.reason}")
+                         f"N/m, B_e = {term.environment_damping:g} N s/m: {bad.metrics['stability_reason']}")
     residual = max(periodic_residual(r.signals, period=ex.period, harmonics=ex.harmonics) for r in (r1, r2))
     if not residual <= MAX_RESIDUAL:
         raise ValueError(f"identification runs not periodic after {ex.periods} periods (residual {residual:.2g} "

@@ -63,9 +63,10 @@ class Plan:
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """What a sweep did. ``ran``: points run now; ``skipped``: already in the table; ``errors``/``unstable``:
-    among all rows of this grid; ``wall_s``: time of this invocation [s]; ``first_error``: the message of
-    the first failed point in grid order ("" if none)."""
+    """What a sweep did. ``ran``: points run now; ``skipped``: already in the table; ``errors``/``unstable``
+    (not settled) and, of those, ``oscillating``/``diverged``: among all rows of this grid; ``wall_s``: time
+    of this invocation [s]; ``first_error``: the message of the first failed point in grid order ("" if
+    none)."""
 
     out: Path
     total: int
@@ -77,6 +78,8 @@ class SweepSummary:
     backend: str
     workers: int
     first_error: str = ""
+    oscillating: int = 0
+    diverged: int = 0
 
 
 def _names_key(message: str, keys: tuple[str, ...]) -> bool:
@@ -226,4 +229,6 @@ def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors
         backend=backend.name if backend is not None else "none",
         workers=backend.workers if backend is not None else 0,
         first_error=next((r["error"] for r in rows if r.get("error")), ""),
+        oscillating=sum(r.get("stability") == "oscillating" for r in rows),
+        diverged=sum(r.get("stability") == "diverged" for r in rows),
     )
