@@ -86,7 +86,7 @@ def _inputs(experiment, t: np.ndarray) -> list[tuple[np.ndarray, float | None]]:
     """The exogenous inputs sampled at ``t``, each with its profile's period [s] (None: not periodic).
 
     The operator's reference (``pid``) or force profile (``force``) and the environment's force profile
-    (``environment.type: force``). Sensor noise, channel loss and jitter are not inputs here: they are
+    (``environment.type: force`` or ``spring``). Sensor noise, channel loss and jitter are not inputs here: they are
     judged through the floor.
     """
     from teleop_mj.operator import evaluate
@@ -94,7 +94,7 @@ def _inputs(experiment, t: np.ndarray) -> list[tuple[np.ndarray, float | None]]:
     op = experiment.operator
     profiles = [op.reference if op.type == "pid" else op.profile]
     env = experiment.environment
-    if env.type == "force" and env.profile is not None:
+    if env.type in ("force", "spring") and env.profile is not None:
         profiles.append(env.profile)
     out = []
     for p in profiles:
