@@ -1,4 +1,9 @@
-"""Shared fixtures: experiments built in code from the seed's base settings, seeded throughout."""
+"""Shared fixtures: experiments built in code from the seed's base settings, seeded throughout.
+
+Tests marked ``slow`` (the gallery of every seed figure, the browser smoke test, the installed wheel, the
+identification of every shipped config, the long-run memory checks) run only with ``--full``, which is
+what CI runs (``.ci/run``); plain ``pytest`` leaves them out and says how many it left out.
+"""
 from __future__ import annotations
 
 import shutil
@@ -11,6 +16,20 @@ from teleop_mj import config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--full", action="store_true", default=False,
+                     help="also run the tests marked slow (what CI runs)")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--full"):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow") is not None]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if item.get_closest_marker("slow") is None]
 
 
 def experiment(**sections) -> config.Experiment:

@@ -14,6 +14,8 @@ from teleop_mj.cli import main  # noqa: E402
 from conftest import CONFIGS, ROOT  # noqa: E402
 from test_plotting import assert_picture  # noqa: E402
 
+pytestmark = pytest.mark.slow  # renders every seed figure: ~30 s; run with --full (CI does)
+
 SHIPPED = sorted(p for p in CONFIGS.glob("fig*.yaml") if gallery.figure_number(p) is not None)
 DOCS = ROOT / "docs" / "gallery"
 MOTOR_STEMS = {num: stem for num, (_, stem) in gallery.MOTOR_FIGURES.items()}

@@ -271,6 +271,7 @@ def _in(venv: Path, cwd: Path, *argv: str, timeout: float = 300) -> subprocess.C
                           env=env, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_the_wheel_holds_the_code_models_and_configs(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
     for folder in ("teleop_mj", "models", "configs"):
