@@ -25,7 +25,8 @@ excited bin k::
     X = [[V_m¹, V_m²], [F_e¹, F_e²]],   Y = [[F_h¹, F_h²], [-V_s¹, -V_s²]],   Ĥ = Y X⁻¹
 
 with cond(X) (rows scaled to unit max-magnitude, since they carry different units) checked before the
-inverse, and the steady state checked (:func:`periodic_residual`: the last two periods must agree). The
+inverse, and the steady state checked (:func:`periodic_residual`: the last two periods must agree at DC
+and the excited bins, up to the noise estimated from the bins that are not excited). The
 sampled signals are the port variables: v(k) is MuJoCo's velocity at the sample, the forces are the
 values held over [k, k+1).
 
@@ -55,6 +56,7 @@ __all__ = [
     "relative_errors",
     "identification_experiments",
     "periodic_residual",
+    "noise_threshold",
     "model_lawrence",
     "identify",
 ]
@@ -278,25 +280,114 @@ def identification_experiments(
     return out[0], out[1]
 
 
-def periodic_residual(signals: dict[str, np.ndarray], *, period: int, harmonics: tuple[int, ...]) -> float:
-    """How far the run is from its periodic steady state, at the excited bins.
+#: Noise bins per tested bin of :func:`periodic_residual` (odd: their median is one order statistic).
+NOISE_BINS = 21
+#: Per-bin false-alarm probability of :func:`periodic_residual`'s noise threshold (pure noise exceeds it
+#: with this probability; 13 bins x 4 signals x 2 runs of the default excitation: at most ~1 % in all).
+FALSE_ALARM = 1e-4
 
-    For each port signal (v_m, f_e, f_h, v_s), the DFT coefficients at DC and at ``harmonics`` of the last
-    period and of the period before: ``max ||B_last - B_before|| / ||B_last||`` [-]. 0 for an exactly
-    periodic response; a loop still in its transient or slowly diverging leaks into the bins, a drift
-    (a ramp: the same per-period shape, offset) moves the DC bin, and both give a large value, while sensor
-    noise (uncorrelated with the excitation) adds only ~ noise / sqrt(period).
+
+def noise_threshold(noise_bins: int, false_alarm: float) -> float:
+    """The factor c with P(|D|² > c · median of ``noise_bins`` |D_j|²) = ``false_alarm`` under pure noise.
+
+    D, D_j are period-to-period DFT differences of stationary (Gaussian or, over a long period, CLT-
+    Gaussian) noise with locally the same spectrum: |D|²/σ² and |D_j|²/σ² are independent Exp(1), so
+    (Rényi's representation of the r-th order statistic of n exponentials, r = (n + 1)/2 the median,
+    E_(r) = Σ_{i=1..r} Z_i/(n - i + 1)) P(|D|² > c E_(r)) = E[exp(-c E_(r))] = Π_{i=1..r} (n-i+1)/(n-i+1+c),
+    decreasing in c from 1; solved by bisection. n = 21, α = 1e-4: c = 20.4 (|D| > 4.5 × the median |D_j|).
+
+    Args:
+        noise_bins: n, odd, >= 1. false_alarm: α in (0, 1).
     """
-    bins = (0, *harmonics)
+    n = int(noise_bins)
+    if n < 1 or n % 2 == 0:
+        raise ValueError(f"noise_bins: an odd count >= 1 (got {noise_bins})")
+    if not 0.0 < false_alarm < 1.0:
+        raise ValueError(f"false_alarm: must be in (0, 1) (got {false_alarm})")
+    m = np.arange(n, n - (n + 1) // 2, -1, dtype=float)  # n - i + 1, i = 1..r
+
+    def log_p(c: float) -> float:
+        return -float(np.sum(np.log1p(c / m)))
+
+    target, lo, hi = math.log(false_alarm), 0.0, 1.0
+    while log_p(hi) > target:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if log_p(mid) > target else (lo, mid)
+        if hi - lo <= 1e-12 * hi:
+            break
+    return hi
+
+
+def periodic_residual(
+    signals: dict[str, np.ndarray],
+    *,
+    period: int,
+    harmonics: tuple[int, ...],
+    noise_bins: int = NOISE_BINS,
+    false_alarm: float = FALSE_ALARM,
+) -> float:
+    """How far the run is from its periodic steady state at DC and the excited bins, beyond its noise [-].
+
+    For each port signal (v_m, f_e, f_h, v_s), with B_last, B_before the DFT coefficients (the
+    :func:`port_spectra` convention) of the last period and of the period before and D = B_last - B_before
+    at every bin below Nyquist:
+
+    * a periodic response cancels from D at *every* bin; what is left is the non-periodic part: a loop still
+      in its transient or slowly diverging (at and around the excited bins), a drift (a ramp: the same
+      per-period shape offset, D at DC only), and the noise, which in a loop driven by sensor noise is
+      present at every bin, excited or not;
+    * the noise level at each tested bin k (DC and ``harmonics``) is estimated from the ``noise_bins``
+      nearest *noise bins* (bins 1..⌈P/2⌉-1 that are not excited), by the median of |D_j|² (robust to the
+      leakage of a growing response into the bins next to the excited ones; local, because the noise that
+      went through the loop is coloured: raw backward differences make it rise with frequency);
+    * a tested bin counts only if its change is significant, |D_k|² > c_k · median_k, with
+      c_k = :func:`noise_threshold` (n, α) for k > 0 (pure noise exceeds it with probability α) and 2 c at
+      DC, where D_0 is real (|D_0|²/σ² ~ χ²₁: P(χ²₁ > 2 c M) = E[erfc(sqrt(c M))] <= E[exp(-c M)] = α);
+      a significant bin counts with its whole change, e_k = |D_k| (else e_k = 0).
+
+    Returns ``max over the signals of ||e|| / ||B_last||`` (norms over DC and the excited bins): 0 for an
+    exactly periodic response and, with probability >= 1 - (1 + len(harmonics)) α per signal, for a
+    settled noisy one; for a noise-free run (no noise bins, or nothing in them) it is the plain relative
+    change ||D|| / ||B_last|| at those bins. :func:`identify` compares it with :data:`MAX_RESIDUAL`: a run
+    is refused only if its period-to-period change is both significant (beyond the noise at false-alarm
+    probability α per bin) and material (> 5 % of the response). A change hidden in the noise at every
+    tested bin (below ~4.5 times the median noise |D_j| around each, n = 21, α = 1e-4) is not seen: the
+    estimate Ĥ is then as uncertain as the noise makes it anyway; so is a decaying transient whose
+    difference spectrum is as smooth around the tested bins as noise (it enters Ĥ as noise would: the
+    noise-free configs are checked against the sampled-loop model as well). ``noise_bins = 0`` gives the plain,
+    noise-unaware relative change. The criterion is stated in docs/hybrid.md.
+
+    Args:
+        signals: ``v_m, f_e, f_h, v_s``, each (n,) with n >= 2 period (else inf).
+        period: P [samples]. harmonics: the excited bins (multiples of 1/P), DC is added.
+        noise_bins: n, odd (fewer if fewer noise bins exist: the largest odd count available), or 0.
+        false_alarm: α, per tested bin.
+    """
+    bins = np.asarray((0, *harmonics), dtype=int)
+    nyquist = (period + 1) // 2  # bins 1..nyquist-1 are complex; P/2 (even P) is real and left out
+    noise = np.setdiff1d(np.arange(1, nyquist), bins)
+    if noise_bins != 0 and (noise_bins < 0 or noise_bins % 2 == 0):
+        raise ValueError(f"noise_bins: an odd count >= 1, or 0 (got {noise_bins})")
+    n = 0 if noise_bins == 0 else max(0, min(int(noise_bins), noise.size - (1 - noise.size % 2)))
+    if n > 0:
+        c = noise_threshold(n, false_alarm)
+        factor = np.where(bins == 0, 2.0 * c, c)
+        near = np.stack([noise[np.argsort(np.abs(noise - k), kind="stable")[:n]] for k in bins])  # (k+1, n)
     worst = 0.0
     for name in ("v_m", "f_e", "f_h", "v_s"):
         y = np.asarray(signals[name], dtype=float)
         if y.size < 2 * period:
             return math.inf
-        last, before = (port_spectra(w, period=period, skip=0, harmonics=bins)
-                        for w in (y[-period:], y[-2 * period: -period]))
-        norm = float(np.linalg.norm(last))
-        worst = max(worst, float(np.linalg.norm(last - before)) / norm if norm > 0 else 0.0)
+        last = np.fft.rfft(y[-period:]) * (2.0 / period)
+        d = last - np.fft.rfft(y[-2 * period: -period]) * (2.0 / period)
+        excess = np.abs(d[bins])
+        if n > 0:
+            level = np.median(np.abs(d[near]) ** 2, axis=1)  # (k+1,): n odd, one order statistic
+            excess = np.where(excess ** 2 > factor * level, excess, 0.0)
+        norm = float(np.linalg.norm(last[bins]))
+        worst = max(worst, float(np.linalg.norm(excess)) / norm if norm > 0 else 0.0)
     return worst
 
 
@@ -325,8 +416,10 @@ def model_lawrence(experiment: Experiment, frequency_hz: np.ndarray, *, domain: 
     return analysis.lawrence_matrix(ops)
 
 
-#: Largest periodic residual accepted: beyond it the loop has not settled (drift, slow divergence). A
-#: settled noise-free loop gives < 1e-8; noisy sensors (process noise through the controllers) ~ 0.02.
+#: Largest periodic residual accepted (:func:`periodic_residual`, the change beyond the noise threshold):
+#: beyond it the loop has not settled (drift, slow divergence). A settled noise-free loop gives < 1e-8;
+#: the noisy configs (fig05, fig06 with raw differences, the Kalman one), whose plain period-to-period
+#: change, noise included, is 0.01..0.12, give 0 (fig06 with the default excitation: 0.015, its f_e DC bin).
 MAX_RESIDUAL = 0.05
 
 
@@ -348,7 +441,8 @@ def identify(
 
     Raises:
         ValueError: an architecture without a hybrid model, a run that diverged, or one that did not
-            reach its periodic steady state (residual > :data:`MAX_RESIDUAL`).
+            reach its periodic steady state (a period-to-period change beyond the noise threshold larger
+            than :data:`MAX_RESIDUAL`, :func:`periodic_residual`).
     """
     import time
 
@@ -369,7 +463,7 @@ def identify(
     residual = max(periodic_residual(r.signals, period=ex.period, harmonics=ex.harmonics) for r in (r1, r2))
     if not residual <= MAX_RESIDUAL:
         raise ValueError(f"identification runs not periodic after {ex.periods} periods (residual {residual:.2g} "
-                         f"> {MAX_RESIDUAL:g}): the loop with its terminations is not settled")
+                         f"> {MAX_RESIDUAL:g} beyond the noise): the loop with its terminations is not settled")
     h, cond = estimate_hybrid(r1.signals, r2.signals, period=ex.period, skip=ex.transient_periods, harmonics=ex.harmonics)
     f = ex.frequency_hz(experiment.sim.dt)
     cont = model_lawrence(experiment, f, domain="continuous")

@@ -17,10 +17,14 @@ import pytest
 from teleop_mj import config
 from teleop_mj.cli import main
 from teleop_mj.hybrid_identification import (
+    FALSE_ALARM,
+    MAX_RESIDUAL,
+    NOISE_BINS,
     Excitation,
     Terminations,
     identification_experiments,
     identify,
+    noise_threshold,
     periodic_residual,
     port_spectra,
 )
@@ -106,6 +110,117 @@ def test_periodic_residual_separates_steady_state_from_drift() -> None:
     assert periodic_residual(growing, period=period, harmonics=harmonics) > 0.3
     assert port_spectra(y, period=period, skip=0, harmonics=harmonics) == pytest.approx(
         np.exp(1j * np.asarray(harmonics, dtype=float)))
+
+
+def test_periodic_residual_is_the_plain_change_without_noise() -> None:
+    """Noise-free signals: nothing in the noise bins, so the criterion is the plain relative change."""
+    period, harmonics = 500, (2, 5, 11)
+    k = np.arange(6 * period)
+    y = sum(np.cos(2 * np.pi * h * k / period + h) for h in harmonics)
+    drift = {"v_m": y, "f_e": y, "f_h": y, "v_s": y + 1e-3 * k}
+    # Independent form: the ramp adds a P * slope offset per period (2 P slope at DC in the 2/L convention)
+    # and nothing else, relative to the last period's coefficients (the ramp's own included).
+    last = port_spectra(drift["v_s"][-period:], period=period, skip=0, harmonics=(0, *harmonics))
+    plain = 2 * period * 1e-3 / np.linalg.norm(last)
+    assert periodic_residual(drift, period=period, harmonics=harmonics) == pytest.approx(plain, rel=1e-9)
+    assert periodic_residual(drift, period=period, harmonics=harmonics, noise_bins=0) == pytest.approx(plain, rel=1e-9)
+
+
+def test_noise_threshold_closed_form_and_false_alarm_rate() -> None:
+    """c(n, α) from Rényi's order statistics: n = 1 is P(X > c Y) = 1/(1 + c) for X, Y ~ Exp(1); n = 21
+    against a seeded Monte Carlo of complex Gaussian bins, and the DC bound (2 c for a real χ²₁ bin)."""
+    assert noise_threshold(1, 0.01) == pytest.approx(99.0, rel=1e-9)
+    assert noise_threshold(NOISE_BINS, FALSE_ALARM) == pytest.approx(20.36, abs=0.01)
+    rng = np.random.default_rng(5)
+    trials, n, alpha = 200_000, 21, 0.01
+    noise = rng.normal(size=(trials, n)) + 1j * rng.normal(size=(trials, n))
+    test = rng.normal(size=trials) + 1j * rng.normal(size=trials)
+    median = np.median(np.abs(noise) ** 2, axis=1)
+    c = noise_threshold(n, alpha)
+    rate = np.mean(np.abs(test) ** 2 > c * median)
+    assert rate == pytest.approx(alpha, abs=4 * np.sqrt(alpha / trials))  # 4 binomial sigmas
+    # DC: a real bin with the same mean square (E|D_0|² = E|D_j|²), against 2 c: at most α (here ~0.5 α).
+    dc = np.sqrt(2.0) * rng.normal(size=trials)
+    assert np.mean(dc ** 2 > 2 * c * median) < alpha
+    with pytest.raises(ValueError, match="noise_bins"):
+        noise_threshold(20, 0.01)
+    with pytest.raises(ValueError, match="false_alarm"):
+        noise_threshold(21, 1.0)
+
+
+_P, _H = 1000, (2, 4, 8, 16, 40)
+
+
+def _noisy_loop(seed: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], np.ndarray]:
+    """A settled loop driven by sensor noise, like figure 6: the periodic response of a damped resonance
+    (pole radius 0.98 at 0.05 cycles/sample) to a Schroeder multisine, plus noise through the same
+    resonance and raw backward differences of white noise (rising with frequency). Returns the periodic
+    part, the noise (each per port signal, 6 periods) and the sample index."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    k = np.arange(6 * _P)
+    u = sum(np.cos(2 * np.pi * h * k / _P - np.pi * j * (j + 1) / len(_H)) for j, h in enumerate(_H))
+    a = [1.0, -2 * 0.98 * np.cos(2 * np.pi * 0.05), 0.98 ** 2]
+    y = lfilter([sum(a)], a, u)
+    names = ("v_m", "f_e", "f_h", "v_s")
+    periodic = {name: (1 + i) * y for i, name in enumerate(names)}
+    noise = {name: (1 + i) * (0.1 * lfilter([sum(a)], a, rng.normal(size=k.size))
+                              + 6.0 * np.diff(rng.normal(size=k.size), prepend=0.0))
+             for i, name in enumerate(names)}
+    return periodic, noise, k
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_noisy_settled_loop_passes_and_the_same_loop_drifting_or_growing_fails(seed: int) -> None:
+    """Issue 12.6 (figure 6 with raw differences): two periods of a settled noisy loop differ by noise
+    alone, as much as the plain check's limit; the noise-aware residual is 0, while the same loop with
+    a slow drift (0.0015 per sample against a noise of 8.5 per sample) or a slow growth (25 % per period)
+    is refused, with about the value the noise-free signals give."""
+    periodic, noise, k = _noisy_loop(seed)
+    noisy = {name: periodic[name] + noise[name] for name in periodic}
+    plain = periodic_residual(noisy, period=_P, harmonics=_H, noise_bins=0)
+    assert 0.03 < plain < 0.1  # what the noise alone does to the plain criterion (0.05 its limit)
+    assert periodic_residual(noisy, period=_P, harmonics=_H) == 0.0
+    growth = np.exp(k * np.log(1.25) / _P)
+    cases = {"drift": ("v_s", periodic["v_s"] + 1.5e-3 * k), "growth": ("f_h", periodic["f_h"] * growth)}
+    for name, (signal, changed) in cases.items():
+        clean = periodic_residual(dict(periodic, **{signal: changed}), period=_P, harmonics=_H)
+        value = periodic_residual(dict(noisy, **{signal: changed + noise[signal]}), period=_P, harmonics=_H)
+        assert value > 2 * MAX_RESIDUAL, name
+        assert value == pytest.approx(clean, rel=0.1), name
+    assert periodic_residual(dict(periodic, f_h=periodic["f_h"] * growth), period=_P, harmonics=_H) == pytest.approx(
+        1 - 1 / 1.25, rel=0.05)  # the growth's own period-to-period change
+
+
+def test_plain_check_refuses_the_noisy_loop_the_noise_aware_one_accepts() -> None:
+    """Over the seeds, the plain (noise-unaware) residual of the settled noisy loop exceeds the limit in
+    most: the old check refused a settled run."""
+    plain = []
+    for seed in range(6):
+        periodic, noise, _ = _noisy_loop(seed)
+        noisy = {name: periodic[name] + noise[name] for name in periodic}
+        plain.append(periodic_residual(noisy, period=_P, harmonics=_H, noise_bins=0))
+        assert periodic_residual(noisy, period=_P, harmonics=_H) <= MAX_RESIDUAL
+    assert sum(p > MAX_RESIDUAL for p in plain) >= 3
+
+
+def test_identify_refuses_a_drifting_noisy_run_and_accepts_the_settled_one() -> None:
+    """identify() through an injected simulator returning the noisy loop: settled passes the check, the
+    drifting one raises naming the residual and the noise."""
+    from types import SimpleNamespace
+
+    exp = config.load(CONFIGS / "hybrid_pp.yaml")
+    ex = Excitation(period=_P, harmonics=_H, periods=6, transient_periods=3)
+    periodic, noise, k = _noisy_loop(1)
+    noisy = {name: periodic[name] + noise[name] for name in periodic}
+    swap = {"v_m": noisy["f_e"], "f_e": noisy["v_m"], "f_h": noisy["v_s"], "v_s": noisy["f_h"]}  # 2nd run independent
+    runs = iter([noisy, swap])
+    r = identify(exp, excitation=ex, simulate=lambda e: SimpleNamespace(stable=True, reason="", signals=next(runs)))
+    assert r.residual == 0.0 and r.lawrence.shape == (len(_H), 2, 2)
+    runs = iter([noisy, dict(swap, v_s=swap["v_s"] + 1.5e-3 * k)])
+    with pytest.raises(ValueError, match=r"not periodic .*beyond the noise"):
+        identify(exp, excitation=ex, simulate=lambda e: SimpleNamespace(stable=True, reason="", signals=next(runs)))
 
 
 # --------------------------------------------------------------------------------------------------------
