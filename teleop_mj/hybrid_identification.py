@@ -283,7 +283,7 @@ def identification_experiments(
 #: Noise bins per tested bin of :func:`periodic_residual` (odd: their median is one order statistic).
 NOISE_BINS = 21
 #: Per-bin false-alarm probability of :func:`periodic_residual`'s noise threshold (pure noise exceeds it
-#: with this probability; 13 bins x 4 signals x 2 runs of the default excitation: at most ~1 % in all).
+#: with this probability; 13 bins x 4 signals x 2 runs of the default excitation: ~1 % in all).
 FALSE_ALARM = 1e-4
 
 

@@ -175,7 +175,7 @@ def _noisy_loop(seed: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]
 def test_noisy_settled_loop_passes_and_the_same_loop_drifting_or_growing_fails(seed: int) -> None:
     """Issue 12.6 (figure 6 with raw differences): two periods of a settled noisy loop differ by noise
     alone, as much as the plain check's limit; the noise-aware residual is 0, while the same loop with
-    a slow drift (0.0015 per sample against a noise of 8.5 per sample) or a slow growth (25 % per period)
+    a slow drift (0.0015 per sample, 1.5 per period, under a sample noise of std 34) or a slow growth (25 % per period)
     is refused, with about the value the noise-free signals give."""
     periodic, noise, k = _noisy_loop(seed)
     noisy = {name: periodic[name] + noise[name] for name in periodic}
