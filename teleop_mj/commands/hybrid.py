@@ -9,7 +9,7 @@ Hybrid two-port analysis of a four_channel / pp / pf experiment (:mod:`teleop_mj
   ``absolutely_stable``; with ``--identify``, ``identified`` shaped like ``lawrence`` plus its own
   ``frequency_hz`` (the excited bins), ``condition``, ``error_continuous`` and ``error_discrete`` (max
   relative entry error per bin against the continuous / discrete analytic H̄), ``residual`` (how far the
-  runs are from periodic, :func:`~teleop_mj.hybrid_identification.periodic_residual`) and
+  runs are from periodic beyond their noise, :func:`~teleop_mj.hybrid_identification.periodic_residual`) and
   ``terminations`` (the hand and spring of both runs, ``--hand K_H B_H``, ``--spring K_E B_E``).
   Non-finite numbers (e.g. η where H̄12 H̄21 = 0) are written as null.
 * ``hybrid.png``: magnitude and phase of the four H̄ entries, analytic (line) and identified (markers).
