@@ -31,7 +31,9 @@ def test_contact_force_rmse_counts_only_the_contact_samples() -> None:
     f_h = np.array([10.0, -7.0, 1.0, 3.0, 4.0, 9.0, 100.0])  # large errors off contact must not count
     x_m = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
     x_s = np.array([0.0, 0.0, 0.51, 0.52, 0.49, 0.53, 0.2])
-    m = compute_metrics(exp, {"f_h": f_h, "f_e": f_e, "x_m": x_m, "x_s": x_s}, stable=True)
+    rest = np.zeros(len(f_e))  # the devices at rest: the stability class has nothing to say here
+    signals = {"t": np.arange(len(f_e)) * 1e-3, "f_h": f_h, "f_e": f_e, "x_m": x_m, "x_s": x_s, "v_m": rest, "v_s": rest}
+    m = compute_metrics(exp, signals, stop_reason="completed")
     # contact samples 2, 3, 5: errors -1, 0, 4
     assert m["contact_samples"] == 3
     assert m["contact_force_rmse"] == pytest.approx(math.sqrt((1.0 + 0.0 + 16.0) / 3.0), rel=1e-15)
@@ -42,7 +44,8 @@ def test_contact_force_rmse_counts_only_the_contact_samples() -> None:
 def test_no_contact_gives_no_contact_force_error_and_no_penetration() -> None:
     exp = experiment(environment={"type": "wall", "position": 0.5})
     z = np.zeros(4)
-    m = compute_metrics(exp, {"f_h": np.ones(4), "f_e": z, "x_m": z, "x_s": z + 0.1}, stable=True)
+    signals = {"t": np.arange(4) * 1e-3, "f_h": np.ones(4), "f_e": z, "x_m": z, "x_s": z + 0.1, "v_m": z, "v_s": z}
+    m = compute_metrics(exp, signals, stop_reason="completed")
     assert m["contact_samples"] == 0 and m["contact_force_rmse"] is None and m["max_penetration"] == 0.0
 
 

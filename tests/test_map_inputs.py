@@ -10,12 +10,12 @@ from teleop_mj import cli
 from teleop_mj.errors import InputError
 from teleop_mj.sweep.stability_map import map_data
 
-HEADER = ("channel.delay,master.mass,stable,reason,contact_force_rmse,position_rmse,max_penetration,"
+HEADER = ("channel.delay,master.mass,stable,reason,stability,stability_reason,contact_force_rmse,position_rmse,max_penetration,"
           "contact_samples,steps,us_per_step,wall_s,error")
 
 
 def _row(delay: object, mass: object, rmse: object = 0.5) -> str:
-    return f"{delay},{mass},true,completed,{rmse},0.1,0.01,10,100,3.0,1.0,"
+    return f"{delay},{mass},true,completed,settled,at rest,{rmse},0.1,0.01,10,100,3.0,1.0,"
 
 
 GOOD = "\n".join([HEADER] + [_row(d, m, 0.1 * d + m) for d in (1, 2, 3) for m in (0.5, 1.0)]) + "\n"
@@ -37,9 +37,9 @@ CASES = {
                      "not a sweep results table ('utf-8' codec"),
     "no stable column": ("a,b,c\n1,2,3\n", None, "not a sweep results table (no stable column)"),
     "empty file": ("", None, "not a sweep results table (no stable column)"),
-    "repeated column": ("channel.delay,channel.delay,stable,reason,error\n1,2,true,c,\n", None,
+    "repeated column": ("channel.delay,channel.delay,stable,reason,stability,error\n1,2,true,c,settled,\n", None,
                         "empty or repeated column names"),
-    "ragged middle row": (HEADER + "\n1,0.5,true\n" + _row(2, 0.5) + "\n", None, "line 2 has 3 cells, the header 12"),
+    "ragged middle row": (HEADER + "\n1,0.5,true\n" + _row(2, 0.5) + "\n", None, "line 2 has 3 cells, the header 14"),
     "header only": (HEADER + "\n", None, "no complete row"),
     "non-numeric x": (HEADER + "\n" + _row("abc", 0.5) + "\n" + _row(1, 0.5) + "\n", None,
                       "--x/--y channel.delay: values are not numbers"),
@@ -77,6 +77,6 @@ def test_a_truncated_last_line_is_dropped_and_the_map_built_from_the_rest(tmp_pa
     np.testing.assert_array_equal(panel.x, [1.0, 2.0, 3.0])
     np.testing.assert_array_equal(panel.y, [0.5, 1.0])
     np.testing.assert_allclose(panel.metric, [[0.1 * dl + m for dl in (1, 2, 3)] for m in (0.5, 1.0)])
-    assert set(panel.state.ravel()) == {"stable"}
+    assert set(panel.state.ravel()) == {"settled"}
     with pytest.raises(InputError, match="no such file"):
         map_data(tmp_path, x="channel.delay", y="master.mass")
