@@ -30,20 +30,18 @@ import itertools
 import struct
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
 
 from teleop_mj import architectures, channel, operator, resources
 from teleop_mj.config import Experiment
-from teleop_mj.errors import ConfigError
 from teleop_mj.metrics import compute_metrics
 from teleop_mj.plant import Plant
 from teleop_mj.progress import Progress
 from teleop_mj.sensors import SideSensor
 
-__all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK", "available_memory"]
+__all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK"]
 
 #: Signals every run records (contract), in the order of the per-sample row.
 BASE_SIGNALS = ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s")
@@ -100,8 +98,6 @@ class Simulation:
     """Owns every part of one run. ``run()`` may be called once."""
 
     def __init__(self, experiment: Experiment) -> None:
-        # Refuse a run that would not fit (sim.max_memory_mb) before allocating its buffers.
-        self.estimate = resources.check(experiment)
         self.experiment = e = experiment
         self.steps = e.sim.steps
         self.dt = e.sim.dt
@@ -111,14 +107,12 @@ class Simulation:
         seeds = np.random.SeedSequence(e.sim.seed).spawn(6)
         rngs = [np.random.default_rng(s) for s in seeds]
         self.rng_master, self.rng_slave, self.rng_operator, self.rng_extra, rng_ms, rng_sm = rngs
+        self.coupling = architectures.create(e)  # no buffer before allocate()
+        # Before anything of the run's length is allocated: a run over sim.max_memory_mb, or one that cannot
+        # fit in the memory available now, is bad input (exit 2, one line), not a MemoryError (or the OOM
+        # killer) minutes into the run.
+        self.estimate = resources.check(e, coupling=self.coupling, physical=True)
         self.plant = Plant(e)
-        self.coupling = architectures.create(e)
-        # Before anything of the run's length is allocated: a trace that cannot fit is bad input (exit 2),
-        # not a MemoryError (or the OOM killer) minutes into the run.
-        need, avail = self.trace_bytes(), available_memory()
-        if avail is not None and need > avail:
-            raise ConfigError(f"sim.duration: {e.sim.duration:g} s is {self.steps} samples, whose trace needs "
-                              f"{need / 2**30:.1f} GiB; only {avail / 2**30:.1f} GiB of memory is available")
         self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
         # environment.type force: an exogenous f_e(t), applied to the slave as -f_e (held over the sample).
         # spring: f_e(k) = Ke (x_s(k) - position) + Be v_s(k) + profile(t_k), likewise held (a passive
@@ -142,17 +136,9 @@ class Simulation:
         self._ran = False
 
     def trace_bytes(self) -> int:
-        """Bytes the run's final arrays take when it completes: 8 per sample and signal.
-
-        The signals: ``t``, the base signals, ``x_ref`` (pid operator), the measured signals (non-ideal
-        sensors), the coupling's own and the channels' ``age`` (non-ideal channel). The run's memory is
-        this plus a fixed part (interpreter, libraries, MuJoCo: ~170 MB for ``teleop-mj run``).
-        """
-        e = self.experiment
-        n = 1 + len(BASE_SIGNALS) + (e.operator.type == "pid") + len(self.coupling.signal_names)
-        n += 0 if (e.sensors.master.ideal and e.sensors.slave.ideal) else len(MEASURED_SIGNALS)
-        n += 0 if e.channel.ideal else 2
-        return 8 * n * self.steps
+        """Bytes the run's returned arrays take when it completes: 8 per sample and signal
+        (:attr:`estimate`'s ``trace_bytes``, :mod:`teleop_mj.resources`)."""
+        return self.estimate.trace_bytes
 
     def run(self, *, on_block: Callable[[int, int, np.ndarray], None] | None = None, block_steps: int = 0,
             progress: Progress | None = None) -> Result:
@@ -327,28 +313,6 @@ class Simulation:
         metrics["us_per_step"] = loop_time / max(n, 1) * 1e6
         timing = {"loop_s": loop_time, "collect_s": flush_s + time.perf_counter() - t1}
         return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
-
-
-def available_memory() -> int | None:
-    """Bytes of memory a new allocation can get without swapping: Linux's ``MemAvailable``, capped by a
-    cgroup v2 limit if there is one; None where neither can be read."""
-    avail = None
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                avail = int(line.split()[1]) * 1024
-                break
-    except (OSError, ValueError):
-        return None
-    try:
-        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
-        if limit != "max":
-            used = int(Path("/sys/fs/cgroup/memory.current").read_text())
-            free = int(limit) - used
-            avail = free if avail is None else min(avail, free)
-    except (OSError, ValueError):
-        pass
-    return avail
 
 
 def _blocks(steps: int, chunk: int, every: int, end: Callable[[int, int], None]) -> Iterator[range]:

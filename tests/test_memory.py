@@ -11,7 +11,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from teleop_mj import sim as sim_module
+from teleop_mj import resources
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
 from teleop_mj.sim import CHUNK, Simulation, simulate
@@ -115,7 +115,7 @@ def test_divergence_mid_chunk_keeps_every_recorded_sample():
 
 def test_a_trace_that_cannot_fit_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
     """Bad input, not a MemoryError minutes in: exit 2, one line naming sim.duration, nothing written."""
-    monkeypatch.setattr(sim_module, "available_memory", lambda: 10 * 2**20)  # 10 MiB
+    monkeypatch.setattr(resources, "available_memory", lambda: 10 * 2**20)  # 10 MiB
     Simulation(experiment(sim={"duration": 20.0}))  # 20 000 samples x 80 B = 1.5 MiB: fits
     with pytest.raises(ConfigError, match="sim.duration"):
         Simulation(experiment(sim={"duration": 200.0}))  # 15 MiB: does not

@@ -55,6 +55,8 @@ class Coupling(ABC):
 
     latency: ClassVar[int] = 0
     signal_names: ClassVar[tuple[str, ...]] = ()
+    #: Names of the signals :meth:`derived_signals` returns (counted in the memory estimate and the trace size).
+    derived_signal_names: ClassVar[tuple[str, ...]] = ()
     #: True if the per-sample code writes sample k of its signals at ``k & self._index_mask`` (see
     #: :meth:`allocate`): the simulator then stores them in chunks (bounded memory).
     chunked_signals: ClassVar[bool] = False
@@ -130,7 +132,7 @@ class Coupling(ABC):
 
     def derived_signals(self, signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Extra (n,) signals computed once from the finished trace (``signals``: every signal so far), so
-        the per-sample loop pays nothing for them. Default: none."""
+        the per-sample loop pays nothing for them; their names are :attr:`derived_signal_names`. Default: none."""
         return {}
 
     def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:

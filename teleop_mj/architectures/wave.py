@@ -424,6 +424,7 @@ class _Wave(Coupling):
     signal_names: ClassVar[tuple[str, ...]] = (
         "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "v_sd",
     )
+    derived_signal_names: ClassVar[tuple[str, ...]] = ("E_port_m", "E_port_s")
     _pp: ClassVar[bool] = False  # which master law _install builds
 
     def held(self, packet: Packet) -> Packet:
