@@ -95,7 +95,7 @@ RUN_BYTES = 128 << 10
 #: What a run costs whatever its length, outside tracemalloc's view: the interpreter with numpy, MuJoCo and
 #: Rerun imported, the compiled model, the recording's send buffers (measured: ~150 MiB resident for
 #: ``teleop-mj run`` of fig03, from its growth between 600 s and 8000 s).
-FIXED_BYTES = 160 * MB
+FIXED_BYTES = 192 * MB
 #: Margin on the variable terms (allocator rounding, the writers' buffers).
 SAFETY = 1.15
 #: Size of ``recording.rrd`` per byte of trace (fig03: 78.1 MB of recording for 32.0 MB of trace).

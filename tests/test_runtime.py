@@ -70,7 +70,7 @@ def test_estimate_bounds_the_measured_peak_within_a_factor_of_two(path, override
 
 def test_signal_count_is_what_the_trace_holds():
     for path in (FIG3, CONFIGS / "fig27_two_layer_pf_contact_sine.yaml", CONFIGS / "channel_pf.yaml",
-                 CONFIGS / "fig05_four_channel_noise.yaml"):
+                 CONFIGS / "fig05_four_channel_noise.yaml", CONFIGS / "fig14_scattering_pf_free_sine.yaml"):
         exp = config.load(path, ["sim.duration=0.05"])
         est = resources.estimate(exp)
         result = Simulation(exp).run()
@@ -96,6 +96,98 @@ def test_delay_line_constants_match_the_allocations():
     tracemalloc.stop()
     del net
     assert ring == pytest.approx(resources.NETWORK_BYTES_PER_SLOT * (n + 1), rel=0.01)
+
+
+def test_estimate_bounds_a_coupling_with_whole_run_lists():
+    """A coupling without ``chunked_signals`` keeps its signals in lists as long as the run (list slot and
+    float object per value) past the first chunk: the estimate, told about that coupling, still bounds the
+    measured peak within a factor of two, and exceeds the chunked estimate by those lists."""
+    from teleop_mj.architectures.four_channel import FourChannel, gains_of
+    from teleop_mj.sim import CHUNK
+
+    class Echo(FourChannel):
+        signal_names = ("tau_m_echo", "tau_s_echo")
+
+        def __init__(self, gains, *, dt):
+            super().__init__(gains, dt=dt)
+            law_m, law_s = self.act_master, self.act_slave
+
+            def act_master(k, meas, rx):
+                tau = law_m(k, meas, rx)
+                self._signals["tau_m_echo"][k] = tau
+                return tau
+
+            def act_slave(k, meas, rx):
+                tau = law_s(k, meas, rx)
+                self._signals["tau_s_echo"][k] = tau
+                return tau
+
+            self.act_master, self.act_slave = act_master, act_slave
+
+    exp = config.load(FIG3, ["sim.duration=12"])
+    echo = Echo(gains_of(exp), dt=exp.sim.dt)
+    est = resources.estimate(exp, coupling=echo)
+    Simulation(config.load(FIG3, ["sim.duration=0.01"])).run()  # warm-up
+    tracemalloc.start()
+    try:
+        sim = Simulation(exp)
+        sim.coupling = Echo(gains_of(exp), dt=exp.sim.dt)
+        result = sim.run()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert est.signals == len(result.signals) and est.trace_bytes == sum(v.nbytes for v in result.signals.values())
+    assert peak <= est.run_bytes <= 2 * peak, (est.run_bytes, peak)
+
+    class Chunked(Echo):
+        chunked_signals = True
+
+    lists = 2 * resources.LIST_BYTES_PER_VALUE * (exp.sim.steps - CHUNK)
+    chunked = resources.estimate(exp, coupling=Chunked(gains_of(exp), dt=exp.sim.dt))
+    assert est.total_bytes - chunked.total_bytes == pytest.approx(resources.SAFETY * lists, abs=2)
+
+
+def test_chunk_is_the_simulators():
+    from teleop_mj import sim
+
+    assert resources.CHUNK == sim.CHUNK
+
+
+def test_packet_constants_match_what_a_delay_line_holds():
+    """A constant line full of the four-float packets of ``four_channel`` (new float objects, as the loop
+    makes them): its slots plus the packets, as ``estimate`` counts them (two independent forms)."""
+    n = 50_000
+    tracemalloc.start()
+    line = channel.DelayLine(n, idle=(0.0, 0.0, 0.0, 0.0))
+    for k in range(n):
+        x = k * 1e-3
+        line.transfer(k, (x + 1.0, x + 2.0, x + 3.0, x + 4.0))
+    held = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    del line
+    packet = resources.TUPLE_BYTES + 4 * resources.PACKET_BYTES_PER_VALUE
+    assert held == pytest.approx(n * (resources.DELAY_LINE_BYTES_PER_SLOT + packet), rel=0.02)
+
+
+def test_available_memory_is_checked_with_the_same_estimate(monkeypatch):
+    """The simulator's one check also refuses a run whose own part exceeds the memory available now:
+    exactly at it accepted, a byte over refused, one line naming the key that makes the run large."""
+    exp = config.load(FIG3, ["sim.duration=30"])
+    need = resources.estimate(exp).run_bytes
+    monkeypatch.setattr(resources, "available_memory", lambda: need)
+    assert Simulation(exp).estimate.run_bytes == need
+    assert resources.check(exp).run_bytes == need  # validate and sweep plans: the limit only
+    monkeypatch.setattr(resources, "available_memory", lambda: need - 1)
+    with pytest.raises(ConfigError, match=r"^sim\.duration: 30 s at sim\.dt = 0\.001 s is 3e\+04 steps, ~0\.0\d+ GiB, "
+                                          r"only 0\.0\d+ GiB of memory is available$"):
+        Simulation(exp)
+    delayed = config.load(FIG3, ["channel.delay=2000000"])
+    monkeypatch.setattr(resources, "available_memory", lambda: 10 << 20)
+    with pytest.raises(ConfigError, match=r"^channel\.delay: a delay line of 2000000 samples makes the run need "
+                                          r"~0\.0\d+ GiB, only 0\.00977 GiB of memory is available$"):
+        Simulation(delayed)
+    monkeypatch.setattr(resources, "available_memory", lambda: None)  # unknown: only the limit applies
+    assert Simulation(exp).estimate.run_bytes == need
 
 
 @pytest.mark.parametrize("override,key", [
