@@ -10,8 +10,11 @@ a run whose own allocations exceed the memory the machine can give it now (:func
 
 The model, in bytes (CPython 3.11, 64-bit), is an estimate of the process's peak resident memory. The
 variable part is checked against ``tracemalloc`` peaks in ``tests/test_runtime.py`` (it must bound the
-measured peak from above and stay within a factor of two of it; measured over 10 to 30 s runs: 97 B/sample
-for fig03, 161 for scattering, 169 two-layer, 193 noisy sensors, 150 a jittery lossy line, 209 TDPA)::
+measured peak from above and stay within a factor of two of it). Measured growth of the peak between 10
+and 30 s runs: 97 B/sample for fig03, 161 scattering, 169 two-layer, 193 noisy sensors, 150 a jittery
+lossy line, 209 TDPA; the estimate's variable part is 1.16 to 1.48 times the measured peak (4 and 30 s
+runs of the tested configs). The simulator's check against :func:`available_memory` uses that variable
+part (:attr:`Estimate.run_bytes`): the fixed part is already resident when it is built::
 
     memory = SAFETY * (steps * per_sample + chunk * per_chunk_row + RUN_BYTES + delay_line_bytes) + FIXED_BYTES
     per_sample = TRACE_BYTES_PER_VALUE * signals            the final (steps,) arrays: t, base, x_ref,
@@ -33,9 +36,11 @@ for fig03, 161 for scattering, 169 two-layer, 193 noisy sensors, 150 a jittery l
 
 ``signals`` counts every recorded (n,) array of ``trace.npz``: ``t``, the base signals, ``x_ref``, the
 measured signals, the coupling's own and derived signals and the channels' ``age``; ``trace_bytes`` (8
-per sample and signal) is the size of the returned arrays and of ``trace.npz``. Resident memory of
-``teleop-mj run`` with its recording, fig03 (``README.md``, Long runs and memory): 935 MiB at 8000 s
-(8 M samples, ~103 B/sample over a fixed ~150 MiB); estimate 1077 MiB.
+per sample and signal) is the size of the returned arrays and of ``trace.npz``. Resident memory (max
+RSS) of ``teleop-mj run`` of fig03 with its recording, measured against the estimate: 212 / 261 MiB at
+600 s, 502 / 535 MiB at 3000 s, 951 / 1105 MiB at 8000 s (8 M samples). Without the recording the
+process grows by ~99 B/sample over ~73 MiB; the recording's writer adds a bounded 80 to 145 MiB, which
+:data:`FIXED_BYTES` covers.
 
 Work: ``steps`` samples at about :data:`US_PER_STEP` µs each (``teleop-mj bench``: 3.6 to 5 µs per step
 in the loop, 5 to 8 with the recording), printed as a rough duration.
@@ -93,8 +98,8 @@ NETWORK_BYTES_PER_SLOT = 8 + 56
 #: What a run allocates whatever its length (MjData, the estimators, the coupling's state; ~90 KB measured).
 RUN_BYTES = 128 << 10
 #: What a run costs whatever its length, outside tracemalloc's view: the interpreter with numpy, MuJoCo and
-#: Rerun imported, the compiled model, the recording's send buffers (measured: ~150 MiB resident for
-#: ``teleop-mj run`` of fig03, from its growth between 600 s and 8000 s).
+#: Rerun imported and the compiled model (~73 MiB resident, ``--no-rrd``), and the recording's writer (its
+#: buffers, bounded: 80 to 145 MiB measured for fig03 between 600 and 8000 s).
 FIXED_BYTES = 192 * MB
 #: Margin on the variable terms (allocator rounding, the writers' buffers).
 SAFETY = 1.15
