@@ -116,9 +116,9 @@ def test_divergence_mid_chunk_keeps_every_recorded_sample():
 def test_a_trace_that_cannot_fit_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
     """Bad input, not a MemoryError minutes in: exit 2, one line naming sim.duration, nothing written."""
     monkeypatch.setattr(resources, "available_memory", lambda: 10 * 2**20)  # 10 MiB
-    Simulation(experiment(sim={"duration": 20.0}))  # 20 000 samples x 80 B = 1.5 MiB: fits
+    Simulation(experiment(sim={"duration": 20.0}))  # 20 000 samples: ~2.7 MiB estimated (run_bytes), fits
     with pytest.raises(ConfigError, match="sim.duration"):
-        Simulation(experiment(sim={"duration": 200.0}))  # 15 MiB: does not
+        Simulation(experiment(sim={"duration": 200.0}))  # ~23 MiB: does not
     out = tmp_path / "run"
     assert main(["run", str(CONFIGS / "fig03_four_channel_contact_sine.yaml"), "--set", "sim.duration=200",
                  "--out", str(out)]) == 2

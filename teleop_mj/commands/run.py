@@ -95,7 +95,8 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
     progress on stderr once it has run for :data:`~teleop_mj.progress.RUN_PROGRESS_AFTER` seconds.
 
     Raises:
-        ConfigError: a bad config, a run over ``sim.max_memory_mb``, or an unusable ``out`` (before any work).
+        ConfigError: a bad config, a run over ``sim.max_memory_mb`` or the available memory, or an unusable
+            ``out`` (before any work).
         OutputError: ``out`` is in use by another run, or its disk is too full for the estimated outputs.
     """
     from teleop_mj.progress import RUN_PROGRESS_AFTER, Progress
@@ -105,7 +106,7 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
     out = out if out is not None else default_out(exp.name)
     check_out_dir(out)
     address = connect or exp.recording.connect
-    sim = Simulation(exp)  # refuses a run over sim.max_memory_mb before allocating
+    sim = Simulation(exp)  # refuses a run over sim.max_memory_mb or the available memory before allocating
     check_free_space(out, sim.estimate.output_bytes(rrd=rrd and exp.recording.rerun))
     with claimed(out):
         live = None
