@@ -106,8 +106,9 @@ def test_a_delay_multiplies_pp_position_tracking_by_a_pure_lag() -> None:
     a phase *lag* growing with frequency (a sign error would make it a lead)."""
     f = np.geomspace(0.05, 20.0, 50)
     dt, n = 1e-3, 40
-    h0 = A.analyze(PP, f, dt=dt, delay_samples=0).lawrence[:, 1, 0]
-    hd = A.analyze(PP, f, dt=dt, delay_samples=n).lawrence[:, 1, 0]
+    omega = 2 * np.pi * f
+    h0 = A.lawrence_matrix(A.channel_operators(PP, omega, dt=dt, delay_samples=0))[:, 1, 0]
+    hd = A.lawrence_matrix(A.channel_operators(PP, omega, dt=dt, delay_samples=n))[:, 1, 0]
     ratio = hd / h0
     np.testing.assert_allclose(ratio, np.exp(-2j * np.pi * f * n * dt), rtol=1e-12, atol=1e-12)
     assert np.all(np.angle(ratio[f < 1.0 / (2 * n * dt)]) < 0)
@@ -119,9 +120,11 @@ def test_the_continuous_delay_agrees_with_the_exact_sampled_delay_at_low_frequen
     would differ by |1 - exp(2jωT)| ~ 60 % there."""
     f = np.linspace(0.1, 2.0, 20)
     dt, n = 1e-3, 50
+    omega = 2 * np.pi * f
     kw = dict(dt=dt, delay_samples=n)
-    cont = A.analyze(PP, f, **kw).lawrence
-    disc = A.analyze(PP, f, domain="discrete", slave_force_latency=0, port_velocity="sample", **kw).lawrence
+    cont = A.lawrence_matrix(A.channel_operators(PP, omega, domain="continuous", **kw))
+    disc = A.lawrence_matrix(A.channel_operators(PP, omega, domain="discrete", slave_force_latency=0,
+                                                 port_velocity="sample", **kw))
     rel = np.abs(cont[:, 1, 0] - disc[:, 1, 0]) / np.abs(disc[:, 1, 0])
     assert rel.max() < 0.02
     flipped = np.abs(cont[:, 1, 0] * np.exp(4j * np.pi * f * n * dt) - disc[:, 1, 0]) / np.abs(disc[:, 1, 0])
