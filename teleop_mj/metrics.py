@@ -82,15 +82,13 @@ class Stability:
     period_s: float = float("nan")
 
 
-def _inputs(experiment, t: np.ndarray) -> list[tuple[np.ndarray, float | None]]:
-    """The exogenous inputs sampled at ``t``, each with its profile's period [s] (None: not periodic).
+def _input_profiles(experiment) -> list[tuple[Any, float | None]]:
+    """The exogenous inputs' profiles, each with its period [s] (None: not periodic).
 
     The operator's reference (``pid``) or force profile (``force``) and the environment's force profile
-    (``environment.type: force`` or ``spring``). Sensor noise, channel loss and jitter are not inputs here: they are
-    judged through the floor.
+    (``environment.type: force`` or ``spring``). Sensor noise, channel loss and jitter are not inputs here:
+    they are judged through the floor.
     """
-    from teleop_mj.operator import evaluate
-
     op = experiment.operator
     profiles = [op.reference if op.type == "pid" else op.profile]
     env = experiment.environment
@@ -103,7 +101,7 @@ def _inputs(experiment, t: np.ndarray) -> list[tuple[np.ndarray, float | None]]:
             period = 1.0 / p.frequency
         elif p.type == "multisine":
             period = p.period / math.gcd(*p.harmonics)
-        out.append((evaluate(p, t), period))
+        out.append((p, period))
     return out
 
 
@@ -157,14 +155,21 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
     v_m, v_s = np.asarray(signals["v_m"], dtype=float), np.asarray(signals["v_s"], dtype=float)
     n = len(v_m)
     dt = experiment.sim.dt
-    t = np.arange(n) * dt
     min_w = max(int(math.ceil(MIN_WINDOW_S / dt)), 2)
     w = int(round(WINDOW_FRACTION * n))
     if w < min_w:
         return Stability("settled", f"bounded; oscillation not assessed (a run of {n * dt:g} s is shorter "
                                     f"than two {MIN_WINDOW_S:g} s windows)")
-    inputs = _inputs(experiment, t)
-    changing = [(u, p) for u, p in inputs if np.ptp(u[n - 2 * w:]) != 0.0]
+    from teleop_mj.operator import evaluate
+
+    # Only the last 2 w samples and one period before them are ever read: evaluate the inputs there (a
+    # whole-run evaluation would be the largest temporary of the run's end, ~30 B per sample).
+    profiles = _input_profiles(experiment)
+    reach = max((p for _, p in profiles if p is not None), default=0.0) / dt
+    start = max(0, n - 2 * w - int(math.ceil(reach)) - 2)
+    t = np.arange(start, n) * dt
+    inputs = [(evaluate(prof, t), p) for prof, p in profiles]  # sample k is row k - start
+    changing = [(u, p) for u, p in inputs if np.ptp(u[n - 2 * w - start:]) != 0.0]
     lag = 0.0
     if changing:
         periods = {p for _, p in changing}
@@ -178,8 +183,8 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
             return Stability("settled", f"bounded; oscillation not assessed (the input period {period:g} s "
                                         f"and two {MIN_WINDOW_S:g} s windows do not fit in {n * dt:g} s)")
         for u, _ in changing:
-            ref = _shifted(u, lag, n - 2 * w, n)
-            if not np.allclose(u[n - 2 * w:], ref, rtol=0.0, atol=1e-3 * (1.0 + float(np.max(np.abs(u))))):
+            ref = _shifted(u, lag, n - 2 * w - start, n - start)
+            if not np.allclose(u[n - 2 * w - start:], ref, rtol=0.0, atol=1e-3 * (1.0 + float(np.max(np.abs(u))))):
                 return Stability("settled", f"bounded; oscillation not assessed (the inputs do not repeat "
                                             f"with period {period:g} s over the last part of the run)")
 

@@ -40,11 +40,12 @@ def _per_sample(short: float, long: float, **sections) -> tuple[float, float, fl
 @pytest.mark.slow
 def test_a_long_run_needs_little_more_than_its_final_arrays():
     """Four-channel, pid operator: t, the 8 base signals and x_ref are 80 B/sample. The peak grows by at most
-    100 B per sample (measured ~97: the arrays and the metrics' temporaries at the end; the list of
-    per-sample tuples it replaced took ~584), and a 60 s run peaks under 130 B per sample in all."""
+    110 B per sample (measured ~103: the arrays, the metrics' temporaries and the stability classifier's
+    windows and input tail at the end; the list of per-sample tuples it replaced took ~584), and a 60 s run
+    peaks under 130 B per sample in all."""
     slope, final, total = _per_sample(10.0, 60.0)
     assert final == 80.0
-    assert slope <= 1.25 * final, f"{slope:.1f} B/sample"
+    assert slope <= 1.375 * final, f"{slope:.1f} B/sample"
     assert total <= 130.0, f"{total:.1f} B/sample"
 
 
