@@ -279,3 +279,27 @@ def test_a_key_of_a_swept_section_type_is_typed_by_the_swept_types():
         parse_grid(["operator.type=pid,force", "operator.profil.value=0:2:3"], data=base)
     with pytest.raises(ConfigError, match="unknown key 'operator.profile'"):  # nothing swaps the PID away
         parse_grid(["operator.profile.value=0:2:3"], data=base)
+
+
+def test_an_architecture_key_of_one_swept_type_is_accepted_and_fails_only_its_points(tmp_path: Path):
+    """``architecture.gamma`` (four-channel only) with ``architecture.type=pp,four_channel``: typed by the
+    type that has it (as ``operator.profile.value`` is), so the grid is accepted; the pp points fail one by
+    one naming the key, the four-channel points run with the swept gamma; a key no swept type has is still
+    refused up front."""
+    fig03 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
+    base = config._resolve_extends(fig03)
+    axes = parse_grid(["architecture.type=pp,four_channel", "architecture.gamma=0:1:3"], data=base)
+    assert axes[1].values == (0.0, 0.5, 1.0)  # floats: four_channel's type
+    with pytest.raises(ConfigError, match="unknown key 'architecture.gama'"):
+        parse_grid(["architecture.type=pp,four_channel", "architecture.gama=0.5"], data=base)
+    with pytest.raises(ConfigError, match="unknown key 'architecture.gamma'"):  # pp alone has no gamma
+        parse_grid(["architecture.type=pp,pf", "architecture.gamma=0.5"], data=base)
+    out = tmp_path / "s"
+    assert main(["sweep", str(fig03), "--grid", "architecture.type=pp,four_channel", "--grid",
+                 "architecture.gamma=0.5", "--set", "sim.duration=0.05", "--workers", "1", "--out", str(out),
+                 "--quiet"]) == 0
+    rows = {r["architecture.type"]: r for r in _rows(out / "results.csv")}
+    assert "architecture.gamma" in rows["pp"]["error"] and rows["pp"]["stable"] == ""
+    assert rows["four_channel"]["error"] == ""
+    exp = config.load(fig03, ["sim.duration=0.05", "architecture.gamma=0.5"])
+    assert float(rows["four_channel"]["position_rmse"]) == simulate(exp).metrics["position_rmse"]

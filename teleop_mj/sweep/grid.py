@@ -130,7 +130,8 @@ def key_kind(data: dict, key: str, *, architectures: tuple[str, ...] = ()) -> st
             a discriminated section (``operator.type``).
         key: dotted key path, e.g. ``channel.delay`` or ``architecture.k_s``.
         architectures: the architecture types the sweep runs (for keys under ``architecture``); an int in
-            any of them makes the key ``"int"``.
+            any of them makes the key ``"int"``; the key is unknown only if none of them has it (the
+            types without it fail point by point, as for any swept section type).
 
     Raises:
         ConfigError: the key names a field that no model has (``--grid master.mas: unknown key``).
@@ -141,13 +142,18 @@ def key_kind(data: dict, key: str, *, architectures: tuple[str, ...] = ()) -> st
     if parts == ["architecture", "type"]:
         return "other"
     if parts[0] == "architecture" and len(parts) > 1:
-        kinds = set()
+        kinds, first = set(), None
         for arch in architectures:
             try:
                 model = config_model(arch)
             except KeyError:
                 continue  # an unknown type is reported per point by validation
-            kinds.add(_walk(model, parts[1:], {}, key, offset=1))
+            try:
+                kinds.add(_walk(model, parts[1:], {}, key, offset=1))
+            except ConfigError as exc:  # as for other sections: the types without the key fail per point
+                first = first or exc
+        if not kinds and first is not None:
+            raise first
         if "int" in kinds:
             return "int"
         return kinds.pop() if len(kinds) == 1 else None  # none known, or float here and str there
