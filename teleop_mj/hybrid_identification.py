@@ -115,7 +115,8 @@ class Terminations:
         hand_stiffness: K_h [N/m] of the hand holding the master (> 0: it also carries the operator
             excitation, x_ref = f_h*/K_h).
         hand_damping: B_h [N s/m] of the hand.
-        environment_stiffness: K_e [N/m] of the bilateral spring the slave touches (rest at x = 0).
+        environment_stiffness: K_e [N/m] of the bilateral spring the slave touches (rest at x = 0; > 0,
+            as ``environment.stiffness``).
         environment_damping: B_e [N s/m] of that spring.
     """
 
@@ -125,9 +126,13 @@ class Terminations:
     environment_damping: float = 10.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.hand_stiffness) and self.hand_stiffness > 0):
-            raise ValueError(f"hand_stiffness: must be > 0 N/m (got {self.hand_stiffness})")
-        for key in ("hand_damping", "environment_stiffness", "environment_damping"):
+        # Both stiffnesses > 0: the hand's carries the excitation, the spring's is environment.stiffness
+        # (> 0 in the config schema).
+        for key in ("hand_stiffness", "environment_stiffness"):
+            value = getattr(self, key)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{key}: must be > 0 N/m (got {value})")
+        for key in ("hand_damping", "environment_damping"):
             value = getattr(self, key)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{key}: must be >= 0 (got {value})")

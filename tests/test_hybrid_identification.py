@@ -92,7 +92,8 @@ def test_experiments_use_a_hand_and_a_spring_with_one_excitation_each() -> None:
     assert e2.environment.profile.amplitude == 0.5
 
 
-@pytest.mark.parametrize("bad", [dict(hand_stiffness=0.0), dict(hand_damping=-1.0), dict(environment_stiffness=float("nan"))])
+@pytest.mark.parametrize("bad", [dict(hand_stiffness=0.0), dict(hand_damping=-1.0), dict(environment_stiffness=float("nan")),
+                                 dict(environment_stiffness=0.0)])
 def test_terminations_validate(bad: dict) -> None:
     with pytest.raises(ValueError, match=next(iter(bad))):
         Terminations(**bad)
@@ -312,7 +313,9 @@ def test_cli_identify_writes_the_terminations(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "name"),
     [(["--identify", "--hand", "0", "1"], "--hand"), (["--identify", "--spring", "1", "-2"], "--spring"),
-     (["--hand", "100", "1"], "--hand"), (["--identify", "--hand", "nan", "1"], "--hand")],
+     (["--hand", "100", "1"], "--hand"), (["--identify", "--hand", "nan", "1"], "--hand"),
+     # K_E = 0 was let through and refused later as "architecture: environment.stiffness" (a key not given)
+     (["--identify", "--spring", "0", "0"], "--spring")],
 )
 def test_cli_bad_terminations_exit_2(tmp_path: Path, capsys, args: list[str], name: str) -> None:
     out = tmp_path / "bad"
@@ -326,3 +329,14 @@ def test_cli_unidentifiable_config_exits_2_and_writes_nothing(tmp_path: Path, ca
     assert main(["hybrid", str(CONFIGS / "hybrid_4ch_transparent.yaml"), "--identify", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "diverged" in err and not out.exists()
+
+
+def test_cli_identification_config_error_is_not_blamed_on_the_architecture(tmp_path: Path, capsys) -> None:
+    """A ConfigError of the identification runs (here their memory estimate against sim.max_memory_mb = 1)
+    is reported as it names its key, not prefixed ``architecture:`` as a diverging run is."""
+    out = tmp_path / "mem"
+    assert main(["hybrid", str(CONFIGS / "hybrid_pp.yaml"), "--identify", "--set", "sim.max_memory_mb=1",
+                 "--points", "20", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "sim.max_memory_mb = 1" in err and "architecture" not in err
+    assert not out.exists()

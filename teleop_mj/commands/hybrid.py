@@ -58,8 +58,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="--identify: the hand holding the master, stiffness [N/m] > 0 and damping [N s/m] "
                         "(default 400 40, the seed's operator PD)")
     p.add_argument("--spring", type=float, nargs=2, default=None, metavar=("K_E", "B_E"),
-                   help="--identify: the bilateral spring-damper at the slave [N/m], [N s/m] "
-                        "(default 200 10, the seed's wall)")
+                   help="--identify: the bilateral spring-damper at the slave, stiffness [N/m] > 0 and "
+                        "damping [N s/m] (default 200 10, the seed's wall)")
     p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config stem>/)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
@@ -162,9 +162,10 @@ def _check_grid(args: argparse.Namespace) -> None:
         if not args.identify:
             raise InputError(f"--{key}: only with --identify")
         k, b = value
-        if not (math.isfinite(k) and math.isfinite(b) and b >= 0 and (k > 0 if key == "hand" else k >= 0)):
-            raise InputError(f"--{key}: stiffness {'> 0' if key == 'hand' else '>= 0'} and damping >= 0, "
-                             f"finite (got {k:g} {b:g})")
+        # Both stiffnesses > 0, as Terminations (and environment.stiffness) require: a 0 N/m spring was
+        # let through here and refused later as a key of the config the user never wrote.
+        if not (math.isfinite(k) and math.isfinite(b) and k > 0 and b >= 0):
+            raise InputError(f"--{key}: stiffness > 0 and damping >= 0, finite (got {k:g} {b:g})")
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -194,6 +195,8 @@ def _main(args: argparse.Namespace) -> int:
         spring = args.spring or (default.environment_stiffness, default.environment_damping)
         try:
             ident = identify(exp, terminations=Terminations(*hand, *spring))
+        except ConfigError:  # already names its key (e.g. the runs' sim.max_memory_mb)
+            raise
         except ValueError as exc:  # a diverging identification run is a property of the config
             raise ConfigError(f"architecture: {exc}") from None
     with staged(out) as tmp:
