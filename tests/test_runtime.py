@@ -430,6 +430,15 @@ def test_compare_refuses_an_unknown_metric_before_the_runs(monkeypatch, capsys):
     assert rows[2].startswith("| fig03_four_channel_contact_sine | four_channel | yes | – |")
 
 
+@pytest.mark.parametrize("names", ["", " , ,"])
+def test_compare_refuses_an_empty_metric_list(capsys, names):
+    """``--metrics ""`` (an unset shell variable) is an error naming the option, before any run: it printed
+    a table with one empty column and exited 0."""
+    assert main(["compare", str(FIG3), "--metrics", names]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1 and "--metrics: no metric name" in captured.err
+
+
 def test_the_probe_reports_the_metric_names_of_the_full_run():
     """Which metrics a run reports does not depend on its length (the probe's premise), for every
     architecture of the registry."""

@@ -78,5 +78,8 @@ def table(paths: list[Path], overrides=(), metrics=DEFAULT_METRICS) -> str:
 
 def _main(args: argparse.Namespace) -> int:
     metrics = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
+    if not metrics:  # ``--metrics ""`` (an unset variable) printed a table with one empty column, exit 0
+        raise ConfigError(f"--metrics: no metric name given (got {args.metrics!r}); e.g. --metrics "
+                          f"{','.join(DEFAULT_METRICS[:3])}")
     print(table(args.configs, args.overrides, metrics))
     return 0
