@@ -156,3 +156,21 @@ def test_validate_reads_the_delay_trace(tmp_path: Path):
 def test_model_compile_errors_are_config_errors(tmp_path: Path):
     assert main(["run", str(FIG3), "--set", "environment.position=1e300", "--out", str(tmp_path / "o")]) == 2
     assert not (tmp_path / "o").exists()
+
+
+def test_the_contract_names_exactly_the_commands_that_take_quiet():
+    """docs/contract.md said every command takes --quiet; eight did not. It now lists them: the list and
+    the parsers agree."""
+    import re
+
+    from teleop_mj.cli import COMMANDS, build_parser
+
+    takes = set()
+    for module in COMMANDS:
+        sub = next(a for a in build_parser(module)._actions if a.dest == "command")
+        (name, parser), = sub.choices.items()
+        if any("--quiet" in a.option_strings for a in parser._actions):
+            takes.add(name)
+    text = (CONFIGS.parent / "docs" / "contract.md").read_text()
+    sentence = re.search(r"^(.*?) also take `--quiet`", text, re.M | re.S).group(1).split("\n")[-1]
+    assert set(re.findall(r"`([a-z-]+)`", sentence)) == takes, (sentence, takes)
