@@ -350,7 +350,7 @@ def _what_left(e: Experiment, x_m: float, x_s: float, tau_m: float, tau_s: float
     for side, x, (lo, hi), ws in (("master", x_m, _position_bounds(e)[0], e.master.workspace),
                                   ("slave", x_s, _position_bounds(e)[1], e.slave.workspace)):
         if not lo < x < hi:
-            below = not x > lo  # NaN counts as above: "hi" names a key as well as "lo" would
+            below = not x > lo  # NaN counts as below ("lo" names a key as well as "hi" would)
             key = f"{side}.workspace" if (lo == ws[0] if below else hi == ws[1]) else "sim.bound"
             return f"x_{side[0]} = {x:.4g} m left the {side}'s range ({lo:g}, {hi:g}) m ({key})"
     for side, tau in (("m", tau_m), ("s", tau_s)):
