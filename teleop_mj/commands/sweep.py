@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from teleop_mj.outputs import out_dir_arg
 from teleop_mj.resources import DEFAULT_MAX_POINTS
