@@ -325,6 +325,16 @@ def test_empty_out_is_refused_and_the_current_folder_untouched(tmp_path: Path, m
     assert (tmp_path / "config.yaml").read_text() == "mine\n"
 
 
+def test_empty_map_out_is_refused_naming_a_png_file(tmp_path: Path, capsys):
+    """map's --out is a file: the empty-path hint asks for the PNG, not for a directory (``--out .`` would
+    then be refused as a directory)."""
+    with pytest.raises(SystemExit) as exc:
+        main(["map", str(tmp_path), "--x", "a", "--y", "b", "--out", ""])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "argument --out: empty path" in err[0] and "give the PNG file" in err[0], err
+
+
 def _mount_tmpfs(path: Path, options: str) -> None:
     path.mkdir()
     proc = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True)

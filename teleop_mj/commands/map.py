@@ -10,9 +10,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from teleop_mj.outputs import out_dir_arg
-
 __all__ = ["register"]
+
+
+def _png_arg(text: str) -> Path:
+    """argparse ``type`` of map's ``--out``, a PNG file: an empty value is an error (as ``--out`` of the
+    commands that write a directory, :func:`teleop_mj.outputs.out_dir_arg`, whose hint names a directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty path (an unset shell variable?); give the PNG file to write")
+    return Path(text)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="one panel per value of this swept key (default architecture.type)")
     p.add_argument("--where", action="append", default=[], metavar="KEY=VALUE",
                    help="fix another swept key to one value (repeatable)")
-    p.add_argument("--out", type=out_dir_arg, default=None, help="PNG path (default DIR/map_<metric>__<x>__<y>.png)")
+    p.add_argument("--out", type=_png_arg, default=None, help="PNG path (default DIR/map_<metric>__<x>__<y>.png)")
     p.add_argument("--dpi", type=int, default=110)
     p.set_defaults(func=_main)
 
