@@ -325,6 +325,16 @@ def test_empty_out_is_refused_and_the_current_folder_untouched(tmp_path: Path, m
     assert (tmp_path / "config.yaml").read_text() == "mine\n"
 
 
+def test_empty_map_out_is_refused_naming_a_png_file(tmp_path: Path, capsys):
+    """map's --out is a file: the empty-path hint asks for the PNG, not for a directory (``--out .`` would
+    then be refused as a directory)."""
+    with pytest.raises(SystemExit) as exc:
+        main(["map", str(tmp_path), "--x", "a", "--y", "b", "--out", ""])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "argument --out: empty path" in err[0] and "give the PNG file" in err[0], err
+
+
 def _mount_tmpfs(path: Path, options: str) -> None:
     path.mkdir()
     proc = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True)
@@ -428,6 +438,15 @@ def test_compare_refuses_an_unknown_metric_before_the_runs(monkeypatch, capsys):
     assert main(["compare", *configs, "--set", "sim.duration=0.5", "--metrics", "stable,min_tank_m"]) == 0
     rows = capsys.readouterr().out.strip().splitlines()
     assert rows[2].startswith("| fig03_four_channel_contact_sine | four_channel | yes | – |")
+
+
+@pytest.mark.parametrize("names", ["", " , ,"])
+def test_compare_refuses_an_empty_metric_list(capsys, names):
+    """``--metrics ""`` (an unset shell variable) is an error naming the option, before any run: it printed
+    a table with one empty column and exited 0."""
+    assert main(["compare", str(FIG3), "--metrics", names]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1 and "--metrics: no metric name" in captured.err
 
 
 def test_the_probe_reports_the_metric_names_of_the_full_run():
