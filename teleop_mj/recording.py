@@ -295,6 +295,10 @@ def _style(rec, sig: str) -> None:
 #: (one call per signal for the whole trace held ~385 B per sample: 220 MiB for 600 s at 1 kHz). Also
 #: faster (600 000 samples: 1.1 s against 3.5 s).
 SEND_BLOCK = 16384
+#: Longest wait [s] for a flush of the file sink (milliseconds normally). A sink that failed (a disk that
+#: filled while writing) can otherwise leave the flush waiting for ever; past this it raises, and the
+#: caller reports the full disk (:mod:`teleop_mj.outputs`).
+FLUSH_TIMEOUT = 60.0
 
 
 def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True) -> set[str]:
@@ -325,7 +329,7 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
         for sig, values in series:
             rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=values[k0:k1]))
         if t.size > SEND_BLOCK:
-            rec.flush()  # the block reaches the sinks before the next one is built
+            rec.flush(timeout_sec=FLUSH_TIMEOUT)  # the block reaches the sinks before the next one is built
     return panels
 
 
@@ -381,7 +385,7 @@ def write_rrd(
     if scene is not None:
         send_scene(rec, scene, signals, rate=scene_rate)
     rec.send_blueprint(blueprint(panels, title=name, scene=scene is not None))
-    rec.flush()
+    rec.flush(timeout_sec=FLUSH_TIMEOUT)
     rec.disconnect()
     return path
 
