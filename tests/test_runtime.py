@@ -393,7 +393,7 @@ def test_disk_filling_while_writing_is_one_line_and_leaves_nothing(small_fs: Pat
         proc = subprocess.run([sys.executable, str(driver), *args, *([] if rrd else ["--no-rrd"])],
                               capture_output=True, text=True, timeout=150, env={**os.environ, **ENV})
     except subprocess.TimeoutExpired as exc:
-        # Seen once in CI (1 run in ~20 here): Rerun's file sink logs its ENOSPC and then never returns, in a
+        # Seen once in a clean-clone CI run, not in 26 runs by hand: Rerun's file sink logs its ENOSPC and then never returns, in a
         # flush that has a timeout (recording.FLUSH_TIMEOUT) or past it. A known fault of the writer, not of
         # this code path: recorded as such rather than hidden.
         if rrd and b"No space left on device" in (exc.stderr or b""):
