@@ -393,9 +393,9 @@ def test_disk_filling_while_writing_is_one_line_and_leaves_nothing(small_fs: Pat
         proc = subprocess.run([sys.executable, str(driver), *args, *([] if rrd else ["--no-rrd"])],
                               capture_output=True, text=True, timeout=150, env={**os.environ, **ENV})
     except subprocess.TimeoutExpired as exc:
-        # Seen once in a clean-clone CI run, not in 26 runs by hand: Rerun's file sink logs its ENOSPC and then never returns, in a
-        # flush that has a timeout (recording.FLUSH_TIMEOUT) or past it. A known fault of the writer, not of
-        # this code path: recorded as such rather than hidden.
+        # Seen once in a clean-clone CI run, not in 26 runs by hand: Rerun's file sink logs its ENOSPC and
+        # then never returns, in a flush that has a timeout (recording.FLUSH_TIMEOUT) or past it. A fault of
+        # the writer, not of this code path: recorded as such rather than hidden.
         if rrd and b"No space left on device" in (exc.stderr or b""):
             pytest.xfail("Rerun's file sink hung after a full disk (rare; see recording.FLUSH_TIMEOUT)")
         raise
