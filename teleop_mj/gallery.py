@@ -199,7 +199,7 @@ def render(path: Path, out_dir: Path, *, overrides: tuple[str, ...] = (), dpi: i
         exp = config.load(path, overrides)
         result = simulate(exp)
         if runs_dir is not None:
-            from teleop_mj.commands.run import write_outputs
+            from teleop_mj.run_dir import write_outputs
 
             write_outputs(runs_dir / exp.name, result)
         metrics = dict(result.metrics)

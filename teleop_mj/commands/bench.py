@@ -130,7 +130,7 @@ def _main(args: argparse.Namespace) -> int:
     print(f"\nbare mj_step loop, contact detection on: {on:.2f} µs/step, off (mjDSBL_CONTACT, as run): "
           f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
 
-    from teleop_mj.commands.run import write_outputs
+    from teleop_mj.run_dir import write_outputs
     from teleop_mj.sim import simulate
 
     exp = config.load(MAIN_CONFIG, ["sim.duration=60"])

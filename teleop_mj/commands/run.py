@@ -8,22 +8,17 @@ not empty text) and the free space for the estimated outputs are checked, and DI
 A run whose loop takes longer than :data:`~teleop_mj.progress.RUN_PROGRESS_AFTER` seconds reports its
 progress on stderr (:mod:`teleop_mj.progress`: a bar on a terminal, a line every 10 % otherwise), unless
 ``--quiet``.
+The files are written by :func:`teleop_mj.run_dir.write_outputs` (re-exported here).
 """
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 from pathlib import Path
 
-import numpy as np
-
 from teleop_mj import config
-from teleop_mj.outputs import check_free_space, check_out_dir, claimed, default_out, out_dir_arg, staged
-
-#: What ``run`` writes (docs/contract.md).
-RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
+from teleop_mj.outputs import check_free_space, check_out_dir, claimed, default_out, out_dir_arg
+from teleop_mj.run_dir import RUN_FILES, write_outputs  # noqa: F401  (re-exported: the names run has always had)
 
 __all__ = ["register", "run_experiment", "write_outputs"]
 
@@ -44,48 +39,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also draw the run's PNG figures into the output directory (needs matplotlib)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success (no progress either)")
     p.set_defaults(func=_main)
-
-
-def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None,
-                  live=None) -> dict[str, float]:
-    """Write the run's files into ``out_dir`` atomically; returns write timings [s].
-
-    Args:
-        connect: send the whole recording to this viewer address at the end (when not streamed live).
-        live: the :class:`~teleop_mj.recording.LiveStream` the run was streamed to; it is sent the rest
-            of the recording (the signals the loop did not hold, config, metrics) and closed.
-    """
-    exp = result.experiment
-    timing = {}
-    try:
-        with staged(out_dir, replaces=RUN_FILES) as tmp:
-            t0 = time.perf_counter()
-            np.savez(tmp / "trace.npz", **result.signals)
-            metrics = dict(result.metrics)
-            metrics["reason"] = result.reason
-            (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-            yaml_text = config.to_yaml(exp)
-            (tmp / "config.yaml").write_text(yaml_text)
-            timing["files_s"] = time.perf_counter() - t0
-            if rrd and exp.recording.rerun:
-                from teleop_mj import scene
-                from teleop_mj.recording import experiment_properties, write_rrd
-
-                t0 = time.perf_counter()
-                rate = exp.recording.scene_rate
-                write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
-                          name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
-                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0,
-                          properties=experiment_properties(exp))
-                timing["rrd_s"] = time.perf_counter() - t0
-        if live is not None:
-            t0 = time.perf_counter()
-            live.finish(result.signals, config_yaml=yaml_text, metrics=metrics)
-            timing["live_s"] = time.perf_counter() - t0
-    finally:
-        if live is not None:
-            live.close()
-    return timing
 
 
 def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, rrd: bool = True,
