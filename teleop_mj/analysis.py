@@ -65,6 +65,7 @@ from typing import Any, Literal
 import numpy as np
 
 from teleop_mj.architectures.four_channel import FourChannelGains, Impedance, gains_of
+from teleop_mj.errors import ConfigError
 
 __all__ = [
     "LAWRENCE_IDEAL",
@@ -77,6 +78,8 @@ __all__ = [
     "Llewellyn",
     "HybridAnalysis",
     "frequency_grid",
+    "HYBRID_ARCHITECTURES",
+    "check_experiment",
     "channel_operators",
     "lawrence_matrix",
     "chain_from_lawrence",
@@ -770,6 +773,32 @@ def analyze(
     )
 
 
+#: Architectures with a four-channel hybrid model (docs/algorithms.md §1.4).
+HYBRID_ARCHITECTURES = ("four_channel", "pp", "pf")
+
+
+def check_experiment(experiment: Any) -> None:
+    """Refuse an experiment the hybrid analysis does not model, before any work.
+
+    The analysis (docs/algorithms.md §1.4) is of a four_channel, pp or pf architecture over a channel with
+    one constant delay both ways: ``channel.delay_back`` unset or equal to ``channel.delay``, and an ideal
+    channel (no jitter, loss or burst).
+
+    Raises:
+        ConfigError: naming ``architecture.type``, ``channel.delay_back`` or ``channel``.
+    """
+    arch = experiment.architecture.type
+    if arch not in HYBRID_ARCHITECTURES:
+        raise ConfigError(f"architecture.type: the hybrid analysis covers {', '.join(HYBRID_ARCHITECTURES)} "
+                          f"(got {arch!r})")
+    ch = experiment.channel
+    if ch.delay_back is not None and ch.delay_back != ch.delay:
+        raise ConfigError(f"channel.delay_back: the hybrid analysis takes one constant delay both ways "
+                          f"(got {ch.delay} and {ch.delay_back})")
+    if not ch.ideal:
+        raise ConfigError("channel: the hybrid analysis is for a constant delay (no jitter, loss or burst)")
+
+
 def analyze_experiment(
     experiment: Any,
     frequency_hz: np.ndarray,
@@ -782,11 +811,10 @@ def analyze_experiment(
     discrete time the plants are the simulator's MuJoCo integrator (``sim.integrator``, ``sim.substeps``).
 
     Raises:
-        ValueError: another architecture type (the CLI turns it into a ConfigError naming architecture.type).
+        ConfigError: an experiment :func:`check_experiment` refuses (another architecture type, a
+            ``channel.delay_back`` unlike ``channel.delay``, a channel that is not ideal).
     """
-    arch = experiment.architecture.type
-    if arch not in ("four_channel", "pp", "pf"):
-        raise ValueError(f"architecture.type: the hybrid analysis covers four_channel, pp, pf (got {arch!r})")
+    check_experiment(experiment)
     env = experiment.environment
     environment = (env.damping, env.stiffness) if env.type in ("wall", "spring") else None
     g, sim = gains_of(experiment), experiment.sim

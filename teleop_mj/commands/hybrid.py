@@ -31,8 +31,8 @@ from teleop_mj.outputs import check_out_dir, default_out, out_dir_arg, staged
 
 __all__ = ["register", "hybrid_report", "write_figure", "ARCHITECTURES"]
 
-#: Architectures with a four-channel hybrid model.
-ARCHITECTURES = ("four_channel", "pp", "pf")
+#: Architectures with a four-channel hybrid model (:data:`teleop_mj.analysis.HYBRID_ARCHITECTURES`).
+ARCHITECTURES = analysis.HYBRID_ARCHITECTURES
 _ENTRIES = ("h11", "h12", "h21", "h22")
 # The docs/algorithms.md §1.4 reference range, ω in [0.1, 1e3] rad/s.
 _FMIN, _FMAX = 0.1 / (2 * math.pi), 1.0e3 / (2 * math.pi)
@@ -173,15 +173,8 @@ def _main(args: argparse.Namespace) -> int:
     exp = config.load(args.config, args.overrides)
     out = args.out if args.out is not None else default_out(Path(args.config).stem)
     check_out_dir(out)  # before the analysis and the identification runs
+    analysis.check_experiment(exp)  # architecture, channel.delay_back, an ideal channel: before any work
     arch = exp.architecture.type
-    if arch not in ARCHITECTURES:
-        raise ConfigError(f"architecture.type: the hybrid analysis covers {', '.join(ARCHITECTURES)} (got {arch!r})")
-    ch = exp.channel
-    if ch.delay_back is not None and ch.delay_back != ch.delay:
-        raise ConfigError(f"channel.delay_back: the hybrid analysis takes one constant delay both ways "
-                          f"(got {ch.delay} and {ch.delay_back})")
-    if not ch.ideal:
-        raise ConfigError("channel: the hybrid analysis is for a constant delay (no jitter, loss or burst)")
     if args.domain == "discrete" and args.fmax >= 0.5 / exp.sim.dt:
         raise InputError(f"--fmax: must be below the Nyquist frequency {0.5 / exp.sim.dt:g} Hz (got {args.fmax})")
     freq = analysis.frequency_grid(fmin=args.fmin, fmax=args.fmax, points=args.points)
