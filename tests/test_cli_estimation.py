@@ -130,12 +130,12 @@ def test_failed_write_leaves_previous_output_intact(main, motor_npz: Path, tmp_p
     out = tmp_path / "keep"
     out.mkdir()
     (out / "estimation.json").write_text("old")
-    from teleop_mj.commands import estimate
+    from teleop_mj import motor_estimate  # where estimate() looks write_rrd up (the command only parses and prints)
 
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(estimate, "write_rrd", broken)  # a failure half-way through writing
+    monkeypatch.setattr(motor_estimate, "write_rrd", broken)  # a failure half-way through writing
     with pytest.raises(OSError):
         main(["estimate", str(motor_npz), "--out", str(out)])
     assert (out / "estimation.json").read_text() == "old" and sorted(p.name for p in out.iterdir()) == [
