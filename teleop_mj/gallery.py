@@ -344,7 +344,8 @@ def _log_path(path: Path) -> str:
 
 
 def _motor_argv(command: str, source: MotorSource, *, shown: bool) -> list[str]:
-    """The ``teleop-mj`` arguments of one motor job (``shown``: as the index prints it)."""
+    """The ``teleop-mj`` arguments of one motor job (``shown``: as the index prints it); the job itself runs
+    with the same options from :func:`_motor_options` (a test parses these arguments and compares)."""
     path = (_log_path(source.path) if not source.simulated else source.path.name) if shown else str(source.path)
     argv = [command, path, "--position", source.position]
     if command == "identify":
@@ -354,6 +355,33 @@ def _motor_argv(command: str, source: MotorSource, *, shown: bool) -> list[str]:
         argv += ["--preset", "seed", "--gain", f"{SEED_ADAPTIVE_GAIN:g}", "--reference", f"{SEED_K}", f"{SEED_TAU}",
                  "--reference-name", ref]
     return argv + ["--plot"]
+
+
+def _motor_options(command: str, source: MotorSource, out: Path):
+    """The options of one motor job, as :func:`_motor_argv` gives them to ``teleop-mj``: the
+    :class:`~teleop_mj.motor_estimate.EstimateOptions` or :class:`~teleop_mj.motor_identify.IdentifyOptions`
+    (the seed's pre-processing, g = 0.54 and k, tau as reference lines for ``identify``), with ``--plot``."""
+    if command == "estimate":
+        from teleop_mj.motor_estimate import EstimateOptions
+
+        return EstimateOptions(input=str(source.path), position=source.position, out=out, plot=True)
+    from teleop_mj.motor_identify import IdentifyOptions
+
+    return IdentifyOptions(input=str(source.path), position=source.position, out=out, plot=True, preset="seed",
+                           gain=SEED_ADAPTIVE_GAIN, reference=(SEED_K, SEED_TAU),
+                           reference_name="true" if source.simulated else "seed")
+
+
+def _run_motor_job(command: str, source: MotorSource, out: Path) -> None:
+    """Run one motor job into ``out`` (:func:`teleop_mj.motor_estimate.estimate` or
+    :func:`teleop_mj.motor_identify.identify`), what ``teleop-mj <command>`` does without its printout."""
+    from teleop_mj import motor_estimate, motor_identify
+
+    opts = _motor_options(command, source, out)
+    if command == "estimate":
+        motor_estimate.estimate(opts)
+    else:
+        motor_identify.identify(opts)
 
 
 def _motor_metrics(command: str, report: dict[str, Any]) -> dict[int, dict[str, Any]]:
@@ -392,14 +420,13 @@ def render_motor_figures(out_dir: str | Path, source: MotorSource, *, only: Iter
                          runs_dir: Path | None = None, progress=None) -> list[MotorEntry]:
     """Draw the selected seed figures 7-13 from ``source`` into ``out_dir/<stem>.png``.
 
-    Runs ``teleop-mj estimate --plot`` (figures 7-9) and ``teleop-mj identify --plot`` (10-13) in-process
-    (the identification with the seed's pre-processing ``--preset seed``, the seed's g = 0.54 and the seed's
-    k, tau as reference lines) into
-    ``runs_dir/motor_<command>/`` (a temporary directory without ``runs_dir``) and copies the pictures.
+    Does what ``teleop-mj estimate --plot`` (figures 7-9) and ``teleop-mj identify --plot`` (10-13) do, by
+    the library functions those commands call (:func:`teleop_mj.motor_estimate.estimate`,
+    :func:`teleop_mj.motor_identify.identify`; the identification with the seed's pre-processing
+    ``--preset seed``, the seed's g = 0.54 and the seed's k, tau as reference lines, :func:`_motor_options`)
+    into ``runs_dir/motor_<command>/`` (a temporary directory without ``runs_dir``) and copies the pictures.
     A failing command fails its figures only. ``progress(entry)`` is called after each figure.
     """
-    from teleop_mj import cli
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     selected = motor_stems(only)
@@ -415,12 +442,10 @@ def render_motor_figures(out_dir: str | Path, source: MotorSource, *, only: Iter
                 (out_dir / f"{selected[num]}.png").unlink(missing_ok=True)  # never keep a stale picture
             error, user_error, metrics = "", False, {}
             try:
-                args = cli.build_parser().parse_args(_motor_argv(command, source, shown=False) + ["--out", str(job_out)])
-                # the seed preset's fit warnings (R^2 < 0.9) are expected here: valid/warnings are in the json
+                # the seed preset's fit warnings (R^2 < 0.9) are expected here: valid/warnings are in the json;
+                # numerical warnings of a log's estimates are not the gallery's output either
                 with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-                    code = int(args.func(args) or 0)
-                if code != 0:
-                    raise RuntimeError(f"teleop-mj {command} exited with {code}")
+                    _run_motor_job(command, source, job_out)
                 report = json.loads((job_out / ("estimation.json" if command == "estimate"
                                                 else "identification.json")).read_text())
                 metrics = _motor_metrics(command, report)
