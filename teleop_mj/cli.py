@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 
-from teleop_mj.errors import ConfigError, InputError, OutputError
+from teleop_mj.errors import ConfigError, InputError, OutputError, PlottingUnavailable
 
 __all__ = ["main", "COMMANDS", "HELP", "build_parser", "summary_parser"]
 
@@ -124,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, InputError) as exc:
         print(f"teleop-mj: error: {exc}", file=sys.stderr)
         return 2
-    except OutputError as exc:
+    except (OutputError, PlottingUnavailable) as exc:
         print(f"teleop-mj: error: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:

@@ -2,11 +2,12 @@
 
 ``ConfigError`` and ``InputError`` are user errors: the CLI prints their one-line message and exits 2.
 ``OutputError`` is an output that could not be written (disk full, directory in use by another run): one
-line, exit 1.
+line, exit 1. ``PlottingUnavailable``: a figure was asked for and matplotlib cannot be imported (checked
+before any work): one line, exit 1.
 """
 from __future__ import annotations
 
-__all__ = ["ConfigError", "InputError", "OutputError", "DivergenceError"]
+__all__ = ["ConfigError", "InputError", "OutputError", "PlottingUnavailable", "DivergenceError"]
 
 
 class ConfigError(ValueError):
@@ -19,6 +20,10 @@ class InputError(ValueError):
 
 class OutputError(OSError):
     """An output could not be written (no space left, ``--out`` locked by another process); nothing was left."""
+
+
+class PlottingUnavailable(ImportError):
+    """Figures were asked for (``--plot``, ``plot``, ``gallery``) and matplotlib cannot be imported."""
 
 
 class DivergenceError(RuntimeError):

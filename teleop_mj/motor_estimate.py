@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj import estimation, logs
-from teleop_mj.errors import ConfigError, InputError
+from teleop_mj.errors import ConfigError, InputError, PlottingUnavailable
 from teleop_mj.outputs import check_out_dir, default_out, staged
 
 __all__ = ["ESTIMATOR_NAMES", "EstimateOptions", "EstimateRun", "PlottingUnavailable", "compute_estimates",
@@ -76,18 +76,12 @@ class EstimateRun:
     rmse: dict[str, dict[str, float]]
 
 
-class PlottingUnavailable(ImportError):
-    """``plot`` was asked and matplotlib cannot be imported (checked before any work)."""
-
-
 def require_plotting() -> None:
-    """Raise :class:`PlottingUnavailable` when matplotlib is not importable."""
+    """Raise :class:`~teleop_mj.errors.PlottingUnavailable` (``--plot: ...``) when matplotlib is not
+    importable."""
     from teleop_mj import plotting
 
-    try:
-        plotting._pyplot()
-    except ImportError as exc:
-        raise PlottingUnavailable(str(exc)) from None
+    plotting.require("--plot")
 
 
 def compute_estimates(y: np.ndarray, model: estimation.ConstantAccelerationModel, *, cutoff_hz: float) -> dict[str, np.ndarray]:

@@ -184,7 +184,7 @@ def identify(args: IdentifyOptions) -> IdentifyRun:
     write ``identification.json`` (and the figures with ``plot``) into ``args.out``.
 
     Checked before any work: ``out``, the options, the preset, matplotlib when ``plot``
-    (:class:`~teleop_mj.motor_estimate.PlottingUnavailable`), then the log.
+    (:class:`~teleop_mj.errors.PlottingUnavailable`), then the log.
 
     Raises:
         ConfigError: an unusable ``out`` or option, a cutoff at or above the Nyquist frequency.

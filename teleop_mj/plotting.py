@@ -145,6 +145,18 @@ def panels_for(signals: Mapping[str, np.ndarray]) -> dict[str, list[tuple[str, d
     return panels
 
 
+def require(option: str = "") -> None:
+    """Raise :class:`~teleop_mj.errors.PlottingUnavailable` (the CLI: one line, exit 1) when matplotlib
+    cannot be imported; the message starts with ``option`` (e.g. ``--plot``) when given. Called before any
+    work by every command that draws."""
+    from teleop_mj.errors import PlottingUnavailable
+
+    try:
+        _pyplot()
+    except ImportError as exc:
+        raise PlottingUnavailable(f"{option}: {exc}" if option else str(exc)) from None
+
+
 def _pyplot():
     try:
         import matplotlib

@@ -19,14 +19,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 
 from teleop_mj.motor_estimate import (  # noqa: F401  (re-exported: the names estimate has always had)
-    ESTIMATOR_NAMES, EstimateOptions, PlottingUnavailable, compute_estimates, estimate, position_unit, write_rrd)
+    ESTIMATOR_NAMES, EstimateOptions, compute_estimates, estimate, position_unit, write_rrd)
 from teleop_mj.outputs import out_dir_arg
 
-__all__ = ["register", "run", "ESTIMATOR_NAMES", "compute_estimates", "write_rrd", "position_unit",
-           "plotting_available"]
+__all__ = ["register", "run", "ESTIMATOR_NAMES", "compute_estimates", "write_rrd", "position_unit"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -53,25 +51,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def plotting_available() -> bool:
-    """True when matplotlib is importable; else print the error (for ``--plot``) and return False."""
-    from teleop_mj.motor_estimate import require_plotting
-
-    try:
-        require_plotting()
-    except PlottingUnavailable as exc:
-        print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
-        return False
-    return True
-
-
 def run(args: argparse.Namespace) -> int:
     opts = EstimateOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(EstimateOptions)})
-    try:
-        res = estimate(opts)
-    except PlottingUnavailable as exc:
-        print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
-        return 1
+    res = estimate(opts)  # no matplotlib with --plot: PlottingUnavailable, exit 1 (teleop_mj.cli)
     k = res.gain
     print(f"estimate: {res.samples} samples, dt={res.dt:g} s; K_inf=[{k[0]:.6g}, {k[1]:.6g}, {k[2]:.6g}]; "
           f"wrote {res.out}/estimates.csv, estimation.json, estimation.rrd" + "".join(f", {p}" for p in res.pngs))

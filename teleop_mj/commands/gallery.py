@@ -42,13 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    try:
-        from teleop_mj import gallery, plotting
+    from teleop_mj import gallery, plotting
 
-        plotting._pyplot()
-    except ImportError as exc:
-        print(f"teleop-mj: error: {exc}", file=sys.stderr)
-        return 1
+    plotting.require()
     from teleop_mj.errors import InputError
 
     if args.dpi is not None and not 10 <= args.dpi <= 600:

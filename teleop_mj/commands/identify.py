@@ -38,7 +38,7 @@ import sys
 
 from teleop_mj import identification as idf
 from teleop_mj.motor_identify import (  # noqa: F401  (re-exported: the names identify has always had)
-    _NO_CUTOFF, MIN_R2, IdentifyOptions, PlottingUnavailable, fit_warnings, identify, preprocessing)
+    _NO_CUTOFF, MIN_R2, IdentifyOptions, fit_warnings, identify, preprocessing)
 from teleop_mj.outputs import out_dir_arg
 
 __all__ = ["register", "run", "MIN_R2", "fit_warnings"]
@@ -105,11 +105,7 @@ def _cutoff(text: str) -> float | str:
 
 def run(args: argparse.Namespace) -> int:
     opts = IdentifyOptions(**{f.name: getattr(args, f.name) for f in dataclasses.fields(IdentifyOptions)})
-    try:
-        r = identify(opts)
-    except PlottingUnavailable as exc:
-        print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
-        return 1
+    r = identify(opts)  # no matplotlib with --plot: PlottingUnavailable, exit 1 (teleop_mj.cli)
 
     print(f"identify: {r.samples} samples, dt={r.dt:g} s, preset {args.preset}: {r.description}")
     print(f"  {'method':14s} {'k':>12s} {'tau [s]':>12s} {'R^2':>9s} {'NRMSE':>9s}  note")

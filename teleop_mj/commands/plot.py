@@ -7,7 +7,6 @@ Reads ``trace.npz`` (required), ``config.yaml`` and ``metrics.json`` (optional) 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from teleop_mj.outputs import check_out_dir, out_dir_arg
@@ -25,13 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    try:
-        from teleop_mj import plotting
+    from teleop_mj import plotting
 
-        plotting._pyplot()
-    except ImportError as exc:
-        print(f"teleop-mj: error: {exc}", file=sys.stderr)
-        return 1
+    plotting.require()
     if args.dpi is not None and not 10 <= args.dpi <= 600:
         from teleop_mj.errors import InputError
 

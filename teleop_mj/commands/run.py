@@ -13,7 +13,6 @@ The files are written by :func:`teleop_mj.run_dir.write_outputs` (re-exported he
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from teleop_mj import config
@@ -97,13 +96,9 @@ def _fmt(v) -> str:
 
 def _main(args: argparse.Namespace) -> int:
     if args.plot:  # fail before the run, not after it
-        try:
-            from teleop_mj import plotting
+        from teleop_mj import plotting
 
-            plotting._pyplot()
-        except ImportError as exc:
-            print(f"teleop-mj: error: --plot: {exc}", file=sys.stderr)
-            return 1
+        plotting.require("--plot")
     paths = []
     result, out, timing = run_experiment(args.config, args.overrides, args.out, rrd=not args.no_rrd,
                                          connect=args.connect, spawn=args.spawn, progress=not args.quiet,
