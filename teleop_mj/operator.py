@@ -1,18 +1,21 @@
 """The human operator: the seed's human-intention PID, or an open-loop force.
 
-The operator acts on the master with f_h [N] along +x (the ``f_h`` actuator of the scene). Profiles are
-evaluated for the whole run before the loop (vectorised) into float64 arrays (8 bytes per sample); the
-loop indexes them through a ``memoryview``, which gives Python floats (a list would take 32 bytes per
-sample, an ndarray index a numpy scalar).
+The operator acts on the master with f_h [N] along +x (the ``f_h`` actuator of the scene). Profiles and
+references are evaluated for the whole run before the loop (vectorised) into float64 arrays (8 bytes per
+sample); the per-sample law is a compiled kernel of the :data:`~teleop_mj.core.signatures.OPERATOR`
+signature that indexes them (:class:`Operator` holds the law and its data).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 
 import numpy as np
 
 from teleop_mj.config import ForceOperator, PidOperator, Profile
+from teleop_mj.core.jit import njit
+from teleop_mj.core.signatures import OPERATOR
 
-__all__ = ["evaluate", "PidHuman", "ForceHuman", "create"]
+__all__ = ["evaluate", "Operator", "pid_force", "profile_force", "create"]
 
 
 def evaluate(profile: Profile, t: np.ndarray) -> np.ndarray:
@@ -43,52 +46,48 @@ def evaluate(profile: Profile, t: np.ndarray) -> np.ndarray:
     raise AssertionError(p.type)  # unreachable: the config model restricts the type
 
 
-class PidHuman:
+@njit(OPERATOR)
+def pid_force(k, p, s, ref, x_m, v_m):
     """f_h = kp e + ki integral(e) dt - kd v_m, e = x_ref - x_m (seed §2.1 human-intention controller).
 
-    The operator feels the true handle position and velocity (the hand is on the device: no encoder).
-    The integral is by forward Euler over the held sample.
+    p = (kp [N/m], ki [N/(m s)], kd [N s/m], dt [s]); s = (integral of e [m s],); ref = x_ref (steps,) [m].
+    The operator feels the true handle position and velocity (the hand is on the device: no encoder). The
+    integral is by forward Euler over the held sample.
+    """
+    e = ref[k] - x_m
+    f = p[0] * e + p[1] * s[0] - p[2] * v_m
+    s[0] += e * p[3]
+    return f
+
+
+@njit(OPERATOR)
+def profile_force(k, p, s, ref, x_m, v_m):
+    """f_h(t_k) = profile(t_k), open loop; ref = the profile (steps,) [N]."""
+    return ref[k]
+
+
+@dataclass(frozen=True)
+class Operator:
+    """An operator law and its data for one run.
+
+    Attributes:
+        law: the compiled :data:`~teleop_mj.core.signatures.OPERATOR` kernel.
+        params: (n_p,) float64, the law's parameters; state_size: entries of its state (zero at the start).
+        ref: (steps,) float64, the law's precomputed input.
+        x_ref: the recorded reference position (steps,) [m], or None when the operator tracks none.
     """
 
-    def __init__(self, cfg: PidOperator, *, dt: float, steps: int) -> None:
-        self.cfg = cfg
-        self.dt = dt
-        self.x_ref = evaluate(cfg.reference, np.arange(steps) * dt)  # (steps,) [m], also the recorded signal
-        self.reset()
-
-    def reset(self) -> None:
-        """Zero the integral. ``force`` is a closure over plain floats (the loop calls it every sample)."""
-        x_ref, kp, ki, kd, dt = memoryview(self.x_ref), self.cfg.kp, self.cfg.ki, self.cfg.kd, self.dt
-        integral = 0.0
-
-        def force(k: int, x_m: float, v_m: float) -> float:
-            nonlocal integral
-            e = x_ref[k] - x_m
-            f = kp * e + ki * integral - kd * v_m
-            integral += e * dt
-            return f
-
-        self.force = force
+    law: object
+    params: np.ndarray
+    state_size: int
+    ref: np.ndarray
+    x_ref: np.ndarray | None
 
 
-class ForceHuman:
-    """f_h(t) = profile(t), open loop."""
-
-    x_ref = None
-
-    def __init__(self, cfg: ForceOperator, *, dt: float, steps: int) -> None:
-        self.cfg = cfg
-        self.profile = evaluate(cfg.profile, np.arange(steps) * dt)  # (steps,) [N]
-        self._at = memoryview(self.profile)
-
-    def reset(self) -> None:
-        pass
-
-    def force(self, k: int, x_m: float, v_m: float) -> float:
-        return self._at[k]
-
-
-def create(cfg: PidOperator | ForceOperator, *, dt: float, steps: int) -> PidHuman | ForceHuman:
-    return PidHuman(cfg, dt=dt, steps=steps) if cfg.type == "pid" else ForceHuman(cfg, dt=dt, steps=steps)
-
-
+def create(cfg: PidOperator | ForceOperator, *, dt: float, steps: int) -> Operator:
+    """The operator of ``operator.type`` (pid: :func:`pid_force`; force: :func:`profile_force`)."""
+    t = np.arange(steps) * dt
+    if cfg.type == "pid":
+        x_ref = evaluate(cfg.reference, t)
+        return Operator(pid_force, np.array([cfg.kp, cfg.ki, cfg.kd, dt], dtype=float), 1, x_ref, x_ref)
+    return Operator(profile_force, np.zeros(1), 1, np.ascontiguousarray(evaluate(cfg.profile, t), dtype=float), None)

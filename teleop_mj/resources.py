@@ -196,7 +196,7 @@ def _signal_count(experiment, coupling) -> int:
     ideal_sensors = e.sensors.master.ideal and e.sensors.slave.ideal
     network = 0 if e.channel.ideal else 2
     return (1 + _TABLE_SIGNALS + int(e.operator.type == "pid") + (0 if ideal_sensors else _TABLE_SIGNALS)
-            + len(coupling.signal_names) + len(coupling.derived_signal_names) + network)
+            + len(coupling.signal_names) + len(coupling.derived_signals) + network)
 
 
 def estimate(experiment, *, coupling=None) -> Estimate:
@@ -204,21 +204,21 @@ def estimate(experiment, *, coupling=None) -> Estimate:
 
     Args:
         experiment: a validated :class:`~teleop_mj.config.Experiment`.
-        coupling: its :class:`~teleop_mj.architectures.Coupling` if already built (signals, whether they
-            are chunked, packet sizes); None builds one (cheap: no buffer is allocated before ``allocate``).
+        coupling: its :class:`~teleop_mj.core.couplings.CouplingSpec` (signals, packet sizes); None looks
+            it up.
     """
     e = experiment
     steps = e.sim.steps
     if coupling is None:
-        from teleop_mj import architectures
+        from teleop_mj.core.couplings import spec_of
 
-        coupling = architectures.create(e)
+        coupling = spec_of(e.architecture.type)
     lines = _line_delays(e)
     network = sum(not constant for _, _, constant in lines)
     ideal_sensors = e.sensors.master.ideal and e.sensors.slave.ideal
     signals = _signal_count(e, coupling)
     own = len(coupling.signal_names)
-    chunked = own if coupling.chunked_signals else 0
+    chunked = own  # the engine writes every signal straight into its final array: no lists
     env = e.environment
     profiles = (int(e.operator.type != "pid")  # pid: x_ref is a signal
                 + int(env.type == "spring" or (env.type == "force" and env.profile is not None))
@@ -227,7 +227,7 @@ def estimate(experiment, *, coupling=None) -> Estimate:
                   + PROFILE_BYTES_PER_VALUE * profiles + NETWORK_BYTES_PER_SAMPLE * network
                   + METRICS_BYTES_PER_SAMPLE + (COUPLING_METRICS_BYTES_PER_SAMPLE if own else 0))
     per_chunk_row = CHUNK_ROW_BYTES * (1 if ideal_sensors else 2) + LIST_BYTES_PER_VALUE * chunked
-    packets = (len(coupling.idle_master), len(coupling.idle_slave))  # values per packet, ms and sm
+    packets = (coupling.packet_ms.width, coupling.packet_sm.width)  # values per packet, ms and sm
     delay_bytes = 0
     for (_, d, constant), values in zip(lines, packets):
         packet = TUPLE_BYTES + PACKET_BYTES_PER_VALUE * values

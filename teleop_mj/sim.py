@@ -1,45 +1,42 @@
-"""The simulation loop: plant, operator, sensors, channel and coupling, sample by sample.
+"""One run: the plant, operator, sensors, channel and coupling built from a config, stepped by the engine.
 
-One sample k, at t = k dt (all forces held over [k, k+1), docs/algorithms.md §0)::
+One sample k, at t = k dt (all forces held over [k, k+1), docs/algorithms.md §0), is one pass of the
+compiled engine (:mod:`teleop_mj.core.engine`)::
 
     x, v        <- MuJoCo state at k (qpos, qvel)
     f_h         <- operator(k, x_m, v_m)
     meas_m/s    <- sensors: (x, v, a, f) with noise, quantisation, estimator
-    tx          <- coupling.emit_*(k, meas)
-    rx          <- channel.transfer(k, tx)          # packets sent channel.delay samples ago
-    tau_m/s     <- coupling.act_*(k, meas, rx)
+    tx          <- coupling emit_m / emit_s (k, meas)
+    rx          <- channel: the packets sent channel.delay samples ago (or the network schedule's)
+    tau_m/s     <- coupling act_m / act_s (k, meas, rx)
     mj_step     (ctrl = tau_m, tau_s, f_h)          # MuJoCo integrates and produces f_e(k)
     record (x, v, f_h, f_e, tau) at k; stop cleanly if out of bounds (a device's workspace, sim.force_bound)
 
 Mutable state lives in MjData, the channel's queues, the estimators, the operator's integral and the
 coupling; everything else is fixed at construction. Nothing is logged per step.
 
-Storage, in bounded memory: the final arrays are allocated before the loop, one float64 table
-(signals, steps) per group (the base signals, the measured ones), whose rows are the returned signals (no
-copy at the end). The loop writes each sample's row into a small chunk of :data:`CHUNK` rows with one
-``struct.pack_into`` call (no Python object survives the sample); after each block of samples the chunk is
-copied, transposed, into the table (:class:`_Table`), and so are the coupling's own signals
-(:meth:`~teleop_mj.architectures.Coupling.flush`). A run thus needs little more than its final arrays:
-8 bytes per sample and signal (``t``, the 8 base signals and ``x_ref``: 80 B/sample), where a list of
-per-sample tuples took ~584 B/sample. The same block boundaries drive the ``on_block`` hook (live
-streaming) and the progress report, so neither costs anything per sample.
+Storage: the final arrays are allocated before the loop, one float64 table (signals, steps) per group
+(the base signals, the measured ones, each side's coupling signals), whose rows are the returned signals
+(no copy at the end); the engine writes sample k straight into column k. A run thus needs little more than
+its final arrays: 8 bytes per sample and signal. Python runs once per block of :data:`CHUNK` samples (or
+``block_steps``): the ``on_block`` hook (live streaming) and the progress report cost nothing per sample.
 """
 from __future__ import annotations
 
-import itertools
-import struct
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from teleop_mj import architectures, channel, operator, resources
+from teleop_mj import channel, operator, resources
+from teleop_mj.core import engine
+from teleop_mj.core.couplings import line_delay, spec_of
 from teleop_mj.config import Experiment
 from teleop_mj.metrics import compute_metrics
 from teleop_mj.plant import Plant
 from teleop_mj.progress import Progress
-from teleop_mj.sensors import SideSensor
+from teleop_mj.sensors import STATE_SIZE, SideSensor, measure
 
 __all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK"]
 
@@ -47,31 +44,8 @@ __all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK"]
 BASE_SIGNALS = ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s")
 #: Extra signals when a side's sensors are not ideal: what the controllers saw.
 MEASURED_SIGNALS = ("x_m_meas", "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas")
-#: Samples per storage chunk (a power of two: the loop indexes it with ``k & (CHUNK - 1)``). 4096 rows of
-#: 8 doubles are 256 KiB; the transposed block copy costs a few ns per sample, once per 4096 samples.
+#: Samples per engine call (the progress report's granularity).
 CHUNK = 4096
-
-
-class _Table:
-    """Final storage of one group of 8 per-sample signals: the (8, steps) float64 table and its chunk.
-
-    The loop writes sample k as ``pack(view, (k & mask) << 6, v0, ..., v7)``: one row of 8 doubles
-    (64 bytes) of the (CHUNK, 8) chunk. :meth:`flush` copies rows k0..k1-1 (within one chunk) into
-    columns k0..k1-1 of ``table``; ``table[j, :n]`` is then signal j, contiguous.
-    """
-
-    def __init__(self, steps: int, width: int = 8) -> None:
-        if width != 8:  # the loop's ``<< 6`` is the 64-byte row
-            raise ValueError("a _Table holds 8 signals")
-        self.table = np.empty((width, steps))
-        self.chunk = np.zeros((min(CHUNK, max(steps, 1)), width))  # k < steps: k & mask stays inside
-        self.mask = CHUNK - 1
-        self.view = memoryview(self.chunk).cast("B")  # bytes, for pack_into's offsets
-        self.pack = struct.Struct(f"{width}d").pack_into
-
-    def flush(self, k0: int, k1: int) -> None:
-        j = k0 & self.mask
-        self.table[:, k0:k1] = self.chunk[j:j + k1 - k0].T
 
 
 @dataclass(frozen=True)
@@ -115,32 +89,26 @@ class Simulation:
         seeds = np.random.SeedSequence(e.sim.seed).spawn(6)
         rngs = [np.random.default_rng(s) for s in seeds]
         self.rng_master, self.rng_slave, self.rng_operator, self.rng_extra, rng_ms, rng_sm = rngs
-        self.coupling = architectures.create(e)  # no buffer before allocate()
+        self.spec = spec = spec_of(e.architecture.type)
+        self.coupling = spec
         # Before anything of the run's length is allocated: a run over sim.max_memory_mb, or one that cannot
         # fit in the memory available now, is bad input (exit 2, one line), not a MemoryError (or the OOM
         # killer) minutes into the run.
-        self.estimate = resources.check(e, coupling=self.coupling, physical=True)
+        self.estimate = resources.check(e, coupling=spec, physical=True)
         self.plant = Plant(e)
         self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
-        # environment.type force: an exogenous f_e(t), applied to the slave as -f_e (held over the sample).
-        # spring: f_e(k) = Ke (x_s(k) - position) + Be v_s(k) + profile(t_k), likewise held (a passive
-        # termination for the hybrid identification). Both are computed in the loop, not by MuJoCo.
-        env = e.environment
-        self.environment_force = (  # a memoryview: Python floats per index, 8 bytes per sample
-            memoryview(operator.evaluate(env.profile, np.arange(self.steps) * self.dt))
-            if env.type in ("force", "spring") and env.profile is not None
-            else memoryview(np.zeros(self.steps)) if env.type == "spring" else None
-        )
-        self.environment_spring = (
-            (env.stiffness, env.damping, env.position) if env.type == "spring" else (0.0, 0.0, 0.0)
-        )
-        self.sensor_m = SideSensor(e.sensors.master, dt=self.dt, steps=self.steps, rng=self.rng_master)
-        self.sensor_s = SideSensor(e.sensors.slave, dt=self.dt, steps=self.steps, rng=self.rng_slave)
-        c = self.coupling
+        both_ideal = e.sensors.master.ideal and e.sensors.slave.ideal
+        self.sensor_m = SideSensor(e.sensors.master, dt=self.dt, steps=self.steps, rng=self.rng_master,
+                                   both_ideal=both_ideal)
+        self.sensor_s = SideSensor(e.sensors.slave, dt=self.dt, steps=self.steps, rng=self.rng_slave,
+                                   both_ideal=both_ideal)
+        self.p_m, self.p_s = (np.ascontiguousarray(p, dtype=float) for p in spec.params(e))
+        self.idle_ms, self.idle_sm = spec.idle_packets(e)
         d_ms, d_sm = e.channel.delays
-        common = dict(latency=c.latency, steps=self.steps, policy=c.loss_policy, held=c.held, combine=c.combine)
-        self.ch_ms = channel.create(e.channel, direction="ms", delay=d_ms, idle=c.idle_master, rng=rng_ms, **common)
-        self.ch_sm = channel.create(e.channel, direction="sm", delay=d_sm, idle=c.idle_slave, rng=rng_sm, **common)
+        self.ch_ms = channel.create(e.channel, direction="ms", delay=d_ms, latency=spec.latency, steps=self.steps,
+                                    rng=rng_ms, policy=spec.loss_policy)
+        self.ch_sm = channel.create(e.channel, direction="sm", delay=d_sm, latency=spec.latency, steps=self.steps,
+                                    rng=rng_sm, policy=spec.loss_policy)
         self._ran = False
 
     def trace_bytes(self) -> int:
@@ -162,141 +130,113 @@ class Simulation:
             progress: updated with the samples done after every block (:data:`CHUNK` samples, or
                 ``block_steps`` if smaller) and closed at the end; None: no report.
 
-        ``timing``: ``loop_s`` the loop, ``collect_s`` the copies of the blocks into the final arrays (made
-        during the loop, one per block) and the metrics after it.
+        ``timing``: ``loop_s`` the loop, ``collect_s`` the signals and metrics after it.
         """
         if on_block is not None and block_steps < 1:
             raise ValueError(f"block_steps: must be >= 1 with on_block (got {block_steps})")
         if self._ran:
             raise RuntimeError("a Simulation runs once; build a new one")
         self._ran = True
-        e = self.experiment
+        e, spec = self.experiment, self.spec
         steps, dt = self.steps, self.dt
-        plant, coupling, human = self.plant, self.coupling, self.operator
+        plant, human = self.plant, self.operator
         sm, ss = self.sensor_m, self.sensor_s
         model, data = plant.model, plant.data
         ix = plant.index
-        qpos, qvel, ctrl, sensordata = data.qpos, data.qvel, data.ctrl, data.sensordata
-        qfrc_applied, f_ext = data.qfrc_applied, self.environment_force
-        iqm, iqs, idm, ids = ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s
-        itm, its, ifh, ife = ix.tau_m, ix.tau_s, ix.f_h, ix.f_e
-        nstep = plant.nstep
-        fbound = e.sim.force_bound
-        (lo_m, hi_m), (lo_s, hi_s) = _position_bounds(e)
-        k_env, b_env, x_env = self.environment_spring
-        f_env = 0.0
-
-        import mujoco
-
-        mj_step = mujoco.mj_step
-        emit_m, emit_s = coupling.emit_master, coupling.emit_slave
-        act_m, act_s = coupling.act_master, coupling.act_slave
-        xfer_ms, xfer_sm = self.ch_ms.transfer, self.ch_sm.transfer
-        human.reset()
-        force = human.force
+        index = np.array([[ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s, ix.f_h, ix.f_e]],
+                         dtype=np.int64)
+        x_m, x_s = float(data.qpos[ix.qpos_m]), float(data.qpos[ix.qpos_s])
+        v_m, v_s = float(data.qvel[ix.dof_m]), float(data.qvel[ix.dof_s])
+        f_e0 = float(data.sensordata[ix.f_e])
+        s_m = np.zeros((1, max(len(spec.master.state), 1)))
+        s_s = np.zeros((1, max(len(spec.slave.state), 1)))
+        if spec.reset is not None:
+            spec.reset(e, self.p_m, self.p_s, s_m[0], s_s[0], np.array([x_m, v_m, 0.0, 0.0]),
+                       np.array([x_s, v_s, 0.0, f_e0]))
+        n_m, n_s = len(spec.master.signals), len(spec.slave.signals)
+        tab_m, tab_s = np.empty((1, n_m, steps)), np.empty((1, n_s, steps))
+        base = np.empty((1, 8, steps))
         ideal = sm.ideal and ss.ideal
-        # Couplings whose packets are their measurements, over a zero-delay line: skip the calls.
-        passthrough = (
-            coupling.sends_measurements()
-            and self.ch_ms.ideal and self.ch_sm.ideal
-            and self.ch_ms.delay == 0 and self.ch_sm.delay == 0
+        measured = np.empty((1, 8, 0 if ideal else steps))
+        env = e.environment
+        env_kind = np.array([1 if env.type in ("force", "spring") else 0], dtype=np.int64)
+        env_par = np.zeros((1, 3))
+        if env.type == "spring":
+            env_par[0] = (env.stiffness, env.damping, env.position)
+        if env.type in ("force", "spring") and env.profile is not None:
+            env_prof = operator.evaluate(env.profile, np.arange(steps) * dt)[None, :].copy()
+        else:
+            env_prof = np.zeros((1, steps if env_kind[0] else 0))
+        (lo_m, hi_m), (lo_s, hi_s) = _position_bounds(e)
+        bounds = np.array([[lo_m, hi_m, lo_s, hi_s]], dtype=float)
+        lines = [self.ch_ms, self.ch_sm]
+        rings = [np.zeros((1, line.ring_rows, width)) for line, width in
+                 zip(lines, (spec.packet_ms.width, spec.packet_sm.width))]
+        idle = [self.idle_ms[None, :].copy(), self.idle_sm[None, :].copy()]
+        last = [i.copy() for i in idle]
+        rx_s, rx_m = np.zeros_like(idle[0]), np.zeros_like(idle[1])
+        have = [np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)]
+        hold = 1 if self.ch_ms.hold else 0
+        state = dict(
+            op_s=np.zeros((1, max(human.state_size, 1))),
+            sen_ms=sm.initial_state(x_m, v_m)[None, :].copy(), sen_ss=ss.initial_state(x_s, v_s)[None, :].copy(),
         )
-        measure_m, measure_s = sm.measure, ss.measure
-
-        # ``.item`` gives Python floats: the whole step then runs on float arithmetic, ~25 % faster than
-        # on numpy scalars (and the same IEEE doubles).
-        qpos_at, qvel_at, sensor_at = qpos.item, qvel.item, sensordata.item
-        x_m, x_s, v_m, v_s = qpos_at(iqm), qpos_at(iqs), qvel_at(idm), qvel_at(ids)
-        sm.reset(x_m, v_m)
-        ss.reset(x_s, v_s)
-        f_e = float(sensordata[ife])
-        coupling.reset((x_m, v_m, 0.0, 0.0), (x_s, v_s, 0.0, f_e))
-        coupling.allocate(steps, chunk=CHUNK if coupling.chunked_signals else 0)
-
-        base = _Table(steps)
-        pack, view, mask = base.pack, base.view, base.mask
-        meas = None if ideal else _Table(steps)
-        pack_meas, view_meas = (None, None) if meas is None else (meas.pack, meas.view)
-        rows = base.table.T  # what on_block sees: (steps, 8), row k = sample k
-        reason = "completed"
-        vm_prev, vs_prev = v_m, v_s
-        inv_dt = 1.0 / dt
-        flushed = 0  # samples copied into the final arrays
-        flush_s = 0.0  # time spent copying [s]
-
-        def flush(k0: int, k1: int) -> None:
-            """Copy samples k0 .. k1-1 (inside one chunk) into the final arrays."""
-            nonlocal flushed, flush_s
-            t = time.perf_counter()
-            base.flush(k0, k1)
-            if meas is not None:
-                meas.flush(k0, k1)
-            coupling.flush(k0, k1)
-            flushed = k1
-            flush_s += time.perf_counter() - t
-
-        def end_block(k0: int, k1: int) -> None:
-            """Samples k0 .. k1-1 are done: into the final arrays, then the hook and the progress."""
-            flush(k0, k1)
-            if on_block is not None and (k1 % block_steps == 0 or k1 == steps):
-                on_block((k1 - 1) // block_steps * block_steps, k1, rows)
-            if progress is not None:
-                progress.update(k1)
-
-        # The blocks' ranges are iterated in C (chain): the Python generator runs once per block only.
-        ks = itertools.chain.from_iterable(_blocks(steps, CHUNK, block_steps if on_block else 0, end_block))
-        k = -1
+        meas_m, meas_s = np.zeros((1, 4)), np.zeros((1, 4))
+        tx_ms, tx_sm = np.zeros((1, spec.packet_ms.width)), np.zeros((1, spec.packet_sm.width))
+        tau_m, tau_s = np.zeros((1, 1)), np.zeros((1, 1))
+        sig_m, sig_s = np.zeros((1, n_m)), np.zeros((1, n_s))
+        f_e = np.array([f_e0])
+        done = np.full(1, -1, dtype=np.int64)
+        status = np.zeros(1, dtype=np.int64)
+        nstep = plant.nstep
+        args_head = (engine.mj_step_address(), model._address, data._address, nstep,
+                     data.qpos, data.qvel, data.ctrl, data.sensordata, data.qfrc_applied, index,
+                     human.law, human.params[None, :].copy(), state["op_s"], human.ref[None, :],
+                     measure, sm.params[None, :].copy(), state["sen_ms"], sm.noise[None],
+                     measure, ss.params[None, :].copy(), state["sen_ss"], ss.noise[None],
+                     spec.master.emit, spec.master.act, self.p_m[None, :].copy(), s_m, sig_m,
+                     spec.slave.emit, spec.slave.act, self.p_s[None, :].copy(), s_s, sig_s)
+        line_args = []
+        for line, ring, lst, hv, rx, idl in ((self.ch_ms, rings[0], last[0], have[0], rx_s, idle[0]),
+                                              (self.ch_sm, rings[1], last[1], have[1], rx_m, idle[1])):
+            line_args += [np.array([line.kind], dtype=np.int64), np.array([line.delay], dtype=np.int64),
+                          line.ptr[None, :], line.src[None, :], ring, lst, hv, rx, idl, line.lost[None, :]]
+        args_tail = (spec.packet_ms.summed_mask(), spec.packet_sm.summed_mask(), hold,
+                     meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, f_e,
+                     env_kind, env_par, env_prof, bounds, float(e.sim.force_bound),
+                     base, measured, 0 if ideal else 1, tab_m, tab_s, done, status, 1)
+        run_block = engine.run_block
+        rows = base[0].T  # what on_block sees: (steps, 8), row k = sample k
+        every = block_steps if on_block is not None else 0
+        hook_s = 0.0
+        k = 0
         t0 = time.perf_counter()
-        for k in ks:
-            x_m = qpos_at(iqm)
-            x_s = qpos_at(iqs)
-            v_m = qvel_at(idm)
-            v_s = qvel_at(ids)
-            f_h = force(k, x_m, v_m)
-            if ideal:
-                meas_m = (x_m, v_m, (v_m - vm_prev) * inv_dt, f_h)
-                meas_s = (x_s, v_s, (v_s - vs_prev) * inv_dt, f_e)
-                vm_prev = v_m
-                vs_prev = v_s
-            else:
-                meas_m = measure_m(k, x_m, v_m, f_h)
-                meas_s = measure_s(k, x_s, v_s, f_e)
-                pack_meas(view_meas, (k & mask) << 6, *meas_m, *meas_s)
-            if passthrough:
-                rx_s = meas_m
-                rx_m = meas_s
-            else:
-                rx_s = xfer_ms(k, emit_m(k, meas_m))
-                rx_m = xfer_sm(k, emit_s(k, meas_s))
-            tau_m = act_m(k, meas_m, rx_m)
-            tau_s = act_s(k, meas_s, rx_s)
-            ctrl[itm] = tau_m
-            ctrl[its] = tau_s
-            ctrl[ifh] = f_h
-            if f_ext is not None:
-                # Exogenous (and, for a spring, state-feedback) environment force, held over the sample.
-                f_env = f_ext[k] + k_env * (x_s - x_env) + b_env * v_s
-                qfrc_applied[ids] = -f_env
-            if nstep == 1:
-                mj_step(model, data)  # the 3-argument overload costs ~0.4 µs more per call
-            else:
-                mj_step(model, data, nstep)
-            f_e = sensor_at(ife) if f_ext is None else sensor_at(ife) + f_env
-            pack(view, (k & mask) << 6, x_m, x_s, v_m, v_s, f_h, f_e, tau_m, tau_s)  # row k of the chunk
-            # NaN fails every comparison, so this also catches non-finite values.
-            if not (lo_m < x_m < hi_m and lo_s < x_s < hi_s and -fbound < tau_m < fbound and -fbound < tau_s < fbound):
-                reason = f"diverged at t = {k * dt:.4f} s (sample {k}): " + _what_left(e, x_m, x_s, tau_m, tau_s)
+        while k < steps:
+            k1 = min(steps, (k // CHUNK + 1) * CHUNK)
+            if every:
+                k1 = min(k1, (k // every + 1) * every)
+            k_next = run_block(k, k1, *args_head, *line_args, *args_tail)
+            n_done = k_next if done[0] < 0 else int(done[0])
+            th = time.perf_counter()
+            if on_block is not None and (n_done % every == 0 or n_done == steps or done[0] >= 0):
+                on_block((n_done - 1) // every * every, n_done, rows)
+            if progress is not None:
+                progress.update(n_done)
+            hook_s += time.perf_counter() - th
+            k = k_next
+            if done[0] >= 0:
                 break
-        n = k + 1  # the row of sample k is recorded before the bound check
-        if flushed < n:  # the block cut short by a divergence
-            flush(flushed, n)
-            if on_block is not None:
-                on_block((n - 1) // block_steps * block_steps, n, rows)
-        loop_time = time.perf_counter() - t0 - flush_s
+        n = int(done[0]) if done[0] >= 0 else steps
+        loop_time = time.perf_counter() - t0
         if progress is not None:
             progress.update(n)
             progress.close()
-        if reason == "completed" and plant.bad_qacc():
+        reason = "completed"
+        if done[0] >= 0:
+            k = n - 1
+            r = base[0, :, k]
+            reason = f"diverged at t = {k * dt:.4f} s (sample {k}): " + _what_left(e, r[0], r[1], r[6], r[7])
+        elif plant.bad_qacc():
             reason = "diverged: MuJoCo reported a bad acceleration (mjWARN_BADQACC)"
 
         t1 = time.perf_counter()
@@ -304,39 +244,29 @@ class Simulation:
         # unwritten pages the OS never had to provide).
         signals: dict[str, np.ndarray] = {"t": np.arange(n) * dt}
         for j, name in enumerate(BASE_SIGNALS):
-            signals[name] = base.table[j, :n]
+            signals[name] = base[0, j, :n]
         if human.x_ref is not None:
             signals["x_ref"] = human.x_ref[:n]
-        if meas is not None:
+        if not ideal:
             for j, name in enumerate(MEASURED_SIGNALS):
-                signals[name] = meas.table[j, :n]
-        signals.update(coupling.signals(n))
-        signals.update(coupling.derived_signals(signals))
+                signals[name] = measured[0, j, :n]
+        for j, name in enumerate(spec.master.signals):
+            signals[name] = tab_m[0, j, :n]
+        for j, name in enumerate(spec.slave.signals):
+            signals[name] = tab_s[0, j, :n]
+        if spec.derive is not None:
+            signals.update(spec.derive(signals))
         for tag, line in (("ms", self.ch_ms), ("sm", self.ch_sm)):
-            for key, values in line.stats(n).items():
-                signals[f"channel_{tag}_{key}"] = values
+            if line.age is not None:
+                signals[f"channel_{tag}_age"] = line.age[:n]
         metrics = compute_metrics(e, signals, stop_reason=reason)
         stable = metrics["stable"]
-        metrics.update(coupling.metrics(signals))
+        if spec.metrics is not None:
+            metrics.update(spec.metrics(e, signals))
         metrics["steps"] = n
         metrics["us_per_step"] = loop_time / max(n, 1) * 1e6
-        timing = {"loop_s": loop_time, "collect_s": flush_s + time.perf_counter() - t1}
+        timing = {"loop_s": loop_time, "collect_s": time.perf_counter() - t1, "hook_s": hook_s}
         return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
-
-
-def _blocks(steps: int, chunk: int, every: int, end: Callable[[int, int], None]) -> Iterator[range]:
-    """The ranges of samples that cover ``range(steps)``, cut at every multiple of ``chunk`` and of ``every``
-    (0: none); ``end(k0, k1)`` runs when the next range is asked for, i.e. when the loop has finished
-    sample k1 - 1 and asks for sample k1 (and after the last range). A loop that breaks never gets it
-    for its last, partial range."""
-    k0 = 0
-    while k0 < steps:
-        k1 = min(steps, (k0 // chunk + 1) * chunk)
-        if every:
-            k1 = min(k1, (k0 // every + 1) * every)
-        yield range(k0, k1)
-        end(k0, k1)
-        k0 = k1
 
 
 def _position_bounds(e: Experiment) -> tuple[tuple[float, float], tuple[float, float]]:

@@ -1,0 +1,307 @@
+"""The compiled step loop: operator, sensors, coupling, channel and MuJoCo, for W worlds, in one kernel call.
+
+One call of :func:`run_block` advances samples ``k0 .. k1-1`` of every world; Python runs once per block
+(4096 samples), never per sample. Per sample k and world w (all forces held over [k, k+1),
+docs/algorithms.md §0)::
+
+    x, v        <- MjData qpos / qvel of the world's joints
+    f_h         <- operator(k, x_m, v_m)                              (OPERATOR law)
+    meas_m/s    <- sensor(k, x, v, f): noise, quantisation, estimator  (SENSOR law)
+    tx          <- coupling emit_m / emit_s                            (spec.EMIT)
+    rx          <- channel: the packets due at k (constant delay, or the precomputed network schedule)
+    tau_m/s     <- coupling act_m / act_s                              (spec.ACT)
+    ctrl        <- tau_m, tau_s, f_h; qfrc_applied <- -f_env for a force/spring environment
+    mj_step     (all worlds at once: they are bodies of one MuJoCo model), nstep times
+    f_e         <- the world's wall sensor (+ f_env); record row k; stop a world that left its bounds
+
+MuJoCo's ``mj_step`` is called from inside the kernel through its C address (:func:`mj_step_address`),
+so the loop never returns to Python between samples. The laws are passed as first-class functions of fixed
+signatures, so one compiled engine serves every architecture, operator and sensor, and the disk cache
+(:mod:`teleop_mj.core.jit`) keeps it between processes.
+"""
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+
+import mujoco
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+from teleop_mj.core.jit import F8, I8, njit
+from teleop_mj.core.signatures import ACT, EMIT, OPERATOR, SENSOR
+
+__all__ = ["run_block", "mj_step_address", "network_schedule", "CHANNEL_CONSTANT",
+           "CHANNEL_SCHEDULE", "INDEX_FIELDS", "BOUND_OK", "BOUND_POSITION_M", "BOUND_POSITION_S",
+           "BOUND_FORCE_M", "BOUND_FORCE_S"]
+
+#: Columns of the engine's (W, 8) int64 index table: MjData addresses of each world's quantities.
+INDEX_FIELDS = ("qpos_m", "qpos_s", "dof_m", "dof_s", "tau_m", "tau_s", "f_h", "f_e")
+#: Channel kinds: a constant delay (``delay`` samples), or a precomputed schedule (``ptr``/``src``).
+CHANNEL_CONSTANT, CHANNEL_SCHEDULE = 0, 1
+#: Why a world stopped (the engine's ``status`` codes; 0 while it runs or when it completed).
+BOUND_OK, BOUND_POSITION_M, BOUND_POSITION_S, BOUND_FORCE_M, BOUND_FORCE_S = 0, 1, 2, 3, 4
+
+
+def mj_step_address() -> int:
+    """The C address of ``mj_step(const mjModel*, mjData*)`` in the MuJoCo library the bindings load."""
+    here = os.path.dirname(mujoco.__file__)
+    libs = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
+                  + glob.glob(os.path.join(here, "mujoco.dll")))
+    if not libs:
+        raise RuntimeError(f"the MuJoCo shared library was not found beside {mujoco.__file__}")
+    return ctypes.cast(ctypes.CDLL(libs[0]).mj_step, ctypes.c_void_p).value
+
+
+@intrinsic
+def _call_mj_step(typingctx, fn, model, data):
+    """Call ``mj_step`` at address ``fn`` on the raw ``mjModel*`` / ``mjData*`` (all int64)."""
+    sig = types.void(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        ptr = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr])
+        callee = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(callee, [builder.inttoptr(args[1], ptr), builder.inttoptr(args[2], ptr)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit
+def _deliver(k, kind, delay, ptr, src, ring, last, have, tx, rx, idle, summed, lost, hold):
+    """One direction of the channel at sample k: store ``tx`` (sent at k), write into ``rx`` what is due.
+
+    ``ring`` (R, P) holds the packets of the last R samples at row seq % R. Constant delay d (R = d + 1):
+    the packet sent at k - d, ``idle`` before. Schedule: ``src[ptr[k]:ptr[k+1]]`` are the fresh packets
+    due at k (ascending seq; stale ones already removed); they merge field by field (``summed`` fields
+    add in seq order, the others take the newest); none: ``hold`` re-delivers ``last`` with its summed
+    fields zeroed (``have[0]`` once something arrived), else ``idle``.
+    """
+    R = ring.shape[0]
+    P = tx.shape[0]
+    if kind == CHANNEL_CONSTANT:
+        row = ring[k % R]
+        for j in range(P):
+            row[j] = tx[j]
+        if k >= delay:
+            old = ring[(k - delay) % R]
+            for j in range(P):
+                rx[j] = old[j]
+        else:
+            for j in range(P):
+                rx[j] = idle[j]
+        return
+    if not lost[k]:
+        row = ring[k % R]
+        for j in range(P):
+            row[j] = tx[j]
+    i0 = ptr[k]
+    i1 = ptr[k + 1]
+    if i1 > i0:
+        newest = ring[src[i1 - 1] % R]
+        for j in range(P):
+            if summed[j] != 0.0:
+                acc = 0.0
+                for i in range(i0, i1):
+                    acc += ring[src[i] % R, j]
+                last[j] = acc
+            else:
+                last[j] = newest[j]
+            rx[j] = last[j]
+        have[0] = 1
+    elif hold and have[0]:
+        for j in range(P):
+            if summed[j] != 0.0:
+                last[j] = 0.0
+            rx[j] = last[j]
+    else:
+        for j in range(P):
+            rx[j] = idle[j]
+
+
+F2 = types.float64[:, ::1]
+F3 = types.float64[:, :, ::1]
+I2 = types.int64[:, ::1]
+_EMIT_T = types.FunctionType(EMIT)
+_ACT_T = types.FunctionType(ACT)
+_OP_T = types.FunctionType(OPERATOR)
+_SEN_T = types.FunctionType(SENSOR)
+_U1 = types.uint8[::1]
+_U2 = types.uint8[:, ::1]
+
+_ENGINE_SIG = types.int64(
+    types.int64, types.int64,                               # k0, k1
+    types.int64, types.int64, types.int64, types.int64,     # mj_step address, mjModel*, mjData*, nstep
+    F8, F8, F8, F8, F8,                                     # qpos, qvel, ctrl, sensordata, qfrc_applied
+    I2,                                                     # index (W, 8)
+    _OP_T, F2, F2, F2,                                      # operator law, p, s, ref (W, steps|0)
+    _SEN_T, F2, F2, F3,                                     # master sensor law, p, s, noise (W, 2, steps|0)
+    _SEN_T, F2, F2, F3,                                     # slave sensor
+    _EMIT_T, _ACT_T, F2, F2, F2,                            # master: emit, act, p, s, sig scratch (W, n_sig)
+    _EMIT_T, _ACT_T, F2, F2, F2,                            # slave
+    I8, I8, I2, I2, F3, F2, I8, F2, F2, _U2,                # ms line: kind, delay, ptr, src, ring, last, have, rx, idle, lost
+    I8, I8, I2, I2, F3, F2, I8, F2, F2, _U2,                # sm line
+    F8, F8, types.int64,                                    # summed_ms, summed_sm, hold (0/1)
+    F2, F2, F2, F2,                                         # meas_m, meas_s (W, 4), tx_ms, tx_sm (W, P)
+    F2, F2,                                                 # tau_m, tau_s (W, d)
+    F8,                                                     # f_e (W,), the last wall reading
+    I8, F2, F2,                                             # env kind (W,), env (W, 3: k, b, x0), env profile (W, steps|0)
+    F2, types.float64,                                      # bounds (W, 4: lo_m, hi_m, lo_s, hi_s), force bound
+    F3, F3, types.int64,                                    # base table (W, 8, steps), measured (W, 8, steps|0), record measured
+    F3, F3,                                                 # master / slave signal tables (W, n_sig, steps)
+    I8, I8, types.int64,                                    # done (W,) samples recorded (-1 running), status (W,), stop on first
+)
+
+
+@njit(_ENGINE_SIG)
+def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sensordata, qfrc,
+              index, op_fn, op_p, op_s, op_ref,
+              sen_m, sen_mp, sen_ms, noise_m, sen_s, sen_sp, sen_ss, noise_s,
+              emit_m, act_m, p_m, s_m, sig_m, emit_s, act_s, p_s, s_s, sig_s,
+              kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, rx_s, idle_ms, lost_ms,
+              kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, rx_m, idle_sm, lost_sm,
+              summed_ms, summed_sm, hold,
+              meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, f_e,
+              env_kind, env, env_prof, bounds, force_bound,
+              base, measured, record_measured, tab_m, tab_s, done, status, stop_on_first):
+    """Advance samples k0 .. k1-1 of every running world; returns the next sample to run (k1, or the
+    sample after the one where a world stopped when ``stop_on_first``). See the module docstring."""
+    W = index.shape[0]
+    n_sig_m = sig_m.shape[1]
+    n_sig_s = sig_s.shape[1]
+    f_env = np.zeros(W)
+    for k in range(k0, k1):
+        for w in range(W):
+            if done[w] >= 0:
+                continue
+            ix = index[w]
+            x_m = qpos[ix[0]]
+            x_s = qpos[ix[1]]
+            v_m = qvel[ix[2]]
+            v_s = qvel[ix[3]]
+            f_h = op_fn(k, op_p[w], op_s[w], op_ref[w], x_m, v_m)
+            mm = meas_m[w]
+            ms = meas_s[w]
+            sen_m(k, sen_mp[w], sen_ms[w], noise_m[w, 0], noise_m[w, 1], x_m, v_m, f_h, mm)
+            sen_s(k, sen_sp[w], sen_ss[w], noise_s[w, 0], noise_s[w, 1], x_s, v_s, f_e[w], ms)
+            if record_measured:
+                for j in range(4):
+                    measured[w, j, k] = mm[j]
+                    measured[w, 4 + j, k] = ms[j]
+            emit_m(k, p_m[w], s_m[w], mm, tx_ms[w])
+            emit_s(k, p_s[w], s_s[w], ms, tx_sm[w])
+            _deliver(k, kind_ms[w], delay_ms[w], ptr_ms[w], src_ms[w], ring_ms[w], last_ms[w],
+                     have_ms[w:w + 1], tx_ms[w], rx_s[w], idle_ms[w], summed_ms, lost_ms[w], hold)
+            _deliver(k, kind_sm[w], delay_sm[w], ptr_sm[w], src_sm[w], ring_sm[w], last_sm[w],
+                     have_sm[w:w + 1], tx_sm[w], rx_m[w], idle_sm[w], summed_sm, lost_sm[w], hold)
+            act_m(k, p_m[w], s_m[w], mm, rx_m[w], tau_m[w], sig_m[w])
+            act_s(k, p_s[w], s_s[w], ms, rx_s[w], tau_s[w], sig_s[w])
+            ctrl[ix[4]] = tau_m[w, 0]
+            ctrl[ix[5]] = tau_s[w, 0]
+            ctrl[ix[6]] = f_h
+            if env_kind[w] != 0:
+                # exogenous (and, for a spring, state-feedback) environment force, held over the sample
+                f_env[w] = env_prof[w, k] + env[w, 0] * (x_s - env[w, 2]) + env[w, 1] * v_s
+                qfrc[ix[3]] = -f_env[w]
+            row = base[w]
+            row[0, k] = x_m
+            row[1, k] = x_s
+            row[2, k] = v_m
+            row[3, k] = v_s
+            row[4, k] = f_h
+            row[6, k] = tau_m[w, 0]
+            row[7, k] = tau_s[w, 0]
+            for j in range(n_sig_m):
+                tab_m[w, j, k] = sig_m[w, j]
+            for j in range(n_sig_s):
+                tab_s[w, j, k] = sig_s[w, j]
+        for _ in range(nstep):
+            _call_mj_step(step_fn, model_ptr, data_ptr)
+        stop = False
+        for w in range(W):
+            if done[w] >= 0:
+                continue
+            ix = index[w]
+            fe = sensordata[ix[7]]
+            if env_kind[w] != 0:
+                fe = fe + f_env[w]
+            f_e[w] = fe
+            base[w, 5, k] = fe
+            row = base[w]
+            b = bounds[w]
+            # NaN fails every comparison, so this also catches non-finite values.
+            if not (b[0] < row[0, k] < b[1]):
+                status[w] = BOUND_POSITION_M
+            elif not (b[2] < row[1, k] < b[3]):
+                status[w] = BOUND_POSITION_S
+            elif not (-force_bound < row[6, k] < force_bound):
+                status[w] = BOUND_FORCE_M
+            elif not (-force_bound < row[7, k] < force_bound):
+                status[w] = BOUND_FORCE_S
+            if status[w] != BOUND_OK:
+                done[w] = k + 1
+                stop = True
+        if stop and stop_on_first:
+            return k + 1
+    return k1
+
+
+@njit(types.void(I8, types.uint8[::1], I8, I8, F8))
+def _schedule(arrive, lost, ptr, src, age):
+    """Receiver semantics of a network line (see :func:`network_schedule`), sequential by nature."""
+    steps = arrive.shape[0]
+    order = np.argsort(arrive * steps + np.arange(steps), kind="mergesort")  # by arrival, then seq
+    last_seq = -1
+    i = 0  # position in order
+    n = 0  # entries written to src
+    for k in range(steps):
+        ptr[k] = n
+        while i < steps and (lost[order[i]] or arrive[order[i]] < k):
+            i += 1  # lost packets, and arrivals past the run (never due)
+        newest = -1
+        start = n
+        while i < steps and arrive[order[i]] == k:
+            seq = order[i]
+            if not lost[seq]:
+                if seq > last_seq:
+                    src[n] = seq
+                    n += 1
+                if seq > newest:
+                    newest = seq
+            i += 1
+        if n > start:
+            last_seq = newest
+            age[k] = k - newest
+        else:
+            age[k] = k - last_seq if last_seq >= 0 else -1.0
+    ptr[steps] = n
+
+
+def network_schedule(delays: np.ndarray, lost: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Which packets a network line delivers at each sample, from the per-packet delays and losses alone.
+
+    Receiver semantics at sample k: the packets whose arrival time is k are taken; those not newer than the
+    newest packet already delivered are dropped (late duplicates of old information); the rest, oldest
+    first, are the fresh packets of sample k. Packet contents play no part, so the schedule is computed
+    once, before the run.
+
+    Args:
+        delays: (steps,) int, the line's delay of the packet sent at k [samples] (>= 0).
+        lost: (steps,) bool.
+
+    Returns:
+        ptr (steps + 1,) int64 and src (n,) int64: the fresh packets of sample k are ``src[ptr[k]:ptr[k+1]]``
+        (send samples, ascending); age (steps,) float64: k minus the send sample of the packet in use at k
+        (-1 before any).
+    """
+    steps = len(delays)
+    arrive = np.arange(steps, dtype=np.int64) + np.asarray(delays, dtype=np.int64)
+    ptr = np.empty(steps + 1, dtype=np.int64)
+    src = np.empty(steps, dtype=np.int64)
+    age = np.empty(steps)
+    _schedule(arrive, np.ascontiguousarray(lost, dtype=np.uint8), ptr, src, age)
+    return ptr, src[:ptr[steps]].copy(), age
