@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from teleop_mj import estimation
-from teleop_mj import identification as idf
-from teleop_mj import logs
+from teleop_mj.estimation import estimators as estimation
+from teleop_mj.motor import identification as idf
+from teleop_mj.io import logs
 
 SEED_K, SEED_TAU = 15.226487, 1.212946
 LOGS = ("500Hz", "1kHz", "2kHz")

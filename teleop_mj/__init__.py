@@ -18,6 +18,12 @@ from teleop_mj.errors import ConfigError, DivergenceError, InputError
 
 __version__ = "0.1.0"
 
+#: Modules that register the architectures and their config models when imported. The config layer
+#: (:func:`teleop_mj.config.registry.config_model`) imports them on its first look-up, so loading a config
+#: sees every architecture without the config naming a higher layer; a plain tuple, so ``import teleop_mj``
+#: stays light.
+ARCHITECTURE_PROVIDERS = ("teleop_mj.architectures",)
+
 __all__ = [
     "Experiment",
     "Result",

@@ -34,12 +34,15 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from teleop_mj import architectures, channel, operator, resources
+from teleop_mj import architectures
+from teleop_mj.core import channel
+from teleop_mj.core import operator
+from teleop_mj.core import resources
 from teleop_mj.config import Experiment
-from teleop_mj.metrics import compute_metrics
-from teleop_mj.plant import Plant
-from teleop_mj.progress import Progress
-from teleop_mj.sensors import SideSensor
+from teleop_mj.core.metrics import compute_metrics
+from teleop_mj.core.plant import Plant
+from teleop_mj.core.progress import Progress
+from teleop_mj.core.sensors import SideSensor
 
 __all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK"]
 
@@ -81,12 +84,12 @@ class Result:
     Attributes:
         experiment: the resolved config.
         signals: name -> (n,) array; ``t`` [s], positions [m], velocities [m/s], forces [N], and extras.
-        metrics: name -> value (see :mod:`teleop_mj.metrics`).
+        metrics: name -> value (see :mod:`teleop_mj.core.metrics`).
         stable: True only when the run settled (``metrics["stability"] == "settled"``); False when it
             oscillates or diverged (left a device's workspace, ``sim.bound`` or ``sim.force_bound``: then
             ``signals`` stop at the sample that left).
         reason: why the run stopped ("completed" or what diverged); the class and its reason are
-            ``metrics["stability"]`` and ``metrics["stability_reason"]`` (:mod:`teleop_mj.metrics`).
+            ``metrics["stability"]`` and ``metrics["stability_reason"]`` (:mod:`teleop_mj.core.metrics`).
     """
 
     experiment: Experiment
@@ -98,7 +101,7 @@ class Result:
 
     @property
     def stability(self) -> str:
-        """``settled``, ``oscillating`` or ``diverged`` (:func:`teleop_mj.metrics.classify_stability`)."""
+        """``settled``, ``oscillating`` or ``diverged`` (:func:`teleop_mj.core.metrics.classify_stability`)."""
         return self.metrics["stability"]
 
 
@@ -145,7 +148,7 @@ class Simulation:
 
     def trace_bytes(self) -> int:
         """Bytes the run's returned arrays take when it completes: 8 per sample and signal
-        (:attr:`estimate`'s ``trace_bytes``, :mod:`teleop_mj.resources`)."""
+        (:attr:`estimate`'s ``trace_bytes``, :mod:`teleop_mj.core.resources`)."""
         return self.estimate.trace_bytes
 
     def run(self, *, on_block: Callable[[int, int, np.ndarray], None] | None = None, block_steps: int = 0,

@@ -34,9 +34,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 def experiment(**sections) -> config.Experiment:
     """The seed's base experiment with nested overrides, e.g. experiment(channel={"delay": 3})."""
-    data = config._resolve_extends(CONFIGS / "base" / "seed.yaml")
+    data = config.loading._resolve_extends(CONFIGS / "base" / "seed.yaml")
     data.setdefault("architecture", {"type": "four_channel"})
-    data = config._merge(data, sections)
+    data = config.loading._merge(data, sections)
     return config.load_dict(data, name="test")
 
 

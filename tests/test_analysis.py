@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teleop_mj import analysis as A
+from teleop_mj.analysis import hybrid as A
 from teleop_mj import config
 from teleop_mj.architectures.four_channel import FourChannelGains, Impedance, gains_of
 from teleop_mj.cli import main
-from teleop_mj.hybrid_identification import (
+from teleop_mj.analysis.hybrid_identification import (
     Excitation,
     estimate_hybrid,
     identification_experiments,

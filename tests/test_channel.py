@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from teleop_mj import config
-from teleop_mj.channel import DelayLine, NetworkLine, create, gilbert_elliott
+from teleop_mj.core.channel import DelayLine, NetworkLine, create, gilbert_elliott
 from teleop_mj.errors import ConfigError
 from teleop_mj.sim import simulate
 from conftest import experiment

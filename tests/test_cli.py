@@ -109,7 +109,7 @@ def test_diverged_run_is_a_result(tmp_path: Path):
 
 
 def test_failure_while_writing_leaves_no_partial_directory(tmp_path: Path, monkeypatch):
-    import teleop_mj.recording as recording
+    import teleop_mj.output.recording as recording
 
     def boom(*a, **k):
         raise RuntimeError("disk full")

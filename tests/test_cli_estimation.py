@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from teleop_mj import cli
-from teleop_mj import dc_motor as dm
-from teleop_mj.commands.estimate import ESTIMATOR_NAMES
+from teleop_mj.motor import dc_motor as dm
+from teleop_mj.cli.commands.estimate import ESTIMATOR_NAMES
 
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -130,7 +130,7 @@ def test_failed_write_leaves_previous_output_intact(main, motor_npz: Path, tmp_p
     out = tmp_path / "keep"
     out.mkdir()
     (out / "estimation.json").write_text("old")
-    from teleop_mj import motor_estimate  # where estimate() looks write_rrd up (the command only parses and prints)
+    from teleop_mj.apps import motor_estimate  # where estimate() looks write_rrd up (the command only parses and prints)
 
     def broken(*args, **kwargs):
         raise OSError("disk full")

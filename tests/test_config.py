@@ -416,7 +416,7 @@ def test_restating_the_type_in_a_child_edits_the_section(tmp_path: Path):
     assert config.load(tmp_path / "raw.yaml").sensors.slave.estimator.cutoff_hz is None
     fresh = config.load_dict({"architecture": "pp", "sensors": {"slave": {"estimator": {"type": "difference"}}}})
     assert fresh.sensors.slave.estimator.cutoff_hz is None
-    from teleop_mj.estimation import make_estimator
+    from teleop_mj.estimation.estimators import make_estimator
 
     est = make_estimator("difference", dt=0.001, cutoff_hz=fresh.sensors.slave.estimator.cutoff_hz)
     est.reset(0.0)

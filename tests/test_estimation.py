@@ -1,4 +1,4 @@
-"""Tests for teleop_mj.estimation (docs/algorithms.md §5.1): reference numbers, invariants, and the two forms agreeing."""
+"""Tests for teleop_mj.estimation.estimators (docs/algorithms.md §5.1): reference numbers, invariants, and the two forms agreeing."""
 from __future__ import annotations
 
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from teleop_mj import estimation as est
+from teleop_mj.estimation import estimators as est
 
 DT = 1e-3
 MODEL = est.ConstantAccelerationModel(dt=DT)

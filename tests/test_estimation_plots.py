@@ -9,8 +9,9 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from teleop_mj import dc_motor as dm  # noqa: E402
-from teleop_mj import estimation_plots, gallery  # noqa: E402
+from teleop_mj.motor import dc_motor as dm  # noqa: E402
+from teleop_mj.output import estimation_plots  # noqa: E402
+from teleop_mj.apps import gallery
 from teleop_mj.cli import main  # noqa: E402
 from test_plotting import assert_picture  # noqa: E402
 
@@ -70,8 +71,8 @@ def test_plot_options_are_checked(motor_npz: Path, tmp_path: Path, capsys) -> No
 
 
 def test_estimation_figure_legends_use_the_estimator_names(motor_npz: Path) -> None:
-    from teleop_mj import estimation
-    from teleop_mj.commands.estimate import compute_estimates
+    from teleop_mj.estimation import estimators as estimation
+    from teleop_mj.cli.commands.estimate import compute_estimates
 
     data = np.load(motor_npz)
     t, y = data["t"], data["position"]

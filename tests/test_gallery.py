@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from teleop_mj import gallery  # noqa: E402
+from teleop_mj.apps import gallery  # noqa: E402
 from teleop_mj.cli import main  # noqa: E402
 from conftest import CONFIGS, ROOT  # noqa: E402
 from test_plotting import assert_picture  # noqa: E402

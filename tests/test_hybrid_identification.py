@@ -16,7 +16,7 @@ import pytest
 
 from teleop_mj import config
 from teleop_mj.cli import main
-from teleop_mj.hybrid_identification import (
+from teleop_mj.analysis.hybrid_identification import (
     FALSE_ALARM,
     MAX_RESIDUAL,
     NOISE_BINS,

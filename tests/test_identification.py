@@ -1,4 +1,4 @@
-"""Tests for teleop_mj.identification and teleop_mj.dc_motor (docs/algorithms.md §5.2)."""
+"""Tests for teleop_mj.motor.identification and teleop_mj.motor.dc_motor (docs/algorithms.md §5.2)."""
 from __future__ import annotations
 
 import math
@@ -8,8 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from teleop_mj import dc_motor as dm
-from teleop_mj import identification as idf
+from teleop_mj.motor import dc_motor as dm
+from teleop_mj.motor import identification as idf
 from teleop_mj.errors import DivergenceError
 
 DT = 1e-3
@@ -308,7 +308,7 @@ def test_preprocessing_rejects_unknown_names_and_bad_numbers() -> None:
 
 @pytest.mark.skipif(not any(p.is_file() for p in SHARED_500HZ), reason="shared motor logs not on this machine")
 def test_seed_preset_reproduces_the_seed_on_the_500hz_master_log() -> None:
-    from teleop_mj import logs
+    from teleop_mj.io import logs
 
     path = next(p for p in SHARED_500HZ if p.is_file())
     sig = logs.select_signals(logs.read_table(path), time="TIME", position="M_POS", voltage="M_VOLT")

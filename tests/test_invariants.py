@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from conftest import experiment
-from teleop_mj import analysis as A
+from teleop_mj.analysis import hybrid as A
 from teleop_mj import config, simulate
 from teleop_mj.architectures.four_channel import FourChannelGains, Impedance
-from teleop_mj.metrics import compute_metrics
-from teleop_mj.operator import PidHuman
+from teleop_mj.core.metrics import compute_metrics
+from teleop_mj.core.operator import PidHuman
 
 # --------------------------------------------------------------------------------------------------------
 # Metrics on a hand-built trace
@@ -141,7 +141,7 @@ def test_write_rrd_round_trips_every_signal_exactly(tmp_path: Path) -> None:
     same sim_time stamps."""
     import rerun.chunk as rc
 
-    from teleop_mj import recording
+    from teleop_mj.output import recording
 
     rng = np.random.default_rng(5)
     n, dt = 257, 1e-3

@@ -1,11 +1,18 @@
-"""Layers (issue 14, first piece): library modules never reach up into the CLI.
+"""Layers (issue 14): the package is layered by folders and an import only points down.
 
-* No module of ``teleop_mj/`` other than ``cli.py``, ``__main__.py`` and ``commands/*`` imports
-  ``teleop_mj.cli`` or ``teleop_mj.commands`` (imports parsed with :mod:`ast`, those inside functions too),
-  and ``build_parser`` is called nowhere but in ``cli.py``.
+Layer order, lowest first (README, "Layout"): errors < config < estimation < core < analysis < motor < output
+< io < apps < cli. ``teleop_mj/sim.py`` and ``teleop_mj/architectures/`` (the loop and the couplings) are
+layer ``core``; ``teleop_mj/__init__.py`` is the lazy facade (it imports only ``errors`` when loaded).
+
+* Every ``import`` / ``from`` of the package (parsed with :mod:`ast`, those inside functions too, relative
+  ones resolved, string literals given to ``importlib.import_module``) names a module of its own layer or a
+  lower one.
+* The module-level imports have no cycle.
+* Only ``cli/`` imports :mod:`argparse` or calls ``build_parser``; output never imports the loop.
 * What the commands did themselves is in the library and gives the same outputs: the run directory
-  (:mod:`teleop_mj.run_dir`), the motor jobs of the gallery (:mod:`teleop_mj.motor_estimate`,
-  :mod:`teleop_mj.motor_identify`), the hybrid analysis's config checks (:func:`teleop_mj.analysis.check_experiment`).
+  (:mod:`teleop_mj.io.run_dir`), the motor jobs of the gallery (:mod:`teleop_mj.apps.motor_estimate`,
+  :mod:`teleop_mj.apps.motor_identify`), the hybrid analysis's config checks
+  (:func:`teleop_mj.analysis.hybrid.check_experiment`).
 """
 from __future__ import annotations
 
@@ -17,27 +24,49 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teleop_mj import analysis, config
-from teleop_mj import dc_motor as dm
+from teleop_mj import config
+from teleop_mj.analysis import hybrid as analysis
+from teleop_mj.motor import dc_motor as dm
 from teleop_mj.cli import build_parser, main
 from teleop_mj.errors import ConfigError
 from conftest import CONFIGS, ROOT
 
 PACKAGE = ROOT / "teleop_mj"
-UPPER = ("teleop_mj.cli", "teleop_mj.commands")
+
+#: The layers, lowest first: a module may import its own layer or a lower one.
+LAYERS = ("errors", "config", "estimation", "core", "analysis", "motor", "output", "io", "apps", "cli")
+#: Modules outside a layer folder, and their layer.
+LOOSE = {"teleop_mj.errors": "errors", "teleop_mj.sim": "core", "teleop_mj.architectures": "core",
+         "teleop_mj.__main__": "cli"}
+#: The top-level package: a lazy facade any module may import (it loads only ``errors``).
+FACADE = "teleop_mj"
 
 
-def _upper_imports(source: str, module: str) -> list[str]:
-    """The modules of :data:`UPPER` that ``source`` (module ``module``, dotted) imports, anywhere in it:
-    ``import``, ``from ... import`` (relative too, and ``from teleop_mj import cli``) and string literals given
-    to ``importlib.import_module`` / ``__import__``."""
-    package = module.rsplit(".", 1)[0]
-    found = []
+def layer_of(module: str) -> str | None:
+    """The layer of a dotted module name of the package (None for the facade and names outside it)."""
+    if module == FACADE or not module.startswith(FACADE + "."):
+        return None
+    for loose, layer in LOOSE.items():
+        if module == loose or module.startswith(loose + "."):
+            return layer
+    folder = module.split(".")[1]
+    if folder not in LAYERS:
+        raise AssertionError(f"{module}: not in a layer folder ({', '.join(LAYERS[1:])}) nor in LOOSE")
+    return folder
 
-    def upper(name: str) -> bool:
-        return any(name == u or name.startswith(u + ".") for u in UPPER)
 
-    for node in ast.walk(ast.parse(source)):
+def imported(source: str, module: str, *, top_level_only: bool = False) -> list[str]:
+    """Every dotted name ``source`` (module ``module``) imports: ``import``, ``from ... import`` (relative
+    too: ``from X import name`` gives X and X.name) and string literals given to ``importlib.import_module``
+    / ``__import__``. ``top_level_only``: only the imports run when the module is loaded (not those in
+    functions, classes' methods or ``if TYPE_CHECKING:`` blocks)."""
+    is_package = module.count(".") == 0 or (PACKAGE / Path(*module.split(".")[1:]) / "__init__.py").exists()
+    package = module if is_package else module.rsplit(".", 1)[0]
+    found: list[str] = []
+
+    def visit(node: ast.AST, nested: bool) -> None:
+        if top_level_only and nested:
+            return
         names: list[str] = []
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
@@ -53,8 +82,46 @@ def _upper_imports(source: str, module: str) -> list[str]:
             fname = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
             if fname in ("import_module", "__import__"):
                 names = [a.value for a in node.args[:1] if isinstance(a, ast.Constant) and isinstance(a.value, str)]
-        found += [n for n in names if upper(n)]
+        found.extend(names)
+        for child in ast.iter_child_nodes(node):
+            inner = nested or isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)) or (
+                isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test))
+            visit(child, inner)
+
+    visit(ast.parse(source), False)
     return found
+
+
+def _modules():
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(ROOT).with_suffix("")
+        yield path, ".".join(rel.parts).removesuffix(".__init__")
+
+
+MODULES = {module: path for path, module in _modules()}
+
+
+def resolve(name: str) -> str | None:
+    """The package module a dotted import name lands in (the longest prefix that is a module), or None."""
+    parts = name.split(".")
+    for n in range(len(parts), 0, -1):
+        if ".".join(parts[:n]) in MODULES:
+            return ".".join(parts[:n])
+    return None
+
+
+def violations(source: str, module: str) -> list[str]:
+    """``importer -> imported (layer)`` for each import of ``source`` that points to a higher layer."""
+    mine = LAYERS.index(layer_of(module))
+    bad = []
+    for name in imported(source, module):
+        target = resolve(name)
+        if target is None or target == module:
+            continue
+        layer = layer_of(target)
+        if layer is not None and LAYERS.index(layer) > mine:
+            bad.append(f"{target} ({layer})")
+    return sorted(set(bad))
 
 
 def _build_parser_calls(source: str) -> int:
@@ -68,51 +135,139 @@ def _build_parser_calls(source: str) -> int:
     return n
 
 
-def _modules():
-    for path in sorted(PACKAGE.rglob("*.py")):
-        rel = path.relative_to(ROOT).with_suffix("")
-        yield path, ".".join(rel.parts).removesuffix(".__init__")
-
-
 def test_the_checks_see_every_form_of_import_and_call():
     """The scanner itself: each form is caught (a scanner that finds nothing would pass anything)."""
-    mod = "teleop_mj.gallery"
-    assert _upper_imports("import teleop_mj.cli", mod) == ["teleop_mj.cli"]
-    assert _upper_imports("def f():\n    from teleop_mj import cli\n", mod) == ["teleop_mj.cli"]
-    assert _upper_imports("def f():\n    from teleop_mj.commands.run import write_outputs\n", mod)
-    assert _upper_imports("from .commands import estimate", mod)
-    assert _upper_imports("from ..commands import estimate", "teleop_mj.sweep.runner")
-    assert _upper_imports("import importlib\nimportlib.import_module('teleop_mj.commands.run')", mod)
-    assert not _upper_imports("from teleop_mj import config, plotting\nimport teleop_mj.cli_helpers", mod)
-    assert not _upper_imports("from . import run_dir", mod)
+    mod = "teleop_mj.core.channel"
+    assert violations("import teleop_mj.cli", mod) == ["teleop_mj.cli (cli)"]
+    assert violations("def f():\n    from teleop_mj import cli\n", mod) == ["teleop_mj.cli (cli)"]
+    assert violations("def f():\n    from teleop_mj.output.recording import write_rrd\n", mod) == [
+        "teleop_mj.output.recording (output)"]
+    assert "teleop_mj.analysis.hybrid (analysis)" in violations("from ..analysis import hybrid", mod)
+    assert violations("from . import plant, sensors\nfrom teleop_mj import config, sim, errors", mod) == []
+    assert violations("import importlib\nimportlib.import_module('teleop_mj.apps.gallery')", mod) == [
+        "teleop_mj.apps.gallery (apps)"]
+    assert violations("from teleop_mj.config import Experiment\nimport teleop_mj", "teleop_mj.config.loading") == []
+    assert violations("from teleop_mj.architectures import config_model", "teleop_mj.config.loading") == [
+        "teleop_mj.architectures (core)"]
+    assert violations("from teleop_mj.io.outputs import staged", "teleop_mj.output.scene") == [
+        "teleop_mj.io.outputs (io)"]
+    assert imported("def f():\n    import teleop_mj.sim\n", mod, top_level_only=True) == []
+    assert imported("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import teleop_mj.sim\n", mod,
+                    top_level_only=True) == ["typing", "typing.TYPE_CHECKING"]
+    assert imported("try:\n    import teleop_mj.sim\nexcept ImportError:\n    pass\n", mod,
+                    top_level_only=True) == ["teleop_mj.sim"]
+    assert layer_of("teleop_mj.architectures.tdpa") == "core" and layer_of("teleop_mj.apps.sweep.grid") == "apps"
     assert _build_parser_calls("from teleop_mj import cli\ndef f():\n    cli.build_parser().parse_args([])") == 1
     assert _build_parser_calls("build_parser('run')") == 1 and _build_parser_calls("x = build_parser") == 0
 
 
-def test_library_modules_never_import_the_cli_or_a_command():
-    allowed = {"teleop_mj.cli", "teleop_mj.__main__"}
-    seen, offenders = 0, {}
-    for path, module in _modules():
-        if module in allowed or module == "teleop_mj.commands" or module.startswith("teleop_mj.commands."):
+def test_every_module_is_in_a_layer():
+    assert len(MODULES) > 60, "the package was not found"
+    layers = {module: layer_of(module) for module in MODULES if module != FACADE}
+    assert set(layers.values()) == set(LAYERS), "a layer has no module (or the map is stale)"
+    assert {m for m, layer in layers.items() if layer == "cli"} >= {"teleop_mj.cli", "teleop_mj.cli.commands.run"}
+
+
+def test_imports_only_point_down_the_layers():
+    offenders = {module: bad for module, path in MODULES.items() if module != FACADE
+                 and (bad := violations(path.read_text(), module))}
+    assert not offenders, f"imports of a higher layer: {offenders}"
+
+
+def test_the_facade_loads_only_errors():
+    """``teleop_mj/__init__.py`` may name any layer lazily, but loads nothing but ``errors`` itself."""
+    names = {resolve(n) for n in imported(MODULES[FACADE].read_text(), FACADE, top_level_only=True)} - {None}
+    assert names == {"teleop_mj.errors"}
+
+
+def _module_graph() -> dict[str, set[str]]:
+    graph = {}
+    for module, path in MODULES.items():
+        targets = {resolve(n) for n in imported(path.read_text(), module, top_level_only=True)}
+        graph[module] = {t for t in targets if t is not None and t != module}
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    found = []
+
+    def strong(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                strong(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            strong(v)
+    return found
+
+
+def test_no_import_cycle_at_module_level():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]  # the finder finds
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+    graph = _module_graph()
+    assert "teleop_mj.core.plant" in graph["teleop_mj.sim"]  # the graph is not empty
+    assert not _cycles(graph)
+
+
+def test_only_the_cli_parses_arguments():
+    """No module outside ``cli/`` imports argparse or calls ``build_parser``."""
+    offenders = {}
+    for module, path in MODULES.items():
+        if layer_of(module) == "cli":
             continue
-        seen += 1
-        found = _upper_imports(path.read_text(), module)
-        if found:
-            offenders[module] = found
-    assert seen > 20, "the package was not found"
-    assert not offenders, f"library modules importing the CLI layer: {offenders}"
+        source = path.read_text()
+        if "argparse" in imported(source, module) or _build_parser_calls(source):
+            offenders[module] = "argparse/build_parser"
+    assert not offenders, offenders
+    assert _build_parser_calls(MODULES["teleop_mj.cli"].read_text()) >= 1  # the scan does see cli's own calls
 
 
-def test_build_parser_is_called_only_in_cli():
-    calls = {module: n for path, module in _modules() if module != "teleop_mj.cli"
-             and (n := _build_parser_calls(path.read_text()))}
-    assert not calls, f"build_parser called outside teleop_mj/cli.py: {calls}"
-    assert _build_parser_calls((PACKAGE / "cli.py").read_text()) >= 1  # the scan does see cli.py's own calls
+def test_output_never_imports_the_loop():
+    """The recorder and the figures take what they need from :mod:`teleop_mj.core.signals`, not the loop."""
+    for module, path in MODULES.items():
+        if layer_of(module) in ("output", "io"):
+            names = {resolve(n) for n in imported(path.read_text(), module)}
+            assert "teleop_mj.sim" not in names, module
+
+
+def test_the_config_sees_every_architecture_without_importing_one():
+    """config -> architectures is no import: the couplings register their models into the config's registry."""
+    from teleop_mj import architectures
+    from teleop_mj.config import registry
+
+    assert registry.models() == {name: e.config for name, e in architectures.registered().items()}
+    with pytest.raises(KeyError) as caught:
+        registry.config_model("nope")
+    assert caught.value.args[0] == f"unknown architecture 'nope' (one of: {', '.join(sorted(architectures.registered()))})"
+    with pytest.raises(ConfigError, match=r"^architecture.type: unknown architecture 'nope' \(one of: four_channel, "):
+        config.load_dict({"architecture": {"type": "nope"}})
 
 
 def test_run_writes_its_directory_through_the_library():
-    from teleop_mj import run_dir
-    from teleop_mj.commands import run
+    from teleop_mj.io import run_dir
+    from teleop_mj.cli.commands import run
 
     assert run.write_outputs is run_dir.write_outputs and run.RUN_FILES == run_dir.RUN_FILES
     assert run_dir.RUN_FILES == ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
@@ -124,8 +279,8 @@ def test_run_writes_its_directory_through_the_library():
 @pytest.mark.parametrize("command", ["estimate", "identify"])
 def test_gallery_motor_options_equal_the_parsed_command_line(command: str, simulated: bool, tmp_path: Path):
     """The options the gallery passes to the library are those ``teleop-mj`` parses from the arguments the
-    gallery's index shows (:func:`teleop_mj.gallery._motor_argv`), field by field."""
-    from teleop_mj import gallery
+    gallery's index shows (:func:`teleop_mj.apps.gallery._motor_argv`), field by field."""
+    from teleop_mj.apps import gallery
 
     source = gallery.MotorSource(path=tmp_path / "log.npz", position="M_POS", simulated=simulated, label="x")
     out = tmp_path / f"motor_{command}"
@@ -159,7 +314,8 @@ def _json_without_input(path: Path) -> dict:
 def test_library_motor_jobs_write_what_the_commands_write(motor_npz: Path, tmp_path: Path, capsys):
     """Two paths to the same files: ``teleop-mj estimate``/``identify`` and the library functions the
     gallery calls (same JSON, same CSV), the library printing nothing."""
-    from teleop_mj import motor_estimate, motor_identify
+    from teleop_mj.apps import motor_estimate
+    from teleop_mj.apps import motor_identify
 
     assert main(["estimate", str(motor_npz), "--out", str(tmp_path / "cli_est")]) == 0
     assert main(["identify", str(motor_npz), "--preset", "seed", "--gain", "0.54", "--out",
@@ -179,7 +335,8 @@ def test_library_motor_jobs_write_what_the_commands_write(motor_npz: Path, tmp_p
 
 
 def test_library_motor_job_checks_before_any_work(motor_npz: Path, tmp_path: Path):
-    from teleop_mj import motor_estimate, motor_identify
+    from teleop_mj.apps import motor_estimate
+    from teleop_mj.apps import motor_identify
 
     with pytest.raises(ConfigError, match=r"^--q must be a finite number > 0, got 0\.0$"):
         motor_estimate.estimate(motor_estimate.EstimateOptions(input=str(motor_npz), q=0.0, out=tmp_path / "e"))

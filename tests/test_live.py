@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from teleop_mj.cli import main
-from teleop_mj.recording import has_display, normalise_address
+from teleop_mj.output.recording import has_display, normalise_address
 from teleop_mj.sim import BASE_SIGNALS, Simulation
 from conftest import CONFIGS, experiment, rerun_cli
 
@@ -195,7 +195,7 @@ def test_a_run_streams_live_to_a_grpc_server(grpc_server, tmp_path: Path, capsys
 
 def test_blocks_reach_the_server_while_the_run_is_still_going(grpc_server):
     from teleop_mj import config
-    from teleop_mj.recording import LiveStream
+    from teleop_mj.output.recording import LiveStream
 
     port, saved, _ = grpc_server
     exp = config.load(FIG3, ["sim.duration=1", "recording.stream_block=0.1"])

@@ -1,4 +1,4 @@
-"""Tests for teleop_mj.logs: the three input formats and every bad-input case."""
+"""Tests for teleop_mj.io.logs: the three input formats and every bad-input case."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teleop_mj import logs
+from teleop_mj.io import logs
 from teleop_mj.errors import InputError
 
 MOTOR_LOGS = Path("/work/shared/data/motor_logs")

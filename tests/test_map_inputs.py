@@ -8,7 +8,7 @@ import pytest
 
 from teleop_mj import cli
 from teleop_mj.errors import InputError
-from teleop_mj.sweep.stability_map import map_data
+from teleop_mj.apps.sweep.stability_map import map_data
 
 HEADER = ("channel.delay,master.mass,stable,reason,stability,stability_reason,contact_force_rmse,position_rmse,max_penetration,"
           "contact_samples,steps,us_per_step,wall_s,error")

@@ -11,7 +11,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from teleop_mj import resources
+from teleop_mj.core import resources
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
 from teleop_mj.sim import CHUNK, Simulation, simulate
@@ -130,7 +130,7 @@ def test_a_trace_that_cannot_fit_is_refused_before_the_run(tmp_path, monkeypatch
 
 def test_a_recording_written_in_blocks_reads_back_whole(tmp_path, monkeypatch):
     """write_rrd sends a long trace in blocks (here of 1000 samples): every value, at its time, read back."""
-    from teleop_mj import recording
+    from teleop_mj.output import recording
     from test_cli import _scalars
 
     monkeypatch.setattr(recording, "SEND_BLOCK", 1000)
@@ -145,7 +145,7 @@ _RRD_RSS = """
 import resource, sys
 import numpy as np
 import rerun  # imported before the measure: the SDK alone takes ~100 MB
-from teleop_mj.recording import write_rrd
+from teleop_mj.output.recording import write_rrd
 n = int(sys.argv[2])
 signals = {"t": np.arange(n) * 1e-3}
 signals.update({name: np.random.default_rng(0).random(n) for name in

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from teleop_mj import architectures, config
-from teleop_mj.plant import MODELS_DIR, Plant, can_collide
+from teleop_mj.core.plant import MODELS_DIR, Plant, can_collide
 from teleop_mj.sim import Simulation
 from conftest import experiment
 
@@ -97,7 +97,7 @@ def test_contact_detection_off_leaves_every_trace_bit_identical(name):
     """Each architecture's registry example, in contact with the wall: every signal equal to the last bit."""
     entry = architectures.registered()[name]
     # The wall at 0.5 m: every architecture's slave reaches it within 3 s (the reference does at 0.53 s).
-    exp = experiment(**config._merge(entry.example, {"architecture": {"type": name}, "sim": {"duration": 3.0},
+    exp = experiment(**config.loading._merge(entry.example, {"architecture": {"type": name}, "sim": {"duration": 3.0},
                                                      "environment": {"position": 0.5}}))
     off = Simulation(exp)
     on = Simulation(exp)

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 import teleop_mj
-from teleop_mj import shipped
+from teleop_mj.config import shipped
 from teleop_mj.cli import COMMANDS, HELP, build_parser, main, summary_parser
 from teleop_mj.errors import ConfigError
 from conftest import CONFIGS, ROOT
@@ -39,7 +39,8 @@ def test_a_checkout_finds_its_own_models_and_configs():
     assert shipped.models_dir() == ROOT / "models"
     assert shipped.configs_dir() == CONFIGS
     assert shipped.shipped_configs() == sorted(CONFIGS.glob("*.yaml"))
-    from teleop_mj import dc_motor, plant
+    from teleop_mj.motor import dc_motor
+    from teleop_mj.core import plant
 
     assert plant.SCENE == ROOT / "models" / "teleop" / "scene.xml" and plant.SCENE.is_file()
     assert dc_motor.MODEL_PATH == ROOT / "models" / "dc_motor" / "dc_motor.xml" and dc_motor.MODEL_PATH.is_file()
@@ -288,7 +289,7 @@ def test_the_wheel_holds_the_code_models_and_configs(wheel):
 def test_the_installed_wheel_runs_from_another_folder(venv, tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
-    where = _in(venv, work, "python", "-c", "import teleop_mj, teleop_mj.shipped as r; "
+    where = _in(venv, work, "python", "-c", "import teleop_mj, teleop_mj.config.shipped as r; "
                 "print(teleop_mj.__file__); print(r.models_dir()); print(r.configs_dir())")
     assert where.returncode == 0, where.stderr
     site = str(venv)

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from teleop_mj.plant import Plant
+from teleop_mj.core.plant import Plant
 from conftest import experiment
 
 

@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from teleop_mj import plotting  # noqa: E402
+from teleop_mj.output import plotting  # noqa: E402
 from teleop_mj.cli import main  # noqa: E402
 from conftest import CONFIGS  # noqa: E402
 

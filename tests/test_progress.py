@@ -6,9 +6,9 @@ import re
 
 import pytest
 
-from teleop_mj import progress as progress_module
+from teleop_mj.core import progress as progress_module
 from teleop_mj.cli import main
-from teleop_mj.progress import Progress
+from teleop_mj.core.progress import Progress
 from teleop_mj.sim import CHUNK, Simulation
 from conftest import CONFIGS, experiment
 

@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from teleop_mj.commands.regress import REGRESSION_FILE, compare, measure, shipped_configs
+from teleop_mj.cli.commands.regress import REGRESSION_FILE, compare, measure, shipped_configs
 
 STORED = json.loads(REGRESSION_FILE.read_text())
 

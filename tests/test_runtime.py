@@ -8,11 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from teleop_mj import channel, config, resources
+from teleop_mj import config
+from teleop_mj.core import channel
+from teleop_mj.core import resources
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
 from teleop_mj.sim import Simulation
-from teleop_mj.sweep import parse_grid
+from teleop_mj.apps.sweep import parse_grid
 from conftest import CONFIGS, ROOT
 
 FIG3 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
@@ -239,7 +241,7 @@ def test_validate_prints_the_estimate(capsys):
 
 
 def test_grid_size_limit_is_checked_before_expanding():
-    data = config._resolve_extends(PP)
+    data = config.loading._resolve_extends(PP)
     assert len(parse_grid(["environment.stiffness=100:200:10"], data=data, max_points=10)[0].values) == 10
     with pytest.raises(ConfigError, match="11 points, over the limit --max-points = 10"):
         parse_grid(["environment.stiffness=100:200:11"], data=data, max_points=10)
@@ -385,7 +387,7 @@ def test_disk_filling_while_writing_is_one_line_and_leaves_nothing(small_fs: Pat
     import os
 
     driver = tmp_path / "driver.py"
-    driver.write_text("import sys\nimport teleop_mj.commands.run as run_cmd\n"
+    driver.write_text("import sys\nimport teleop_mj.cli.commands.run as run_cmd\n"
                       "run_cmd.check_free_space = lambda *a, **k: None  # as if the disk filled after the check\n"
                       "from teleop_mj.cli import main\nsys.exit(main(sys.argv[1:]))\n")
     args = ["run", str(FIG3), "--set", "sim.duration=5" if rrd else "sim.duration=20", "--out", str(small_fs / "x")]
@@ -431,7 +433,7 @@ def test_enospc_keeps_an_existing_directory_as_it_was(tmp_path: Path, monkeypatc
 
 
 def test_compare_refuses_an_unknown_metric_before_the_runs(monkeypatch, capsys):
-    from teleop_mj.commands import compare
+    from teleop_mj.cli.commands import compare
 
     calls = []
     real = compare.known_metrics
@@ -461,7 +463,7 @@ def test_the_probe_reports_the_metric_names_of_the_full_run():
     """Which metrics a run reports does not depend on its length (the probe's premise), for every
     architecture of the registry."""
     from teleop_mj import architectures
-    from teleop_mj.commands.compare import known_metrics
+    from teleop_mj.cli.commands.compare import known_metrics
     from teleop_mj.sim import simulate
 
     for name in architectures.registered():
@@ -561,7 +563,7 @@ def test_sigterm_while_writing_removes_the_staging_folder(tmp_path: Path):
 def test_staging_folders_of_dead_processes_are_removed_by_the_next_run(tmp_path: Path):
     import os
 
-    from teleop_mj import outputs
+    from teleop_mj.io import outputs
 
     dead = subprocess.Popen(["true"])
     dead.wait()
@@ -584,7 +586,7 @@ def test_staging_folders_of_dead_processes_are_removed_by_the_next_run(tmp_path:
 def test_a_second_run_or_sweep_into_a_locked_out_is_refused(tmp_path: Path):
     import os
 
-    from teleop_mj import outputs
+    from teleop_mj.io import outputs
 
     out = tmp_path / "out"
     with outputs.claimed(out):

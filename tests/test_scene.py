@@ -6,9 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teleop_mj import config, scene
+from teleop_mj import config
+from teleop_mj.output import scene
 from teleop_mj.cli import main
-from teleop_mj.plant import build_model
+from teleop_mj.core.plant import build_model
 from conftest import CONFIGS, experiment, rrd_verify
 
 FIG3 = CONFIGS / "fig03_four_channel_contact_sine.yaml"

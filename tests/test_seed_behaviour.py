@@ -1,4 +1,4 @@
-"""The delayed architectures tuned as the seed describes them (issue 12.7; teleop_mj.seed_behaviour).
+"""The delayed architectures tuned as the seed describes them (issue 12.7; teleop_mj.analysis.seed_behaviour).
 
 The tuned configs must give the seed's stated behaviour ("minimal delay" tracking, the wall rendered as by
 the undelayed four-channel of figure 3, f_h ~ f_e at the operator) with their passivity guarantees
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from teleop_mj import config
-from teleop_mj.seed_behaviour import SEED_PAIRS, behaviour, contact_figures, measure_pair, table, tracking_lag
+from teleop_mj.analysis.seed_behaviour import SEED_PAIRS, behaviour, contact_figures, measure_pair, table, tracking_lag
 from teleop_mj.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,8 +89,8 @@ def test_tuned_configs_keep_their_guarantees_and_only_change_gains(path: Path) -
 
 def test_table_lists_shipped_and_tuned(monkeypatch) -> None:
     """The README table comes from table(): one row per config pair, shipped then tuned, in README units."""
-    from teleop_mj import seed_behaviour
-    from teleop_mj.seed_behaviour import Behaviour
+    from teleop_mj.analysis import seed_behaviour
+    from teleop_mj.analysis.seed_behaviour import Behaviour
 
     seen = []
 

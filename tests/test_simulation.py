@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from teleop_mj import architectures
-from teleop_mj.channel import DelayLine
+from teleop_mj.core.channel import DelayLine
 from teleop_mj.sim import BASE_SIGNALS, simulate
 from conftest import experiment
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from teleop_mj import config
-from teleop_mj.analysis import PlantDiscretization, contact_loop_poles
+from teleop_mj.analysis.hybrid import PlantDiscretization, contact_loop_poles
 from teleop_mj.errors import ConfigError
-from teleop_mj.metrics import DECAY_RATIO, MOTION_FLOOR, PEAK_FRACTION, classify_stability
+from teleop_mj.core.metrics import DECAY_RATIO, MOTION_FLOOR, PEAK_FRACTION, classify_stability
 from teleop_mj.sim import simulate
 from conftest import CONFIGS, experiment
 
@@ -239,7 +239,7 @@ def test_a_bad_workspace_is_a_config_error(value, message):
 
 
 def _three_class_sweep(out):
-    from teleop_mj.sweep import run_sweep
+    from teleop_mj.apps.sweep import run_sweep
 
     # PF pushed into a wall at 5 cm, 9 or 10 samples of delay: 200 N/m settles, 800 N/m bounces (the
     # boundary is ~406 N/m at 10 samples), 1e5 N/m drives the actuators past the 300 N force bound.
@@ -256,7 +256,7 @@ def test_sweep_table_and_map_carry_the_three_classes(tmp_path):
     import matplotlib.image
 
     from teleop_mj.cli import main
-    from teleop_mj.sweep.stability_map import DIVERGED_COLOUR, OSCILLATING_COLOUR, map_data
+    from teleop_mj.apps.sweep.stability_map import DIVERGED_COLOUR, OSCILLATING_COLOUR, map_data
 
     out = tmp_path / "s"
     summary = _three_class_sweep(out)
@@ -285,7 +285,7 @@ def test_sweep_table_and_map_carry_the_three_classes(tmp_path):
 def test_a_table_from_before_the_classes_is_refused(tmp_path, capsys):
     from teleop_mj.cli import main
     from teleop_mj.errors import ConfigError
-    from teleop_mj.sweep.table import OUTCOME_COLUMNS
+    from teleop_mj.apps.sweep.table import OUTCOME_COLUMNS
 
     out = tmp_path / "s"
     _three_class_sweep(out)

@@ -16,8 +16,8 @@ from teleop_mj import config
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
 from teleop_mj.sim import simulate
-from teleop_mj.sweep import TIMING_COLUMNS, parse_grid, run_sweep
-from teleop_mj.sweep.stability_map import map_data
+from teleop_mj.apps.sweep import TIMING_COLUMNS, parse_grid, run_sweep
+from teleop_mj.apps.sweep.stability_map import map_data
 from conftest import CONFIGS, ROOT
 
 PP = CONFIGS / "pp_contact_sine.yaml"
@@ -39,7 +39,7 @@ def _deterministic(path: Path) -> str:
 
 
 def _base() -> dict:
-    return config._resolve_extends(PP)
+    return config.loading._resolve_extends(PP)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -272,7 +272,7 @@ def test_a_key_of_a_swept_section_type_is_typed_by_the_swept_types():
     the same grid sweeps: it is accepted (and typed float), and the PID points fail one by one; a key no
     swept type has is refused up front."""
     fig03 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
-    base = config._resolve_extends(fig03)
+    base = config.loading._resolve_extends(fig03)
     axes = parse_grid(["operator.type=pid,force", "operator.profile.value=0:2:3"], data=base)
     assert axes[1].values == (0.0, 1.0, 2.0)  # floats: the schema's type, although START, STOP are ints
     with pytest.raises(ConfigError, match="unknown key 'operator.profil'"):
@@ -287,7 +287,7 @@ def test_an_architecture_key_of_one_swept_type_is_accepted_and_fails_only_its_po
     one naming the key, the four-channel points run with the swept gamma; a key no swept type has is still
     refused up front."""
     fig03 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
-    base = config._resolve_extends(fig03)
+    base = config.loading._resolve_extends(fig03)
     axes = parse_grid(["architecture.type=pp,four_channel", "architecture.gamma=0:1:3"], data=base)
     assert axes[1].values == (0.0, 0.5, 1.0)  # floats: four_channel's type
     with pytest.raises(ConfigError, match="unknown key 'architecture.gama'"):

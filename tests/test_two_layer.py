@@ -29,9 +29,9 @@ from teleop_mj.architectures.two_layer import (
     strict_saturation,
     tlc_damping,
 )
-from teleop_mj.channel import DelayLine
+from teleop_mj.core.channel import DelayLine
 from teleop_mj.errors import ConfigError
-from teleop_mj.recording import panel_of
+from teleop_mj.output.recording import panel_of
 from teleop_mj.sim import Simulation, simulate
 from conftest import CONFIGS, experiment
 
@@ -405,7 +405,7 @@ def test_combine_sums_the_energy_of_packets_arriving_together():
         sim.coupling = cls(sim.coupling.layer, exp.architecture, dt=exp.sim.dt)
         common = dict(latency=1, steps=sim.steps, policy=sim.coupling.loss_policy, held=sim.coupling.held,
                       combine=sim.coupling.combine)
-        from teleop_mj import channel as ch
+        from teleop_mj.core import channel as ch
         rng = np.random.default_rng(1)
         d_ms, d_sm = exp.channel.delays
         sim.ch_ms = ch.create(exp.channel, direction="ms", delay=d_ms, idle=IDLE_PACKET, rng=rng, **common)
@@ -512,13 +512,13 @@ def test_inlined_loop_is_bit_identical_to_the_pure_laws(name, saturation, lossy)
 
 
 def test_config_needs_a_delay_and_rejects_bad_values():
-    base = config._resolve_extends(CONFIGS / "base" / "seed.yaml")
+    base = config.loading._resolve_extends(CONFIGS / "base" / "seed.yaml")
     for bad, key in [({"architecture": {"type": "two_layer_pf"}, "channel": {"delay": 0}}, "channel.delay"),
                      ({"architecture": {"type": "two_layer_pp", "beta": 1.5}}, "architecture.beta"),
                      ({"architecture": {"type": "two_layer_pf", "h_m0": -1.0}}, "architecture.h_m0"),
                      ({"architecture": {"type": "two_layer_pf", "saturation": "soft"}}, "architecture.saturation"),
                      ({"architecture": {"type": "two_layer_pp", "force_gain": 1.0}}, "architecture.force_gain")]:
-        data = config._merge(base, {"channel": {"delay": 10}, **bad})
+        data = config.loading._merge(base, {"channel": {"delay": 10}, **bad})
         with pytest.raises(ConfigError) as info:
             config.load_dict(data)
         assert str(info.value).startswith(key), str(info.value)

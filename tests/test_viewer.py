@@ -22,7 +22,7 @@ import pytest
 
 from teleop_mj import config
 from teleop_mj.cli import main
-from teleop_mj.recording import APPLICATION_ID, TIMELINE
+from teleop_mj.output.recording import APPLICATION_ID, TIMELINE
 from conftest import CONFIGS, rerun_cli
 from test_live import grpc_server  # noqa: F401 - the fixture: a headless gRPC server that saves what it gets
 
@@ -130,9 +130,9 @@ def test_estimate_shares_the_application_id_and_the_timeline(tmp_path: Path):
 
 
 def test_a_sweep_point_recording_names_its_point(tmp_path: Path):
-    from teleop_mj.sweep.point import evaluate, recording_name
+    from teleop_mj.apps.sweep.point import evaluate, recording_name
 
-    base = config.apply_overrides(config._resolve_extends(FIG3), config.parse_overrides(["sim.duration=0.2"]))
+    base = config.apply_overrides(config.loading._resolve_extends(FIG3), config.parse_overrides(["sim.duration=0.2"]))
     point = (("channel.delay", 3),)
     res = evaluate(base, point, name="sweep_fig03", rrd_dir=str(tmp_path))
     assert res["error"] == ""

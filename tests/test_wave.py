@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from teleop_mj import config
+from teleop_mj.errors import ConfigError
 from teleop_mj.architectures import wave
-from teleop_mj.recording import blueprint, panel_of
+from teleop_mj.output.recording import blueprint, panel_of
 from teleop_mj.sim import simulate
 from conftest import CONFIGS, experiment
 
@@ -114,7 +115,7 @@ def test_issue_case_sampled_energy_says_absorbed_while_the_held_forces_deliver()
     run here unchecked). The run diverges at 0.058 s; E_channel (sampled power) stays >= 0 and ends at
     ~+24 400 J while the exact held-force work shows the coupling delivered ~19 240 J to the master."""
     base = config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml")
-    with pytest.raises(config.ConfigError):
+    with pytest.raises(ConfigError):
         config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", ["architecture.b=1100"])
     r = simulate(_unchecked(base, b=1100.0))
     s, m = r.signals, r.metrics
@@ -145,7 +146,7 @@ def test_master_loop_bound_is_where_the_held_damping_destabilises_the_master(int
     assert 0.97 < rate[0.99] < 0.99 and 1.01 < rate[1.01] < 1.03
     ok = _unchecked(exp, b=0.99 * bound)
     config.load_dict(ok.model_dump(mode="json"))  # accepted
-    with pytest.raises(config.ConfigError, match=r"^architecture\.b: b = "):
+    with pytest.raises(ConfigError, match=r"^architecture\.b: b = "):
         config.load_dict(_unchecked(exp, b=1.01 * bound).model_dump(mode="json"))
 
 
@@ -157,12 +158,12 @@ def test_master_loop_check_counts_every_held_damping():
                          (["architecture.b=490", "architecture.impedance_matching=both"],
                           "architecture.b: 2 b (b_m = b, impedance_matching: both) + operator.kd"),
                          (["operator.kd=990"], "architecture.b: b + operator.kd = 1015")]:
-        with pytest.raises(config.ConfigError) as info:
+        with pytest.raises(ConfigError) as info:
             config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", extra)
         assert str(info.value).startswith(start), str(info.value)
     # A lighter or faster-sampled master moves the bound: 2 M/dt + D.
     assert config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", ["architecture.b=1100", "master.mass=0.6"])
-    with pytest.raises(config.ConfigError):
+    with pytest.raises(ConfigError):
         config.load(CONFIGS / "fig15_scattering_pf_contact_sine.yaml", ["architecture.b=500", "master.mass=0.2"])
     # PP: the master PD in series with the wave termination holds at most B_m on v_m, whatever b.
     assert config.load(CONFIGS / "fig20_scattering_pp_contact_sine.yaml", ["architecture.b=5000"])
@@ -367,9 +368,9 @@ def test_matched_pp_master_absorbs_waves():
 
 
 def test_matching_owns_its_gains():
-    with pytest.raises(config.ConfigError, match="architecture.b_s"):
+    with pytest.raises(ConfigError, match="architecture.b_s"):
         experiment(architecture={"type": "scattering_pf", "impedance_matching": "slave", "b_s": 30.0})
-    with pytest.raises(config.ConfigError, match="channel.delay"):
+    with pytest.raises(ConfigError, match="channel.delay"):
         experiment(architecture={"type": "scattering_pp"}, channel={"delay": 0})
 
 

@@ -11,5 +11,12 @@ from teleop_mj.architectures import four_channel  # noqa: E402,F401
 from teleop_mj.architectures import wave  # noqa: E402,F401
 from teleop_mj.architectures import two_layer  # noqa: E402,F401
 from teleop_mj.architectures import tdpa  # noqa: E402,F401
+from teleop_mj.config.registry import register_model  # noqa: E402
+
+# The config sits below this package and never imports it: it validates ``architecture`` with the models
+# registered here (teleop_mj.config.registry).
+for _entry in registered().values():
+    register_model(_entry.name, _entry.config)
+del _entry
 
 __all__ = ["Coupling", "Entry", "config_model", "create", "register", "registered"]

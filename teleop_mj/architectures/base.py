@@ -1,7 +1,7 @@
 """The one interface every coupling implements, and its registry.
 
 A coupling is the pair of controllers (master side, slave side) that talk only through packets carried by
-the channel (:mod:`teleop_mj.channel`). At sample k the simulator, for each side, forms the measurement
+the channel (:mod:`teleop_mj.core.channel`). At sample k the simulator, for each side, forms the measurement
 tuple ``meas = (x, v, a, f)`` (position [m], velocity [m/s], acceleration [m/s^2], measured force [N]:
 ``f_h`` at the master, ``f_e`` at the slave) and then calls, in this order::
 
@@ -19,7 +19,7 @@ channel with ``delay - latency`` samples, so the end-to-end delay is still exact
 (docs/algorithms.md §0: a value sent at k is used at k + N). Such couplings need ``channel.delay >= 1``
 (``min_delay`` on their config).
 
-Over a lossy or jittery channel (:mod:`teleop_mj.channel`) a sample may see no new packet: the channel
+Over a lossy or jittery channel (:mod:`teleop_mj.core.channel`) a sample may see no new packet: the channel
 then applies ``loss_policy`` (hold the last packet, as ``held`` re-delivers it, or deliver ``idle``), and
 several packets arriving together are merged by ``combine``.
 

@@ -92,7 +92,7 @@ from pydantic import Field
 
 from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
 from teleop_mj.architectures.four_channel import FourChannel, PFConfig, PPConfig, gains_of
-from teleop_mj.metrics import rms_ratio
+from teleop_mj.core.metrics import rms_ratio
 from teleop_mj.config import Strict
 
 __all__ = [

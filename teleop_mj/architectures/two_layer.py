@@ -66,7 +66,7 @@ import numpy as np
 from pydantic import Field
 
 from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
-from teleop_mj.metrics import rms_ratio
+from teleop_mj.core.metrics import rms_ratio
 from teleop_mj.config import NonNegative, Positive, Strict
 
 __all__ = [

@@ -143,7 +143,7 @@ def reflection(z: float, b: float) -> float:
 def filter_coefficient(cutoff_hz: float | None, dt: float) -> float:
     """Pole a = exp(-2 pi f_c Ts) of the first-order wave filter (0: no filter, w_f = w exactly).
 
-    The same pole as :func:`teleop_mj.estimation.lowpass_coefficient`, written out here because importing
+    The same pole as :func:`teleop_mj.estimation.estimators.lowpass_coefficient`, written out here because importing
     the estimation module (scipy, filterpy) would add ~1 s to every start-up."""
     return 0.0 if cutoff_hz is None else math.exp(-2.0 * math.pi * cutoff_hz * dt)
 

@@ -1,0 +1,125 @@
+"""``teleop-mj run CONFIG [--set KEY=VALUE ...] [--out DIR]``.
+
+Writes ``recording.rrd``, ``trace.npz``, ``metrics.json`` and ``config.yaml`` (resolved) into DIR
+(default ``runs/<config name>/``), all or nothing. A diverged run is a result: exit 0, ``stable`` false.
+Before simulating: the config, its memory estimate (``sim.max_memory_mb``), DIR (writable, not a file,
+not empty text) and the free space for the estimated outputs are checked, and DIR is locked for the run
+(a second run into it is refused): :mod:`teleop_mj.io.outputs`.
+A run whose loop takes longer than :data:`~teleop_mj.core.progress.RUN_PROGRESS_AFTER` seconds reports its
+progress on stderr (:mod:`teleop_mj.core.progress`: a bar on a terminal, a line every 10 % otherwise), unless
+``--quiet``.
+The files are written by :func:`teleop_mj.io.run_dir.write_outputs` (re-exported here).
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from teleop_mj import config
+from teleop_mj.io.outputs import check_free_space, check_out_dir, claimed, default_out
+from teleop_mj.cli.arguments import out_dir_arg
+from teleop_mj.io.run_dir import RUN_FILES, write_outputs  # noqa: F401  (re-exported: the names run has always had)
+
+__all__ = ["register", "run_experiment", "write_outputs"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run one experiment and write its recording, trace and metrics")
+    p.add_argument("config", help="experiment YAML file, or the name of a shipped config (e.g. "
+                   "fig03_four_channel_contact_sine)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key (repeatable), e.g. --set channel.delay=400")
+    p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config name>/)")
+    p.add_argument("--no-rrd", action="store_true", help="skip the Rerun recording")
+    p.add_argument("--connect", default=None, metavar="ADDRESS",
+                   help="stream the run live to a running Rerun viewer (gRPC address, HOST:PORT or PORT)")
+    p.add_argument("--spawn", action="store_true", help="start a Rerun viewer and stream the run live to it "
+                   "(needs a display)")
+    p.add_argument("--plot", action="store_true",
+                   help="also draw the run's PNG figures into the output directory (needs matplotlib)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success (no progress either)")
+    p.set_defaults(func=_main)
+
+
+def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, rrd: bool = True,
+                   connect: str | None = None, spawn: bool = False, after=None, progress: bool = False):
+    """Load, check, simulate (streaming live to ``connect``/a spawned viewer if asked) and write one
+    experiment; ``after(out)`` runs while DIR is still locked (``--plot``). ``progress``: report the loop's
+    progress on stderr once it has run for :data:`~teleop_mj.core.progress.RUN_PROGRESS_AFTER` seconds.
+
+    Raises:
+        ConfigError: a bad config, a run over ``sim.max_memory_mb`` or the available memory, or an unusable
+            ``out`` (before any work).
+        OutputError: ``out`` is in use by another run, or its disk is too full for the estimated outputs.
+    """
+    from teleop_mj.core.progress import RUN_PROGRESS_AFTER, Progress
+    from teleop_mj.sim import Simulation
+
+    exp = config.load(path, overrides)
+    out = out if out is not None else default_out(exp.name)
+    check_out_dir(out)
+    address = connect or exp.recording.connect
+    sim = Simulation(exp)  # refuses a run over sim.max_memory_mb or the available memory before allocating
+    check_free_space(out, sim.estimate.output_bytes(rrd=rrd and exp.recording.rerun))
+    with claimed(out):
+        live = None
+        if address or spawn:
+            from teleop_mj.output.recording import LiveStream
+
+            live = LiveStream(address, experiment=exp, x_ref=sim.operator.x_ref, extra=sim.coupling.signal_names,
+                              spawn=spawn)
+        bar = (Progress(sim.steps, desc=f"run {exp.name}", unit="samples", after=RUN_PROGRESS_AFTER)
+               if progress else None)
+        try:
+            if live is None:
+                result = sim.run(progress=bar)
+            else:
+                result = sim.run(on_block=live, block_steps=live.block_steps, progress=bar)
+        except BaseException:
+            if live is not None:
+                live.close()
+            if bar is not None:
+                bar.close()  # end the bar's line before the error message
+            raise
+        timing = write_outputs(out, result, rrd=rrd, live=live)
+        if after is not None:
+            after(out)
+    return result, out, timing
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return str(v).lower() if isinstance(v, bool) else "n/a"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _main(args: argparse.Namespace) -> int:
+    if args.plot:  # fail before the run, not after it
+        from teleop_mj.output import plotting
+
+        plotting.require("--plot")
+    paths = []
+    result, out, timing = run_experiment(args.config, args.overrides, args.out, rrd=not args.no_rrd,
+                                         connect=args.connect, spawn=args.spawn, progress=not args.quiet,
+                                         after=(lambda d: paths.extend(plotting.plot_run(d))) if args.plot else None)
+    if not args.quiet:
+        m = result.metrics
+        arch = result.experiment.architecture.type
+        print(f"{result.experiment.name}: {arch}, {m['steps']} steps, {result.reason}")
+        shown = ("contact_force_rmse", "position_rmse", "max_penetration", "contact_samples", "stable",
+                 "stability", "stability_reason", "us_per_step")
+        for key in shown:
+            print(f"  {key:<20} {_fmt(m.get(key))}")
+        extra = [k for k in m if k not in shown + ("steps",)]
+        for key in extra:
+            print(f"  {key:<20} {_fmt(m[key])}")
+        print(f"  wrote {out}/ (loop {result.timing['loop_s']:.3f} s, recording {timing.get('rrd_s', 0):.3f} s)")
+        if "live_s" in timing:
+            print(f"  streamed live to {args.connect or result.experiment.recording.connect or 'the spawned viewer'}"
+                  f" (final send {timing['live_s']:.3f} s)")
+    if args.plot:
+        if not args.quiet:
+            print(f"  figures: {', '.join(p.name for p in paths)}")
+    return 0

@@ -1,0 +1,411 @@
+"""Experiment configuration models: strict, frozen, validated at construction.
+
+Each section of an experiment YAML file (``configs/*.yaml``) is a model below; unknown keys, wrong types and
+non-physical values are refused when the model is built, and :mod:`teleop_mj.config.loading` turns that into
+a :class:`~teleop_mj.errors.ConfigError` with a one-line message that names the key path, e.g.
+``master.mass: must be > 0 (got -1)``.
+
+The key names are part of the public contract (docs: ``docs/contract.md``). Architectures bring their own
+config models through :mod:`teleop_mj.config.registry` (filled when :mod:`teleop_mj.architectures` is
+imported), so ``architecture`` is validated by the model that its ``type`` names.
+"""
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+
+__all__ = [
+    "DEFAULT_WORKSPACE",
+    "Strict",
+    "SimConfig",
+    "DeviceConfig",
+    "MasterConfig",
+    "SlaveConfig",
+    "EnvironmentConfig",
+    "Profile",
+    "PidOperator",
+    "ForceOperator",
+    "ChannelConfig",
+    "JitterConfig",
+    "BurstLossConfig",
+    "EstimatorConfig",
+    "SideSensors",
+    "SensorsConfig",
+    "RecordingConfig",
+    "Experiment",
+    "Positive",
+    "NonNegative",
+]
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class Strict(BaseModel):
+    """Base of every config model: frozen, no unknown keys, no silent type coercion (int -> float only)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, validate_default=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _finite(cls, data: Any) -> Any:
+        # NaN/inf pass pydantic's gt/ge checks; a config must never carry them.
+        if isinstance(data, dict):
+            for key, value in data.items():
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ValueError(f"{key}: must be finite (got {value})")
+        return data
+
+
+class SimConfig(Strict):
+    """Time base and run control.
+
+    Attributes:
+        dt: control and physics sample time [s]; every force is held over one sample (ZOH).
+        duration: simulated time [s]; the run has ``round(duration / dt)`` steps.
+        seed: seed of the run's ``np.random.Generator`` (sensor noise, channel, excitation).
+        substeps: MuJoCo steps per control sample (physics step = dt / substeps).
+        integrator: MuJoCo integrator.
+        bound: numerical safety bound on |x_m|, |x_s| [m]; the divergence bound on positions is the device's
+            ``workspace`` (``master.workspace``, ``slave.workspace``), intersected with (-bound, bound).
+            Beyond it (or non-finite) the run stops, ``stable`` false, ``stability`` ``diverged``.
+        force_bound: divergence bound on the actuator forces |tau_m|, |tau_s| [N] (the operator and wall
+            forces follow from the positions, which ``bound`` covers).
+        max_memory_mb: the most memory a run may need [MB], estimated from the config before anything is
+            allocated (:mod:`teleop_mj.config.shipped`); a config over it is refused with one line.
+    """
+
+    dt: Positive = 0.001
+    duration: Positive = 10.0
+    seed: Annotated[int, Field(ge=0)] = 0
+    substeps: Annotated[int, Field(ge=1)] = 1
+    integrator: Literal["euler", "implicitfast", "implicit", "rk4"] = "implicitfast"
+    bound: Positive = 10.0
+    force_bound: Positive = 1.0e5
+    max_memory_mb: Positive = 2048.0
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+
+#: Default travel of either device's slide joint [m] (``master.workspace``, ``slave.workspace``): room for
+#: the seed's 1 m sine with overshoot (the largest excursion of a shipped run that settles is 1.9 m, the
+#: drifting wave-variable master of fig23_scattering_pf_delay400).
+DEFAULT_WORKSPACE = (-2.5, 2.5)
+
+
+class DeviceConfig(Strict):
+    """A 1-DoF prismatic device: M dv/dt + D v = force.
+
+    Attributes:
+        mass: [kg].
+        damping: [N s/m].
+        workspace: ``[min, max]`` travel of the joint [m], containing the start position 0. Leaving it is
+            divergence: the run stops there and ``stability`` is ``diverged``. It is a bound, not an end
+            stop: the joint stays free, so the dynamics inside are unchanged.
+    """
+
+    mass: Positive
+    damping: NonNegative
+    workspace: tuple[float, float] = DEFAULT_WORKSPACE
+
+    @field_validator("workspace", mode="before")
+    @classmethod
+    def _pair(cls, value: Any) -> Any:
+        return tuple(value) if isinstance(value, list) else value
+
+    @field_validator("workspace")
+    @classmethod
+    def _range(cls, value: tuple[float, float]) -> tuple[float, float]:
+        lo, hi = value
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ValueError(f"must be finite (got [{lo}, {hi}])")
+        if not lo < 0.0 < hi:
+            raise ValueError(f"must contain the start position 0 m, as [min < 0, max > 0] (got [{lo}, {hi}])")
+        return value
+
+
+class MasterConfig(DeviceConfig):
+    """The master (haptic device); seed values 0.5 kg, 5 N s/m."""
+
+    mass: Positive = 0.5
+    damping: NonNegative = 5.0
+
+
+class SlaveConfig(DeviceConfig):
+    """The slave (remote robot); seed values 2 kg, 10 N s/m."""
+
+    mass: Positive = 2.0
+    damping: NonNegative = 10.0
+
+
+class EnvironmentConfig(Strict):
+    """The remote environment.
+
+    ``wall``: a unilateral spring-damper at ``position`` [m] (slave coordinates), stiffness Ke [N/m] and
+    damping Be [N s/m], produced by MuJoCo as a joint-limit constraint on the slave; it pushes only (the
+    constraint force is >= 0), never pulls. ``none``: free motion.
+    ``force``: no wall; an exogenous environment force f_e(t) = ``profile``(t) [N] (the force the slave
+    applies to the environment, so the environment pushes the slave with -f_e), held over each sample and
+    read by the slave's force sensor like the wall force. Used to excite the environment port (hybrid
+    identification, docs/algorithms.md §1.5).
+    ``spring``: no wall; a bilateral linear spring-damper about ``position`` (it pushes and pulls), plus the
+    optional exogenous ``profile``: f_e(k) = Ke (x_s(k) - position) + Be v_s(k) + profile(t_k) [N], computed
+    from the sampled state and held over the sample (a passive environment termination for the hybrid
+    identification, docs/algorithms.md §1.5(a)). ``profile`` is only valid with ``type: force`` or
+    ``spring``.
+    """
+
+    type: Literal["wall", "none", "force", "spring"] = "wall"
+    position: float = 0.8
+    stiffness: Positive = 200.0
+    damping: NonNegative = 10.0
+    profile: "Profile | None" = None
+
+    @model_validator(mode="after")
+    def _profile_only_for_force(self) -> "EnvironmentConfig":
+        if self.profile is not None and self.type not in ("force", "spring"):
+            raise ValueError(f"profile: only with environment.type force or spring (got type {self.type})")
+        return self
+
+
+class Profile(Strict):
+    """A scalar time profile p(t), used for references [m] and open-loop forces [N].
+
+    constant: ``value``. step: ``offset`` before ``start`` [s], ``offset + amplitude`` after.
+    sine: ``offset + amplitude sin(2 pi frequency (t - start))`` for t >= start (``offset`` before).
+    chirp: linear chirp from ``frequency`` to ``frequency_end`` [Hz] over the run, amplitude ``amplitude``.
+    ramp: ``offset + amplitude * clip((t - start) / rise, 0, 1)``.
+    multisine: sum of ``len(harmonics)`` cosines of amplitude ``amplitude`` at ``harmonics[i] / period``
+    [Hz] with Schroeder phases (periodic excitation for identification).
+    """
+
+    type: Literal["constant", "step", "sine", "chirp", "ramp", "multisine"] = "constant"
+    value: float = 0.0
+    amplitude: float = 1.0
+    frequency: NonNegative = 0.1
+    frequency_end: NonNegative = 10.0
+    offset: float = 0.0
+    start: NonNegative = 0.0
+    rise: Positive = 1.0
+    period: Positive = 4.0
+    harmonics: tuple[Annotated[int, Field(ge=1)], ...] = (1,)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _shorthand(cls, data: Any) -> Any:
+        # ``reference: sine`` is shorthand for ``reference: {type: sine}``.
+        return {"type": data} if isinstance(data, str) else data
+
+    @field_validator("harmonics", mode="before")
+    @classmethod
+    def _listify(cls, value: Any) -> Any:
+        return tuple(value) if isinstance(value, list) else value
+
+
+EnvironmentConfig.model_rebuild()  # resolve the forward reference to Profile
+
+
+class PidOperator(Strict):
+    """The seed's human-intention controller: a PID on ``x_ref - x_m`` producing the operator force.
+
+    f_h = kp (x_ref - x_m) + ki * integral(x_ref - x_m) dt - kd v_m   [N]
+    (derivative on the measured velocity, so a step reference gives no derivative kick).
+    """
+
+    type: Literal["pid"]
+    reference: Profile = Profile(type="sine", amplitude=1.0, frequency=0.1)
+    kp: NonNegative = 400.0
+    ki: NonNegative = 100.0
+    kd: NonNegative = 40.0
+
+
+class ForceOperator(Strict):
+    """An open-loop operator: f_h(t) = profile(t) [N], whatever the master does."""
+
+    type: Literal["force"]
+    profile: Profile = Profile(type="constant", value=0.0)
+
+
+class JitterConfig(Strict):
+    """Time-varying delay, added to ``channel.delay`` per packet.
+
+    none: constant delay. uniform: an extra delay drawn uniformly from {0, ..., max} samples per packet.
+    trace: the total delay of each packet [samples] read from ``file`` (one integer per line, ``#``
+    comments allowed; the last value holds if the run is longer), replacing ``channel.delay``.
+    """
+
+    type: Literal["none", "uniform", "trace"] = "none"
+    max: Annotated[int, Field(ge=0)] = 0
+    file: str | None = None
+
+    @model_validator(mode="after")
+    def _needs(self) -> "JitterConfig":
+        if self.type == "trace" and not self.file:
+            raise ValueError("file: a delay trace file is required with type: trace")
+        if self.type == "uniform" and self.max == 0:
+            raise ValueError("max: must be >= 1 sample with type: uniform")
+        return self
+
+
+class BurstLossConfig(Strict):
+    """Gilbert–Elliott bursty loss: a two-state Markov chain per direction.
+
+    p_enter: P(good -> bad) per packet; p_exit: P(bad -> good); loss_good / loss_bad: loss probability in
+    each state. Mean loss = (p_enter loss_bad + p_exit loss_good) / (p_enter + p_exit).
+    """
+
+    p_enter: Annotated[float, Field(ge=0, le=1)] = 0.01
+    p_exit: Annotated[float, Field(gt=0, le=1)] = 0.2
+    loss_good: Annotated[float, Field(ge=0, le=1)] = 0.0
+    loss_bad: Annotated[float, Field(ge=0, le=1)] = 1.0
+
+    @property
+    def mean_loss(self) -> float:
+        return (self.p_enter * self.loss_bad + self.p_exit * self.loss_good) / (self.p_enter + self.p_exit)
+
+
+class ChannelConfig(Strict):
+    """The communication channel between master and slave, applied to every packet of every coupling.
+
+    Attributes:
+        delay: constant delay [samples] master -> slave, and slave -> master unless ``delay_back`` is set.
+        delay_back: constant delay [samples] slave -> master.
+        jitter: time-varying delay (see :class:`JitterConfig`).
+        reorder: with jitter, whether a packet may overtake an earlier one (false: FIFO, a packet waits
+            for the one before it).
+        loss: independent loss probability per packet.
+        burst: Gilbert–Elliott bursty loss instead of ``loss``.
+        on_loss: what the receiver uses when no new packet arrived: ``hold`` the last one (as the
+            coupling re-delivers it: energy packets are never duplicated), ``zero`` (the idle packet),
+            or ``default``: the coupling's safe choice.
+    """
+
+    delay: Annotated[int, Field(ge=0)] = 0
+    delay_back: Annotated[int, Field(ge=0)] | None = None
+    jitter: JitterConfig = JitterConfig()
+    reorder: bool = False
+    loss: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    burst: BurstLossConfig | None = None
+    on_loss: Literal["default", "hold", "zero"] = "default"
+
+    @model_validator(mode="after")
+    def _exclusive(self) -> "ChannelConfig":
+        if self.burst is not None and self.loss:
+            raise ValueError("burst: give either loss (independent) or burst (Gilbert-Elliott), not both")
+        return self
+
+    @property
+    def ideal(self) -> bool:
+        """Constant delay, no loss: the channel is a pure delay line."""
+        return self.jitter.type == "none" and not self.loss and self.burst is None
+
+    @property
+    def delays(self) -> tuple[int, int]:
+        """(master -> slave, slave -> master) constant delays [samples]."""
+        return self.delay, self.delay if self.delay_back is None else self.delay_back
+
+
+class EstimatorConfig(Strict):
+    """How one side turns its measured position into velocity and acceleration.
+
+    ideal: MuJoCo's joint velocity; acceleration by backward difference of it.
+    difference: backward differences of the measured position (optional first-order LPF, ``cutoff_hz``).
+    kf, kf_ss, kp, kp_ss: the seed's constant-acceleration Kalman filter / predictor, time-varying or steady
+    state (``q``, ``r``, ``p0``; see :mod:`teleop_mj.estimation.estimators`).
+    """
+
+    type: Literal["ideal", "difference", "kf", "kf_ss", "kp", "kp_ss"] = "ideal"
+    cutoff_hz: Annotated[float, Field(gt=0)] | None = None
+    q: Positive = 1000.0
+    r: Positive = 1.0
+    p0: Positive = 0.1
+
+    @model_validator(mode="after")
+    def _cutoff_only_for_difference(self) -> "EstimatorConfig":
+        if self.cutoff_hz is not None and self.type != "difference":
+            raise ValueError(f"cutoff_hz: only with type: difference (got type: {self.type})")
+        return self
+
+
+class SideSensors(Strict):
+    """Measurement model of one side.
+
+    position_resolution: encoder quantum [m] (0: none). position_noise: std of Gaussian position noise [m].
+    force_noise: std of Gaussian noise on the measured force (f_h at the master, f_e at the slave) [N].
+    """
+
+    position_resolution: NonNegative = 0.0
+    position_noise: NonNegative = 0.0
+    force_noise: NonNegative = 0.0
+    estimator: EstimatorConfig = EstimatorConfig()
+
+    @property
+    def ideal(self) -> bool:
+        return (
+            self.position_resolution == 0.0
+            and self.position_noise == 0.0
+            and self.force_noise == 0.0
+            and self.estimator.type == "ideal"
+        )
+
+
+class SensorsConfig(Strict):
+    master: SideSensors = SideSensors()
+    slave: SideSensors = SideSensors()
+
+
+class RecordingConfig(Strict):
+    """Rerun output. rerun: write ``recording.rrd``. connect: stream live to a viewer at this gRPC address.
+
+    scene_rate: display rate of the 3D scene [Hz] (0: no 3D scene). stream_block: simulated time sent per
+    block when streaming live [s].
+    """
+
+    rerun: bool = True
+    connect: str | None = None
+    scene_rate: NonNegative = 50.0
+    stream_block: Positive = 0.5
+
+
+class Experiment(Strict):
+    """A whole experiment. ``architecture`` is validated by the registered model of its ``type``."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")] = "experiment"  # names runs/<name>/
+    description: str = ""
+    sim: SimConfig = SimConfig()
+    master: MasterConfig = MasterConfig()
+    slave: SlaveConfig = SlaveConfig()
+    environment: EnvironmentConfig = EnvironmentConfig()
+    operator: Annotated[Union[PidOperator, ForceOperator], Field(discriminator="type")] = PidOperator(type="pid")
+    channel: ChannelConfig = ChannelConfig()
+    sensors: SensorsConfig = SensorsConfig()
+    architecture: Any
+    recording: RecordingConfig = RecordingConfig()
+
+    @field_validator("architecture", mode="before")
+    @classmethod
+    def _architecture(cls, value: Any) -> Any:
+        if not isinstance(value, BaseModel):
+            raise ValueError("must be validated by its registered model (use config.load_dict)")
+        return value
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> "Experiment":
+        arch = self.architecture
+        min_delay = getattr(arch, "min_delay", 0)
+        for key, value in zip(("channel.delay", "channel.delay_back"), self.channel.delays):
+            if value < min_delay and self.channel.jitter.type != "trace":  # a trace is checked when read
+                raise ValueError(
+                    f"{key}: {arch.type} needs a delay of at least {min_delay} sample(s) (got {value})"
+                )
+        if self.sim.steps < 2:
+            raise ValueError(f"sim.duration: shorter than two samples of sim.dt (got {self.sim.duration})")
+        check = getattr(arch, "check_experiment", None)  # an architecture's own checks across sections
+        if check is not None:
+            check(self)
+        return self

@@ -1,0 +1,63 @@
+"""The run directory, written in one place: ``recording.rrd``, ``trace.npz``, ``metrics.json`` and
+``config.yaml`` (resolved) of one simulated experiment (docs/contract.md).
+
+Used by ``teleop-mj run`` (:mod:`teleop_mj.cli.commands.run`), the gallery's ``--runs`` directories
+(:mod:`teleop_mj.apps.gallery`) and ``teleop-mj bench``, so every run directory has the same files and JSON.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from teleop_mj import config
+from teleop_mj.io.outputs import staged
+
+__all__ = ["RUN_FILES", "write_outputs"]
+
+#: What ``run`` writes (docs/contract.md).
+RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
+
+
+def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None,
+                  live=None) -> dict[str, float]:
+    """Write the run's files into ``out_dir`` atomically; returns write timings [s].
+
+    Args:
+        connect: send the whole recording to this viewer address at the end (when not streamed live).
+        live: the :class:`~teleop_mj.output.recording.LiveStream` the run was streamed to; it is sent the rest
+            of the recording (the signals the loop did not hold, config, metrics) and closed.
+    """
+    exp = result.experiment
+    timing = {}
+    try:
+        with staged(out_dir, replaces=RUN_FILES) as tmp:
+            t0 = time.perf_counter()
+            np.savez(tmp / "trace.npz", **result.signals)
+            metrics = dict(result.metrics)
+            metrics["reason"] = result.reason
+            (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+            yaml_text = config.to_yaml(exp)
+            (tmp / "config.yaml").write_text(yaml_text)
+            timing["files_s"] = time.perf_counter() - t0
+            if rrd and exp.recording.rerun:
+                from teleop_mj.output import scene
+                from teleop_mj.output.recording import experiment_properties, write_rrd
+
+                t0 = time.perf_counter()
+                rate = exp.recording.scene_rate
+                write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
+                          name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
+                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0,
+                          properties=experiment_properties(exp))
+                timing["rrd_s"] = time.perf_counter() - t0
+        if live is not None:
+            t0 = time.perf_counter()
+            live.finish(result.signals, config_yaml=yaml_text, metrics=metrics)
+            timing["live_s"] = time.perf_counter() - t0
+    finally:
+        if live is not None:
+            live.close()
+    return timing
