@@ -22,7 +22,7 @@ __version__ = "0.1.0"
 #: (:func:`teleop_mj.config.registry.config_model`) imports them on its first look-up, so loading a config
 #: sees every architecture without the config naming a higher layer; a plain tuple, so ``import teleop_mj``
 #: stays light.
-ARCHITECTURE_PROVIDERS = ("teleop_mj.architectures",)
+ARCHITECTURE_PROVIDERS = ("teleop_mj.architectures", "teleop_mj.core.couplings")
 
 __all__ = [
     "Experiment",

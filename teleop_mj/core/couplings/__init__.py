@@ -14,26 +14,29 @@ _REGISTRY: dict[str, CouplingSpec] = {}
 
 
 def register(spec: CouplingSpec) -> CouplingSpec:
-    """Add ``spec`` to the registry (once per name)."""
+    """Add ``spec`` to the registry (once per name), and its config model to the config's registry (the
+    config layer sits below and never imports this package: :mod:`teleop_mj.config.registry`)."""
+    from teleop_mj.config.registry import register_model
+
     if spec.name in _REGISTRY:
         raise ValueError(f"architecture {spec.name!r} registered twice")
     _REGISTRY[spec.name] = spec
+    register_model(spec.name, spec.config)
     return spec
 
 
 def registered() -> dict[str, CouplingSpec]:
-    _load()
+    """Every registered architecture, by name."""
     return dict(_REGISTRY)
 
 
 def spec_of(name: str) -> CouplingSpec:
-    _load()
+    """The spec of ``architecture.type`` ``name``; KeyError naming the registered ones if there is none."""
     try:
         return _REGISTRY[name]
     except KeyError:
         raise KeyError(f"unknown architecture {name!r} (one of: {', '.join(sorted(_REGISTRY))})") from None
 
 
-def _load() -> None:
-    # The families register themselves on import.
-    from teleop_mj.core.couplings import four_channel  # noqa: F401
+# Registration by import, one line per family module (each calls register for its architectures).
+from teleop_mj.core.couplings import four_channel  # noqa: E402,F401
