@@ -13,9 +13,9 @@ panel              signals                                                      
 ``transparency``   each ``X_tl`` next to ``X`` (two-layer: ``tau_m_tl``/``tau_m``)  N
 =================  ===========================================================  ============
 
-Panels are chosen from the signal names only, so architectures added later are picked up without
-changes here. Legends use the trace's signal names, which are the names used in ``trace.npz`` and in
-the Rerun recording. The Agg backend is selected before pyplot is imported: no display is needed.
+Panels and master/slave colours come from the signal table (:mod:`teleop_mj.core.signals`), so an
+architecture added later is picked up once its signals have their rows there. Legends use the trace's
+signal names, which are the names used in ``trace.npz`` and in the Rerun recording. The Agg backend is selected before pyplot is imported: no display is needed.
 matplotlib is the optional ``plot`` extra (``pip install 'teleop-mj[plot]'``).
 """
 from __future__ import annotations
@@ -29,6 +29,7 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
+from teleop_mj.core.signals import panel_of, side_of
 from teleop_mj.errors import InputError
 
 __all__ = [
@@ -105,12 +106,12 @@ def _series(signals: Mapping[str, np.ndarray]) -> list[str]:
 
 
 def _side(name: str) -> dict:
-    """Master signals blue, slave signals orange (f_h is the master's force, f_e the slave's)."""
-    tokens = name.split("_")
+    """Master signals blue, slave signals orange (the side of the signal table, :mod:`teleop_mj.core.signals`)."""
+    side = side_of(name)
     # The master's line is drawn wider, so that it stays visible under a slave that tracks it exactly.
-    if tokens[:2] == ["f", "h"] or "m" in tokens[1:]:
+    if side == "m":
         return {"color": _COLOURS["m"], "linewidth": 2.2}
-    if tokens[:2] == ["f", "e"] or "s" in tokens[1:]:
+    if side == "s":
         return {"color": _COLOURS["s"], "linewidth": 1.1}
     return {}
 
@@ -131,8 +132,8 @@ def panels_for(signals: Mapping[str, np.ndarray]) -> dict[str, list[tuple[str, d
     vel += [(s, {**_side(s), **_FAINT}) for s in ("v_m_est", "v_s_est") if s in have]
     frc = [(s, _side(s)) for s in ("f_h", "f_e") if s in have]
     frc += [(s, {**_side(s), **_FAINT}) for s in ("f_h_meas", "f_e_meas") if s in have]
-    waves = [(s, {}) for s in names if s.startswith("wave_")]
-    energy = [(s, _side(s) or {"color": "tab:green"}) for s in names if s.startswith(("E_", "H_"))]
+    waves = [(s, {}) for s in names if panel_of(s) == "waves"]
+    energy = [(s, _side(s) or {"color": "tab:green"}) for s in names if panel_of(s) == "energy"]
     transparency: list[tuple[str, dict]] = []
     for s in names:
         if s.endswith("_tl") and s[:-3] in have:

@@ -6,7 +6,8 @@ resolved config and the metrics are stored as static text documents, and a bluep
 seed's plots (positions with the reference, velocities, forces, actuator forces, and, where the
 architecture has them, waves and energies) is stored in the file.
 
-Entity paths: ``plots/<panel>/<signal>``; the panel of a signal follows its name (:func:`panel_of`).
+Entity paths: ``plots/<panel>/<signal>``; the panel of a signal is its row in
+the signal table (:mod:`teleop_mj.core.signals`, :func:`panel_of`).
 
 Every recording the project writes (``run``, its live stream, ``estimate``, ``bench``, ``sweep --rrd``,
 ``gallery --runs``) has the application id :data:`APPLICATION_ID` and its times on the one timeline
@@ -43,6 +44,7 @@ from typing import Iterable
 import numpy as np
 
 from teleop_mj.errors import InputError
+from teleop_mj.core.signals import BASE_SIGNALS, panel_of  # noqa: F401  (panel_of: the recorder's panels)
 from teleop_mj.output.scene import FORCES as _FORCES
 
 __all__ = ["APPLICATION_ID", "TIMELINE", "PANELS", "FORCE_SCALE", "panel_of", "entity_of", "write_rrd",
@@ -58,7 +60,7 @@ TIMELINE = "sim_time"
 #: Length of the force arrows in the 3D scene per newton [m/N] (30 N -> 0.15 m).
 FORCE_SCALE = 0.005
 
-#: Panel id -> title, in display order.
+#: Panel id -> title, in display order (the panels of :data:`teleop_mj.core.signals.PANELS`).
 PANELS = {
     "position": "Positions [m]",
     "velocity": "Velocities [m/s]",
@@ -131,25 +133,6 @@ def send_properties(rec, *, name: str, command: str, config: dict | None = None,
         scalars = _scalars(metrics)
         if scalars:
             rec.send_property("metrics", rr.AnyValues(**scalars))
-
-
-def panel_of(name: str) -> str:
-    """The blueprint panel of a signal, from its name."""
-    if name.startswith("x_"):
-        return "position"
-    if name.startswith("v_"):
-        return "velocity"
-    if name.startswith("a_"):
-        return "acceleration"
-    if name.startswith("tau"):
-        return "actuator"
-    if name.startswith("f_"):
-        return "force"
-    if name.startswith("wave_"):
-        return "waves"
-    if name.startswith(("E_", "H_", "energy")):
-        return "energy"
-    return "other"
 
 
 def entity_of(name: str) -> str:
@@ -456,7 +439,6 @@ class LiveStream:
         import rerun as rr
 
         from teleop_mj.output.scene import from_experiment
-        from teleop_mj.sim import BASE_SIGNALS
 
         if spawn and not has_display():
             raise InputError("--spawn: no display here (DISPLAY and WAYLAND_DISPLAY are unset); start a viewer "

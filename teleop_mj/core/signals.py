@@ -1,0 +1,127 @@
+"""The one table of signals: name, unit, panel, side and meaning of every trace signal.
+
+The recorder (Rerun entity ``plots/<panel>/<name>``, :mod:`teleop_mj.output.recording`), the figures
+(panels and master/slave colours, :mod:`teleop_mj.output.plotting`) and the docs (``docs/signals.md``,
+generated from :func:`markdown` and checked by ``tests/test_signals.py``) all read it; nothing derives a
+signal's metadata from its name. Sign conventions: docs/algorithms.md §0 (``f_h`` pushes the master along
++x, ``f_e`` is positive when the slave pushes into the wall). The names are contract (docs/contract.md).
+
+A coupling that adds a signal adds its row here; a name missing from the table is drawn in the ``other``
+panel with no side (:func:`panel_of`, :func:`side_of`), and a test runs every shipped config to check
+that none is missing.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["Signal", "SIGNALS", "BASE_SIGNALS", "MEASURED_SIGNALS", "PANELS", "signal", "panel_of", "side_of",
+           "markdown"]
+
+#: Signals every run records (contract), in the order of the loop's per-sample row.
+BASE_SIGNALS = ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s")
+#: Extra signals when a side's sensors are not ideal: what the controllers saw, in the loop's row order.
+MEASURED_SIGNALS = ("x_m_meas", "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas")
+
+#: The recording's panels, in the order the blueprint shows them.
+PANELS = ("position", "velocity", "force", "actuator", "acceleration", "waves", "energy", "other")
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One trace signal.
+
+    Attributes:
+        name: the key in ``trace.npz`` and the last part of the Rerun entity path.
+        unit: SI unit (``1`` for a count, ``samples`` for a delay).
+        panel: one of :data:`PANELS`.
+        side: ``m`` (master), ``s`` (slave) or ``""`` (the channel, the reference, both ports).
+        description: one line.
+        when: which runs have it (``always``, ``sensors``, an architecture family, ``channel``).
+    """
+
+    name: str
+    unit: str
+    panel: str
+    side: str
+    description: str
+    when: str
+
+
+def _rows() -> tuple[Signal, ...]:
+    S = Signal
+    return (
+        S("t", "s", "other", "", "sample time", "always"),
+        S("x_ref", "m", "position", "", "operator's reference position", "a pid operator"),
+        S("x_m", "m", "position", "m", "master position", "always"),
+        S("x_s", "m", "position", "s", "slave position", "always"),
+        S("v_m", "m/s", "velocity", "m", "master velocity", "always"),
+        S("v_s", "m/s", "velocity", "s", "slave velocity", "always"),
+        S("f_h", "N", "force", "m", "operator force on the master, along +x", "always"),
+        S("f_e", "N", "force", "s", "slave force on the environment, > 0 pushing into the wall", "always"),
+        S("tau_m", "N", "actuator", "m", "master actuator force", "always"),
+        S("tau_s", "N", "actuator", "s", "slave actuator force", "always"),
+        S("x_m_meas", "m", "position", "m", "master position the controller saw", "sensors"),
+        S("v_m_est", "m/s", "velocity", "m", "master velocity estimate", "sensors"),
+        S("a_m_est", "m/s^2", "acceleration", "m", "master acceleration estimate", "sensors"),
+        S("f_h_meas", "N", "force", "m", "operator force the controller saw", "sensors"),
+        S("x_s_meas", "m", "position", "s", "slave position the controller saw", "sensors"),
+        S("v_s_est", "m/s", "velocity", "s", "slave velocity estimate", "sensors"),
+        S("a_s_est", "m/s^2", "acceleration", "s", "slave acceleration estimate", "sensors"),
+        S("f_e_meas", "N", "force", "s", "environment force the controller saw", "sensors"),
+        S("E_channel", "J", "energy", "", "energy stored in the wave channel", "scattering"),
+        S("E_port_m", "J", "energy", "m", "energy into the channel at the master port (exact)", "scattering"),
+        S("E_port_s", "J", "energy", "s", "energy into the channel at the slave port (exact)", "scattering"),
+        S("wave_u_m", "sqrt(W)", "waves", "m", "wave sent by the master", "scattering"),
+        S("wave_v_m", "sqrt(W)", "waves", "m", "wave used by the master (after the filter)", "scattering"),
+        S("wave_u_s", "sqrt(W)", "waves", "s", "wave used by the slave (after filter and drift correction)", "scattering"),
+        S("wave_v_s", "sqrt(W)", "waves", "s", "wave sent by the slave", "scattering"),
+        S("v_sd", "m/s", "velocity", "", "slave port velocity", "scattering"),
+        S("v_md", "m/s", "velocity", "", "master port velocity (pp)", "scattering"),
+        S("H_m", "J", "energy", "m", "master energy tank", "two-layer"),
+        S("H_s", "J", "energy", "s", "slave energy tank", "two-layer"),
+        S("tau_m_tl", "N", "actuator", "m", "master force the transparency layer asked for", "two-layer, tdpa"),
+        S("tau_s_tl", "N", "actuator", "s", "slave force the transparency layer asked for", "two-layer, tdpa"),
+        S("E_flight", "J", "energy", "", "energy in flight in the channel's packets", "two-layer"),
+        S("E_delivered_m", "J", "energy", "m", "energy delivered to the master tank", "two-layer"),
+        S("E_delivered_s", "J", "energy", "s", "energy delivered to the slave tank", "two-layer"),
+        S("E_tlc", "J", "energy", "", "energy taken out by the tank level controller", "two-layer"),
+        S("E_in_m", "J", "energy", "m", "energy into the master port", "tdpa"),
+        S("E_out_m", "J", "energy", "m", "energy out of the master port", "tdpa"),
+        S("E_in_s", "J", "energy", "s", "energy into the slave port", "tdpa"),
+        S("E_out_s", "J", "energy", "s", "energy out of the slave port", "tdpa"),
+        S("E_obs_m", "J", "energy", "m", "master passivity observer", "tdpa"),
+        S("E_obs_s", "J", "energy", "s", "slave passivity observer", "tdpa"),
+        S("channel_ms_age", "samples", "other", "", "age of the packet in use, master to slave (-1: none yet)",
+          "channel"),
+        S("channel_sm_age", "samples", "other", "", "age of the packet in use, slave to master (-1: none yet)",
+          "channel"),
+    )
+
+
+#: Every signal by name, in the order of the docs.
+SIGNALS: dict[str, Signal] = {s.name: s for s in _rows()}
+
+
+def signal(name: str) -> Signal:
+    """The row of ``name``; KeyError if the table has none."""
+    return SIGNALS[name]
+
+
+def panel_of(name: str) -> str:
+    """The panel of signal ``name`` (``other`` for a name the table does not have)."""
+    row = SIGNALS.get(name)
+    return row.panel if row is not None else "other"
+
+
+def side_of(name: str) -> str:
+    """``m``, ``s`` or ``""`` for signal ``name`` (``""`` for a name the table does not have)."""
+    row = SIGNALS.get(name)
+    return row.side if row is not None else ""
+
+
+def markdown() -> str:
+    """The table as Markdown, as ``docs/signals.md`` lists it."""
+    lines = ["| signal | unit | panel | side | when | meaning |", "|---|---|---|---|---|---|"]
+    for s in SIGNALS.values():
+        lines.append(f"| `{s.name}` | {s.unit} | {s.panel} | {s.side or '-'} | {s.when} | {s.description} |")
+    return "\n".join(lines) + "\n"
