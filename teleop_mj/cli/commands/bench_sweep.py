@@ -24,7 +24,7 @@ import yaml
 
 from teleop_mj import architectures, config
 from teleop_mj.errors import ConfigError
-from teleop_mj.cli.commands.bench import SEED_BASE
+from teleop_mj.apps.bench import SEED_BASE
 
 __all__ = ["register", "scenario", "throughput", "full_map"]
 
