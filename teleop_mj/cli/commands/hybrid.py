@@ -13,29 +13,29 @@ Hybrid two-port analysis of a four_channel / pp / pf experiment (:mod:`teleop_mj
   ``terminations`` (the hand and spring of both runs, ``--hand K_H B_H``, ``--spring K_E B_E``).
   Non-finite numbers (e.g. η where H̄12 H̄21 = 0) are written as null.
 * ``hybrid.png``: magnitude and phase of the four H̄ entries, analytic (line) and identified (markers).
+
+The document and the figure are library code (:mod:`teleop_mj.analysis.report`,
+:mod:`teleop_mj.output.hybrid_figure`); this module parses, checks the arguments and prints.
 """
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 from teleop_mj import config
 from teleop_mj.analysis import hybrid as analysis
-from teleop_mj.errors import ConfigError, InputError
+from teleop_mj.analysis.report import hybrid_report
 from teleop_mj.cli.arguments import out_dir_arg
+from teleop_mj.errors import ConfigError, InputError
 from teleop_mj.io.outputs import check_out_dir, default_out, staged
+from teleop_mj.output.hybrid_figure import write_figure
 
 __all__ = ["register", "hybrid_report", "write_figure", "ARCHITECTURES"]
 
 #: Architectures with a four-channel hybrid model (:data:`teleop_mj.analysis.hybrid.HYBRID_ARCHITECTURES`).
 ARCHITECTURES = analysis.HYBRID_ARCHITECTURES
-_ENTRIES = ("h11", "h12", "h21", "h22")
 # The docs/algorithms.md §1.4 reference range, ω in [0.1, 1e3] rad/s.
 _FMIN, _FMAX = 0.1 / (2 * math.pi), 1.0e3 / (2 * math.pi)
 
@@ -65,87 +65,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config stem>/)")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_main)
-
-
-def _finite(values: np.ndarray) -> list[float | None]:
-    return [float(v) if math.isfinite(v) else None for v in np.asarray(values, dtype=float).ravel()]
-
-
-def _complex(values: np.ndarray) -> dict[str, list[float | None]]:
-    values = np.asarray(values)
-    return {"re": _finite(values.real), "im": _finite(values.imag)}
-
-
-def _matrix(h: np.ndarray) -> dict[str, Any]:
-    return {name: _complex(h[:, i // 2, i % 2]) for i, name in enumerate(_ENTRIES)}
-
-
-def hybrid_report(result: analysis.HybridAnalysis, identification: Any | None = None) -> dict[str, Any]:
-    """The ``hybrid.json`` document (plain JSON types; non-finite numbers as None)."""
-    lw = result.llewellyn
-    doc: dict[str, Any] = {
-        "frequency_hz": _finite(result.frequency_hz),
-        "lawrence": _matrix(result.lawrence),
-        "hannaford": _matrix(result.hannaford),
-        "zt": _complex(result.zt),
-        "llewellyn": {
-            "eta": _finite(lw.eta),
-            "eta_min": float(lw.eta_min) if math.isfinite(lw.eta_min) else None,
-            "absolutely_stable": bool(lw.absolutely_stable),
-        },
-    }
-    if identification is not None:
-        ident = identification
-        doc["identified"] = _matrix(ident.lawrence) | {
-            "frequency_hz": _finite(ident.frequency_hz),
-            "condition": _finite(ident.condition),
-            "error_continuous": _finite(ident.error),
-            "error_discrete": _finite(ident.error_discrete),
-            "residual": float(ident.residual),
-            "terminations": dataclasses.asdict(ident.terminations),
-        }
-    return doc
-
-
-def write_figure(path: Path, result: analysis.HybridAnalysis, identification: Any | None = None, *,
-                 title: str = "") -> None:
-    """Bode-style figure: |H̄ij| (log-log) and phase [deg] for the four entries, analytic and identified."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    units = ("N s/m", "-", "-", "m/(N s)")
-    fig, axes = plt.subplots(2, 4, figsize=(15, 6.5), sharex=True, constrained_layout=True)
-    f = result.frequency_hz
-    for i, name in enumerate(_ENTRIES):
-        h = result.lawrence[:, i // 2, i % 2]
-        mag, ph = axes[0, i], axes[1, i]
-        with np.errstate(divide="ignore"):
-            mag.loglog(f, np.where(np.abs(h) > 0, np.abs(h), np.nan), label=f"analytic ({result.operators.domain})")
-        ph.semilogx(f, np.where(np.abs(h) > 0, np.degrees(np.angle(h)), np.nan))  # no phase for H̄ij = 0
-        if identification is not None:
-            hi = identification.lawrence[:, i // 2, i % 2]
-            fi = identification.frequency_hz
-            hd = identification.analytic_discrete[:, i // 2, i % 2]
-            mag.loglog(fi, np.abs(hd), "k--", lw=1, label="analytic (sampled loop)")
-            ph.semilogx(fi, np.degrees(np.angle(hd)), "k--", lw=1)
-            mag.loglog(fi, np.abs(hi), "o", ms=4, label="identified (MuJoCo)")
-            ph.semilogx(fi, np.degrees(np.angle(hi)), "o", ms=4)
-        mag.set_title(f"H̄{name[1:]} [{units[i]}]")
-        ph.set_xlabel("frequency [Hz]")
-        mag.grid(True, which="both", alpha=0.3)
-        ph.grid(True, which="both", alpha=0.3)
-        ph.set_ylim(-185, 185)
-    axes[0, 0].legend(fontsize=8)
-    axes[0, 0].set_ylabel("magnitude")
-    axes[1, 0].set_ylabel("phase [deg]")
-    lw = result.llewellyn
-    verdict = "absolutely stable" if lw.absolutely_stable else "not absolutely stable"
-    fig.suptitle(f"{title}  Lawrence hybrid matrix;  Llewellyn η_min = {lw.eta_min:.4g} "
-                 f"at {lw.omega_min / (2 * math.pi):.3g} Hz ({verdict})")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _check_grid(args: argparse.Namespace) -> None:
