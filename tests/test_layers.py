@@ -378,3 +378,20 @@ def test_hybrid_checks_accept_what_the_analysis_models(overrides):
     exp = config.load(HYBRID, overrides)
     assert analysis.check_experiment(exp) is None
     assert exp.architecture.type in analysis.HYBRID_ARCHITECTURES
+
+
+def test_a_fresh_process_loading_a_config_sees_every_architecture():
+    """Importing the config alone loads no coupling; the first look-up imports the providers named in
+    ``teleop_mj.ARCHITECTURE_PROVIDERS``, so ``config.load`` works whatever was imported before."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom teleop_mj import config\n"
+            "before = [m for m in sys.modules if m.startswith('teleop_mj.architectures') or m == 'teleop_mj.sim']\n"
+            "e = config.load('configs/channel_tdpa_pf.yaml')\n"
+            "print(before, e.architecture.type, 'teleop_mj.architectures' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["[]", "tdpa_pf", "True"]
