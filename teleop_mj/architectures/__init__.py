@@ -10,7 +10,6 @@ from teleop_mj.architectures.base import Coupling, Entry, config_model, create, 
 from teleop_mj.architectures import four_channel  # noqa: E402,F401
 from teleop_mj.architectures import wave  # noqa: E402,F401
 from teleop_mj.architectures import two_layer  # noqa: E402,F401
-from teleop_mj.architectures import tdpa  # noqa: E402,F401
 from teleop_mj.config.registry import register_model  # noqa: E402
 
 # The config sits below this package and never imports it: it validates ``architecture`` with the models
