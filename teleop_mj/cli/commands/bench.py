@@ -19,7 +19,8 @@ from pathlib import Path
 
 import mujoco
 
-from teleop_mj import architectures, config
+from teleop_mj import config
+from teleop_mj.core import couplings
 from teleop_mj.errors import ConfigError
 from teleop_mj.core.plant import Plant
 from teleop_mj.config.shipped import configs_dir
@@ -40,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def experiment_for(name: str, *, duration: float) -> config.Experiment:
     data = config.loading._resolve_extends(SEED_BASE)
-    entry = architectures.registered()[name]
+    entry = couplings.registered()[name]
     data = config.loading._merge(data, {"architecture": {"type": name}})
     data = config.loading._merge(data, entry.example)
     data = config.loading._merge(data, {"sim": {"duration": duration}, "name": f"bench_{name}"})
@@ -100,8 +101,8 @@ def _startup_s() -> float:
 
 
 def _main(args: argparse.Namespace) -> int:
-    names = args.only or sorted(architectures.registered())
-    unknown = [n for n in names if n not in architectures.registered()]
+    names = args.only or sorted(couplings.registered())
+    unknown = [n for n in names if n not in couplings.registered()]
     if unknown:
         raise ConfigError(f"--only: unknown architecture {unknown[0]!r}")
     print(f"teleop-mj bench: seed contact scenario, {args.duration:g} s at 1 kHz, best of {args.repeat}")

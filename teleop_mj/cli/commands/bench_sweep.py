@@ -22,7 +22,8 @@ from pathlib import Path
 
 import yaml
 
-from teleop_mj import architectures, config
+from teleop_mj import config
+from teleop_mj.core import couplings
 from teleop_mj.errors import ConfigError
 from teleop_mj.cli.commands.bench import SEED_BASE
 
@@ -44,12 +45,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def scenario(arch: str, *, duration: float) -> dict:
     """The seed contact scenario for ``arch`` as a config mapping (no ``extends``)."""
-    if arch not in architectures.registered():
+    if arch not in couplings.registered():
         raise ConfigError(f"--arch: unknown architecture {arch!r} "
-                                 f"(one of: {', '.join(sorted(architectures.registered()))})")
+                                 f"(one of: {', '.join(sorted(couplings.registered()))})")
     data = config.loading._resolve_extends(SEED_BASE)
     data = config.loading._merge(data, {"architecture": {"type": arch}})
-    data = config.loading._merge(data, architectures.registered()[arch].example)
+    data = config.loading._merge(data, couplings.registered()[arch].example)
     data = config.loading._merge(data, {"sim": {"duration": duration}})
     config.load_dict(data, name=f"bench_sweep_{arch}")
     return data
