@@ -129,7 +129,6 @@ __all__ = [
     "params",
     "reset",
     "metrics",
-    "port_work",
     "port_energies",
     "prediction_excess",
     "strict_violations",
@@ -224,7 +223,7 @@ def pc_force(tau_tl, budget, v, dt, eps):
 def observe(s, x):
     """The observer's port bookkeeping at sample k: w = tau(k-1) (x(k) - x(k-1)) [J] into E_out (w > 0)
     or E_in (w <= 0), then x_prev = x [m]. ``s``: the side's state (:data:`STATE`), updated in place."""
-    w = s[_TAU_PREV] * (x - s[_X_PREV])  # port_work: exact under the ZOH
+    w = s[_TAU_PREV] * (x - s[_X_PREV])  # exact under the ZOH: tau(k-1) was held over [k-1, k)
     if w > 0.0:
         s[_E_OUT] += w
     else:
@@ -319,11 +318,6 @@ def reset(experiment, p_m, p_s, s_m, s_s, meas_m, meas_s) -> None:
     for s, meas in ((s_m, meas_m), (s_s, meas_s)):
         s[:] = 0.0
         s[_X_PREV] = meas[0]
-
-
-def port_work(tau_prev: float, x: float, x_prev: float) -> float:
-    """Exact work [J] of the force tau_prev [N] held over the sample that moved the device x_prev -> x [m]."""
-    return tau_prev * (x - x_prev)
 
 
 def port_energies(tau: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
