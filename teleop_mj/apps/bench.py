@@ -15,7 +15,8 @@ from pathlib import Path
 
 import mujoco
 
-from teleop_mj import architectures, config
+from teleop_mj import config
+from teleop_mj.core import couplings
 from teleop_mj.config.shipped import configs_dir
 from teleop_mj.core.plant import Plant
 
@@ -28,7 +29,7 @@ MAIN_CONFIG = configs_dir() / "fig03_four_channel_contact_sine.yaml"
 
 def experiment_for(name: str, *, duration: float) -> config.Experiment:
     data = config.loading._resolve_extends(SEED_BASE)
-    entry = architectures.registered()[name]
+    entry = couplings.registered()[name]
     data = config.loading._merge(data, {"architecture": {"type": name}})
     data = config.loading._merge(data, entry.example)
     data = config.loading._merge(data, {"sim": {"duration": duration}, "name": f"bench_{name}"})

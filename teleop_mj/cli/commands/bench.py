@@ -18,7 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from teleop_mj import architectures, config
+from teleop_mj import config
+from teleop_mj.core import couplings
 from teleop_mj.apps.bench import (  # noqa: F401  (re-exported: the names bench has always had)
     MAIN_CONFIG, SEED_BASE, architecture_us, bare_loop_us, experiment_for)
 from teleop_mj.errors import ConfigError
@@ -42,8 +43,8 @@ def _startup_s() -> float:
 
 
 def _main(args: argparse.Namespace) -> int:
-    names = args.only or sorted(architectures.registered())
-    unknown = [n for n in names if n not in architectures.registered()]
+    names = args.only or sorted(couplings.registered())
+    unknown = [n for n in names if n not in couplings.registered()]
     if unknown:
         raise ConfigError(f"--only: unknown architecture {unknown[0]!r}")
     print(f"teleop-mj bench: seed contact scenario, {args.duration:g} s at 1 kHz, best of {args.repeat}")
