@@ -10,33 +10,7 @@ from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side, line_delay
 __all__ = ["CouplingSpec", "Packet", "Side", "send_measurement", "min_delay", "line_delay", "register",
            "registered", "spec_of"]
 
-_REGISTRY: dict[str, CouplingSpec] = {}
-
-
-def register(spec: CouplingSpec) -> CouplingSpec:
-    """Add ``spec`` to the registry (once per name), and its config model to the config's registry (the
-    config layer sits below and never imports this package: :mod:`teleop_mj.config.registry`)."""
-    from teleop_mj.config.registry import register_model
-
-    if spec.name in _REGISTRY:
-        raise ValueError(f"architecture {spec.name!r} registered twice")
-    _REGISTRY[spec.name] = spec
-    register_model(spec.name, spec.config)
-    return spec
-
-
-def registered() -> dict[str, CouplingSpec]:
-    """Every registered architecture, by name."""
-    return dict(_REGISTRY)
-
-
-def spec_of(name: str) -> CouplingSpec:
-    """The spec of ``architecture.type`` ``name``; KeyError naming the registered ones if there is none."""
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise KeyError(f"unknown architecture {name!r} (one of: {', '.join(sorted(_REGISTRY))})") from None
-
+from teleop_mj.core.couplings.registry import register, registered, spec_of  # noqa: E402
 
 # Registration by import, one line per family module (each calls register for its architectures).
 from teleop_mj.core.couplings import four_channel  # noqa: E402,F401

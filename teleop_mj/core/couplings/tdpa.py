@@ -110,7 +110,10 @@ from pydantic import Field
 
 from teleop_mj.architectures.four_channel import PFConfig, PPConfig, gains_of
 from teleop_mj.config import Strict
-from teleop_mj.core.couplings import four_channel, register
+from teleop_mj.core.couplings.four_channel import act_master as plain_act_master
+from teleop_mj.core.couplings.four_channel import act_slave as plain_act_slave
+from teleop_mj.core.couplings.four_channel import params as plain_params
+from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import MEASUREMENT, CouplingSpec, Packet, Side
 from teleop_mj.core.jit import njit
 from teleop_mj.core.metrics import rms_ratio
@@ -271,7 +274,7 @@ def act_master(k, p, s, meas, rx, tau, sig):
     p = :data:`PARAMS`; meas = (x_m, v_m, a_m, f_h); rx = (x_s, v_s, a_s, f_e, E_in,s) delayed;
     sig = (E_in_m, E_out_m, E_obs_m, tau_m_tl).
     """
-    four_channel.act_master(k, p, s, meas, rx, tau, sig)
+    plain_act_master(k, p, s, meas, rx, tau, sig)
     _control(p, s, meas, rx, tau, sig)
 
 
@@ -282,7 +285,7 @@ def act_slave(k, p, s, meas, rx, tau, sig):
     p = :data:`PARAMS`; meas = (x_s, v_s, a_s, f_e); rx = (x_m, v_m, a_m, f_h, E_in,m) delayed;
     sig = (E_in_s, E_out_s, E_obs_s, tau_s_tl).
     """
-    four_channel.act_slave(k, p, s, meas, rx, tau, sig)
+    plain_act_slave(k, p, s, meas, rx, tau, sig)
     _control(p, s, meas, rx, tau, sig)
 
 
@@ -307,7 +310,7 @@ def _plain(experiment):
 
 def params(experiment) -> tuple[np.ndarray, np.ndarray]:
     """(p_m, p_s), each (10,) float64 in the :data:`PARAMS` layout: the plain law's gains, dt, eps, guard."""
-    p_m, p_s = four_channel.params(_plain(experiment))
+    p_m, p_s = plain_params(_plain(experiment))
     pc = [experiment.sim.dt, epsilon(experiment),
           STRICT_GUARD if experiment.architecture.pc == "strict" else 1.0]
     return np.concatenate([p_m, pc]), np.concatenate([p_s, pc])
