@@ -66,9 +66,29 @@ Options (``architecture.``; all off by default):
   the master also sends x_m; the slave forms ``u_s' = u_s + sqrt(b/2) lambda_d (x_m(k-N) - x_sd(k-1))`` and
   keeps it only within ``[-|u_s|, |u_s|]`` (clipped otherwise), so sum u_s'^2 <= sum u_s^2: still passive.
 
-Signals: ``wave_u_m`` (sent by the master), ``wave_v_m`` (used by the master, after filter), ``wave_u_s``
-(used by the slave, after filter and drift correction), ``wave_v_s`` (sent by the slave), ``E_channel``
-[J], ``E_port_m``, ``E_port_s`` [J], ``v_sd`` (slave port velocity [m/s]) and, for PP, ``v_md``. Metrics:
+Compiled form (docs/contract.md; :mod:`teleop_mj.core.couplings.spec`). Each law is one ``@njit`` kernel:
+:func:`act_master_pf`, :func:`act_master_pp` and :func:`act_slave` (the decoders with their PD loops, the
+filters and the drift correction), built from the plain ``@njit`` helpers :func:`low_pass` and
+:func:`limit_correction`; :func:`emit_master` / :func:`emit_slave` send the wave computed by the last ``act``
+(``latency = 1``). Layouts::
+
+    master state   (v_f, x_md, u_m, x_m)     filter state of v_m, PP desired position [m], packet to send
+    slave state    (u_f, x_sd, v_s)          filter state of u_s, desired position [m], packet to send
+    packet m -> s  (u, x, fresh)             wave [sqrt(W)], master position [m], 1 per packet (summed)
+    packet s -> m  (v, fresh)
+
+``fresh`` is the one summed field: a packet re-delivered by ``hold`` arrives with ``fresh = 0`` and its wave
+then reads as a zero wave (re-using it would deliver its energy twice; the position, which carries no
+energy, is kept); packets merged in one sample keep the newest wave (``fresh`` > 1). With every wave used at
+most once the sampled channel stays passive under loss, jitter and reordering: sum_j<=k u_s(j)^2 <=
+sum_j<=k u_m(j)^2, and likewise for v, so E(k) >= 0 (docs/channel.md). ``naive_hold`` uses the re-delivered
+wave anyway, to show the failure. Before anything arrives the idle packets are zero.
+
+Signals: ``wave_u_m`` (sent by the master), ``wave_v_m`` (used by the master, after filter), ``P_port_m``
+(master port power F_m xdot_ml [W]) and, for PP, ``v_md`` (master port velocity [m/s]); ``wave_u_s`` (used
+by the slave, after filter and drift correction), ``wave_v_s`` (sent by the slave), ``v_sd`` (slave port
+velocity [m/s]); derived after the run: ``E_channel`` [J] (it needs both ports' powers of the same sample,
+so neither side can form it: :func:`derive`), ``E_port_m``, ``E_port_s`` [J]. Metrics:
 ``min_channel_energy``, ``min_port_energy``, ``E_port_m``, ``E_port_s`` [J], ``wave_nyquist_gain`` [-].
 """
 from __future__ import annotations
@@ -77,23 +97,32 @@ import math
 from typing import ClassVar, Literal
 
 import numpy as np
+from numba import types
 from pydantic import model_validator
 
-from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
 from teleop_mj.config import NonNegative, Positive, Strict
+from teleop_mj.core.couplings import register
+from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side
+from teleop_mj.core.jit import njit
+from teleop_mj.core.signatures import ACT, EMIT
 
 __all__ = [
     "ScatteringPFConfig",
     "ScatteringPPConfig",
-    "ScatteringPF",
-    "ScatteringPP",
-    "encode",
-    "pf_master",
-    "pp_master",
-    "slave_port",
-    "reflection",
-    "filter_coefficient",
+    "SCATTERING_PF",
+    "SCATTERING_PP",
+    "low_pass",
     "limit_correction",
+    "emit_master",
+    "emit_slave",
+    "act_master_pf",
+    "act_master_pp",
+    "act_slave",
+    "params",
+    "reset",
+    "derive",
+    "metrics",
+    "filter_coefficient",
     "port_energies",
     "device_step",
     "master_loop_bound",
@@ -102,57 +131,12 @@ __all__ = [
 ]
 
 
-
-# --------------------------------------------------------------------------------------------------------
-# Pure forms of the wave transforms (the couplings inline the same algebra with plain floats).
-
-
-def encode(force: float, velocity: float, b: float) -> tuple[float, float]:
-    """(u, v) = ((F + b xdot), (F - b xdot)) / sqrt(2b) of one port [sqrt(W)]; F [N], xdot [m/s], b [N s/m]."""
-    r = math.sqrt(2.0 * b)
-    return (force + b * velocity) / r, (force - b * velocity) / r
-
-
-def pf_master(velocity: float, v_m: float, b: float) -> tuple[float, float]:
-    """PF master decoder: (F_m, u_m) = (b xdot_m + sqrt(2b) v_m, sqrt(2b) xdot_m + v_m)."""
-    r = math.sqrt(2.0 * b)
-    return b * velocity + r * v_m, r * velocity + v_m
-
-
-def pp_master(force: float, v_m: float, b: float) -> tuple[float, float]:
-    """PP master decoder: (xdot_md, u_m) = ((F_m - sqrt(2b) v_m)/b, sqrt(2/b) F_m - v_m)."""
-    return (force - math.sqrt(2.0 * b) * v_m) / b, math.sqrt(2.0 / b) * force - v_m
-
-
-def slave_port(u_s: float, c_s: float, g_s: float, b: float) -> tuple[float, float, float]:
-    """Slave decoder with its PD loop closed: returns (F_s [N], xdot_sd [m/s], v_s [sqrt(W)]).
-
-    F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s), with G_s = B_s + K_s Ts and
-    c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s) (docs/algorithms.md §2.1).
-    """
-    r = math.sqrt(2.0 * b)
-    f = (g_s * r * u_s + b * c_s) / (b + g_s)
-    return f, (r * u_s - f) / b, math.sqrt(2.0 / b) * f - u_s
-
-
-def reflection(z: float, b: float) -> float:
-    """Reflection coefficient Gamma = (Z - b)/(Z + b) of a termination F = Z xdot (docs/algorithms.md §2.4)."""
-    return (z - b) / (z + b)
-
-
 def filter_coefficient(cutoff_hz: float | None, dt: float) -> float:
     """Pole a = exp(-2 pi f_c Ts) of the first-order wave filter (0: no filter, w_f = w exactly).
 
     The same pole as :func:`teleop_mj.estimation.estimators.lowpass_coefficient`, written out here because importing
     the estimation module (scipy, filterpy) would add ~1 s to every start-up."""
     return 0.0 if cutoff_hz is None else math.exp(-2.0 * math.pi * cutoff_hz * dt)
-
-
-def limit_correction(u: float, delta: float) -> float:
-    """u + delta clipped to [-|u|, |u|]: a correction that never adds wave energy (docs/algorithms.md §2.4)."""
-    w = u + delta
-    m = abs(u)
-    return m if w > m else (-m if w < -m else w)
 
 
 def port_energies(tau_m: np.ndarray, x_m: np.ndarray, tau_s: np.ndarray, x_s: np.ndarray
@@ -403,249 +387,247 @@ class ScatteringPPConfig(_WaveConfig):
         return self.b * bm / (self.b + bm + self.k_m * dt), "b B_m/(b + B_m + K_m dt)"
 
 
+
 # --------------------------------------------------------------------------------------------------------
-# Couplings
+# The per-sample laws (compiled once; helpers first: eager compilation needs them defined)
+
+_F1 = types.float64(types.float64, types.float64, types.float64, types.float64)
+_F2 = types.float64(types.float64, types.float64)
 
 
-class _Wave(Coupling):
-    """Shared slave side, channel energy and signals. Packets: master (u_m, x_m), slave (v_s,).
+@njit(_F1)
+def low_pass(a, ca, previous, w):
+    """First-order wave filter, w_f(k) = a w_f(k-1) + (1 - a) w(k) (``ca`` = 1 - a; a = 0: w_f = w exactly).
 
-    The per-sample laws are closures over plain floats built in ``__init__`` (the loop's hottest code, as in
-    :class:`~teleop_mj.architectures.four_channel.FourChannel`): no attribute lookup or method binding per
-    sample. All the mutable per-sample state is in the ``nonlocal`` variables of :meth:`_install`: the
-    filtered waves ``uf``, ``vf``, the desired positions ``x_sd`` (and ``x_md``, PP), the master port power
-    ``p_m`` of the sample, the channel energy, the packets to emit and the signal buffers (bound by
-    ``allocate``). ``reset`` and ``allocate`` reach that state through the closures ``_reset_state`` and
-    ``_bind_signals``.
+    docs/algorithms.md §2.4: |G| <= 1 and it starts at rest, so it only removes wave energy.
     """
-
-    latency: ClassVar[int] = 1  # the sent wave depends on the wave received in the same sample
-    chunked_signals: ClassVar[bool] = True  # the closures write sample k at k & mask
-    signal_names: ClassVar[tuple[str, ...]] = (
-        "wave_u_m", "wave_v_m", "wave_u_s", "wave_v_s", "E_channel", "v_sd",
-    )
-    derived_signal_names: ClassVar[tuple[str, ...]] = ("E_port_m", "E_port_s")
-    _pp: ClassVar[bool] = False  # which master law _install builds
-
-    def held(self, packet: Packet) -> Packet:
-        """A sample with no new packet gets a zero wave (the position, which carries no energy, is kept).
-
-        Re-using the last wave would deliver its energy twice. With every wave delivered at most once
-        (the channel drops stale and superseded packets) the sampled channel stays passive under loss,
-        jitter and reordering: sum_j<=k u_s(j)^2 <= sum_j<=k u_m(j)^2, and likewise for v, so
-        E(k) >= 0 (docs/channel.md). ``naive_hold`` re-uses the wave instead, to show the failure.
-        """
-        if self.cfg.naive_hold:
-            return packet
-        return (0.0,) + tuple(packet[1:])
-
-    def __init__(self, cfg: _WaveConfig, *, dt: float, nyquist: float | None = None) -> None:
-        super().__init__(dt=dt)
-        self.cfg = cfg
-        #: :func:`nyquist_gain` of the experiment (set by the registered factories; None: not known).
-        self.nyquist = nyquist
-        self._install(cfg, self.dt)
-
-    def _install(self, cfg: _WaveConfig, dt: float) -> None:
-        """Build the per-sample closures (both sides) and their state; see the class docstring."""
-        b = cfg.b
-        r = math.sqrt(2.0 * b)  # sqrt(2b)
-        ir = math.sqrt(2.0 / b)  # sqrt(2/b)
-        bs, ks = cfg.slave_damping(), cfg.k_s
-        gs = bs + ks * dt  # G_s = B_s + K_s Ts
-        gs_r, b_gs, nbs = gs * r, b + gs, -bs  # (gs r) u_s is gs * r * u_s, evaluated left to right
-        a = filter_coefficient(cfg.wave_filter_hz, dt)
-        a_s = a if cfg.wave_filter_at in ("both", "slave") else 0.0  # a = 0: the filter passes w exactly
-        a_m = a if cfg.wave_filter_at in ("both", "master") else 0.0
-        ca_s, ca_m = 1.0 - a_s, 1.0 - a_m
-        drift = math.sqrt(b / 2.0) * cfg.drift_gain
-        bm = cfg.master_damping()
-        km = cfg.k_m if self._pp else 0.0  # type: ignore[attr-defined]
-        gm = bm + km * dt  # PP: G_m = B_m + K_m Ts
-        gm_r, b_gm = gm * r, b + gm
-
-        # Per-sample state (reset sets it from the first measurements).
-        uf = vf = 0.0  # filter states of the received waves (u_s, v_m)
-        x_sd = x_md = 0.0  # desired positions [m]: slave, and the PP master
-        p_m = 0.0  # master port power of this sample [W], summed into E with the slave's
-        energy = 0.0  # channel energy E [J]
-        tx_m: Packet = (0.0, 0.0)  # packets built in act_* at k, emitted at k+1 (latency 1)
-        tx_s: Packet = (0.0,)
-        s_um = s_vm = s_us = s_vs = s_e = s_vsd = s_vmd = []  # signal buffers (allocate)
-        mask = -1  # sample k is written at k & mask (Coupling.allocate)
-
-        def reset_state(meas_m: Measurement, meas_s: Measurement) -> None:
-            nonlocal uf, vf, x_sd, x_md, p_m, energy, tx_m, tx_s
-            # The desired positions start at the devices (no initial drift).
-            x_sd = meas_s[0]
-            x_md = meas_m[0]
-            p_m = energy = uf = vf = 0.0
-            tx_m = (0.0, meas_m[0])
-            tx_s = (0.0,)
-
-        def bind_signals(sig: dict[str, list[float]], index_mask: int) -> None:
-            nonlocal s_um, s_vm, s_us, s_vs, s_e, s_vsd, s_vmd, mask
-            mask = index_mask
-            s_um, s_vm = sig["wave_u_m"], sig["wave_v_m"]
-            s_us, s_vs = sig["wave_u_s"], sig["wave_v_s"]
-            s_e, s_vsd = sig["E_channel"], sig["v_sd"]
-            s_vmd = sig.get("v_md", [])
-
-        def emit_master(k: int, meas: Measurement) -> Packet:
-            return tx_m
-
-        def emit_slave(k: int, meas: Measurement) -> Packet:
-            return tx_s
-
-        def act_slave(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal uf, x_sd, tx_s, energy
-            x, v, _, _ = meas
-            u_in, x_m_remote = rx
-            u = a_s * uf + ca_s * u_in  # a = 0: u = u_in exactly
-            uf = u
-            xs = x_sd
-            if drift:
-                # x_m(k - N); before the first packet u = 0, so the clip keeps the correction at 0.
-                w = u + drift * (x_m_remote - xs)
-                m = abs(u)
-                u = m if w > m else (-m if w < -m else w)
-            c = nbs * v + ks * (xs - x)  # c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s)
-            f = (gs_r * u + b * c) / b_gs  # F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s)
-            xd = (r * u - f) / b  # xdot_sd
-            x_sd = xs + dt * xd
-            v_out = ir * f - u  # v_s = sqrt(2/b) F_s - u_s
-            tx_s = (v_out,)
-            energy += dt * (p_m - f * xd)
-            i = k & mask
-            s_us[i] = u
-            s_vs[i] = v_out
-            s_e[i] = energy
-            s_vsd[i] = xd
-            return f
-
-        def act_master_pf(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal vf, tx_m, p_m
-            x, v, _, _ = meas
-            w = a_m * vf + ca_m * rx[0]
-            vf = w
-            f = b * v + r * w  # F_m = b xdot_m + sqrt(2b) v_m
-            u = r * v + w  # u_m = sqrt(2b) xdot_m + v_m
-            tx_m = (u, x)
-            p_m = f * v
-            i = k & mask
-            s_um[i] = u
-            s_vm[i] = w
-            return -f - bm * v
-
-        def act_master_pp(k: int, meas: Measurement, rx: Packet) -> float:
-            nonlocal vf, tx_m, p_m, x_md
-            x, v, _, _ = meas
-            w = a_m * vf + ca_m * rx[0]
-            vf = w
-            xm = x_md
-            c = bm * v + km * (x - xm)  # c_m = B_m xdot_m + K_m (x_m - x_md(k-1))
-            f = (b * c + gm_r * w) / b_gm  # F_m = (b c_m + G_m sqrt(2b) v_m) / (b + G_m)
-            xd = (f - r * w) / b  # xdot_md
-            x_md = xm + dt * xd
-            u = ir * f - w  # u_m = sqrt(2/b) F_m - v_m
-            tx_m = (u, x)
-            p_m = f * xd
-            i = k & mask
-            s_um[i] = u
-            s_vm[i] = w
-            s_vmd[i] = xd
-            return -f
-
-        self._reset_state = reset_state
-        self._bind_signals = bind_signals
-        self.emit_master = emit_master  # type: ignore[method-assign]
-        self.emit_slave = emit_slave  # type: ignore[method-assign]
-        self.act_master = act_master_pp if self._pp else act_master_pf  # type: ignore[method-assign]
-        self.act_slave = act_slave  # type: ignore[method-assign]
-
-    @property
-    def idle_master(self) -> Packet:
-        return (0.0, 0.0)
-
-    @property
-    def idle_slave(self) -> Packet:
-        return (0.0,)
-
-    def reset(self, meas_m: Measurement, meas_s: Measurement) -> None:
-        self._reset_state(meas_m, meas_s)
-
-    def allocate(self, steps: int, *, chunk: int = 0) -> None:
-        super().allocate(steps, chunk=chunk)
-        self._bind_signals(self._signals, self._index_mask)
-
-    def derived_signals(self, signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """``E_port_m``, ``E_port_s`` [J] (n,): :func:`port_energies` from the trace's true positions.
-
-        Computed once after the run (the loop pays nothing for them): the energy the devices really
-        exchanged with the coupling, whatever its sensors measured.
-        """
-        e_m, e_s = port_energies(signals["tau_m"], signals["x_m"], signals["tau_s"], signals["x_s"])
-        return {"E_port_m": e_m, "E_port_s": e_s}
-
-    def metrics(self, signals: dict[str, np.ndarray]) -> dict[str, float]:
-        """``min_channel_energy``: min over k of the sampled channel energy ``E_channel`` [J].
-
-        ``min_port_energy``: min over k of E_port_m(k) - E_port_s(k), the net energy the coupling took from
-        the two devices [J] (:meth:`derived_signals`: from the *true* positions of the trace); ``E_port_m``,
-        ``E_port_s``: their final values [J]. Below 0 the coupling has given the devices more energy
-        than it took from them: the sampled loop generated it. ``wave_nyquist_gain``: :func:`nyquist_gain`
-        of the experiment [-] (above 1 a wave grows on each round trip at Nyquist).
-        """
-        e = signals["E_channel"]
-        if not len(e):
-            return {"min_channel_energy": float("nan")}
-        e_m, e_s = signals["E_port_m"], signals["E_port_s"]
-        out = {
-            "min_channel_energy": float(np.min(e)),
-            "min_port_energy": float(np.min(e_m - e_s)),
-            "E_port_m": float(e_m[-1]),
-            "E_port_s": float(e_s[-1]),
-        }
-        if self.nyquist is not None:
-            out["wave_nyquist_gain"] = float(self.nyquist)
-        return out
-
-    def act_master(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
-        raise NotImplementedError
-
-    def act_slave(self, k: int, meas: Measurement, rx: Packet) -> float:  # replaced per instance
-        raise NotImplementedError
+    return a * previous + ca * w
 
 
-class ScatteringPF(_Wave):
-    """Wave-variable position-force: the master's velocity drives the channel, the force comes back.
+@njit(_F2)
+def limit_correction(u, delta):
+    """u + delta clipped to [-|u|, |u|] [sqrt(W)]: a correction that never adds wave energy
+    (docs/algorithms.md §2.4, fix 2)."""
+    w = u + delta
+    m = abs(u)
+    return m if w > m else (-m if w < -m else w)
 
-    Master law (``act_master``): F_m = b xdot_m + sqrt(2b) v_m, u_m = sqrt(2b) xdot_m + v_m,
-    tau_m = -F_m - b_m xdot_m.
+
+# Parameter vectors (params), by index. Master: b, sqrt(2b), sqrt(2/b), Ts, filter pole a_m and 1 - a_m,
+# B_m (PF: the local damping b_m), K_m (PF: 0), G_m sqrt(2b), b + G_m, naive_hold (0/1).
+_B, _R, _IR, _DT, _A, _CA = 0, 1, 2, 3, 4, 5
+_BM, _KM, _GM_R, _B_GM, _NAIVE_M = 6, 7, 8, 9, 10
+# Slave: b, sqrt(2b), sqrt(2/b), Ts, a_s, 1 - a_s, -B_s, K_s, G_s sqrt(2b), b + G_s, sqrt(b/2) lambda_d,
+# naive_hold.
+_NBS, _KS, _GS_R, _B_GS, _DRIFT, _NAIVE_S = 6, 7, 8, 9, 10, 11
+# State vectors (Side.state), by index.
+_VF, _XMD, _UM, _XM = 0, 1, 2, 3
+_UF, _XSD, _VS = 0, 1, 2
+
+
+@njit(EMIT)
+def emit_master(k, p, s, meas, tx):
+    """The packet (u_m, x_m, 1) built by the master's last ``act`` (latency 1)."""
+    tx[0] = s[_UM]
+    tx[1] = s[_XM]
+    tx[2] = 1.0
+
+
+@njit(EMIT)
+def emit_slave(k, p, s, meas, tx):
+    """The packet (v_s, 1) built by the slave's last ``act`` (latency 1)."""
+    tx[0] = s[_VS]
+    tx[1] = 1.0
+
+
+@njit(ACT)
+def act_master_pf(k, p, s, meas, rx, tau, sig):
+    """PF master (velocity in): F_m = b xdot_m + sqrt(2b) v_m, u_m = sqrt(2b) xdot_m + v_m,
+    tau_m = -F_m - b_m xdot_m [N] (docs/algorithms.md §2.1).
+
+    meas = (x_m, v_m, a_m, f_h); rx = (v_s, fresh) sent N samples ago (a re-delivered one, fresh = 0, is a
+    zero wave unless naive_hold); sig = (wave_u_m, wave_v_m, P_port_m = F_m xdot_m [W]).
     """
+    x = meas[0]
+    v = meas[1]
+    w_in = rx[0] if (rx[1] != 0.0 or p[_NAIVE_M] != 0.0) else 0.0
+    w = low_pass(p[_A], p[_CA], s[_VF], w_in)
+    s[_VF] = w
+    b = p[_B]
+    r = p[_R]
+    f = b * v + r * w
+    u = r * v + w
+    s[_UM] = u
+    s[_XM] = x
+    tau[0] = -f - p[_BM] * v
+    sig[0] = u
+    sig[1] = w
+    sig[2] = f * v
 
 
-class ScatteringPP(_Wave):
-    """Wave-variable position-position: force in at both ends, velocity PI on both devices.
+@njit(ACT)
+def act_master_pp(k, p, s, meas, rx, tau, sig):
+    """PP master (force in): its PD on x_md closed with the decoder (docs/algorithms.md §2.1),
 
-    Master law (``act_master``): the PD on x_md closed with the decoder, F_m = (b c_m + G_m sqrt(2b) v_m) /
-    (b + G_m), xdot_md = (F_m - sqrt(2b) v_m)/b, u_m = sqrt(2/b) F_m - v_m, tau_m = -F_m.
+        c_m = B_m xdot_m + K_m (x_m - x_md(k-1)),  F_m = (b c_m + G_m sqrt(2b) v_m) / (b + G_m),
+        xdot_md = (F_m - sqrt(2b) v_m)/b,  x_md(k) = x_md(k-1) + Ts xdot_md,  u_m = sqrt(2/b) F_m - v_m,
+
+    tau_m = -F_m [N]. sig = (wave_u_m, wave_v_m, P_port_m = F_m xdot_md [W], v_md = xdot_md [m/s]).
     """
+    x = meas[0]
+    v = meas[1]
+    w_in = rx[0] if (rx[1] != 0.0 or p[_NAIVE_M] != 0.0) else 0.0
+    w = low_pass(p[_A], p[_CA], s[_VF], w_in)
+    s[_VF] = w
+    b = p[_B]
+    xm = s[_XMD]
+    c = p[_BM] * v + p[_KM] * (x - xm)
+    f = (b * c + p[_GM_R] * w) / p[_B_GM]
+    xd = (f - p[_R] * w) / b
+    s[_XMD] = xm + p[_DT] * xd
+    u = p[_IR] * f - w
+    s[_UM] = u
+    s[_XM] = x
+    tau[0] = -f
+    sig[0] = u
+    sig[1] = w
+    sig[2] = f * xd
+    sig[3] = xd
 
-    signal_names: ClassVar[tuple[str, ...]] = _Wave.signal_names + ("v_md",)
-    _pp: ClassVar[bool] = True
+
+@njit(ACT)
+def act_slave(k, p, s, meas, rx, tau, sig):
+    """Slave (force in), PF and PP: the filtered, drift-corrected wave u_s into its PD loop closed with
+    the decoder (docs/algorithms.md §2.1, §2.4),
+
+        u_s' = limit_correction(u_s, sqrt(b/2) lambda_d (x_m(k-N) - x_sd(k-1)))   (lambda_d > 0 only)
+        c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s),  F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s),
+        xdot_sd = (sqrt(2b) u_s - F_s)/b,  x_sd(k) = x_sd(k-1) + Ts xdot_sd,  v_s = sqrt(2/b) F_s - u_s,
+
+    tau_s = F_s [N]. meas = (x_s, v_s, a_s, f_e); rx = (u_m, x_m, fresh); sig = (wave_u_s, wave_v_s, v_sd).
+    """
+    x = meas[0]
+    v = meas[1]
+    u_in = rx[0] if (rx[2] != 0.0 or p[_NAIVE_S] != 0.0) else 0.0
+    u = low_pass(p[_A], p[_CA], s[_UF], u_in)
+    s[_UF] = u
+    xs = s[_XSD]
+    drift = p[_DRIFT]
+    if drift != 0.0:
+        # x_m(k - N); before the first packet u = 0, so the clip keeps the correction at 0.
+        u = limit_correction(u, drift * (rx[1] - xs))
+    b = p[_B]
+    c = p[_NBS] * v + p[_KS] * (xs - x)
+    f = (p[_GS_R] * u + b * c) / p[_B_GS]
+    xd = (p[_R] * u - f) / b
+    s[_XSD] = xs + p[_DT] * xd
+    v_out = p[_IR] * f - u
+    s[_VS] = v_out
+    tau[0] = f
+    sig[0] = u
+    sig[1] = v_out
+    sig[2] = xd
 
 
+# --------------------------------------------------------------------------------------------------------
+# Once per run (Python): parameters, initial state, derived signals, metrics
+
+
+def params(experiment) -> tuple[np.ndarray, np.ndarray]:
+    """(p_m, p_s) of the kernels (layouts above) from ``experiment.architecture`` and ``sim.dt``.
+
+    The products G sqrt(2b) and b + G are formed here once, as the laws' closed forms group them.
+    """
+    cfg, dt = experiment.architecture, experiment.sim.dt
+    b = cfg.b
+    r = math.sqrt(2.0 * b)  # sqrt(2b)
+    ir = math.sqrt(2.0 / b)  # sqrt(2/b)
+    a = filter_coefficient(cfg.wave_filter_hz, dt)
+    a_s = a if cfg.wave_filter_at in ("both", "slave") else 0.0  # a = 0: the filter passes w exactly
+    a_m = a if cfg.wave_filter_at in ("both", "master") else 0.0
+    naive = 1.0 if cfg.naive_hold else 0.0
+    bm = cfg.master_damping()
+    km = cfg.k_m if cfg.type == "scattering_pp" else 0.0
+    gm = bm + km * dt  # PP: G_m = B_m + K_m Ts
+    bs, ks = cfg.slave_damping(), cfg.k_s
+    gs = bs + ks * dt  # G_s = B_s + K_s Ts
+    p_m = [b, r, ir, dt, a_m, 1.0 - a_m, bm, km, gm * r, b + gm, naive]
+    p_s = [b, r, ir, dt, a_s, 1.0 - a_s, -bs, ks, gs * r, b + gs, math.sqrt(b / 2.0) * cfg.drift_gain, naive]
+    return np.array(p_m, dtype=float), np.array(p_s, dtype=float)
+
+
+def reset(experiment, p_m, p_s, s_m, s_s, meas_m, meas_s) -> None:
+    """The desired positions start at the devices (no initial drift); filters at rest; the first packets
+    carry zero waves (and the master's position)."""
+    s_m[:] = 0.0
+    s_s[:] = 0.0
+    s_m[_XMD] = meas_m[0]
+    s_m[_XM] = meas_m[0]
+    s_s[_XSD] = meas_s[0]
+
+
+def derive(signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``E_channel``, ``E_port_m``, ``E_port_s`` [J] (n,), from the finished trace.
+
+    E_channel(k) = Ts sum_{j<=k} (F_m xdot_ml - F_s xdot_sd)(j) (docs/algorithms.md §2.3), summed in
+    sample order from ``P_port_m`` and F_s xdot_sd = ``tau_s`` ``v_sd`` (the slave applies tau_s = F_s),
+    with Ts = t[1] (a one-sample trace has no Ts: its E_channel is NaN unless both powers are 0).
+    ``E_port_m``, ``E_port_s``: :func:`port_energies` from the true positions, the energy the devices
+    really exchanged with the coupling, whatever its sensors measured.
+    """
+    t, p_m = signals["t"], signals["P_port_m"]
+    p_net = p_m - signals["tau_s"] * signals["v_sd"]
+    if len(t) > 1:
+        dt = t[1]
+    else:
+        dt = 0.0 if not np.any(p_net) else float("nan")
+    # add.accumulate runs left to right: the same sums as E(k) = E(k-1) + Ts (P_m - P_s)(k), E(-1) = 0.
+    energy = np.cumsum(np.concatenate([[0.0], dt * p_net]))[1:]
+    e_m, e_s = port_energies(signals["tau_m"], signals["x_m"], signals["tau_s"], signals["x_s"])
+    return {"E_channel": energy, "E_port_m": e_m, "E_port_s": e_s}
+
+
+def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
+    """``min_channel_energy``: min over k of the sampled channel energy ``E_channel`` [J].
+
+    ``min_port_energy``: min over k of E_port_m(k) - E_port_s(k), the net energy the coupling took from
+    the two devices [J] (:func:`derive`: from the *true* positions of the trace); ``E_port_m``,
+    ``E_port_s``: their final values [J]. Below 0 the coupling has given the devices more energy
+    than it took from them: the sampled loop generated it. ``wave_nyquist_gain``: :func:`nyquist_gain`
+    of the experiment [-] (above 1 a wave grows on each round trip at Nyquist).
+    """
+    e = signals["E_channel"]
+    if not len(e):
+        return {"min_channel_energy": float("nan")}
+    e_m, e_s = signals["E_port_m"], signals["E_port_s"]
+    return {
+        "min_channel_energy": float(np.min(e)),
+        "min_port_energy": float(np.min(e_m - e_s)),
+        "E_port_m": float(e_m[-1]),
+        "E_port_s": float(e_s[-1]),
+        "wave_nyquist_gain": float(nyquist_gain(experiment)),
+    }
+
+
+_MASTER_STATE = ("v_f", "x_md", "u_m", "x_m")
+_SLAVE = Side(emit=emit_slave, act=act_slave, state=("u_f", "x_sd", "v_s"),
+              signals=("wave_u_s", "wave_v_s", "v_sd"))
+_PACKET_MS = Packet(("u", "x", "fresh"), summed=("fresh",))
+_PACKET_SM = Packet(("v", "fresh"), summed=("fresh",))
 _EXAMPLE = {"channel": {"delay": 10}}
 
 
-@register("scattering_pf", config=ScatteringPFConfig, example=_EXAMPLE,
-          summary="Niemeyer-Slotine wave variables, position-force")
-def _scattering_pf(experiment) -> ScatteringPF:
-    return ScatteringPF(experiment.architecture, dt=experiment.sim.dt, nyquist=nyquist_gain(experiment))
+def _spec(name: str, config: type, summary: str, master: Side) -> CouplingSpec:
+    return CouplingSpec(name=name, config=config, summary=summary, master=master, slave=_SLAVE,
+                        packet_ms=_PACKET_MS, packet_sm=_PACKET_SM, params=params, latency=1,
+                        loss_policy="hold", reset=reset, derived_signals=("E_channel", "E_port_m", "E_port_s"),
+                        derive=derive, metrics=metrics, example=_EXAMPLE)
 
 
-@register("scattering_pp", config=ScatteringPPConfig, example=_EXAMPLE,
-          summary="Niemeyer-Slotine wave variables, position-position")
-def _scattering_pp(experiment) -> ScatteringPP:
-    return ScatteringPP(experiment.architecture, dt=experiment.sim.dt, nyquist=nyquist_gain(experiment))
+SCATTERING_PF = register(_spec(
+    "scattering_pf", ScatteringPFConfig, "Niemeyer-Slotine wave variables, position-force",
+    Side(emit=emit_master, act=act_master_pf, state=_MASTER_STATE, signals=("wave_u_m", "wave_v_m", "P_port_m"))))
+SCATTERING_PP = register(_spec(
+    "scattering_pp", ScatteringPPConfig, "Niemeyer-Slotine wave variables, position-position",
+    Side(emit=emit_master, act=act_master_pp, state=_MASTER_STATE,
+         signals=("wave_u_m", "wave_v_m", "P_port_m", "v_md"))))
