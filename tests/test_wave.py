@@ -1,6 +1,8 @@
 """Wave-variable couplings (docs/algorithms.md §2.5 invariants, seed §5): energy identity, passivity of the
 wave-domain filter, encoder round trip, static force reflection, direction, reflection coefficients,
-the energy-limited drift correction, and the seed §5.3 comparison at 400 samples of delay."""
+the energy-limited drift correction, and the seed §5.3 comparison at 400 samples of delay. The compiled
+laws are compared with the independent reference forms of tests/reference_wave.py (seeded random inputs,
+and replaying simulated runs)."""
 from __future__ import annotations
 
 import math
@@ -10,10 +12,12 @@ import pytest
 
 from teleop_mj import config
 from teleop_mj.errors import ConfigError
-from teleop_mj.architectures import wave
+from teleop_mj.core.couplings import wave
 from teleop_mj.output.recording import blueprint, panel_of
+from teleop_mj.core.couplings import spec_of
 from teleop_mj.sim import simulate
 from conftest import CONFIGS, experiment
+import reference_wave as ref
 
 TS = 1e-3
 B = 25.0
@@ -235,22 +239,22 @@ def test_rejected_b_is_exit_2_and_writes_nothing(tmp_path):
 # Encoders and decoders (docs/algorithms.md §2.1, §2.5)
 
 
-def test_pure_encoders_round_trip():
+def test_reference_encoders_round_trip():
     rng = np.random.default_rng(5)
     for _ in range(200):
         b = float(rng.uniform(0.5, 200.0))
         xdot, w, f, c, g = (float(x) for x in rng.normal(size=5) * [1.0, 3.0, 20.0, 10.0, 1.0])
-        f_m, u_m = wave.pf_master(xdot, w, b)
-        assert wave.encode(f_m, xdot, b) == pytest.approx((u_m, w), abs=1e-12)
-        xd, u_m = wave.pp_master(f, w, b)
-        assert wave.encode(f, xd, b) == pytest.approx((u_m, w), abs=1e-12)
+        f_m, u_m = ref.pf_master(xdot, w, b)
+        assert ref.encode(f_m, xdot, b) == pytest.approx((u_m, w), abs=1e-12)
+        xd, u_m = ref.pp_master(f, w, b)
+        assert ref.encode(f, xd, b) == pytest.approx((u_m, w), abs=1e-12)
         g = abs(g) * 50.0
-        f_s, xd_s, v_s = wave.slave_port(w, c, g, b)
-        assert wave.encode(f_s, xd_s, b) == pytest.approx((w, v_s), abs=1e-12)
+        f_s, xd_s, v_s = ref.slave_port(w, c, g, b)
+        assert ref.encode(f_s, xd_s, b) == pytest.approx((w, v_s), abs=1e-12)
         # The PD loop the closed form solves: F_s = G_s xdot_sd + c_s.
         assert f_s == pytest.approx(g * xd_s + c, abs=1e-9)
         # F xdot = (u^2 - v^2)/2 at a port.
-        u, v = wave.encode(f, xdot, b)
+        u, v = ref.encode(f, xdot, b)
         assert f * xdot == pytest.approx(0.5 * (u * u - v * v), abs=1e-9)
 
 
@@ -261,10 +265,10 @@ def test_re_encoding_the_trace_returns_the_waves(name):
                             sim={"duration": 4.0}))
     s = r.signals
     xdot_m = s["v_m"] if name == "scattering_pf" else s["v_md"]
-    u_m, v_m = wave.encode(-s["tau_m"], xdot_m, B)
+    u_m, v_m = ref.encode(-s["tau_m"], xdot_m, B)
     np.testing.assert_allclose(u_m, s["wave_u_m"], atol=1e-11)
     np.testing.assert_allclose(v_m, s["wave_v_m"], atol=1e-11)
-    u_s, v_s = wave.encode(s["tau_s"], s["v_sd"], B)
+    u_s, v_s = ref.encode(s["tau_s"], s["v_sd"], B)
     np.testing.assert_allclose(u_s, s["wave_u_s"], atol=1e-11)
     np.testing.assert_allclose(v_s, s["wave_v_s"], atol=1e-11)
 
@@ -306,9 +310,9 @@ def test_free_motion_slave_follows_in_the_same_direction(name):
 def test_seed_literal_slave_formula_would_drive_the_slave_backwards():
     """docs/algorithms.md §2.2: solving the seed's definitions literally, xdot_r = (F_r - sqrt(2b) u_r)/b, a
     positive master wave (master moving forward, F_s = 0) commands a negative slave velocity; §2.1 does not."""
-    u_s = wave.pf_master(0.5, 0.0, B)[1]  # master moving at +0.5 m/s, nothing returned yet
+    u_s = ref.pf_master(0.5, 0.0, B)[1]  # master moving at +0.5 m/s, nothing returned yet
     literal = (0.0 - math.sqrt(2 * B) * u_s) / B
-    _, clean, _ = wave.slave_port(u_s, 0.0, 0.0, B)  # G_s = 0, c_s = 0: F_s = 0
+    _, clean, _ = ref.slave_port(u_s, 0.0, 0.0, B)  # G_s = 0, c_s = 0: F_s = 0
     assert literal < 0 < clean
     assert clean == pytest.approx(1.0)  # an unloaded end (F_s = 0, Gamma = -1) doubles the velocity
 
@@ -317,16 +321,34 @@ def test_seed_literal_slave_formula_would_drive_the_slave_backwards():
 # Reflections and impedance matching (docs/algorithms.md §2.4)
 
 
+class _Sides:
+    """The compiled laws of one experiment's coupling, driven by hand: parameters, reset state, buffers."""
+
+    def __init__(self, exp: config.Experiment, meas_m=(0.0,) * 4, meas_s=(0.0,) * 4) -> None:
+        self.spec = spec_of(exp.architecture.type)
+        self.p_m, self.p_s = self.spec.params(exp)
+        self.s_m = np.zeros(len(self.spec.master.state))
+        self.s_s = np.zeros(len(self.spec.slave.state))
+        self.spec.reset(exp, self.p_m, self.p_s, self.s_m, self.s_s, np.array(meas_m, float), np.array(meas_s, float))
+        self.tau = np.zeros(1)
+        self.sig_m = np.zeros(len(self.spec.master.signals))
+        self.sig_s = np.zeros(len(self.spec.slave.signals))
+
+    def master(self, k: int, meas, rx) -> dict:
+        self.spec.master.act(k, self.p_m, self.s_m, np.array(meas, float), np.array(rx, float), self.tau, self.sig_m)
+        return {"tau_m": self.tau[0], **dict(zip(self.spec.master.signals, self.sig_m))}
+
+    def slave(self, k: int, meas, rx) -> dict:
+        self.spec.slave.act(k, self.p_s, self.s_s, np.array(meas, float), np.array(rx, float), self.tau, self.sig_s)
+        return {"tau_s": self.tau[0], **dict(zip(self.spec.slave.signals, self.sig_s))}
+
+
 def _clamped_slave(matching: str, k_s: float, u: list[float]) -> np.ndarray:
-    """Drive the slave port of a scattering_pf coupling with waves u; the slave is held at x = v = 0."""
+    """Drive the slave law of scattering_pf with fresh waves u; the slave is held at x = v = 0."""
     arch = {"type": "scattering_pf", "k_s": k_s, "impedance_matching": matching}
-    exp = experiment(architecture=arch, channel={"delay": 1}, sim={"duration": 0.01})
-    c = wave.ScatteringPF(exp.architecture, dt=TS)
-    c.reset((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
-    c.allocate(len(u))
-    for k, uk in enumerate(u):
-        c.act_slave(k, (0.0, 0.0, 0.0, 0.0), (uk, 0.0))
-    return np.asarray(c.signals(len(u))["wave_v_s"])
+    sides = _Sides(experiment(architecture=arch, channel={"delay": 1}, sim={"duration": 0.01}))
+    zero = (0.0, 0.0, 0.0, 0.0)
+    return np.array([sides.slave(k, zero, (uk, 0.0, 1.0))["wave_v_s"] for k, uk in enumerate(u)])
 
 
 @pytest.mark.parametrize("matching,gamma", [("none", (64.0 - B) / (64.0 + B)), ("slave", 0.0)])
@@ -335,7 +357,7 @@ def test_clamped_slave_reflects_with_gamma(matching, gamma):
     u = np.random.default_rng(1).normal(size=500).tolist()
     v = _clamped_slave(matching, 0.0, u)
     np.testing.assert_allclose(v, gamma * np.asarray(u), atol=1e-12)
-    assert wave.reflection(64.0, B) == pytest.approx((64.0 - B) / (64.0 + B))
+    assert ref.reflection(64.0, B) == pytest.approx((64.0 - B) / (64.0 + B))
 
 
 @pytest.mark.parametrize("matching", ["none", "slave"])
@@ -350,7 +372,7 @@ def test_clamped_pd_slave_reflection_at_high_frequency(matching):
     ratio = float(np.dot(v[tail], nyq) / np.dot(nyq, nyq))  # Nyquist component, rejects the slow transient
     b_s = 64.0 if matching == "none" else B
     z = b_s + 40.0 * TS / 2
-    assert ratio == pytest.approx(wave.reflection(z, B), rel=1e-3, abs=1e-6)
+    assert ratio == pytest.approx(ref.reflection(z, B), rel=1e-3, abs=1e-6)
     if matching == "slave":
         assert abs(ratio) < 1e-3
 
@@ -359,12 +381,14 @@ def test_matched_pp_master_absorbs_waves():
     """scattering_pp with impedance_matching both and K_m = 0: a held master returns no wave (u_m = 0)."""
     exp = experiment(architecture={"type": "scattering_pp", "k_m": 0.0, "impedance_matching": "both"},
                      channel={"delay": 1}, sim={"duration": 0.01})
-    c = wave.ScatteringPP(exp.architecture, dt=TS)
-    c.reset((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
-    c.allocate(100)
-    for k, w in enumerate(np.random.default_rng(2).normal(size=100)):
-        c.act_master(k, (0.0, 0.0, 0.0, 0.0), (float(w),))
-    np.testing.assert_allclose(c.signals(100)["wave_u_m"], 0.0, atol=1e-12)
+    sides = _Sides(exp)
+    waves = np.random.default_rng(2).normal(size=100)
+    u_m = [sides.master(k, (0.0,) * 4, (w, 1.0))["wave_u_m"] for k, w in enumerate(waves)]
+    np.testing.assert_allclose(u_m, 0.0, atol=1e-12)
+    # The test can fail: unmatched (B_m = 16 != b), the held master reflects.
+    sides = _Sides(experiment(architecture={"type": "scattering_pp", "k_m": 0.0}, channel={"delay": 1}))
+    u_m = [sides.master(k, (0.0,) * 4, (w, 1.0))["wave_u_m"] for k, w in enumerate(waves)]
+    np.testing.assert_allclose(u_m, ref.reflection(16.0, B) * waves, atol=1e-12)
 
 
 def test_matching_owns_its_gains():
@@ -380,11 +404,17 @@ def test_matching_owns_its_gains():
 
 def test_limit_correction_never_grows_the_wave():
     rng = np.random.default_rng(3)
+    clipped = 0
     for u, d in rng.normal(size=(1000, 2)) * [1.0, 2.0]:
-        out = wave.limit_correction(float(u), float(d))
+        out = wave.limit_correction(float(u), float(d))  # the compiled helper the slave law calls
         assert abs(out) <= abs(u)
+        assert out == ref.limit_correction(float(u), float(d))
         if abs(u + d) <= abs(u):
             assert out == u + d
+        else:
+            clipped += 1
+            assert abs(out) == abs(u)
+    assert 100 < clipped < 900  # both branches were exercised
 
 
 def test_drift_correction_is_passive_and_reduces_the_offset():
@@ -446,3 +476,161 @@ def test_wave_signals_land_in_the_waves_and_energy_panels():
     assert {panel_of(n) for n in names} == {"waves", "energy"}
     origins = _origins(blueprint(panels).root_container)
     assert {"plots/waves", "plots/energy"} <= {o.strip("/") for o in origins}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The compiled laws against the reference forms (tests/reference_wave.py)
+
+
+def _gains(exp: config.Experiment, side: str) -> ref.Gains:
+    """The reference's gains, from the config (not from the kernels' parameter vectors)."""
+    a = exp.architecture
+    pole = math.exp(-2.0 * math.pi * a.wave_filter_hz * TS) if a.wave_filter_hz else 0.0
+    filtered = a.wave_filter_at in ("both", side)
+    if side == "slave":
+        damping = a.b if a.impedance_matching != "none" else a.b_s
+        return ref.Gains(a.b, TS, pole if filtered else 0.0, damping, a.k_s, a.drift_gain, a.naive_hold)
+    damping = a.b if a.impedance_matching == "both" else a.b_m
+    stiffness = a.k_m if a.type == "scattering_pp" else 0.0
+    return ref.Gains(a.b, TS, pole if filtered else 0.0, damping, stiffness, 0.0, a.naive_hold)
+
+
+_VARIANTS = [
+    {},
+    {"wave_filter_hz": 15.0},
+    {"wave_filter_hz": 40.0, "wave_filter_at": "slave", "drift_gain": 3.0},
+    {"wave_filter_hz": 40.0, "wave_filter_at": "master", "impedance_matching": "slave", "naive_hold": True},
+    {"impedance_matching": "both", "drift_gain": 0.5, "b": 60.0},
+]
+
+
+@pytest.mark.parametrize("name", ["scattering_pf", "scattering_pp"])
+@pytest.mark.parametrize("variant", range(len(_VARIANTS)))
+def test_compiled_laws_match_the_reference_on_random_inputs(name, variant):
+    """300 samples of seeded random measurements and packets (a third of them re-delivered, fresh = 0)
+    through both compiled sides and the reference: same forces, waves, port velocities and powers,
+    sample by sample (the state carried between samples included)."""
+    exp = experiment(architecture={"type": name, **_VARIANTS[variant]}, channel={"delay": 5})
+    rng = np.random.default_rng(100 + variant)
+    x_m0, x_s0 = rng.normal(size=2) * 0.1
+    sides = _Sides(exp, (x_m0, 0.0, 0.0, 0.0), (x_s0, 0.0, 0.0, 0.0))
+    slave = ref.Slave(_gains(exp, "slave"), x_s0)
+    master = (ref.MasterPF(_gains(exp, "master")) if name == "scattering_pf"
+              else ref.MasterPP(_gains(exp, "master"), x_m0))
+    tx = np.zeros(3)
+    spec = sides.spec
+    spec.master.emit(0, sides.p_m, sides.s_m, np.zeros(4), tx)
+    assert tuple(tx) == (0.0, x_m0, 1.0)  # the first packet: no wave yet, the initial position
+    used = {True: 0, False: 0}
+    for k in range(300):
+        x, v, w, fresh, xr = rng.normal(size=5) * [0.2, 0.5, 2.0, 1.0, 0.2]
+        fresh = bool(fresh > -0.43)  # ~2/3 fresh
+        used[fresh] += 1
+        meas = (x, v, rng.normal(), rng.normal())
+        got = sides.master(k, meas, (w, float(fresh)))
+        want = master.step(x, v, w, fresh)
+        for key in spec.master.signals + ("tau_m",):
+            assert got[key] == pytest.approx(want[key], rel=1e-12, abs=1e-12), (k, key)
+        spec.master.emit(k + 1, sides.p_m, sides.s_m, np.zeros(4), tx)
+        assert tx[0] == got["wave_u_m"] and tx[1] == x and tx[2] == 1.0  # sent at the next sample
+        got = sides.slave(k, meas, (w, xr, float(fresh)))
+        want = slave.step(x, v, w, xr, fresh)
+        for key in spec.slave.signals + ("tau_s",):
+            assert got[key] == pytest.approx(want[key], rel=1e-12, abs=1e-12), (k, key)
+        tx2 = np.zeros(2)
+        spec.slave.emit(k + 1, sides.p_s, sides.s_s, np.zeros(4), tx2)
+        assert tx2[0] == got["wave_v_s"] and tx2[1] == 1.0
+    assert min(used.values()) > 50
+
+
+@pytest.mark.parametrize("name,overrides", [
+    ("fig15_scattering_pf_contact_sine", ["architecture.drift_gain=2", "architecture.wave_filter_at=slave"]),
+    ("fig20_scattering_pp_contact_sine", ["architecture.impedance_matching=slave"]),
+    ("channel_scattering_pf", []),  # lossy, jittery, reordering line: holds and merges
+])
+def test_a_run_replays_through_the_reference(name, overrides):
+    """A simulated run (ideal sensors, 3 s, in contact) replayed through the reference forms: fed the
+    recorded measurements and the waves the other side sent, delivered as the run's channel delivered
+    them, they give the recorded forces, waves and port velocities; E_channel is Ts sum (P_m - P_s)."""
+    exp = config.load(CONFIGS / f"{name}.yaml", overrides + ["sim.duration=3"])
+    r = simulate(exp)
+    s, n = r.signals, len(r.signals["t"])
+    assert r.stable and (r.metrics["contact_samples"] > 0 or not exp.channel.ideal)
+    pp = exp.architecture.type == "scattering_pp"
+    master = ref.MasterPP(_gains(exp, "master"), s["x_m"][0]) if pp else ref.MasterPF(_gains(exp, "master"))
+    slave = ref.Slave(_gains(exp, "slave"), s["x_s"][0])
+    ages = {tag: s.get(f"channel_{tag}_age") for tag in ("ms", "sm")}
+    if not exp.channel.ideal:
+        age = ages["ms"]
+        held = (age[1:] == age[:-1] + 1) & (age[:-1] >= 0)  # no fresh packet: the one in use ages
+        assert np.count_nonzero(held) > 0.2 * n  # the line did hold packets (30 % loss, jitter)
+    last_seen = {"ms": -1, "sm": -1}
+
+    def received(tag: str, k: int):
+        """(j, fresh): the packet in use at k carries what the other side computed at sample j (it is sent
+        at j + 1: latency 1), from the constant delay or from the line's recorded age."""
+        if ages[tag] is None:
+            j = k - exp.channel.delay
+        else:
+            j = k - int(ages[tag][k]) - 1 if ages[tag][k] >= 0 else -1
+        fresh = j > last_seen[tag]
+        last_seen[tag] = max(last_seen[tag], j)
+        return j, fresh
+
+    out = {key: np.empty(n) for key in ("tau_m", "wave_u_m", "wave_v_m", "P_port_m", "tau_s", "wave_u_s",
+                                        "wave_v_s", "v_sd", "P_s")}
+    for k in range(n):
+        j, fresh = received("sm", k)  # the slave's wave computed at j reaches the master
+        w = s["wave_v_s"][j] if j >= 0 else 0.0
+        for key, value in master.step(s["x_m"][k], s["v_m"][k], w, fresh).items():
+            if key in out:
+                out[key][k] = value
+        j, fresh = received("ms", k)
+        u, xr = (s["wave_u_m"][j], s["x_m"][j]) if j >= 0 else (0.0, 0.0)
+        for key, value in slave.step(s["x_s"][k], s["v_s"][k], u, xr, fresh).items():
+            out[key][k] = value
+    for key in ("tau_m", "wave_u_m", "wave_v_m", "P_port_m", "tau_s", "wave_u_s", "wave_v_s", "v_sd"):
+        np.testing.assert_allclose(s[key], out[key], rtol=1e-9, atol=1e-9, err_msg=key)
+    np.testing.assert_allclose(s["E_channel"], TS * np.cumsum(out["P_port_m"] - out["P_s"]), rtol=0, atol=1e-9)
+
+
+def test_the_compiled_laws_allocate_nothing():
+    """No per-call heap allocation (NRT_MemInfo_alloc) in the laws or their helpers; checked on fresh,
+    uncached compilations (numba does not show the code of cached ones), with an allocating law as control."""
+    import numba
+
+    from teleop_mj.core.signatures import ACT, EMIT
+
+    def allocates(fn, sig) -> bool:
+        ir = "".join(numba.njit(sig, cache=False)(fn).inspect_llvm().values())
+        assert "define" in ir
+        return "NRT_MemInfo_alloc" in ir
+
+    def control(k, p, s, meas, rx, tau, sig):
+        tau[0] = np.zeros(2).sum() + p[0]
+
+    assert allocates(control, ACT)
+    for law in (wave.act_master_pf, wave.act_master_pp, wave.act_slave):
+        assert not allocates(law.py_func, ACT), law.__name__
+    for law in (wave.emit_master, wave.emit_slave):
+        assert not allocates(law.py_func, EMIT), law.__name__
+    for helper in (wave.low_pass, wave.limit_correction):
+        assert not allocates(helper.py_func, helper.signatures[0] and helper.nopython_signatures[0]), helper.__name__
+
+
+def test_packet_layouts_say_how_a_lost_wave_is_handled():
+    """The fresh flag is the only summed field: merged packets keep the newest wave, a held one has
+    fresh = 0 (the laws then use a zero wave); the idle packets are zero; latency 1, hold by default."""
+    for spec in (wave.SCATTERING_PF, wave.SCATTERING_PP):
+        assert spec.latency == 1 and spec.loss_policy == "hold"
+        assert spec.packet_ms.fields == ("u", "x", "fresh") and spec.packet_ms.summed == ("fresh",)
+        assert spec.packet_sm.fields == ("v", "fresh") and spec.packet_sm.summed == ("fresh",)
+        assert spec.derived_signals == ("E_channel", "E_port_m", "E_port_s")
+    exp = experiment(architecture={"type": "scattering_pf"}, channel={"delay": 2})
+    ms, sm = wave.SCATTERING_PF.idle_packets(exp)
+    assert not np.any(ms) and not np.any(sm)
+    sides = _Sides(exp)
+    assert sides.slave(0, (0.0,) * 4, (3.0, 0.0, 0.0))["wave_u_s"] == 0.0  # held: zero wave
+    assert sides.slave(1, (0.0,) * 4, (3.0, 0.0, 2.0))["wave_u_s"] == 3.0  # two merged: the newest wave
+    naive = _Sides(experiment(architecture={"type": "scattering_pf", "naive_hold": True}, channel={"delay": 2}))
+    assert naive.slave(0, (0.0,) * 4, (3.0, 0.0, 0.0))["wave_u_s"] == 3.0  # naive_hold re-uses it
