@@ -615,7 +615,7 @@ def test_the_compiled_laws_allocate_nothing():
     for law in (wave.emit_master, wave.emit_slave):
         assert not allocates(law.py_func, EMIT), law.__name__
     for helper in (wave.low_pass, wave.limit_correction):
-        assert not allocates(helper.py_func, helper.signatures[0] and helper.nopython_signatures[0]), helper.__name__
+        assert not allocates(helper.py_func, helper.nopython_signatures[0]), helper.__name__
 
 
 def test_packet_layouts_say_how_a_lost_wave_is_handled():
