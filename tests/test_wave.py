@@ -634,3 +634,25 @@ def test_packet_layouts_say_how_a_lost_wave_is_handled():
     assert sides.slave(1, (0.0,) * 4, (3.0, 0.0, 2.0))["wave_u_s"] == 3.0  # two merged: the newest wave
     naive = _Sides(experiment(architecture={"type": "scattering_pf", "naive_hold": True}, channel={"delay": 2}))
     assert naive.slave(0, (0.0,) * 4, (3.0, 0.0, 0.0))["wave_u_s"] == 3.0  # naive_hold re-uses it
+
+
+def test_derived_channel_energy_is_the_running_sum_of_the_port_powers():
+    """E_channel(k) = E(k-1) + Ts (P_m - F_s xdot_sd)(k), E(-1) = 0, summed in sample order: bit for bit
+    the sum a loop forms sample by sample (the form the laws had when one object held both sides)."""
+    rng = np.random.default_rng(7)
+    n, dt = 500, 1e-3
+    sig = {"t": np.arange(n) * dt, "P_port_m": rng.normal(size=n), "tau_s": rng.normal(size=n) * 5,
+           "v_sd": rng.normal(size=n), "tau_m": rng.normal(size=n), "x_m": rng.normal(size=n),
+           "x_s": rng.normal(size=n)}
+    out = wave.derive(sig)
+    e, want = 0.0, []
+    for k in range(n):
+        e += dt * (sig["P_port_m"][k] - sig["tau_s"][k] * sig["v_sd"][k])
+        want.append(e)
+    assert out["E_channel"].tolist() == want
+    np.testing.assert_allclose(out["E_port_m"][1:], -np.cumsum(sig["tau_m"][:-1] * np.diff(sig["x_m"])), atol=1e-12)
+    # One sample: no Ts to read from t; zero powers give 0, others say NaN rather than a guess.
+    one = {key: v[:1] for key, v in sig.items()}
+    assert np.isnan(wave.derive(one)["E_channel"][0])
+    one.update(P_port_m=np.zeros(1), tau_s=np.zeros(1))
+    assert wave.derive(one)["E_channel"].tolist() == [0.0]
