@@ -14,7 +14,7 @@ from teleop_mj import config
 from teleop_mj.errors import ConfigError
 from teleop_mj.core.couplings import wave
 from teleop_mj.output.recording import blueprint, panel_of
-from teleop_mj.core.couplings import spec_of
+from teleop_mj.core.couplings import min_delay, spec_of
 from teleop_mj.sim import simulate
 from conftest import CONFIGS, experiment
 import reference_wave as ref
@@ -623,6 +623,7 @@ def test_packet_layouts_say_how_a_lost_wave_is_handled():
     fresh = 0 (the laws then use a zero wave); the idle packets are zero; latency 1, hold by default."""
     for spec in (wave.SCATTERING_PF, wave.SCATTERING_PP):
         assert spec.latency == 1 and spec.loss_policy == "hold"
+        assert spec.config.min_delay == min_delay(spec)  # what the config checks is the spec's latency
         assert spec.packet_ms.fields == ("u", "x", "fresh") and spec.packet_ms.summed == ("fresh",)
         assert spec.packet_sm.fields == ("v", "fresh") and spec.packet_sm.summed == ("fresh",)
         assert spec.derived_signals == ("E_channel", "E_port_m", "E_port_s")
