@@ -15,3 +15,4 @@ from teleop_mj.core.couplings.registry import register, registered, spec_of  # n
 # Registration by import, one line per family module (each calls register for its architectures).
 from teleop_mj.core.couplings import four_channel  # noqa: E402,F401
 from teleop_mj.core.couplings import tdpa  # noqa: E402,F401
+from teleop_mj.core.couplings import wave  # noqa: E402,F401
