@@ -256,11 +256,15 @@ def test_the_config_sees_every_architecture_without_importing_one():
     """config -> architectures is no import: the couplings register their models into the config's registry."""
     from teleop_mj import architectures
     from teleop_mj.config import registry
+    from teleop_mj.core import couplings
 
-    assert registry.models() == {name: e.config for name, e in architectures.registered().items()}
+    # The families not yet ported still register from teleop_mj.architectures; the specs from core.couplings.
+    expected = {name: e.config for name, e in architectures.registered().items()}
+    expected.update({name: spec.config for name, spec in couplings.registered().items()})
+    assert registry.models() == expected
     with pytest.raises(KeyError) as caught:
         registry.config_model("nope")
-    assert caught.value.args[0] == f"unknown architecture 'nope' (one of: {', '.join(sorted(architectures.registered()))})"
+    assert caught.value.args[0] == f"unknown architecture 'nope' (one of: {', '.join(sorted(expected))})"
     with pytest.raises(ConfigError, match=r"^architecture.type: unknown architecture 'nope' \(one of: four_channel, "):
         config.load_dict({"architecture": {"type": "nope"}})
 

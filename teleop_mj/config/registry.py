@@ -6,22 +6,34 @@ the architectures put their models here when their package is imported (:func:`r
 :func:`config_model` imports the packages named in ``teleop_mj.ARCHITECTURE_PROVIDERS`` (a plain tuple of
 module names in the top-level package) on the first look-up, so loading a config sees every architecture
 whichever module is imported first.
+
+Each model is registered with the smallest ``channel.delay`` its architecture runs with
+(:func:`teleop_mj.core.couplings.spec.min_delay`, the one place that says it); the experiment's checks read
+it here (:func:`min_delay`).
 """
 from __future__ import annotations
 
 import importlib
 
-__all__ = ["register_model", "config_model", "models"]
+__all__ = ["register_model", "config_model", "models", "min_delay"]
 
 _MODELS: dict[str, type] = {}
+_MIN_DELAY: dict[str, int] = {}
 
 
-def register_model(name: str, model: type) -> None:
-    """Validate ``architecture`` sections whose ``type`` is ``name`` with the pydantic ``model``."""
+def register_model(name: str, model: type, *, min_delay: int | None = None) -> None:
+    """Validate ``architecture`` sections whose ``type`` is ``name`` with the pydantic ``model``.
+
+    Args:
+        min_delay: the smallest ``channel.delay`` [samples] the architecture runs with, as
+            :func:`teleop_mj.core.couplings.register` passes it from the coupling's spec.
+    """
     known = _MODELS.get(name)
     if known is not None and known is not model:
         raise ValueError(f"architecture {name!r} registered twice")
     _MODELS[name] = model
+    if min_delay is not None:
+        _MIN_DELAY[name] = int(min_delay)
 
 
 def _load_providers() -> None:
@@ -44,3 +56,16 @@ def config_model(name: str) -> type:
         return _MODELS[name]
     except KeyError:
         raise KeyError(f"unknown architecture {name!r} (one of: {', '.join(sorted(_MODELS))})") from None
+
+
+def min_delay(name: str) -> int:
+    """The smallest ``channel.delay`` [samples] architecture ``name`` runs with, as its coupling's spec
+    declared it (:func:`teleop_mj.core.couplings.spec.min_delay`).
+
+    A model registered without a spec (a family not yet ported from ``teleop_mj.architectures``) still
+    answers with its ``min_delay`` class attribute, until its port registers a spec.
+    """
+    _load_providers()
+    if name in _MIN_DELAY:
+        return _MIN_DELAY[name]
+    return int(getattr(_MODELS.get(name), "min_delay", 0))

@@ -16,6 +16,8 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from teleop_mj.config.registry import min_delay as registered_min_delay
+
 
 __all__ = [
     "DEFAULT_WORKSPACE",
@@ -397,7 +399,7 @@ class Experiment(Strict):
     @model_validator(mode="after")
     def _cross_checks(self) -> "Experiment":
         arch = self.architecture
-        min_delay = getattr(arch, "min_delay", 0)
+        min_delay = registered_min_delay(arch.type)  # the coupling's spec says it (core/couplings/spec.min_delay)
         for key, value in zip(("channel.delay", "channel.delay_back"), self.channel.delays):
             if value < min_delay and self.channel.jitter.type != "trace":  # a trace is checked when read
                 raise ValueError(

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from teleop_mj.architectures.four_channel import FourChannelConfig, PFConfig, PPConfig, gains_of
-from teleop_mj.core.couplings import register
+from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import MEASUREMENT, CouplingSpec, Packet, Side, send_measurement
 from teleop_mj.core.jit import njit
 from teleop_mj.core.signatures import ACT
