@@ -129,7 +129,7 @@ def test_the_passivity_check_catches_a_model_changed_in_contact():
     tau = -k_r * np.maximum(x - x_r, 0.0)
     margin = passivity_margin(x, tau, k_r, x_r)
     assert margin.min() == pytest.approx(-0.5 * 900.0 * 0.01 ** 2, rel=0.05)
-    steady = np.where(np.arange(len(x)) < 101, 100.0, 100.0)  # the same path without the change: passive
+    steady = np.full(len(x), 100.0)  # the same path without the change: passive
     assert passivity_margin(x, -steady * x, steady, x_r).min() >= 0.0
 
 
@@ -164,3 +164,15 @@ def test_the_master_law_keeps_its_model_and_updates_only_outside_it():
     assert step(0.85, idle) == (0.0, 400.0, 0.85)  # out of the rendered wall: the new model, at the master
     assert step(0.6, idle) == (0.0, 400.0, 0.7)  # further out: the wall where the slave found it
     assert step(0.75, idle) == pytest.approx((-400.0 * 0.05, 400.0, 0.7))
+
+
+def test_noisy_sensors():
+    """The seed's sensor noise (configs/base/noisy.yaml: 10 µm encoder, 0.1 mm and 0.1 N noise): the fit
+    stays within 0.1 % (K) and 0.1 mm (x_e); the spring then acts on the measured position, so the bound
+    of §7 is off by about K·(position error)·|dx| per contact sample, far below a millijoule here."""
+    noise = {"position_resolution": 1.0e-5, "position_noise": 1.0e-4, "force_noise": 0.1}
+    _, r = _run(channel={"delay": 100}, duration=14.0, sensors={"master": noise, "slave": noise})
+    s = r.signals
+    assert s["K_wall_s"][-1] == pytest.approx(K_E, rel=1e-3)
+    assert s["x_wall_s"][-1] == pytest.approx(X_E, abs=1e-4)
+    assert -1e-3 < r.metrics["model_passivity_margin"] <= 0.0
