@@ -20,10 +20,10 @@ Master (renders the newest model it received, passively)::
     while x_m <= x_r (no rendered penetration), or before any model:  K_r = K^,  x_r = max(x_e^, x_m)
 
 The rendered model changes only where it stores no energy (zero penetration before and after), so the
-master's actuator is a passive one-port whatever the channel does (given an exact master position: a noisy
-one shifts the bound by the error): with A(n) = -sum tau_m(k) dx_m(k) the
+master's actuator is a passive one-port whatever the channel does: with A(n) = -sum tau_m(k) dx_m(k) the
 energy it absorbed, A(n) >= -eps(n), eps the ZOH excess sum K_r(k) dx_m(k)^2 / 2 over the samples in or
-entering contact (docs/algorithms.md §7: the proof). The estimated damping is not rendered (a sampled
+entering contact (docs/algorithms.md §7: the proof), given an exact master position (a noisy one shifts
+the bound by the error). The estimated damping is not rendered (a sampled
 damper has no such bound); it keeps K^ unbiased while the slave moves, and it feeds the slave's model force.
 
 Packets: master -> slave its measurement (x, v, a, f); slave -> master the model (K^, B^, x_e^, valid),
