@@ -1,11 +1,8 @@
-"""The one registry of architectures: ``architecture.type`` -> :class:`~teleop_mj.core.couplings.spec.CouplingSpec`.
-
-Each family module calls :func:`register` for its architectures when imported
-(:mod:`teleop_mj.core.couplings` imports them all).
-"""
+"""The registry of couplings, by ``architecture.type`` (a leaf module: the family modules import
+:func:`register` from here, so the package that imports the families is never imported back by them)."""
 from __future__ import annotations
 
-from teleop_mj.core.couplings.spec import CouplingSpec
+from teleop_mj.core.couplings.spec import CouplingSpec, min_delay
 
 __all__ = ["register", "registered", "spec_of"]
 
@@ -13,14 +10,15 @@ _REGISTRY: dict[str, CouplingSpec] = {}
 
 
 def register(spec: CouplingSpec) -> CouplingSpec:
-    """Add ``spec`` to the registry (once per name), and its config model to the config's registry (the
-    config layer sits below and never imports this package: :mod:`teleop_mj.config.registry`)."""
+    """Add ``spec`` to the registry (once per name), and its config model with its :func:`min_delay` to the
+    config's registry (the config layer sits below and never imports this package:
+    :mod:`teleop_mj.config.registry`; it refuses a smaller ``channel.delay`` with a ConfigError)."""
     from teleop_mj.config.registry import register_model
 
     if spec.name in _REGISTRY:
         raise ValueError(f"architecture {spec.name!r} registered twice")
     _REGISTRY[spec.name] = spec
-    register_model(spec.name, spec.config)
+    register_model(spec.name, spec.config, min_delay=min_delay(spec))
     return spec
 
 
