@@ -235,3 +235,32 @@ def test_make_estimator_rejects_bad_input() -> None:
         est.make_estimator("difference", dt=DT, cutoff_hz=float("nan"))
     with pytest.raises(ValueError, match="q must be"):
         est.ConstantAccelerationModel(dt=DT, q=float("inf"))
+
+
+@pytest.mark.parametrize(("kind", "cutoff_hz"), [("kf", None), ("kp", None), ("kf_ss", None), ("kp_ss", None),
+                                                  ("difference", 20.0), ("difference", None)])
+def test_the_loop_sensors_run_the_same_recursion_as_make_estimator(kind: str, cutoff_hz: float | None) -> None:
+    """One form: the velocity and acceleration the simulation's controllers saw are, bit for bit, what
+    make_estimator gives over the measured positions (same kernel, same parameters and prior)."""
+    from conftest import experiment
+    from teleop_mj.sim import Simulation
+
+    estimator = {"type": kind, "q": 2.0e4, "r": 1.0e-6, **({"cutoff_hz": cutoff_hz} if cutoff_hz else {})}
+    if kind in ("kf", "kp"):
+        estimator["p0"] = 0.5
+    side = {"position_noise": 1e-4, "position_resolution": 1e-5, "estimator": estimator}
+    if kind == "difference":
+        del estimator["q"], estimator["r"]
+    sim = Simulation(experiment(architecture={"type": "pp"}, sensors={"master": side, "slave": side},
+                                sim={"duration": 0.5, "seed": 2}))
+    r = sim.run()
+    for s, sensor in (("m", sim.sensor_m), ("s", sim.sensor_s)):
+        # what the encoder gave (x_*_meas records the estimator's position, which is not y for a Kalman form)
+        y = np.array([sensor.position(k, x) for k, x in enumerate(r.signals[f"x_{s}"].tolist())])
+        e = est.make_estimator(kind, dt=r.experiment.sim.dt, cutoff_hz=cutoff_hz,
+                               **({k: estimator[k] for k in ("q", "r", "p0") if k in estimator}))
+        e.reset(float(y[0]))
+        out = np.array([e.update(v) for v in y.tolist()])
+        np.testing.assert_array_equal(out[:, 1], r.signals[f"v_{s}_est"])
+        np.testing.assert_array_equal(out[:, 2], r.signals[f"a_{s}_est"])
+    assert np.any(r.signals["v_m_est"] != r.signals["v_m"])  # estimated, not the true velocity

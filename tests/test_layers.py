@@ -1,7 +1,8 @@
 """Layers (issue 14): the package is layered by folders and an import only points down.
 
 Layer order, lowest first (README, "Layout"): errors < config < estimation < core < analysis < motor < output
-< io < apps < cli. ``teleop_mj/sim.py`` and ``teleop_mj/architectures/`` (the loop and the couplings) are
+< io < apps < cli. ``teleop_mj/jit.py`` (how kernels are compiled, imports nothing of the package) is layer
+``errors``; ``teleop_mj/sim.py`` and ``teleop_mj/architectures/`` (the loop and the couplings) are
 layer ``core``; ``teleop_mj/__init__.py`` is the lazy facade (it imports only ``errors`` when loaded).
 
 * Every ``import`` / ``from`` of the package (parsed with :mod:`ast`, those inside functions too, relative
@@ -36,7 +37,7 @@ PACKAGE = ROOT / "teleop_mj"
 #: The layers, lowest first: a module may import its own layer or a lower one.
 LAYERS = ("errors", "config", "estimation", "core", "analysis", "motor", "output", "io", "apps", "cli")
 #: Modules outside a layer folder, and their layer.
-LOOSE = {"teleop_mj.errors": "errors", "teleop_mj.sim": "core", "teleop_mj.architectures": "core",
+LOOSE = {"teleop_mj.errors": "errors", "teleop_mj.jit": "errors", "teleop_mj.sim": "core", "teleop_mj.architectures": "core",
          "teleop_mj.__main__": "cli"}
 #: The top-level package: a lazy facade any module may import (it loads only ``errors``).
 FACADE = "teleop_mj"

@@ -24,66 +24,26 @@ import numpy as np
 from teleop_mj.config import SideSensors
 from teleop_mj.core.jit import njit
 from teleop_mj.core.signatures import SENSOR
+from teleop_mj.estimation import online
+from teleop_mj.estimation.online import difference_step, kalman_step, steady_state_step
 
 __all__ = ["SideSensor", "measure", "MODES", "STATE_SIZE"]
 
 #: ``p[0]`` of :func:`measure`: how velocity and acceleration are obtained.
 MODES = {"ideal": 0, "true": 1, "difference": 2, "kf": 3, "kp": 4, "kf_ss": 5, "kp_ss": 6}
 #: Entries of the sensor state (the largest estimator: the Kalman state and its unrolled covariance).
-STATE_SIZE = 9
+STATE_SIZE = max(online.STATE_SIZE.values())
 # p: [mode, dt, 1/dt, has position noise, resolution, has force noise, estimator parameters ...]
 _EST = 6
-
-
-@njit
-def _kalman(p, s, y, meas, predictor):
-    """Time-varying Kalman recursion (constant-acceleration model), measurement then time update.
-
-    p[_EST:] = (r, q, dt^2/2, dt^3/6, dt^2/2, dt); s = (x0, x1, x2, p00, p01, p02, p11, p12, p22), the prior.
-    Writes the posterior x(k|k) (filter) or the prior x(k|k-1) (predictor) into meas[0:3].
-    """
-    r, q, h, b0, b1, b2, t = p[_EST], p[_EST + 1], p[_EST + 2], p[_EST + 3], p[_EST + 4], p[_EST + 5], p[1]
-    x0, x1, x2 = s[0], s[1], s[2]
-    p00, p01, p02, p11, p12, p22 = s[3], s[4], s[5], s[6], s[7], s[8]
-    # S = C P C^T + R, K = P C^T / S
-    sv = p00 + r
-    k0, k1, k2 = p00 / sv, p01 / sv, p02 / sv
-    e = y - x0
-    u0, u1, u2 = x0 + k0 * e, x1 + k1 * e, x2 + k2 * e
-    # Joseph form (I-KC)P(I-KC)^T + K R K^T, expanded: P_ij - K_i P_0j - K_j P_0i + K_i K_j S
-    m00 = p00 - 2.0 * k0 * p00 + k0 * k0 * sv
-    m01 = p01 - k0 * p01 - k1 * p00 + k0 * k1 * sv
-    m02 = p02 - k0 * p02 - k2 * p00 + k0 * k2 * sv
-    m11 = p11 - 2.0 * k1 * p01 + k1 * k1 * sv
-    m12 = p12 - k1 * p02 - k2 * p01 + k1 * k2 * sv
-    m22 = p22 - 2.0 * k2 * p02 + k2 * k2 * sv
-    # time update x = A x, P = A P A^T + q b b^T
-    s[0] = u0 + t * u1 + h * u2
-    s[1] = u1 + t * u2
-    s[2] = u2
-    r00 = m00 + t * m01 + h * m02
-    r01 = m01 + t * m11 + h * m12
-    r02 = m02 + t * m12 + h * m22
-    r11 = m11 + t * m12
-    r12 = m12 + t * m22
-    s[3] = r00 + t * r01 + h * r02 + q * b0 * b0
-    s[4] = r01 + t * r02 + q * b0 * b1
-    s[5] = r02 + q * b0 * b2
-    s[6] = r11 + t * r12 + q * b1 * b1
-    s[7] = r12 + q * b1 * b2
-    s[8] = m22 + q * b2 * b2
-    if predictor:
-        meas[0], meas[1], meas[2] = x0, x1, x2
-    else:
-        meas[0], meas[1], meas[2] = u0, u1, u2
 
 
 @njit(SENSOR)
 def measure(k, p, s, noise_x, noise_f, x, v, f, meas):
     """meas = (x_hat [m], v_hat [m/s], a_hat [m/s^2], f_hat [N]) of sample k (see the module docstring).
 
-    Estimator state ``s``: ideal/true: (v(k-1),); difference: (y, v, a) of k-1; kf/kp: the prior x(k|k-1)
-    and the upper triangle of P(k|k-1); kf_ss/kp_ss: the prior x(k|k-1).
+    p = (mode, dt, 1/dt, has position noise, resolution [m], has force noise, estimator parameters ...);
+    the estimator's parameters ``p[6:]`` and state ``s`` are those of its kernel in
+    :mod:`teleop_mj.estimation.online` (ideal/true: s = (v(k-1),)).
     """
     mode = int(p[0])
     if p[3] != 0.0:
@@ -104,29 +64,11 @@ def measure(k, p, s, noise_x, noise_f, x, v, f, meas):
         meas[2] = (v - s[0]) / p[1]
         s[0] = v
     elif mode == 2:
-        # v(k) = LPF[(y(k) - y(k-1)) / dt], a(k) = LPF[(v(k) - v(k-1)) / dt], pole alpha (0: no filter)
-        alpha, beta, inv_dt = p[_EST], p[_EST + 1], p[2]
-        vv = alpha * s[1] + beta * (x - s[0]) * inv_dt
-        aa = alpha * s[2] + beta * (vv - s[1]) * inv_dt
-        s[0], s[1], s[2] = x, vv, aa
-        meas[0], meas[1], meas[2] = x, vv, aa
+        meas[0], meas[1], meas[2] = difference_step(p[_EST:], s, x, 0)
     elif mode == 3 or mode == 4:
-        _kalman(p, s, x, meas, mode == 4)
+        meas[0], meas[1], meas[2] = kalman_step(p[_EST:], s, x, mode - 3)
     else:
-        # steady-state: x(k|k) = x(k|k-1) + K_inf (y - x_0(k|k-1)), x(k+1|k) = A x(k|k)
-        k0, k1, k2, h, t = p[_EST], p[_EST + 1], p[_EST + 2], p[_EST + 3], p[1]
-        p0, p1, p2 = s[0], s[1], s[2]
-        e = x - p0
-        u0 = p0 + k0 * e
-        u1 = p1 + k1 * e
-        u2 = p2 + k2 * e
-        s[0] = u0 + t * u1 + h * u2
-        s[1] = u1 + t * u2
-        s[2] = u2
-        if mode == 5:
-            meas[0], meas[1], meas[2] = u0, u1, u2
-        else:
-            meas[0], meas[1], meas[2] = p0, p1, p2
+        meas[0], meas[1], meas[2] = steady_state_step(p[_EST:], s, x, mode - 5)
 
 
 class SideSensor:
@@ -144,8 +86,6 @@ class SideSensor:
 
     def __init__(self, cfg: SideSensors, *, dt: float, steps: int, rng: np.random.Generator,
                  both_ideal: bool = False) -> None:
-        from teleop_mj.estimation.estimators import ConstantAccelerationModel, lowpass_coefficient, steady_state_gain
-
         self.cfg = cfg
         self.dt = dt = float(dt)
         self.ideal = cfg.ideal
@@ -159,23 +99,13 @@ class SideSensor:
             self.noise[1] = frc
         est = cfg.estimator
         kind = est.type
-        extra: list[float] = []
+        self.kind = kind
         if kind == "ideal":
             mode = MODES["ideal"] if both_ideal else MODES["true"]
-        elif kind == "difference":
-            mode = MODES[kind]
-            alpha = 0.0 if est.cutoff_hz is None else lowpass_coefficient(dt=dt, cutoff_hz=est.cutoff_hz)
-            extra = [alpha, 1.0 - alpha]
-        elif kind in ("kf", "kp"):
-            mode = MODES[kind]
-            model = ConstantAccelerationModel(dt=dt, q=est.q, r=est.r, p0=est.p0)  # validates
-            h = 0.5 * model.dt * model.dt
-            extra = [model.r, model.q, h, model.dt**3 / 6.0, h, model.dt, model.p0]
+            extra = np.zeros(0)
         else:
             mode = MODES[kind]
-            model = ConstantAccelerationModel(dt=dt, q=est.q, r=est.r)
-            k0, k1, k2 = (float(g) for g in steady_state_gain(model).gain)
-            extra = [k0, k1, k2, 0.5 * model.dt * model.dt]
+            extra = online.parameters(kind, dt=dt, q=est.q, r=est.r, p0=est.p0, cutoff_hz=est.cutoff_hz)
         self.mode = mode
         self.params = np.array([mode, dt, 1.0 / dt, 1.0 if pos is not None else 0.0,
                                 cfg.position_resolution or 0.0, 1.0 if frc is not None else 0.0, *extra])
@@ -195,8 +125,6 @@ class SideSensor:
         if self.mode <= MODES["true"]:
             s[0] = v0
         else:
-            s[0] = self.position(0, x0)  # y(-1) = y0, or the prior [y0, 0, 0]
-            if self.mode in (MODES["kf"], MODES["kp"]):
-                p0 = self.params[-1]
-                s[3] = s[6] = s[8] = p0
+            # y(-1) = y0, or the prior [y0, 0, 0] (and P0): the estimator's own initial state
+            online.initial_state(self.kind, self.params[_EST:], self.position(0, x0), s[:online.STATE_SIZE[self.kind]])
         return s

@@ -21,9 +21,11 @@ Two families live here:
 * **Causal in-loop estimators** for the control loop (:class:`KalmanFilterEstimator`,
   :class:`KalmanPredictorEstimator`, :class:`SteadyStateFilterEstimator`,
   :class:`SteadyStatePredictorEstimator`, :class:`BackwardDifference`), built by :func:`make_estimator`.
-  They work on plain Python floats: ``reset(y0)`` then ``update(y) -> (position, velocity, acceleration)``
-  once per sample. Filters return x(k|k); predictors return the a-priori estimate x(k|k-1), i.e. what was
-  known *before* y(k) arrived (a one-sample computational delay); y(k) only affects the next call.
+  ``reset(y0)`` then ``update(y) -> (position, velocity, acceleration)`` (plain floats) once per sample;
+  each wraps a compiled step kernel of :mod:`~teleop_mj.estimation.online`, the one form of these
+  recursions, which the loop's sensors call too. Filters return x(k|k); predictors return the a-priori
+  estimate x(k|k-1), i.e. what was known *before* y(k) arrived (a one-sample computational delay); y(k)
+  only affects the next call.
 
 Caution (docs/algorithms.md §5.1): with ``r = 1`` and positions in rad or m the filter bandwidth is about
 ``(q/r)**(1/6)`` rad/s (~0.5 Hz at the defaults): heavy smoothing. Scale ``r`` to the real sensor noise.
@@ -39,6 +41,8 @@ import scipy.linalg
 import scipy.signal
 from filterpy.kalman import KalmanFilter
 from filterpy.kalman import rts_smoother as _filterpy_rts
+
+from teleop_mj.estimation import online
 
 __all__ = [
     "ConstantAccelerationModel",
@@ -337,13 +341,14 @@ def euler_lpf(y: np.ndarray, *, dt: float, cutoff_hz: float | None = 5.0) -> np.
 
 
 # --------------------------------------------------------------------------------------------------
-# Causal in-loop estimators: plain floats, no numpy per sample.
+# Causal in-loop estimators: thin stateful wrappers of the compiled step kernels of
+# :mod:`teleop_mj.estimation.online` (the same kernels the loop's sensors call).
 # --------------------------------------------------------------------------------------------------
 
 
 @runtime_checkable
 class Estimator(Protocol):
-    """The in-loop interface the simulator calls once per sample and side."""
+    """The in-loop interface: ``reset(y0)`` once, then ``update(y)`` once per sample."""
 
     def reset(self, y0: float) -> None:
         """Restart from the prior x = [y0, 0, 0] (and P = p0 I for the time-varying forms)."""
@@ -352,65 +357,30 @@ class Estimator(Protocol):
         """Take the measurement y(k) [unit]; return (position, velocity, acceleration) at sample k."""
 
 
-class _TimeVaryingKalman:
-    """Time-varying Kalman recursion on floats: 3-vector and unrolled symmetric 3x3 covariance."""
+class _Online:
+    """One in-loop estimator: a kernel of :mod:`~teleop_mj.estimation.online`, its parameters and state.
 
-    __slots__ = ("dt", "q", "r", "p0", "_h", "_b0", "_b1", "_b2",
-                 "x0", "x1", "x2", "p00", "p01", "p02", "p11", "p12", "p22")
+    ``update`` is one call of the compiled kernel (0.5-0.8 µs from Python, mostly numba's dispatch).
+    """
 
-    def __init__(self, *, dt: float, q: float = 1000.0, r: float = 1.0, p0: float = 0.1) -> None:
-        model = ConstantAccelerationModel(dt=dt, q=q, r=r, p0=p0)  # validates
-        self.dt, self.q, self.r, self.p0 = model.dt, model.q, model.r, model.p0
-        self._h = 0.5 * self.dt * self.dt
-        self._b0 = self.dt**3 / 6.0
-        self._b1 = self._h
-        self._b2 = self.dt
+    __slots__ = ("kind", "dt", "_par", "_s", "_step", "_predictor")
+
+    def __init__(self, kind: str, par: np.ndarray, dt: float) -> None:
+        self.kind = kind
+        self.dt = dt
+        self._par = par
+        self._step, self._predictor = online.step_of(kind)
+        self._s = np.zeros(online.STATE_SIZE[kind])
         self.reset(0.0)
 
     def reset(self, y0: float) -> None:
-        # prior (x(0|-1), P(0|-1)) = ([y0, 0, 0], p0 I), docs/algorithms.md §5.1
-        self.x0, self.x1, self.x2 = float(y0), 0.0, 0.0
-        self.p00 = self.p11 = self.p22 = self.p0
-        self.p01 = self.p02 = self.p12 = 0.0
+        online.initial_state(self.kind, self._par, y0, self._s)
 
-    def _step(self, y: float) -> tuple[float, float, float, float, float, float]:
-        """Measurement update then time update; returns (prior x, posterior x) of sample k."""
-        x0, x1, x2 = self.x0, self.x1, self.x2
-        p00, p01, p02, p11, p12, p22 = self.p00, self.p01, self.p02, self.p11, self.p12, self.p22
-        # S = C P C^T + R, K = P C^T / S
-        s = p00 + self.r
-        k0, k1, k2 = p00 / s, p01 / s, p02 / s
-        e = y - x0
-        u0, u1, u2 = x0 + k0 * e, x1 + k1 * e, x2 + k2 * e
-        # Joseph form (I-KC)P(I-KC)^T + K R K^T, expanded: P_ij - K_i P_0j - K_j P_0i + K_i K_j S
-        # (kept in this form rather than P - K S K^T so it matches filterpy's Joseph update to rounding)
-        m00 = p00 - 2.0 * k0 * p00 + k0 * k0 * s
-        m01 = p01 - k0 * p01 - k1 * p00 + k0 * k1 * s
-        m02 = p02 - k0 * p02 - k2 * p00 + k0 * k2 * s
-        m11 = p11 - 2.0 * k1 * p01 + k1 * k1 * s
-        m12 = p12 - k1 * p02 - k2 * p01 + k1 * k2 * s
-        m22 = p22 - 2.0 * k2 * p02 + k2 * k2 * s
-        # time update x = A x, P = A P A^T + q b b^T
-        t, h = self.dt, self._h
-        self.x0 = u0 + t * u1 + h * u2
-        self.x1 = u1 + t * u2
-        self.x2 = u2
-        r00 = m00 + t * m01 + h * m02
-        r01 = m01 + t * m11 + h * m12
-        r02 = m02 + t * m12 + h * m22
-        r11 = m11 + t * m12
-        r12 = m12 + t * m22
-        q, b0, b1, b2 = self.q, self._b0, self._b1, self._b2
-        self.p00 = r00 + t * r01 + h * r02 + q * b0 * b0
-        self.p01 = r01 + t * r02 + q * b0 * b1
-        self.p02 = r02 + q * b0 * b2
-        self.p11 = r11 + t * r12 + q * b1 * b1
-        self.p12 = r12 + q * b1 * b2
-        self.p22 = m22 + q * b2 * b2
-        return x0, x1, x2, u0, u1, u2
+    def update(self, y: float) -> tuple[float, float, float]:
+        return self._step(self._par, self._s, float(y), self._predictor)
 
 
-class KalmanFilterEstimator(_TimeVaryingKalman):
+class KalmanFilterEstimator(_Online):
     """Causal time-varying Kalman filter; ``update(y_k)`` returns x(k|k) (docs/algorithms.md §5.1).
 
     Args:
@@ -419,12 +389,12 @@ class KalmanFilterEstimator(_TimeVaryingKalman):
 
     __slots__ = ()
 
-    def update(self, y: float) -> tuple[float, float, float]:
-        s = self._step(y)
-        return s[3], s[4], s[5]
+    def __init__(self, *, dt: float, q: float = 1000.0, r: float = 1.0, p0: float = 0.1) -> None:
+        par = online.parameters("kf", dt=dt, q=q, r=r, p0=p0)
+        super().__init__("kf", par, float(par[0]))
 
 
-class KalmanPredictorEstimator(_TimeVaryingKalman):
+class KalmanPredictorEstimator(_Online):
     """Causal time-varying one-step predictor; ``update(y_k)`` returns the a-priori x(k|k-1).
 
     y_k is used for the next call's estimate x(k+1|k) = A x(k|k) (docs/algorithms.md §5.1 predictor form). The first
@@ -433,26 +403,19 @@ class KalmanPredictorEstimator(_TimeVaryingKalman):
 
     __slots__ = ()
 
-    def update(self, y: float) -> tuple[float, float, float]:
-        s = self._step(y)
-        return s[0], s[1], s[2]
+    def __init__(self, *, dt: float, q: float = 1000.0, r: float = 1.0, p0: float = 0.1) -> None:
+        par = online.parameters("kp", dt=dt, q=q, r=r, p0=p0)
+        super().__init__("kp", par, float(par[0]))
 
 
-class _SteadyStateKalman:
-    __slots__ = ("dt", "gain", "_h", "_k0", "_k1", "_k2", "x0", "x1", "x2")
+class _SteadyStateKalman(_Online):
+    __slots__ = ("gain",)
 
-    def __init__(self, *, dt: float, q: float = 1000.0, r: float = 1.0) -> None:
-        model = ConstantAccelerationModel(dt=dt, q=q, r=r)
-        ss = steady_state_gain(model)
-        self.dt = model.dt
-        self.gain = tuple(float(g) for g in ss.gain)
-        self._h = 0.5 * self.dt * self.dt
-        self._k0, self._k1, self._k2 = self.gain
-        self.reset(0.0)
-
-    def reset(self, y0: float) -> None:
-        # the stored state is always the prior x(k|k-1)
-        self.x0, self.x1, self.x2 = float(y0), 0.0, 0.0
+    def __init__(self, kind: str, *, dt: float, q: float, r: float) -> None:
+        par = online.parameters(kind, dt=dt, q=q, r=r)
+        #: (k0, k1, k2), the steady-state filter gain K_inf
+        self.gain = tuple(float(g) for g in par[2:5])
+        super().__init__(kind, par, float(par[0]))
 
 
 class SteadyStateFilterEstimator(_SteadyStateKalman):
@@ -464,16 +427,8 @@ class SteadyStateFilterEstimator(_SteadyStateKalman):
 
     __slots__ = ()
 
-    def update(self, y: float) -> tuple[float, float, float]:
-        e = y - self.x0
-        u0 = self.x0 + self._k0 * e
-        u1 = self.x1 + self._k1 * e
-        u2 = self.x2 + self._k2 * e
-        t = self.dt
-        self.x0 = u0 + t * u1 + self._h * u2
-        self.x1 = u1 + t * u2
-        self.x2 = u2
-        return u0, u1, u2
+    def __init__(self, *, dt: float, q: float = 1000.0, r: float = 1.0) -> None:
+        super().__init__("kf_ss", dt=dt, q=q, r=r)
 
 
 class SteadyStatePredictorEstimator(_SteadyStateKalman):
@@ -484,20 +439,11 @@ class SteadyStatePredictorEstimator(_SteadyStateKalman):
 
     __slots__ = ()
 
-    def update(self, y: float) -> tuple[float, float, float]:
-        p0, p1, p2 = self.x0, self.x1, self.x2
-        e = y - p0
-        u0 = p0 + self._k0 * e
-        u1 = p1 + self._k1 * e
-        u2 = p2 + self._k2 * e
-        t = self.dt
-        self.x0 = u0 + t * u1 + self._h * u2
-        self.x1 = u1 + t * u2
-        self.x2 = u2
-        return p0, p1, p2
+    def __init__(self, *, dt: float, q: float = 1000.0, r: float = 1.0) -> None:
+        super().__init__("kp_ss", dt=dt, q=q, r=r)
 
 
-class BackwardDifference:
+class BackwardDifference(_Online):
     """Backward differences with an optional first-order low-pass (the seed's Euler baseline).
 
     v(k) = LPF[(y(k) - y(k-1)) / dt], a(k) = LPF[(v(k) - v(k-1)) / dt]; position is y(k) unfiltered.
@@ -508,29 +454,16 @@ class BackwardDifference:
         cutoff_hz: low-pass cutoff [Hz] (pole exp(-2 pi f_c dt)); None for raw differences.
     """
 
-    __slots__ = ("dt", "cutoff_hz", "_inv_dt", "_alpha", "_beta", "_y", "_v", "_a")
+    __slots__ = ("cutoff_hz",)
 
     def __init__(self, dt: float, cutoff_hz: float | None = None) -> None:
-        self.dt = _positive("dt", dt)
+        dt = _positive("dt", dt)
         self.cutoff_hz = None if cutoff_hz is None else _positive("cutoff_hz", cutoff_hz)
-        self._inv_dt = 1.0 / self.dt
-        # without a filter alpha = 0 makes the LPF the identity
-        self._alpha = 0.0 if self.cutoff_hz is None else lowpass_coefficient(dt=self.dt, cutoff_hz=self.cutoff_hz)
-        self._beta = 1.0 - self._alpha
-        self.reset(0.0)
-
-    def reset(self, y0: float) -> None:
-        self._y, self._v, self._a = float(y0), 0.0, 0.0
-
-    def update(self, y: float) -> tuple[float, float, float]:
-        v = self._alpha * self._v + self._beta * (y - self._y) * self._inv_dt
-        a = self._alpha * self._a + self._beta * (v - self._v) * self._inv_dt
-        self._y, self._v, self._a = y, v, a
-        return y, v, a
+        super().__init__("difference", online.parameters("difference", dt=dt, cutoff_hz=self.cutoff_hz), dt)
 
 
 #: Kinds accepted by :func:`make_estimator`.
-ESTIMATOR_KINDS = ("difference", "kf", "kf_ss", "kp", "kp_ss")
+ESTIMATOR_KINDS = online.KINDS
 
 
 def make_estimator(
