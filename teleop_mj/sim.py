@@ -36,13 +36,10 @@ from teleop_mj.core.metrics import compute_metrics
 from teleop_mj.core.plant import Plant
 from teleop_mj.core.progress import Progress
 from teleop_mj.core.sensors import SideSensor, measure
+from teleop_mj.core.signals import BASE_SIGNALS, MEASURED_SIGNALS
 
 __all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK"]
 
-#: Signals every run records (contract), in the order of the per-sample row.
-BASE_SIGNALS = ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s")
-#: Extra signals when a side's sensors are not ideal: what the controllers saw.
-MEASURED_SIGNALS = ("x_m_meas", "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas")
 #: Samples per engine call (the progress report's granularity).
 CHUNK = 4096
 

@@ -15,7 +15,7 @@ import pytest
 
 from teleop_mj.analysis import hybrid as A
 from teleop_mj import config
-from teleop_mj.architectures.four_channel import FourChannelGains, Impedance, gains_of
+from teleop_mj.core.couplings.four_channel import FourChannelGains, Impedance, gains_of
 from teleop_mj.cli import main
 from teleop_mj.analysis.hybrid_identification import (
     Excitation,

@@ -17,7 +17,7 @@ import pytest
 from conftest import experiment
 from teleop_mj.analysis import hybrid as A
 from teleop_mj import config, simulate
-from teleop_mj.architectures.four_channel import FourChannelGains, Impedance
+from teleop_mj.core.couplings.four_channel import FourChannelGains, Impedance
 from teleop_mj.core.metrics import compute_metrics
 from teleop_mj.core.operator import PidHuman
 

@@ -257,11 +257,15 @@ def test_the_config_sees_every_architecture_without_importing_one():
     """config -> architectures is no import: the couplings register their models into the config's registry."""
     from teleop_mj import architectures
     from teleop_mj.config import registry
+    from teleop_mj.core import couplings
 
-    assert registry.models() == {name: e.config for name, e in architectures.registered().items()}
+    # both registries while the families move from architectures/ to core/couplings/ (issue 14)
+    everything = {name: e.config for name, e in architectures.registered().items()}
+    everything.update({name: spec.config for name, spec in couplings.registered().items()})
+    assert registry.models() == everything
     with pytest.raises(KeyError) as caught:
         registry.config_model("nope")
-    assert caught.value.args[0] == f"unknown architecture 'nope' (one of: {', '.join(sorted(architectures.registered()))})"
+    assert caught.value.args[0] == f"unknown architecture 'nope' (one of: {', '.join(sorted(everything))})"
     with pytest.raises(ConfigError, match=r"^architecture.type: unknown architecture 'nope' \(one of: four_channel, "):
         config.load_dict({"architecture": {"type": "nope"}})
 

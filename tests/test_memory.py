@@ -177,7 +177,7 @@ def test_writing_a_long_recording_needs_bounded_memory(tmp_path):
 def test_a_coupling_without_chunked_signals_keeps_whole_run_buffers():
     """A coupling that writes its signals at k (``chunked_signals`` False, the default) still gets lists
     as long as the run, past the first chunk."""
-    from teleop_mj.architectures.four_channel import FourChannel, gains_of
+    from teleop_mj.core.couplings.four_channel import FourChannel, gains_of
 
     class Echo(FourChannel):
         signal_names = ("tau_m_echo",)

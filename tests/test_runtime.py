@@ -104,7 +104,7 @@ def test_estimate_bounds_a_coupling_with_whole_run_lists():
     """A coupling without ``chunked_signals`` keeps its signals in lists as long as the run (list slot and
     float object per value) past the first chunk: the estimate, told about that coupling, still bounds the
     measured peak within a factor of two, and exceeds the chunked estimate by those lists."""
-    from teleop_mj.architectures.four_channel import FourChannel, gains_of
+    from teleop_mj.core.couplings.four_channel import FourChannel, gains_of
     from teleop_mj.sim import CHUNK
 
     class Echo(FourChannel):

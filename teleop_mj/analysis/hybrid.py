@@ -64,7 +64,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from teleop_mj.architectures.four_channel import FourChannelGains, Impedance, gains_of
+from teleop_mj.core.couplings.four_channel import FourChannelGains, Impedance, gains_of
 from teleop_mj.errors import ConfigError
 
 __all__ = [
@@ -347,7 +347,7 @@ def channel_operators(
     """Evaluate the loop operators at s = jω or z = exp(jω dt).
 
     Args:
-        gains: the two-port's transfer functions (:func:`teleop_mj.architectures.four_channel.gains_of`).
+        gains: the two-port's transfer functions (:func:`teleop_mj.core.couplings.four_channel.gains_of`).
         omega: angular frequencies [rad/s], shape (n,), > 0 (discrete: < π/dt).
         domain: ``continuous`` or ``discrete``.
         dt: sample time [s]; required for ``discrete`` and whenever ``delay_samples > 0``.

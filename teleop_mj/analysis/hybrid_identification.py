@@ -404,7 +404,7 @@ def model_lawrence(experiment: Experiment, frequency_hz: np.ndarray, *, domain: 
     delays and the slave force sensor's one-sample latency. Only H̄ is evaluated (no pole check), so a
     long delay costs nothing (:func:`teleop_mj.analysis.hybrid.analyze_experiment` also runs Llewellyn's test).
     """
-    from teleop_mj.architectures.four_channel import gains_of
+    from teleop_mj.core.couplings.four_channel import gains_of
 
     g, sim = gains_of(experiment), experiment.sim
     plants = None

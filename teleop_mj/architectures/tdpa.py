@@ -91,7 +91,7 @@ import numpy as np
 from pydantic import Field
 
 from teleop_mj.architectures.base import Coupling, Measurement, Packet, register
-from teleop_mj.architectures.four_channel import FourChannel, PFConfig, PPConfig, gains_of
+from teleop_mj.core.couplings.four_channel import PFConfig, PPConfig, gains_of  # moved; the old FourChannel is gone
 from teleop_mj.core.metrics import rms_ratio
 from teleop_mj.config import Strict
 

@@ -456,7 +456,7 @@ class LiveStream:
         import rerun as rr
 
         from teleop_mj.output.scene import from_experiment
-        from teleop_mj.sim import BASE_SIGNALS
+        from teleop_mj.core.signals import BASE_SIGNALS
 
         if spawn and not has_display():
             raise InputError("--spawn: no display here (DISPLAY and WAYLAND_DISPLAY are unset); start a viewer "

@@ -6,23 +6,166 @@ docs/algorithms.md §1.1), remote quantities delayed by the channel::
     tau_m = -C_m{v_m} - C_4{v_s} + C_mf f_h - C_2 f_e
     tau_s = -C_s{v_s} + C_1{v_m} + C_3 f_h - C_sf f_e
 
-with C_m = B_m + K_m/s and C_s = B_s + K_s/s acting on velocity (so K on position from home), and C_1, C_4
-velocity operators ``mass*s + damping + stiffness/s`` acting on the remote (acceleration, velocity,
-position). PP is C_1 = C_s, C_4 = -C_m, C_2 = C_3 = 0; PF is C_1 = C_s, C_2 = force gain, C_3 = C_4 = 0
-(:func:`~teleop_mj.architectures.four_channel.gains_of` resolves them from the config). Packets are the
-sides' measurements (x, v, a, f).
+with C_m = B_m + K_m/s and C_s = B_s + K_s/s acting on velocity (so K on position from home), and
+C_1, C_4 velocity operators of the form ``mass*s + damping + stiffness/s`` (:class:`Impedance`): they act
+on the remote (acceleration, velocity, position). C_2, C_3, C_mf, C_sf are force gains.
+
+Perfect transparency (seed §2, docs/algorithms.md §1.2)::
+
+    C_1 = Z_s + C_s,  C_2 = 1 + C_mf,  C_3 = 1 + C_sf,  C_4 = -(Z_m + C_m),   Z = M s + D
+
+The mass feed-forward needs accelerations estimated from past samples; with backward differences the full
+feed-forward (gamma = 1, and 0.99) diverges in discrete time (docs/algorithms.md §1.1), so ``gamma`` scales it
+(default 0.9).
+
+Special cases: PP is C_1 = C_s, C_4 = -C_m, C_2 = C_3 = 0; PF is C_1 = C_s, C_2 = force gain, C_3 = C_4 = 0.
+:func:`gains_of` resolves the two-port from the config (the hybrid analysis reads the same gains);
+:func:`params` turns them into the laws' parameter vectors. Packets are the sides' measurements (x, v, a, f).
 """
 from __future__ import annotations
 
-import numpy as np
+from dataclasses import dataclass
+from typing import Annotated, Literal
 
-from teleop_mj.architectures.four_channel import FourChannelConfig, PFConfig, PPConfig, gains_of
-from teleop_mj.core.couplings import register
+import numpy as np
+from pydantic import Field, model_validator
+
+from teleop_mj.config import NonNegative, Strict
+from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import MEASUREMENT, CouplingSpec, Packet, Side, send_measurement
 from teleop_mj.core.jit import njit
 from teleop_mj.core.signatures import ACT
 
-__all__ = ["act_master", "act_slave", "params", "FOUR_CHANNEL", "PP", "PF"]
+__all__ = ["Impedance", "FourChannelGains", "FourChannelConfig", "PPConfig", "PFConfig", "gains_of",
+           "act_master", "act_slave", "params", "FOUR_CHANNEL", "PP", "PF"]
+
+
+@dataclass(frozen=True)
+class Impedance:
+    """C(s) = mass * s + damping + stiffness / s acting on a velocity: C{v} = mass a + damping v + stiffness x.
+
+    Units: mass [kg], damping [N s/m], stiffness [N/m].
+    """
+
+    mass: float = 0.0
+    damping: float = 0.0
+    stiffness: float = 0.0
+
+    def __neg__(self) -> "Impedance":
+        return Impedance(-self.mass, -self.damping, -self.stiffness)
+
+    def __call__(self, s: complex):
+        """Evaluate at the Laplace variable ``s`` (scalar or numpy array)."""
+        return self.mass * s + self.damping + self.stiffness / s
+
+
+@dataclass(frozen=True)
+class FourChannelGains:
+    """Every transfer function of the four-channel two-port (the hybrid analysis reads this).
+
+    z_m, z_s: device impedances M s + D (master, slave). c_m, c_s: local controllers B + K/s.
+    c1, c4: velocity channels (Impedance). c2, c3: force channels. c_mf, c_sf: local force loops.
+    """
+
+    z_m: Impedance
+    z_s: Impedance
+    c_m: Impedance
+    c_s: Impedance
+    c1: Impedance
+    c2: float
+    c3: float
+    c4: Impedance
+    c_mf: float = 0.0
+    c_sf: float = 0.0
+
+
+class _Local(Strict):
+    """Local controllers C_m = b_m + k_m/s and C_s = b_s + k_s/s (defaults: docs/algorithms.md §0)."""
+
+    b_m: NonNegative = 16.0
+    k_m: NonNegative = 10.0
+    b_s: NonNegative = 64.0
+    k_s: NonNegative = 40.0
+
+
+class ImpedanceConfig(Strict):
+    mass: float = 0.0
+    damping: float = 0.0
+    stiffness: float = 0.0
+
+
+class FourChannelConfig(_Local):
+    """``architecture.type: four_channel``.
+
+    transparent: true sets C_1..C_4 from the perfect-transparency conditions (then c1..c4 must be absent);
+    gamma scales the mass feed-forward in C_1, C_4. With transparent false, c1..c4 are given explicitly
+    (absent ones are zero).
+    """
+
+    type: Literal["four_channel"]
+    transparent: bool = True
+    gamma: Annotated[float, Field(ge=0, le=1)] = 0.9
+    c_mf: float = 0.0
+    c_sf: float = 0.0
+    c1: ImpedanceConfig | None = None
+    c2: float | None = None
+    c3: float | None = None
+    c4: ImpedanceConfig | None = None
+
+    @model_validator(mode="after")
+    def _exclusive(self) -> "FourChannelConfig":
+        if self.transparent:
+            for key in ("c1", "c2", "c3", "c4"):
+                if getattr(self, key) is not None:
+                    raise ValueError(f"{key}: set by transparent: true; set transparent: false to give it")
+        return self
+
+
+class PPConfig(_Local):
+    """``architecture.type: pp``: position-position, tau_m = C_m{v_s - v_m}, tau_s = C_s{v_m - v_s}."""
+
+    type: Literal["pp"]
+
+
+class PFConfig(_Local):
+    """``architecture.type: pf``: position-force, tau_s = C_s{v_m - v_s}, tau_m = -C_m{v_m} - force_gain f_e.
+
+    The master's local controller C_m is off by default (b_m = k_m = 0): the operator feels the reflected
+    force alone. Give b_m (damping injection) or k_m to study Lawrence's PF with a local loop.
+    """
+
+    type: Literal["pf"]
+    b_m: NonNegative = 0.0
+    k_m: NonNegative = 0.0
+    force_gain: float = 1.0
+
+
+def gains_of(experiment) -> FourChannelGains:
+    """Resolve the two-port transfer functions of a four_channel / pp / pf experiment."""
+    arch = experiment.architecture
+    m, s = experiment.master, experiment.slave
+    z_m, z_s = Impedance(m.mass, m.damping), Impedance(s.mass, s.damping)
+    c_m, c_s = Impedance(0.0, arch.b_m, arch.k_m), Impedance(0.0, arch.b_s, arch.k_s)
+    if arch.type == "pp":
+        return FourChannelGains(z_m, z_s, c_m, c_s, c1=c_s, c2=0.0, c3=0.0, c4=-c_m)
+    if arch.type == "pf":
+        return FourChannelGains(z_m, z_s, c_m, c_s, c1=c_s, c2=arch.force_gain, c3=0.0, c4=Impedance())
+    if arch.transparent:
+        g = arch.gamma
+        c1 = Impedance(g * s.mass, s.damping + arch.b_s, arch.k_s)
+        c4 = Impedance(-g * m.mass, -(m.damping + arch.b_m), -arch.k_m)
+        return FourChannelGains(
+            z_m, z_s, c_m, c_s, c1=c1, c2=1.0 + arch.c_mf, c3=1.0 + arch.c_sf, c4=c4, c_mf=arch.c_mf, c_sf=arch.c_sf
+        )
+
+    def imp(c: ImpedanceConfig | None) -> Impedance:
+        return Impedance() if c is None else Impedance(c.mass, c.damping, c.stiffness)
+
+    return FourChannelGains(
+        z_m, z_s, c_m, c_s,
+        c1=imp(arch.c1), c2=arch.c2 or 0.0, c3=arch.c3 or 0.0, c4=imp(arch.c4),
+        c_mf=arch.c_mf, c_sf=arch.c_sf,
+    )
 
 
 @njit(ACT)
