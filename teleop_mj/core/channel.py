@@ -28,7 +28,7 @@ import numpy as np
 from teleop_mj.config import ChannelConfig, read_delay_trace  # noqa: F401  (read_delay_trace: checked with the config, used here)
 from teleop_mj.errors import ConfigError
 
-__all__ = ["Line", "create", "read_delay_trace", "gilbert_elliott"]
+__all__ = ["Line", "constant_line", "network_line", "draws", "create", "read_delay_trace", "gilbert_elliott"]
 
 
 @dataclass(frozen=True)
@@ -104,19 +104,21 @@ def gilbert_elliott(rng: np.random.Generator, steps: int, *, p_enter: float, p_e
     return u_loss < np.where(bad, loss_bad, loss_good)
 
 
-def create(cfg: ChannelConfig, *, direction: str, delay: int, latency: int, steps: int,
-           rng: np.random.Generator, policy: str = "hold") -> Line:
-    """Build one direction (``"ms"`` master -> slave or ``"sm"``) of the configured channel.
+def draws(cfg: ChannelConfig, *, delay: int, latency: int, steps: int,
+          rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The random part of a network line: each packet's end-to-end delay and its loss, drawn once.
 
     Args:
-        delay: the configured constant delay of this direction [samples].
-        latency: the coupling's latency; the line delays by ``delay - latency`` so the end-to-end delay
-            is exactly ``delay`` (:func:`~teleop_mj.core.couplings.spec.line_delay`).
-        policy: the coupling's safe default for ``on_loss: default``.
+        cfg: a non-ideal channel section; delay: this direction's constant delay [samples]; latency: the
+            coupling's (a trace's delays must be at least that); steps: packets (one per sample); rng: the
+            line's own generator (jitter first, then losses: the order is part of the seeded results).
+
+    Returns:
+        delays (steps,) int64 [samples] (before the FIFO rule of ``reorder: false``), lost (steps,) bool.
+
+    Raises:
+        ConfigError: a delay trace with a delay below ``latency``, or a file that cannot be read.
     """
-    chosen = policy if cfg.on_loss == "default" else cfg.on_loss
-    if cfg.ideal:
-        return constant_line(delay - latency, hold=chosen == "hold")
     j = cfg.jitter
     if j.type == "trace":
         trace = read_delay_trace(j.file)
@@ -133,4 +135,21 @@ def create(cfg: ChannelConfig, *, direction: str, delay: int, latency: int, step
                                loss_bad=b.loss_bad)
     else:
         lost = rng.random(steps) < cfg.loss
+    return np.asarray(total, dtype=np.int64), lost
+
+
+def create(cfg: ChannelConfig, *, direction: str, delay: int, latency: int, steps: int,
+           rng: np.random.Generator, policy: str = "hold") -> Line:
+    """Build one direction (``"ms"`` master -> slave or ``"sm"``) of the configured channel.
+
+    Args:
+        delay: the configured constant delay of this direction [samples].
+        latency: the coupling's latency; the line delays by ``delay - latency`` so the end-to-end delay
+            is exactly ``delay`` (:func:`~teleop_mj.core.couplings.spec.line_delay`).
+        policy: the coupling's safe default for ``on_loss: default``.
+    """
+    chosen = policy if cfg.on_loss == "default" else cfg.on_loss
+    if cfg.ideal:
+        return constant_line(delay - latency, hold=chosen == "hold")
+    total, lost = draws(cfg, delay=delay, latency=latency, steps=steps, rng=rng)
     return network_line(total - latency, lost, reorder=cfg.reorder, hold=chosen == "hold")
