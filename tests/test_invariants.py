@@ -1,8 +1,9 @@
 """Properties that used to be held only by stored numbers, each stated here against a hand-built reference.
 
 * the contact-force metric counts the contact samples only (a hand-built trace);
-* the operator's PID uses the integral of the errors up to k-1 at sample k (docs/algorithms.md §0: the
-  force at k is a function of the state at k; the integral is forward Euler over the held samples);
+* the operator's PID (the compiled law ``core.operator.pid_force``) uses the integral of the errors up to
+  k-1 at sample k (docs/algorithms.md §0: the force at k is a function of the state at k; the integral is
+  forward Euler over the held samples), and an open-loop profile is sampled at k dt;
 * a second, independent check of the continuous delay's sign in the hybrid analysis, of a recorded signal
   in the Rerun file, and of asymmetric delays (``channel.delay_back``).
 """
@@ -19,7 +20,7 @@ from teleop_mj.analysis import hybrid as A
 from teleop_mj import config, simulate
 from teleop_mj.core.couplings.four_channel import FourChannelGains, Impedance
 from teleop_mj.core.metrics import compute_metrics
-from teleop_mj.core.operator import PidHuman
+from teleop_mj.core import operator
 
 # --------------------------------------------------------------------------------------------------------
 # Metrics on a hand-built trace
@@ -53,9 +54,14 @@ def test_no_contact_gives_no_contact_force_error_and_no_penetration() -> None:
 # Operator PID: the integral up to k-1
 
 
-def _pid(kp: float, ki: float, kd: float, ref: float, dt: float, steps: int) -> PidHuman:
+def _pid(kp: float, ki: float, kd: float, ref: float, dt: float, steps: int) -> operator.Operator:
     cfg = config.PidOperator(type="pid", reference=config.Profile(type="constant", value=ref), kp=kp, ki=ki, kd=kd)
-    return PidHuman(cfg, dt=dt, steps=steps)
+    return operator.create(cfg, dt=dt, steps=steps)
+
+
+def _forces(human: operator.Operator, x, v, state: np.ndarray) -> list[float]:
+    """The compiled law called sample by sample, as the engine calls it."""
+    return [human.law(k, human.params, state, human.ref, float(x[k]), float(v[k])) for k in range(len(x))]
 
 
 def test_pid_uses_the_integral_of_the_errors_before_k() -> None:
@@ -64,21 +70,37 @@ def test_pid_uses_the_integral_of_the_errors_before_k() -> None:
     x = rng.uniform(-1.0, 1.0, 30)
     v = rng.uniform(-2.0, 2.0, 30)
     human = _pid(kp, ki, kd, ref, dt, len(x))
-    got = [human.force(k, x[k], v[k]) for k in range(len(x))]
+    assert human.law is operator.pid_force and human.state_size == 1
+    np.testing.assert_array_equal(human.x_ref, np.full(len(x), ref))
+    state = np.zeros(human.state_size)
+    got = _forces(human, x, v, state)
     e = ref - x
     integral_before = np.concatenate([[0.0], np.cumsum(e)[:-1]]) * dt  # sum_{j<k} e_j dt
     expected = kp * e + ki * integral_before - kd * v
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
     # At k = 0 there is no integral yet: an integral that included e_0 would add ki e_0 dt.
     assert got[0] == pytest.approx(kp * e[0] - kd * v[0], abs=1e-15)
+    # the state is the integral of every error so far (forward Euler)
+    assert state[0] == pytest.approx(np.sum(e) * dt, rel=1e-12)
 
 
-def test_pid_reset_restarts_the_integral() -> None:
+def test_pid_state_is_all_it_remembers() -> None:
+    """The law keeps nothing between calls but its state vector: a fresh (zero) state restarts the integral."""
     human = _pid(0.0, 10.0, 0.0, 1.0, 0.1, 5)
-    first = [human.force(k, 0.0, 0.0) for k in range(5)]
-    human.reset()
-    again = [human.force(k, 0.0, 0.0) for k in range(5)]
+    z = np.zeros(5)
+    first = _forces(human, z, z, np.zeros(1))
+    again = _forces(human, z, z, np.zeros(1))
     assert first == again == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0])
+
+
+def test_an_open_loop_force_profile_is_the_profile_sampled_at_k_dt() -> None:
+    prof = config.Profile(type="sine", amplitude=2.0, frequency=0.5, offset=1.0, start=0.01)
+    human = operator.create(config.ForceOperator(type="force", profile=prof), dt=1e-3, steps=100)
+    t = np.arange(100) * 1e-3
+    expected = np.where(t >= 0.01, 1.0 + 2.0 * np.sin(2 * np.pi * 0.5 * (t - 0.01)), 1.0)
+    assert human.x_ref is None and human.law is operator.profile_force
+    got = _forces(human, np.full(100, 9.0), np.full(100, -9.0), np.zeros(1))  # open loop: the state plays no part
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-15)
 
 
 def test_the_recorded_operator_force_is_the_pid_of_the_recorded_state() -> None:

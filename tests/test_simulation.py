@@ -4,8 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from teleop_mj import architectures
-from teleop_mj.core.channel import DelayLine
+from teleop_mj.core import couplings
 from teleop_mj.sim import BASE_SIGNALS, simulate
 from conftest import experiment
 
@@ -54,14 +53,28 @@ def test_pp_law_uses_packets_exactly_delay_samples_old(delay):
     np.testing.assert_allclose(s["tau_s"], expected, rtol=0, atol=1e-12)
 
 
-def test_delay_line_is_exactly_n_samples_late():
-    for n in (0, 1, 3, 10):
-        line = DelayLine(n, idle=None)
-        out = [line.transfer(k, k) for k in range(50)]
-        assert out[:n] == [None] * n
-        assert out[n:] == list(range(50 - n))
-    with pytest.raises(ValueError, match="delay"):
-        DelayLine(-1, idle=None)
+def test_four_channel_law_uses_every_packet_field_exactly_delay_samples_old():
+    """The whole four-channel law over a 5-sample channel, sample by sample: every field of the delayed
+    packet (x, v, a, f) enters with its own gain (transparent gains, local force loops on), idle before."""
+    n = 5
+    exp = experiment(architecture={"type": "four_channel", "c_mf": 0.5, "c_sf": -0.3}, channel={"delay": n},
+                     sim={"duration": 2.0})
+    s = simulate(exp).signals
+    dt = exp.sim.dt
+    late = lambda x: np.concatenate([np.zeros(n), x[: len(x) - n]])  # noqa: E731
+    # ideal sensors: a = backward difference of v times 1/dt; the slave reads the wall force of [k-1, k)
+    a_m = np.diff(s["v_m"], prepend=0.0) * (1.0 / dt)
+    a_s = np.diff(s["v_s"], prepend=0.0) * (1.0 / dt)
+    f_e = np.concatenate([[0.0], s["f_e"][:-1]])
+    m, sl, g = exp.master, exp.slave, 0.9  # docs/algorithms.md §1.2 with gamma = 0.9
+    c1 = (g * sl.mass, sl.damping + 64.0, 40.0)
+    c4 = (-g * m.mass, -(m.damping + 16.0), -10.0)
+    tau_s = (-(64.0 * s["v_s"] + 40.0 * s["x_s"]) + (c1[0] * late(a_m) + c1[1] * late(s["v_m"]) + c1[2] * late(s["x_m"]))
+             + (1.0 - 0.3) * late(s["f_h"]) + 0.3 * f_e)
+    tau_m = (-(16.0 * s["v_m"] + 10.0 * s["x_m"]) - (c4[0] * late(a_s) + c4[1] * late(s["v_s"]) + c4[2] * late(s["x_s"]))
+             + 0.5 * s["f_h"] - 1.5 * late(f_e))
+    np.testing.assert_allclose(s["tau_s"], tau_s, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(s["tau_m"], tau_m, rtol=0, atol=1e-9)
 
 
 def test_same_seed_is_bit_identical_and_seed_matters():
@@ -108,10 +121,10 @@ def test_reduced_feedforward_is_bounded():
     assert r.stable and r.metrics["steps"] == 20000
 
 
-@pytest.mark.parametrize("name", sorted(architectures.registered()))
+@pytest.mark.parametrize("name", sorted(couplings.registered()))
 def test_registry_contract(name):
     """Every architecture: contract signals and metrics, finite, deterministic, stable on its example."""
-    entry = architectures.registered()[name]
+    entry = couplings.registered()[name]
     sections = {"architecture": {"type": name}, "sim": {"duration": 4.0}}
     for key, value in entry.example.items():
         sections[key] = {**sections.get(key, {}), **value} if isinstance(value, dict) else value
