@@ -451,9 +451,9 @@ def test_cli_bad_input_exits_2_with_one_line(tmp_path: Path, capsys, args: list[
 
 def test_cli_rejects_architectures_without_a_hybrid_model(tmp_path: Path, capsys) -> None:
     """Every registered architecture outside four_channel/pp/pf is refused, naming architecture.type."""
-    from teleop_mj.architectures import registered
+    from teleop_mj.config.registry import models
 
-    others = sorted(set(registered()) - {"four_channel", "pp", "pf"})
+    others = sorted(set(models()) - {"four_channel", "pp", "pf"})  # every type a config can name
     if not others:
         pytest.skip("no other architecture registered yet")
     for name in others:

@@ -1,8 +1,10 @@
 """Long runs in bounded memory: a run needs little more than its final arrays (8 bytes per sample and signal).
 
-The memory is measured with tracemalloc (numpy reports its buffers to it), as the growth of the peak between
-a short and a long run divided by the extra samples: the fixed part (model, chunks, imports) cancels. The
-reference it is compared with is computed independently, from the arrays the run returned.
+The engine writes every signal of sample k straight into column k of its final (signals, steps) tables, in
+blocks of CHUNK samples (Python runs once per block: the ``on_block`` hook, the progress). The memory is
+measured with tracemalloc (numpy reports its buffers to it), as the growth of the peak between a short and
+a long run divided by the extra samples: the fixed part (model, imports) cancels. The reference it is
+compared with is computed independently, from the arrays the run returned.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import pytest
 from teleop_mj.core import resources
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
-from teleop_mj.sim import CHUNK, Simulation, simulate
+from teleop_mj.sim import BASE_SIGNALS, CHUNK, Simulation, simulate
 from conftest import CONFIGS, experiment
 
 
@@ -40,9 +42,9 @@ def _per_sample(short: float, long: float, **sections) -> tuple[float, float, fl
 @pytest.mark.slow
 def test_a_long_run_needs_little_more_than_its_final_arrays():
     """Four-channel, pid operator: t, the 8 base signals and x_ref are 80 B/sample. The peak grows by at most
-    110 B per sample (measured ~103: the arrays, the metrics' temporaries and the stability classifier's
-    windows and input tail at the end; the list of per-sample tuples it replaced took ~584), and a 60 s run
-    peaks under 130 B per sample in all."""
+    110 B per sample (measured ~107 with the engine: the arrays, the metrics' temporaries and the stability
+    classifier's windows and input tail at the end; the list of per-sample tuples of the first loop took
+    ~584), and a 60 s run peaks under 130 B per sample in all."""
     slope, final, total = _per_sample(10.0, 60.0)
     assert final == 80.0
     assert slope <= 1.375 * final, f"{slope:.1f} B/sample"
@@ -51,25 +53,46 @@ def test_a_long_run_needs_little_more_than_its_final_arrays():
 
 @pytest.mark.slow
 def test_coupling_measured_and_channel_signals_are_bounded_too():
-    """Two-layer PF with noisy sensors over a lossy, jittery line: the coupling's 8 signals, the 8 measured
-    ones and the channels' ages add 8 B/sample each; the growth stays within 50 % of the final arrays
-    (measured +34 %: the inputs drawn before the run, i.e. both lines' per-packet delays, arrival times
-    and loss flags and the sensor noise, ~68 B/sample, and the metrics' temporaries)."""
-    sections = dict(architecture={"type": "two_layer_pf"},
-                    sensors={"master": {"position_noise": 1e-4}, "slave": {"force_noise": 0.05}},
+    """A coupling with signals (tests/echo_coupling.py: 3) and noisy sensors over a lossy, jittery line: the
+    coupling's signals, the 8 measured ones and the channels' ages add 8 B/sample each; the growth stays
+    within 60 % of the final arrays (measured +49 %, 274 B/sample against 184: the inputs drawn before the
+    run, both lines' schedules and loss flags, 34 B/sample, and the sensors' noise tables, 32; and the
+    metrics' temporaries, 24)."""
+    from echo_coupling import echo_spec, run_with
+
+    sections = dict(sensors={"master": {"position_noise": 1e-4}, "slave": {"force_noise": 0.05}},
                     channel={"delay": 10, "loss": 0.1, "jitter": {"type": "uniform", "max": 3}})
-    slope, final, _ = _per_sample(5.0, 15.0, **sections)  # both longer than a chunk (equal fixed parts)
-    assert final == 8 * (9 + 1 + 8 + 8 + 2)  # t + base, x_ref, measured, coupling, two ages
-    assert slope <= 1.5 * final, f"{slope:.1f} B/sample against {final:.1f} B/sample of arrays"
+    echo = echo_spec()
+
+    def peak(duration):
+        tracemalloc.start()
+        try:
+            r = run_with(Simulation(experiment(sim={"duration": duration}, **sections)), echo)
+            return r.metrics["steps"], tracemalloc.get_traced_memory()[1], sum(a.nbytes for a in r.signals.values())
+        finally:
+            tracemalloc.stop()
+
+    peak(0.05)  # warm-up
+    (n1, p1, _), (n2, p2, final) = peak(5.0), peak(15.0)
+    final /= n2
+    slope = (p2 - p1) / (n2 - n1)
+    assert final == 8 * (9 + 1 + 8 + 3 + 2)  # t + base, x_ref, measured, coupling, two ages
+    assert slope <= 1.6 * final, f"{slope:.1f} B/sample against {final:.1f} B/sample of arrays"
 
 
 def test_trace_bytes_counts_the_returned_arrays():
-    for sections in ({}, {"architecture": {"type": "scattering_pp"}, "channel": {"delay": 5}},
+    from echo_coupling import echo_spec, run_with
+
+    for sections in ({}, {"architecture": {"type": "pf"}, "channel": {"delay": 5, "loss": 0.1},
+                          "sensors": {"master": {"position_noise": 1e-4}}},
                      {"operator": {"type": "force", "profile": {"type": "constant", "value": 1.0}}}):
         exp = experiment(sim={"duration": 0.3}, **sections)
         s = Simulation(exp)
         expected = s.trace_bytes()
         assert sum(a.nbytes for a in s.run().signals.values()) == expected
+    s = Simulation(experiment(sim={"duration": 0.3}))
+    s.estimate = resources.estimate(s.experiment, coupling=echo_spec())
+    assert sum(a.nbytes for a in run_with(s, echo_spec()).signals.values()) == s.trace_bytes()
 
 
 def test_signals_are_contiguous_float64_rows_of_the_final_tables():
@@ -81,19 +104,47 @@ def test_signals_are_contiguous_float64_rows_of_the_final_tables():
 
 @pytest.mark.parametrize("block_steps", [1, 1000, 3 * CHUNK])
 def test_block_boundaries_do_not_change_a_bit(block_steps):
-    """Another block structure (flushes every sample, every 1000, or every 3 chunks) over a run that spans
-    several chunks and does not end on a boundary: every signal identical to the plain run's. Noisy
-    sensors (measured table), a wave coupling (its own chunk lists) and a lossy line (ages) included."""
-    exp = experiment(sim={"duration": (2 * CHUNK + 1234) / 1000}, architecture={"type": "scattering_pf"},
-                     sensors={"master": {"position_noise": 1e-4}}, channel={"delay": 7, "loss": 0.2})
+    """Another block structure (the engine returns every sample, every 1000, or every 3 chunks) over a run
+    that spans several chunks and does not end on a boundary: every signal identical to the plain run's.
+    Noisy sensors and estimators (measured table, estimator state across blocks), the four-channel's
+    accelerations and a lossy jittery line (its schedule and ages) included. What ``on_block`` sees of
+    rows k0 .. k1-1 is final when it sees it."""
+    exp = experiment(sim={"duration": (2 * CHUNK + 1234) / 1000},
+                     sensors={"master": {"position_noise": 1e-4, "estimator": {"type": "kf"}},
+                              "slave": {"force_noise": 0.05, "estimator": {"type": "difference", "cutoff_hz": 30}}},
+                     channel={"delay": 7, "loss": 0.2, "jitter": {"type": "uniform", "max": 2}})
     plain = simulate(exp)
     seen: list[tuple[int, int]] = []
-    hooked = Simulation(exp).run(on_block=lambda k0, k1, rows: seen.append((k0, k1)), block_steps=block_steps)
+    copies: list[np.ndarray] = []
+
+    def hook(k0, k1, rows):
+        seen.append((k0, k1))
+        copies.append(rows[k0:k1].copy())
+
+    hooked = Simulation(exp).run(on_block=hook, block_steps=block_steps)
     n = 2 * CHUNK + 1234
     assert seen[-1][1] == n and [k1 for _, k1 in seen] == sorted({*range(block_steps, n, block_steps), n})
-    assert plain.signals.keys() == hooked.signals.keys() and len(plain.signals) > 20
+    assert [k0 for k0, _ in seen] == [0] + [k1 for _, k1 in seen[:-1]]
+    assert plain.signals.keys() == hooked.signals.keys() and len(plain.signals) == 20  # t, 8 base, x_ref, 8 measured, 2 ages
     for key in plain.signals:
         np.testing.assert_array_equal(plain.signals[key], hooked.signals[key], err_msg=key)
+    table = np.column_stack([plain.signals[name] for name in BASE_SIGNALS])
+    np.testing.assert_array_equal(np.concatenate(copies), table)
+
+
+def test_a_coupling_s_signals_are_rows_of_its_final_table_past_the_first_block():
+    """A coupling's signals (tests/echo_coupling.py) are written at every sample into one (n_sig, steps)
+    table per side, whose rows the result returns without a copy: right past the first block."""
+    from echo_coupling import echo_spec, run_with
+
+    n = CHUNK + 777
+    r = run_with(Simulation(experiment(sim={"duration": n / 1000})), echo_spec())
+    assert r.metrics["steps"] == n
+    np.testing.assert_array_equal(r.signals["tau_m_echo"], r.signals["tau_m"])
+    np.testing.assert_array_equal(r.signals["tau_s_echo"], r.signals["tau_s"])
+    np.testing.assert_array_equal(r.signals["k_echo"], np.arange(n, dtype=float))
+    assert r.signals["tau_m_echo"].base is r.signals["k_echo"].base  # one master table, no copies
+    assert r.signals["tau_m_echo"].base.shape == (1, 2, n)
 
 
 def test_divergence_mid_chunk_keeps_every_recorded_sample():
@@ -107,6 +158,10 @@ def test_divergence_mid_chunk_keeps_every_recorded_sample():
     r = simulate(exp)
     n = r.metrics["steps"]
     assert not r.stable and CHUNK < n < exp.sim.steps and n % CHUNK
+    # the stop row: the trace ends with the sample that left its bounds, every earlier one inside
+    tau = np.maximum(np.abs(r.signals["tau_m"]), np.abs(r.signals["tau_s"]))
+    assert tau[-1] >= 150 and np.all(tau[:-1] < 150)
+    assert f"(sample {n - 1})" in r.reason and "sim.force_bound" in r.reason
     short = simulate(pf_stiff_wall((n - 1) / 1000))
     assert short.stable and short.metrics["steps"] == n - 1
     for key in ("x_m", "x_s", "f_e", "tau_m"):
@@ -172,31 +227,3 @@ def test_writing_a_long_recording_needs_bounded_memory(tmp_path):
     assert proc.returncode == 0, proc.stderr
     added = int(proc.stdout.strip().splitlines()[-1])
     assert added < 60e6, f"{added / 1e6:.0f} MB"
-
-
-def test_a_coupling_without_chunked_signals_keeps_whole_run_buffers():
-    """A coupling that writes its signals at k (``chunked_signals`` False, the default) still gets lists
-    as long as the run, past the first chunk."""
-    from teleop_mj.core.couplings.four_channel import FourChannel, gains_of
-
-    class Echo(FourChannel):
-        signal_names = ("tau_m_echo",)
-
-        def __init__(self, gains, *, dt):
-            super().__init__(gains, dt=dt)
-            law = self.act_master
-
-            def act_master(k, meas, rx):
-                tau = law(k, meas, rx)
-                self._signals["tau_m_echo"][k] = tau
-                return tau
-
-            self.act_master = act_master
-
-    exp = experiment(sim={"duration": (CHUNK + 777) / 1000})
-    sim = Simulation(exp)
-    sim.coupling = Echo(gains_of(exp), dt=exp.sim.dt)
-    assert not sim.coupling.chunked_signals
-    r = sim.run()
-    assert r.metrics["steps"] == CHUNK + 777
-    np.testing.assert_array_equal(r.signals["tau_m_echo"], r.signals["tau_m"])

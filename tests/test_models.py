@@ -11,7 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from teleop_mj import architectures, config
+from teleop_mj import config
+from teleop_mj.core import couplings
 from teleop_mj.core.plant import MODELS_DIR, Plant, can_collide
 from teleop_mj.sim import Simulation
 from conftest import experiment
@@ -92,10 +93,10 @@ def test_the_plant_disables_contact_detection(env):
     assert plant.data.ncon == 0
 
 
-@pytest.mark.parametrize("name", sorted(architectures.registered()))
+@pytest.mark.parametrize("name", sorted(couplings.registered()))
 def test_contact_detection_off_leaves_every_trace_bit_identical(name):
     """Each architecture's registry example, in contact with the wall: every signal equal to the last bit."""
-    entry = architectures.registered()[name]
+    entry = couplings.registered()[name]
     # The wall at 0.5 m: every architecture's slave reaches it within 3 s (the reference does at 0.53 s).
     exp = experiment(**config.loading._merge(entry.example, {"architecture": {"type": name}, "sim": {"duration": 3.0},
                                                      "environment": {"position": 0.5}}))

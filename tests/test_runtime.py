@@ -70,105 +70,81 @@ def test_estimate_bounds_the_measured_peak_within_a_factor_of_two(path, override
     assert peak <= variable <= 2 * peak, (variable, peak)
 
 
-def test_signal_count_is_what_the_trace_holds():
-    for path in (FIG3, CONFIGS / "fig27_two_layer_pf_contact_sine.yaml", CONFIGS / "channel_pf.yaml",
-                 CONFIGS / "fig05_four_channel_noise.yaml", CONFIGS / "fig14_scattering_pf_free_sine.yaml"):
-        exp = config.load(path, ["sim.duration=0.05"])
-        est = resources.estimate(exp)
-        result = Simulation(exp).run()
-        assert est.signals == len(result.signals)
-        assert est.trace_bytes == est.steps * est.signals * 8 == sum(v.nbytes for v in result.signals.values())
+@pytest.mark.parametrize("path", [FIG3, CONFIGS / "fig27_two_layer_pf_contact_sine.yaml", CONFIGS / "channel_pf.yaml",
+                                  CONFIGS / "fig05_four_channel_noise.yaml",
+                                  CONFIGS / "fig14_scattering_pf_free_sine.yaml"], ids=lambda p: p.stem)
+def test_signal_count_is_what_the_trace_holds(path):
+    exp = config.load(path, ["sim.duration=0.05"])
+    est = resources.estimate(exp)
+    result = Simulation(exp).run()
+    assert est.signals == len(result.signals)
+    assert est.trace_bytes == est.steps * est.signals * 8 == sum(v.nbytes for v in result.signals.values())
 
 
-def test_delay_line_constants_match_the_allocations():
-    """The per-slot constants against what the two line classes really allocate (two independent forms)."""
-    n = 200_000
-    tracemalloc.start()
-    line = channel.DelayLine(n, idle=(0.0, 0.0))
-    const = tracemalloc.get_traced_memory()[0]
-    tracemalloc.stop()
-    del line
-    assert const == pytest.approx(resources.DELAY_LINE_BYTES_PER_SLOT * n, rel=0.01)
-    import numpy as np
-
-    delays, lost = np.full(10, n), np.zeros(10, dtype=bool)
-    tracemalloc.start()
-    net = channel.NetworkLine(delays, lost, idle=(0.0,), reorder=False, policy="hold")
-    ring = tracemalloc.get_traced_memory()[0]
-    tracemalloc.stop()
-    del net
-    assert ring == pytest.approx(resources.NETWORK_BYTES_PER_SLOT * (n + 1), rel=0.01)
-
-
-def test_estimate_bounds_a_coupling_with_whole_run_lists():
-    """A coupling without ``chunked_signals`` keeps its signals in lists as long as the run (list slot and
-    float object per value) past the first chunk: the estimate, told about that coupling, still bounds the
-    measured peak within a factor of two, and exceeds the chunked estimate by those lists."""
-    from teleop_mj.core.couplings.four_channel import FourChannel, gains_of
-    from teleop_mj.sim import CHUNK
-
-    class Echo(FourChannel):
-        signal_names = ("tau_m_echo", "tau_s_echo")
-
-        def __init__(self, gains, *, dt):
-            super().__init__(gains, dt=dt)
-            law_m, law_s = self.act_master, self.act_slave
-
-            def act_master(k, meas, rx):
-                tau = law_m(k, meas, rx)
-                self._signals["tau_m_echo"][k] = tau
-                return tau
-
-            def act_slave(k, meas, rx):
-                tau = law_s(k, meas, rx)
-                self._signals["tau_s_echo"][k] = tau
-                return tau
-
-            self.act_master, self.act_slave = act_master, act_slave
-
-    exp = config.load(FIG3, ["sim.duration=12"])
-    echo = Echo(gains_of(exp), dt=exp.sim.dt)
-    est = resources.estimate(exp, coupling=echo)
-    Simulation(config.load(FIG3, ["sim.duration=0.01"])).run()  # warm-up
+def _held(build) -> int:
+    """Bytes ``build()``'s result still holds once built (tracemalloc's current memory, temporaries freed)."""
     tracemalloc.start()
     try:
-        sim = Simulation(exp)
-        sim.coupling = Echo(gains_of(exp), dt=exp.sim.dt)
-        result = sim.run()
+        kept = build()
+        return tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+        del kept
+
+
+def test_ring_buffer_constants_match_the_allocations():
+    """The rings the engine's lines keep, against the estimate's constant (two independent forms): the run
+    with a 200 000-sample delay each way peaks above the same run without delay by both rings (2 x 200 001
+    slots of a 4-value packet), and the estimate's delay_line_bytes says the same to 1 %."""
+    n = 200_000
+    short = ["sim.duration=0.05"]
+    exp = config.load(PP, short + [f"channel.delay={n}"])
+    growth = _peak(exp) - _peak(config.load(PP, short + ["channel.delay=0"]))
+    est = resources.estimate(exp).delay_line_bytes - resources.estimate(config.load(PP, short + ["channel.delay=0"])).delay_line_bytes
+    assert growth == pytest.approx(2 * resources.RING_BYTES_PER_VALUE * 4 * n, rel=0.01)
+    assert est == pytest.approx(growth, rel=0.01)
+
+
+def test_network_schedule_constants_match_what_a_line_holds():
+    """A jittery FIFO line of N packets keeps its schedule (ptr, src), its loss flags and the age signal:
+    NETWORK_BYTES_PER_SAMPLE + TRACE_BYTES_PER_VALUE per packet (the draws and the schedule's temporaries
+    are freed)."""
+    n = 200_000
+    cfg = config.ChannelConfig.model_validate({"delay": 3, "jitter": {"type": "uniform", "max": 4}, "reorder": False})
+    import numpy as np
+
+    held = _held(lambda: channel.create(cfg, direction="ms", delay=3, latency=0, steps=n,
+                                        rng=np.random.default_rng(0)))
+    expected = n * (resources.NETWORK_BYTES_PER_SAMPLE + resources.TRACE_BYTES_PER_VALUE)
+    assert held == pytest.approx(expected, rel=0.01)
+
+
+def test_estimate_bounds_a_coupling_with_signals():
+    """A coupling that records signals (tests/echo_coupling.py: 3) gets them written into its final tables:
+    the estimate, told about that coupling, counts them and still bounds the measured peak within a factor
+    of two."""
+    from echo_coupling import echo_spec, run_with
+
+    exp = config.load(FIG3, ["sim.duration=12"])
+    echo = echo_spec()
+    est = resources.estimate(exp, coupling=echo)
+    run_with(Simulation(config.load(FIG3, ["sim.duration=0.01"])), echo)  # warm-up (compiles the echo laws)
+    tracemalloc.start()
+    try:
+        result = run_with(Simulation(exp), echo)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
     assert est.signals == len(result.signals) and est.trace_bytes == sum(v.nbytes for v in result.signals.values())
     assert peak <= est.run_bytes <= 2 * peak, (est.run_bytes, peak)
-
-    class Chunked(Echo):
-        chunked_signals = True
-
-    lists = 2 * resources.LIST_BYTES_PER_VALUE * (exp.sim.steps - CHUNK)
-    chunked = resources.estimate(exp, coupling=Chunked(gains_of(exp), dt=exp.sim.dt))
-    assert est.total_bytes - chunked.total_bytes == pytest.approx(resources.SAFETY * lists, abs=2)
+    plain = resources.estimate(exp)
+    assert est.signals == plain.signals + 3
 
 
 def test_chunk_is_the_simulators():
     from teleop_mj import sim
 
     assert resources.CHUNK == sim.CHUNK
-
-
-def test_packet_constants_match_what_a_delay_line_holds():
-    """A constant line full of the four-float packets of ``four_channel`` (new float objects, as the loop
-    makes them): its slots plus the packets, as ``estimate`` counts them (two independent forms)."""
-    n = 50_000
-    tracemalloc.start()
-    line = channel.DelayLine(n, idle=(0.0, 0.0, 0.0, 0.0))
-    for k in range(n):
-        x = k * 1e-3
-        line.transfer(k, (x + 1.0, x + 2.0, x + 3.0, x + 4.0))
-    held = tracemalloc.get_traced_memory()[0]
-    tracemalloc.stop()
-    del line
-    packet = resources.TUPLE_BYTES + 4 * resources.PACKET_BYTES_PER_VALUE
-    assert held == pytest.approx(n * (resources.DELAY_LINE_BYTES_PER_SLOT + packet), rel=0.02)
 
 
 def test_available_memory_is_checked_with_the_same_estimate(monkeypatch):
@@ -185,8 +161,9 @@ def test_available_memory_is_checked_with_the_same_estimate(monkeypatch):
         Simulation(exp)
     delayed = config.load(FIG3, ["channel.delay=2000000"])
     monkeypatch.setattr(resources, "available_memory", lambda: 10 << 20)
+    # the engine's rings: 2 x 2 000 001 slots of a 4-value packet, 8 B each, ~0.14 GiB with the margin
     with pytest.raises(ConfigError, match=r"^channel\.delay: a delay line of 2000000 samples makes the run need "
-                                          r"~0\.0\d+ GiB, only 0\.00977 GiB of memory is available$"):
+                                          r"~0\.1[34]\d* GiB, only 0\.00977 GiB of memory is available$"):
         Simulation(delayed)
     monkeypatch.setattr(resources, "available_memory", lambda: None)  # unknown: only the limit applies
     assert Simulation(exp).estimate.run_bytes == need
@@ -462,11 +439,11 @@ def test_compare_refuses_an_empty_metric_list(capsys, names):
 def test_the_probe_reports_the_metric_names_of_the_full_run():
     """Which metrics a run reports does not depend on its length (the probe's premise), for every
     architecture of the registry."""
-    from teleop_mj import architectures
     from teleop_mj.cli.commands.compare import known_metrics
+    from teleop_mj.core import couplings
     from teleop_mj.sim import simulate
 
-    for name in architectures.registered():
+    for name in couplings.registered():
         exp = config.load(FIG3, [f"architecture={{type: {name}}}", "channel.delay=10", "sim.duration=0.3"])
         assert known_metrics([exp]) == set(simulate(exp).metrics), name
 

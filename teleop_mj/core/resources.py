@@ -1,49 +1,43 @@
 """Memory and work of a run, estimated from its config before anything is allocated.
 
-A run stores its trace in float64 arrays allocated before the loop (:mod:`teleop_mj.sim`), so its memory
-grows with the number of samples; the channel's delay lines grow with the delay. Both are known from the
-config alone, so a config that would need more memory than the limit ``sim.max_memory_mb`` [MB] is refused
-with one line before the simulator allocates anything (``sim.duration: 1e12``, ``channel.delay:
-1000000000``), instead of failing in numpy or swapping the machine for minutes. The simulator also refuses
-a run whose own allocations exceed the memory the machine can give it now (:func:`available_memory`).
-``teleop-mj validate`` prints the estimate.
+A run stores its trace in float64 tables allocated before the loop (:mod:`teleop_mj.sim`): the compiled
+engine (:mod:`teleop_mj.core.engine`) writes every signal of sample k straight into column k of its final
+(signals, steps) table, so a run's memory grows with its samples; the channel's ring buffers grow with the
+delay. Both are known from the config alone, so a config that would need more memory than the limit
+``sim.max_memory_mb`` [MB] is refused with one line before the simulator allocates anything
+(``sim.duration: 1e12``, ``channel.delay: 1000000000``), instead of failing in numpy or swapping the machine
+for minutes. The simulator also refuses a run whose own allocations exceed the memory the machine can give
+it now (:func:`available_memory`). ``teleop-mj validate`` prints the estimate.
 
-The model, in bytes (CPython 3.11, 64-bit), is an estimate of the process's peak resident memory. The
-variable part is checked against ``tracemalloc`` peaks in ``tests/test_runtime.py`` (it must bound the
-measured peak from above and stay within a factor of two of it). Measured growth of the peak between 10
-and 30 s runs: 97 B/sample for fig03, 161 scattering, 169 two-layer, 193 noisy sensors, 150 a jittery
-lossy line, 209 TDPA; the estimate's variable part is 1.16 to 1.48 times the measured peak (4 and 30 s
-runs of the tested configs). The simulator's check against :func:`available_memory` uses that variable
-part (:attr:`Estimate.run_bytes`): the fixed part is already resident when it is built::
+The model, in bytes, is an estimate of the process's peak resident memory. The variable part is checked
+against ``tracemalloc`` peaks in ``tests/test_runtime.py`` (it must bound the measured peak from above and
+stay within a factor of two of it). Measured growth of the peak between 10 and 30 s runs (engine): 107
+B/sample for fig03 (model 104), 197 noisy sensors (model 200), 147 a jittery lossy line (model 154); a
+delay line of 400 000 samples each way: 25.6 MB of ring buffers (model: the same). The estimate's variable
+part (with :data:`SAFETY`) is 1.14 to 1.25 times the measured peak of these runs. The simulator's check
+against :func:`available_memory` uses that variable part (:attr:`Estimate.run_bytes`): the fixed part is
+already resident when it is built::
 
-    memory = SAFETY * (steps * per_sample + chunk * per_chunk_row + RUN_BYTES + delay_line_bytes) + FIXED_BYTES
-    per_sample = TRACE_BYTES_PER_VALUE * signals            the final (steps,) arrays: t, base, x_ref,
+    memory = SAFETY * (steps * per_sample + RUN_BYTES + delay_line_bytes) + FIXED_BYTES
+    per_sample = TRACE_BYTES_PER_VALUE * signals            the final tables' rows: t, base, x_ref,
                                                             measured, coupling (and derived), ages
-               + LIST_BYTES_PER_VALUE * unchunked            coupling signals in whole-run lists
-               + PROFILE_BYTES_PER_VALUE * profiles          force profiles, noise draws (float64 arrays
-                                                            read through memoryviews)
-               + NETWORK_BYTES_PER_SAMPLE * network lines    per-packet delay, arrival and loss tables
+               + PROFILE_BYTES_PER_VALUE * profiles          force profiles (float64 arrays)
+               + NOISE_BYTES_PER_SAMPLE * noisy sides        a side's (2, steps) noise draws
+               + NETWORK_BYTES_PER_SAMPLE * network lines    the delivery schedule (ptr, src) and loss flags
                + METRICS_BYTES_PER_SAMPLE                    the metrics' temporaries at the end
                + COUPLING_METRICS_BYTES_PER_SAMPLE           (a coupling with signals: its metrics')
-    chunk = min(CHUNK, steps)
-    per_chunk_row = CHUNK_ROW_BYTES * tables                 the base (and measured) tables' (CHUNK, 8) chunks
-                  + LIST_BYTES_PER_VALUE * chunked           chunked coupling signals' lists
-    delay_line_bytes = per constant-delay line: DELAY_LINE_BYTES_PER_SLOT * delay
-                                                + min(steps, delay) * packet
-                     | per jittery / lossy line: NETWORK_BYTES_PER_SLOT * (max delay + 1)
-                                                + min(steps, max delay + 1) * (NETWORK_ENTRY_BYTES + packet)
-    packet = TUPLE_BYTES + PACKET_BYTES_PER_VALUE * values   a packet in flight (a tuple of floats)
+    delay_line_bytes = per line: RING_BYTES_PER_VALUE * packet width * (longest delay + 1)
 
 ``signals`` counts every recorded (n,) array of ``trace.npz``: ``t``, the base signals, ``x_ref``, the
 measured signals, the coupling's own and derived signals and the channels' ``age``; ``trace_bytes`` (8
 per sample and signal) is the size of the returned arrays and of ``trace.npz``. Resident memory (max
-RSS) of ``teleop-mj run`` of fig03 with its recording, measured against the estimate: 212 / 261 MiB at
-600 s, 502 / 535 MiB at 3000 s, 951 / 1105 MiB at 8000 s (8 M samples). Without the recording the
-process grows by ~99 B/sample over ~73 MiB; the recording's writer adds a bounded 80 to 145 MiB, which
-:data:`FIXED_BYTES` covers.
+RSS) of ``teleop-mj run`` of fig03 with its recording, measured before the engine against the estimate of
+the time: 212 / 261 MiB at 600 s, 502 / 535 MiB at 3000 s, 951 / 1105 MiB at 8000 s (8 M samples); the
+recording's writer adds a bounded 80 to 145 MiB, which :data:`FIXED_BYTES` covers. The engine's own
+temporaries outside numpy (the schedule's sort, in numba's allocator: ~24 B per sample and network line,
+freed before the tables are allocated) are not in ``tracemalloc``'s view; the margin covers them.
 
-Work: ``steps`` samples at about :data:`US_PER_STEP` µs each (``teleop-mj bench``: 3.6 to 5 µs per step
-in the loop, 5 to 8 with the recording), printed as a rough duration.
+Work: ``steps`` samples at about :data:`US_PER_STEP` µs each, printed as a rough duration.
 """
 from __future__ import annotations
 
@@ -67,41 +61,32 @@ GiB = 1 << 30
 #: Default of ``teleop-mj sweep --max-points``: the largest grid a sweep expands.
 DEFAULT_MAX_POINTS = 100_000
 
-#: Samples per storage chunk: :data:`teleop_mj.sim.CHUNK` (not imported: this module loads no simulator).
+#: Samples per engine call: :data:`teleop_mj.sim.CHUNK` (not imported: this module loads no simulator).
 CHUNK = 4096
-#: One value of a final (steps,) float64 array (a row of a table, a coupling's array, ``t``, ``x_ref``).
+#: One value of a final (steps,) float64 array (a row of a table, ``t``, ``x_ref``, a line's ``age``).
 TRACE_BYTES_PER_VALUE = 8
-#: A row of a table's (CHUNK, 8) float64 chunk: 8 doubles.
-CHUNK_ROW_BYTES = 8 * 8
-#: A list slot (8) and the distinct float object written into it (24): coupling signal buffers.
-LIST_BYTES_PER_VALUE = 8 + 24
-#: A precomputed profile value (open-loop force, environment force, a noise draw): one float64.
+#: A precomputed profile value (open-loop force, environment force): one float64.
 PROFILE_BYTES_PER_VALUE = 8
-#: A non-ideal line's per-packet tables: delays (int64), arrival times (int64), loss flags (bool, and
-#: their bytes copy).
-NETWORK_BYTES_PER_SAMPLE = 8 + 8 + 1 + 1
+#: A side's noise draws: a (2, steps) float64 table (position, force) whenever the side has any noise.
+NOISE_BYTES_PER_SAMPLE = 2 * 8
+#: A non-ideal line's delivery schedule: ``ptr`` (int64, steps + 1) and ``src`` (int64, at most one entry
+#: per packet), and its loss flags (uint8).
+NETWORK_BYTES_PER_SAMPLE = 8 + 8 + 1
 #: The metrics' temporaries at the end of the run (x_m - x_s and its square, the contact mask; measured
 #: 17 B/sample above the arrays for fig03 and scattering).
 METRICS_BYTES_PER_SAMPLE = 24
 #: A coupling's own metrics over its signals (TDPA's port check: 48 B/sample above the others, measured).
 COUPLING_METRICS_BYTES_PER_SAMPLE = 48
-#: A packet in flight: the tuple (GC header and object: 40) and per value its slot (8) and float (24).
-TUPLE_BYTES = 40
-PACKET_BYTES_PER_VALUE = 8 + 24
-#: A packet's entry in a jittery/lossy line's slot: the (seq, packet) tuple (56), the int seq (28) and the
-#: slot list's first allocation (4 slots: 32).
-NETWORK_ENTRY_BYTES = 56 + 28 + 32
-#: A constant delay line: one list slot per sample of delay.
-DELAY_LINE_BYTES_PER_SLOT = 8
-#: A jittery/lossy line: one (empty) list per slot of its ring (8 + 56).
-NETWORK_BYTES_PER_SLOT = 8 + 56
-#: What a run allocates whatever its length (MjData, the estimators, the coupling's state; ~90 KB measured).
+#: A channel ring buffer: one float64 per packet value and slot (a line keeps its last ``delay + 1`` packets).
+RING_BYTES_PER_VALUE = 8
+#: What a run allocates whatever its length (MjData, the engine's small arrays, the estimators, the
+#: coupling's state; ~100 KB measured).
 RUN_BYTES = 128 << 10
 #: What a run costs whatever its length, outside tracemalloc's view: the interpreter with numpy, MuJoCo and
-#: Rerun imported and the compiled model (~73 MiB resident, ``--no-rrd``), and the recording's writer (its
-#: buffers, bounded: 80 to 145 MiB measured for fig03 between 600 and 8000 s).
+#: Rerun imported, the compiled model and kernels (~73 MiB resident, ``--no-rrd``), and the recording's
+#: writer (its buffers, bounded: 80 to 145 MiB measured for fig03 between 600 and 8000 s).
 FIXED_BYTES = 192 * MB
-#: Margin on the variable terms (allocator rounding, the writers' buffers).
+#: Margin on the variable terms (allocator rounding, the writers' buffers, numba's own temporaries).
 SAFETY = 1.15
 #: Size of ``recording.rrd`` per byte of trace (fig03: 78.1 MB of recording for 32.0 MB of trace).
 RRD_BYTES_PER_TRACE_BYTE = 2.6
@@ -120,7 +105,7 @@ class Estimate:
         steps: samples.
         signals: recorded per-sample signals (each an (steps,) float64 array in ``trace.npz``).
         trace_bytes: ``steps * signals * 8``, the returned arrays (and ``trace.npz``) [bytes].
-        delay_line_bytes: both directions' delay lines, with the packets they hold [bytes].
+        delay_line_bytes: both directions' ring buffers of packets [bytes].
         total_bytes: the peak estimate of the whole run [bytes].
         limit_bytes: ``sim.max_memory_mb`` [bytes].
         seconds: rough wall time of the loop and the recording [s].
@@ -215,28 +200,20 @@ def estimate(experiment, *, coupling=None) -> Estimate:
         coupling = spec_of(e.architecture.type)
     lines = _line_delays(e)
     network = sum(not constant for _, _, constant in lines)
-    ideal_sensors = e.sensors.master.ideal and e.sensors.slave.ideal
     signals = _signal_count(e, coupling)
     own = len(coupling.signal_names)
-    chunked = own  # the engine writes every signal straight into its final array: no lists
     env = e.environment
     profiles = (int(e.operator.type != "pid")  # pid: x_ref is a signal
-                + int(env.type == "spring" or (env.type == "force" and env.profile is not None))
-                + sum(bool(s.position_noise) + bool(s.force_noise) for s in (e.sensors.master, e.sensors.slave)))
-    per_sample = (TRACE_BYTES_PER_VALUE * signals + LIST_BYTES_PER_VALUE * (own - chunked)
-                  + PROFILE_BYTES_PER_VALUE * profiles + NETWORK_BYTES_PER_SAMPLE * network
+                + int(env.type == "spring" or (env.type == "force" and env.profile is not None)))
+    noisy = sum(bool(s.position_noise or s.force_noise) for s in (e.sensors.master, e.sensors.slave))
+    per_sample = (TRACE_BYTES_PER_VALUE * signals + PROFILE_BYTES_PER_VALUE * profiles
+                  + NOISE_BYTES_PER_SAMPLE * noisy + NETWORK_BYTES_PER_SAMPLE * network
                   + METRICS_BYTES_PER_SAMPLE + (COUPLING_METRICS_BYTES_PER_SAMPLE if own else 0))
-    per_chunk_row = CHUNK_ROW_BYTES * (1 if ideal_sensors else 2) + LIST_BYTES_PER_VALUE * chunked
-    packets = (coupling.packet_ms.width, coupling.packet_sm.width)  # values per packet, ms and sm
-    delay_bytes = 0
-    for (_, d, constant), values in zip(lines, packets):
-        packet = TUPLE_BYTES + PACKET_BYTES_PER_VALUE * values
-        if constant:
-            delay_bytes += DELAY_LINE_BYTES_PER_SLOT * d + min(steps, d) * packet
-        else:
-            delay_bytes += NETWORK_BYTES_PER_SLOT * (d + 1) + min(steps, d + 1) * (NETWORK_ENTRY_BYTES + packet)
+    widths = (coupling.packet_ms.width, coupling.packet_sm.width)  # values per packet, ms and sm
+    # the engine's ring of each line keeps the packets of its last (longest delay + 1) samples
+    delay_bytes = sum(RING_BYTES_PER_VALUE * width * (d + 1) for (_, d, _), width in zip(lines, widths))
     key, longest, _ = max(lines, key=lambda item: item[1])
-    variable = steps * per_sample + min(CHUNK, steps) * per_chunk_row + RUN_BYTES + delay_bytes
+    variable = steps * per_sample + RUN_BYTES + delay_bytes
     return Estimate(
         steps=steps,
         signals=signals,
