@@ -136,7 +136,7 @@ def key_kind(data: dict, key: str, *, architectures: tuple[str, ...] = ()) -> st
     Raises:
         ConfigError: the key names a field that no model has (``--grid master.mas: unknown key``).
     """
-    from teleop_mj.architectures import config_model
+    from teleop_mj.config.registry import config_model  # every architecture a config can name
 
     parts = key.split(".")
     if parts == ["architecture", "type"]:
