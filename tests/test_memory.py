@@ -125,7 +125,8 @@ def test_block_boundaries_do_not_change_a_bit(block_steps):
     n = 2 * CHUNK + 1234
     assert seen[-1][1] == n and [k1 for _, k1 in seen] == sorted({*range(block_steps, n, block_steps), n})
     assert [k0 for k0, _ in seen] == [0] + [k1 for _, k1 in seen[:-1]]
-    assert plain.signals.keys() == hooked.signals.keys() and len(plain.signals) == 20  # t, 8 base, x_ref, 8 measured, 2 ages
+    # t, 8 base, x_ref, 8 measured, 2 ages
+    assert plain.signals.keys() == hooked.signals.keys() and len(plain.signals) == 20
     for key in plain.signals:
         np.testing.assert_array_equal(plain.signals[key], hooked.signals[key], err_msg=key)
     table = np.column_stack([plain.signals[name] for name in BASE_SIGNALS])

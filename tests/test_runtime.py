@@ -100,7 +100,8 @@ def test_ring_buffer_constants_match_the_allocations():
     short = ["sim.duration=0.05"]
     exp = config.load(PP, short + [f"channel.delay={n}"])
     growth = _peak(exp) - _peak(config.load(PP, short + ["channel.delay=0"]))
-    est = resources.estimate(exp).delay_line_bytes - resources.estimate(config.load(PP, short + ["channel.delay=0"])).delay_line_bytes
+    none = config.load(PP, short + ["channel.delay=0"])
+    est = resources.estimate(exp).delay_line_bytes - resources.estimate(none).delay_line_bytes
     assert growth == pytest.approx(2 * resources.RING_BYTES_PER_VALUE * 4 * n, rel=0.01)
     assert est == pytest.approx(growth, rel=0.01)
 

@@ -69,9 +69,11 @@ def test_four_channel_law_uses_every_packet_field_exactly_delay_samples_old():
     m, sl, g = exp.master, exp.slave, 0.9  # docs/algorithms.md §1.2 with gamma = 0.9
     c1 = (g * sl.mass, sl.damping + 64.0, 40.0)
     c4 = (-g * m.mass, -(m.damping + 16.0), -10.0)
-    tau_s = (-(64.0 * s["v_s"] + 40.0 * s["x_s"]) + (c1[0] * late(a_m) + c1[1] * late(s["v_m"]) + c1[2] * late(s["x_m"]))
+    tau_s = (-(64.0 * s["v_s"] + 40.0 * s["x_s"])
+             + (c1[0] * late(a_m) + c1[1] * late(s["v_m"]) + c1[2] * late(s["x_m"]))
              + (1.0 - 0.3) * late(s["f_h"]) + 0.3 * f_e)
-    tau_m = (-(16.0 * s["v_m"] + 10.0 * s["x_m"]) - (c4[0] * late(a_s) + c4[1] * late(s["v_s"]) + c4[2] * late(s["x_s"]))
+    tau_m = (-(16.0 * s["v_m"] + 10.0 * s["x_m"])
+             - (c4[0] * late(a_s) + c4[1] * late(s["v_s"]) + c4[2] * late(s["x_s"]))
              + 0.5 * s["f_h"] - 1.5 * late(f_e))
     np.testing.assert_allclose(s["tau_s"], tau_s, rtol=0, atol=1e-9)
     np.testing.assert_allclose(s["tau_m"], tau_m, rtol=0, atol=1e-9)

@@ -93,7 +93,7 @@ RRD_BYTES_PER_TRACE_BYTE = 2.6
 #: Loop plus recording cost per sample, for the printed duration [µs].
 US_PER_STEP = 8.0
 
-#: Signals of the base table and of the measured table (:data:`teleop_mj.core.signals.BASE_SIGNALS`, ``MEASURED_SIGNALS``).
+#: Signals of the base table and of the measured table (:mod:`teleop_mj.core.signals`).
 _TABLE_SIGNALS = 8
 
 

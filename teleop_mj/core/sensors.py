@@ -4,7 +4,8 @@ Position: true position + Gaussian noise (std ``position_noise`` [m]), then enco
 ``position_resolution`` [m] (round to nearest). Force: true force + Gaussian noise (``force_noise`` [N]).
 Velocity and acceleration: from the side's in-loop estimator (backward ``difference`` with an optional
 low-pass, the time-varying Kalman filter ``kf`` / predictor ``kp``, their steady-state forms ``kf_ss`` /
-``kp_ss``: docs/algorithms.md §5.1), or ``ideal`` (MuJoCo's joint velocity; acceleration by backward
+``kp_ss``: docs/algorithms.md §5.1; the compiled step kernels of :mod:`teleop_mj.estimation.online`, which
+:func:`~teleop_mj.estimation.estimators.make_estimator` wraps too), or ``ideal`` (MuJoCo's joint velocity; acceleration by backward
 difference of it, because the acceleration of the current sample is not known before the force is applied).
 
 The force at the slave is the wall force MuJoCo applied over the previous sample: a force sensor sampled
@@ -126,5 +127,6 @@ class SideSensor:
             s[0] = v0
         else:
             # y(-1) = y0, or the prior [y0, 0, 0] (and P0): the estimator's own initial state
-            online.initial_state(self.kind, self.params[_EST:], self.position(0, x0), s[:online.STATE_SIZE[self.kind]])
+            own = s[:online.STATE_SIZE[self.kind]]
+            online.initial_state(self.kind, self.params[_EST:], self.position(0, x0), own)
         return s
