@@ -200,7 +200,7 @@ def test_per_sample_kernels_allocate_nothing():
     from numba import types
 
     from teleop_mj.core.couplings import four_channel
-    from teleop_mj.core.jit import F8
+    from teleop_mj.jit import F8
     from teleop_mj.core.signatures import ACT, EMIT
 
     f = types.float64

@@ -17,7 +17,7 @@ docs/algorithms.md §0)::
 MuJoCo's ``mj_step`` is called from inside the kernel through its C address (:func:`mj_step_address`),
 so the loop never returns to Python between samples. The laws are passed as first-class functions of fixed
 signatures, so one compiled engine serves every architecture, operator and sensor, and the disk cache
-(:mod:`teleop_mj.core.jit`) keeps it between processes.
+(:mod:`teleop_mj.jit`) keeps it between processes.
 """
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from teleop_mj.core.jit import F8, I8, njit
+from teleop_mj.jit import F8, I8, njit
 from teleop_mj.core.signatures import ACT, EMIT, OPERATOR, SENSOR
 
 __all__ = ["run_block", "mj_step_address", "network_schedule", "CHANNEL_CONSTANT",

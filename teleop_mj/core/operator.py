@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from teleop_mj.config import ForceOperator, PidOperator, Profile
-from teleop_mj.core.jit import njit
+from teleop_mj.jit import njit
 from teleop_mj.core.signatures import OPERATOR
 
 __all__ = ["evaluate", "Operator", "pid_force", "profile_force", "create"]

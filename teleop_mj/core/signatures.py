@@ -1,13 +1,13 @@
 """The fixed signatures of the compiled laws the engine calls (one compiled engine for every law).
 
 Every law is an ``@njit`` function compiled for one of these; the engine takes it as a first-class function,
-so adding a law never recompiles the engine. Vectors are C-contiguous float64 (:data:`~teleop_mj.core.jit.F8`).
+so adding a law never recompiles the engine. Vectors are C-contiguous float64 (:data:`~teleop_mj.jit.F8`).
 """
 from __future__ import annotations
 
 from numba import types
 
-from teleop_mj.core.jit import F8
+from teleop_mj.jit import F8
 
 __all__ = ["EMIT", "ACT", "OPERATOR", "SENSOR"]
 

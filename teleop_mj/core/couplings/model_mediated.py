@@ -46,7 +46,7 @@ from pydantic import Field
 from teleop_mj.config import NonNegative, Positive, Strict
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import MEASUREMENT, CouplingSpec, Packet, Side, send_measurement
-from teleop_mj.core.jit import njit
+from teleop_mj.jit import njit
 from teleop_mj.core.signatures import ACT, EMIT
 
 __all__ = ["MMTConfig", "act_master", "emit_slave", "act_slave", "params", "reset", "model_energy",

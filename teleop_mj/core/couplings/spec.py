@@ -35,7 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from teleop_mj.core.jit import njit
+from teleop_mj.jit import njit
 from teleop_mj.core.signatures import ACT, EMIT
 
 __all__ = ["EMIT", "ACT", "Side", "Packet", "CouplingSpec", "send_measurement", "min_delay", "line_delay",

@@ -108,14 +108,14 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from teleop_mj.architectures.four_channel import PFConfig, PPConfig, gains_of
+from teleop_mj.core.couplings.four_channel import PFConfig, PPConfig, gains_of
 from teleop_mj.config import Strict
 from teleop_mj.core.couplings.four_channel import act_master as plain_act_master
 from teleop_mj.core.couplings.four_channel import act_slave as plain_act_slave
 from teleop_mj.core.couplings.four_channel import params as plain_params
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import MEASUREMENT, CouplingSpec, Packet, Side
-from teleop_mj.core.jit import njit
+from teleop_mj.jit import njit
 from teleop_mj.core.metrics import rms_ratio
 from teleop_mj.core.signatures import ACT, EMIT
 

@@ -103,7 +103,7 @@ from pydantic import model_validator
 from teleop_mj.config import NonNegative, Positive, Strict
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side
-from teleop_mj.core.jit import njit
+from teleop_mj.jit import njit
 from teleop_mj.core.signatures import ACT, EMIT
 
 __all__ = [

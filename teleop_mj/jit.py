@@ -8,6 +8,9 @@ user wins. Parameters always reach kernels as arguments (arrays), never as modul
 
 First use on a machine compiles every kernel (about CACHE_COLD_S seconds, printed by ``teleop-mj bench``);
 later processes load them from the cache in a fraction of that.
+
+A module of the lowest layer (it imports nothing of the package), so that every layer that defines kernels
+(``estimation``, ``core``) compiles them the same way; :mod:`teleop_mj.jit` re-exports it.
 """
 from __future__ import annotations
 
@@ -20,7 +23,7 @@ from numba import types
 
 __all__ = ["njit", "cache_dir", "F8", "I8", "source_key"]
 
-_PACKAGE = Path(__file__).resolve().parents[1]
+_PACKAGE = Path(__file__).resolve().parent
 
 
 def source_key() -> str:
