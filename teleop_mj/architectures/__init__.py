@@ -9,7 +9,6 @@ from teleop_mj.architectures.base import Coupling, Entry, config_model, create, 
 # Registration by import; keep one line per architecture module.
 from teleop_mj.architectures import four_channel  # noqa: E402,F401
 from teleop_mj.architectures import wave  # noqa: E402,F401
-from teleop_mj.architectures import two_layer  # noqa: E402,F401
 from teleop_mj.architectures import tdpa  # noqa: E402,F401
 from teleop_mj.config.registry import register_model  # noqa: E402
 

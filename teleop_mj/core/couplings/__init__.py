@@ -40,3 +40,4 @@ def spec_of(name: str) -> CouplingSpec:
 
 # Registration by import, one line per family module (each calls register for its architectures).
 from teleop_mj.core.couplings import four_channel  # noqa: E402,F401
+from teleop_mj.core.couplings import two_layer  # noqa: E402,F401

@@ -1,0 +1,519 @@
+"""The two-layer approach: a swappable transparency layer on top of an energy-tank passivity layer.
+
+Franken, Stramigioli, Misra, Secchi, Macchelli, "Bilateral Telemanipulation With Time Delays: A Two-Layer
+Approach Combining Passivity and Transparency", IEEE T-RO 27(4), 2011; seed report §6; docs/algorithms.md §3;
+docs/two_layer.md.
+
+**Passivity layer** (:func:`passivity_layer`, one tank per side, energy in J). The actuator force tau(k-1)
+is held over [k-1, k) (ZOH), so the energy that left the tank into the device over that sample is exactly
+(§3.1)
+
+.. math:: \\Delta H_I(k) = \\tau(k-1)\\,\\big(q(k) - q(k-1)\\big)
+
+and the tank balance, with the received packet :math:`H^+` and the sent packet :math:`H^-`, is
+
+.. math:: H(k) = H(k-1) + H^+(k) - \\Delta H_I(k) - H^-(k),\\qquad H^-(k) = \\beta \\max(H_{pre}(k), 0)
+
+The seed writes :math:`H(k)=H(k-1)+H^+(k)-\\Delta H_I(k)`; without :math:`-H^-` every packet would exist
+twice, in flight and still in the sender's tank (correction, §3.1). Packets are never negative (a negative
+packet would pull energy out of the other tank) and carry a sequence number: the receiver accepts a packet
+(its energy and its data) only if its number is newer than the last one it accepted (:func:`receive`), so a
+channel that repeats or reorders packets can lose energy (safe) but never duplicate it (§3.2).
+
+The master's Tank Level Controller (§3.3, :func:`tlc_damping`) adds damping :math:`d = \\alpha (H_d - H_m)`
+for :math:`H_m < H_d`, :math:`\\tau_{TLC} = -d\\,\\dot q_m`: the operator then does work on the master's
+actuator, which enters the tank through :math:`\\Delta H_I`. ``alpha`` is in N s/(m J).
+
+Saturation of the transparency demand :math:`\\tau_{TL}` to what the tank can pay (§3.4):
+
+* ``predictive`` (:func:`predictive_saturation`): :math:`\\tau_{PL}=0` if :math:`H\\le0`; :math:`\\tau_{TL}`
+  if :math:`\\tau_{TL}\\dot q T_s \\le H` (every dissipative demand passes); else :math:`H/(\\dot q T_s)` with
+  the sign of :math:`\\tau_{TL}`. Then :math:`\\tau=\\mathrm{clip}(\\tau_{PL}+\\tau_{TLC},\\pm\\tau_{max})` (the
+  TLC bypasses the saturation, else an empty tank could never refill). It predicts the next displacement
+  as :math:`\\dot q T_s`, so H can dip slightly below 0.
+* ``strict`` (:func:`strict_saturation`; docs/two_layer.md, "The strict guarantee"): a demand that opposes
+  the velocity (:math:`\\tau_{TL}\\dot q < 0`) and the TLC's :math:`-d\\dot q` are dissipative and always
+  pass, so empty tanks refill; any other demand is limited to
+  :math:`|\\tau_{TL}| \\le H/(\\max(v_{max}, |\\dot q|) T_s)` (:func:`strict_limit`). Then
+  :math:`\\tau = \\mathrm{clip}(\\tau_{PL}+\\tau_{TLC},\\pm\\tau_{max})`. **Premise** of a sample
+  (:func:`strict_premise_fails`): :math:`|\\Delta q| \\le v_{max} T_s`, and the applied dissipative part did
+  no positive work (no reversal inside the sample against it; a velocity bound alone cannot tell the sign
+  of the next displacement). **What holds**: H(k+1) >= 0 whenever H(k) >= 0 and the premise held over the
+  sample (the limited part draws at most H(k), the dissipative part only adds); a sample whose premise
+  fails overdraws by at most max(Delta H_I - H^+ - max(H, 0), 0) <= its own work, and the overdraws add
+  up: H(k) >= -``strict_deficit_*``(k) in every sample. The metrics ``strict_violations`` and
+  ``strict_deficit_bound_m``, ``_s`` are the final counts and sums.
+
+What the tank uses for q: the position the side *measures* (with sensor noise, the noisy encoder reading;
+a controller has nothing else). The bookkeeping identity (§3.7)
+``H_m + H_s + E_flight + E_delivered_m + E_delivered_s = H_m(0) + H_s(0)`` then holds to round-off in the
+tank's own accounting; the true work of the actuators (metrics ``work_m``, ``work_s``, from the true
+positions) equals it exactly with ideal sensors and differs by the noise's share otherwise.
+
+**Transparency layers** (remote data delayed ``channel.delay`` samples, §3.6): the force each side *wants*,
+from its measurement and the newest remote (x, v, f) accepted (zeros before the first packet). PF:
+tau_TL,m = -force_gain f_e(k-N) (:func:`act_force`), tau_TL,s = k_s (x_m(k-N) - x_s) + b_s (v_m(k-N) - v_s)
+(:func:`act_pd`); PP: :func:`act_pd` on both sides. Another layer is one more ``@njit(ACT)`` law of three
+lines, :func:`receive`, its demand, :func:`passivity_layer`, without touching the passivity layer.
+
+**Packets** (:data:`PACKET`: seq, energy [J], x [m], v [m/s], f [N]). Energy packets depend on the tank
+after the received packet, so the coupling has ``latency = 1``: the packet built in ``act`` at k (sequence
+number k, the energy sent, and the side's measured position, velocity and force at k) is kept in the state
+and emitted at k+1 (:func:`emit_packet`) on a line of ``delay - 1`` samples, and used at k + delay. Data
+and energy share one packet per direction with the same end-to-end delay. ``energy`` is a summed field:
+packets arriving together deliver the sum of their energies with the newest data, and a held (re-delivered)
+packet carries no energy (it keeps its sequence number, so the tank would refuse it anyway).
+
+**Signals.** Each side records its tank ``H``, its demand ``tau_*_tl``, the energies it delivered
+(``E_delivered_*``), sent (``E_sent_*``) and accepted (``E_received_*``) so far, and the strict premise's
+running counters (``strict_violations_*``: samples that failed it; ``strict_deficit_*`` [J]: their summed
+overdraw); the master also ``E_tlc`` (energy the TLC took from the device). ``E_flight``, the energy sent
+by either side and not (yet) accepted by the other, needs both sides' counters, so it is derived after the
+run: ``(E_sent_m - E_received_s) + (E_sent_s - E_received_m)``.
+"""
+from __future__ import annotations
+
+from typing import Annotated, ClassVar, Literal
+
+import numpy as np
+from pydantic import Field
+
+from teleop_mj.config import NonNegative, Positive, Strict
+from teleop_mj.core.couplings import register
+from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side
+from teleop_mj.core.jit import njit
+from teleop_mj.core.metrics import rms_ratio
+from teleop_mj.core.signatures import ACT, EMIT
+
+__all__ = [
+    "PassivityConfig",
+    "TwoLayerPFConfig",
+    "TwoLayerPPConfig",
+    "PACKET",
+    "IDLE_PACKET",
+    "PARAMS",
+    "STATE",
+    "SIDE_SIGNALS",
+    "SIGNALS",
+    "tlc_damping",
+    "predictive_saturation",
+    "strict_limit",
+    "strict_saturation",
+    "strict_dissipative",
+    "strict_premise_fails",
+    "receive",
+    "passivity_layer",
+    "emit_packet",
+    "act_force",
+    "act_pd",
+    "side_params",
+    "params_pf",
+    "params_pp",
+    "reset",
+    "derive",
+    "metrics",
+    "TWO_LAYER_PF",
+    "TWO_LAYER_PP",
+]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Configuration
+
+
+class PassivityConfig(Strict):
+    """The passivity layer's parameters (shared by every two-layer architecture).
+
+    Attributes:
+        alpha: TLC gain [N s/(m J)]; d = alpha (h_d - H_m) when H_m < h_d (0 disables the TLC).
+        beta: fraction of its level a tank sends to the other side each sample, in [0, 1].
+        h_d: TLC's desired master level [J].
+        h_m0, h_s0: initial master and slave tank levels [J] (the only energy the layer may ever give out,
+            besides what the TLC extracts from the operator).
+        saturation: ``predictive`` or ``strict`` (module docstring).
+        v_max: the strict variant's bound on |velocity| over a sample [m/s].
+        tau_max: force limit on each actuator [N].
+    """
+
+    min_delay: ClassVar[int] = 1  # the coupling's latency (energy packets, module docstring)
+
+    alpha: NonNegative = 0.1
+    beta: Annotated[float, Field(ge=0, le=1)] = 0.01
+    h_d: NonNegative = 0.5
+    h_m0: NonNegative = 0.5
+    h_s0: NonNegative = 0.5
+    saturation: Literal["predictive", "strict"] = "predictive"
+    v_max: Positive = 2.0
+    tau_max: Positive = 100.0
+
+
+class TwoLayerPFConfig(PassivityConfig):
+    """``architecture.type: two_layer_pf``: PF transparency layer (§3.6).
+
+    tau_TL,s = k_s (x_m(k-N) - x_s) + b_s (v_m(k-N) - v_s);  tau_TL,m = -force_gain f_e(k-N).
+    Gains: k_s [N/m], b_s [N s/m], force_gain [-] (defaults as the plain ``pf``).
+    """
+
+    type: Literal["two_layer_pf"]
+    b_s: NonNegative = 64.0
+    k_s: NonNegative = 40.0
+    force_gain: float = 1.0
+
+
+class TwoLayerPPConfig(PassivityConfig):
+    """``architecture.type: two_layer_pp``: PP transparency layer (§3.6).
+
+    tau_TL,m = k_m (x_s(k-N) - x_m) + b_m (v_s(k-N) - v_m);  tau_TL,s = k_s (x_m(k-N) - x_s) + b_s (...).
+    Gains [N/m], [N s/m] (defaults as the plain ``pp``).
+    """
+
+    type: Literal["two_layer_pp"]
+    b_m: NonNegative = 16.0
+    k_m: NonNegative = 10.0
+    b_s: NonNegative = 64.0
+    k_s: NonNegative = 40.0
+
+
+# --------------------------------------------------------------------------------------------------------
+# Layouts (data): packet, parameters, state, signals
+
+#: Packet layout; ``energy`` [J] is an increment (summed when packets merge, zeroed when held).
+PACKET = Packet(("seq", "energy", "x", "v", "f"), summed=("energy",))
+#: Sequence -1 is "nothing received yet": no energy, zero data (as the plain couplings' idle packet).
+IDLE_PACKET = (-1.0, 0.0, 0.0, 0.0, 0.0)
+
+#: Entries of a side's parameter vector ``p`` (:func:`side_params`): beta [-], alpha [N s/(m J)], h_d [J],
+#: tlc (1: this side runs the TLC), strict (1: strict saturation), v_max [m/s], tau_max [N], dt [s],
+#: vdt = v_max dt [m], the demand's gains gain_x, gain_v (:func:`act_force`: tau_TL = gain_x f_remote;
+#: :func:`act_pd`: tau_TL = gain_x (x_remote - x) + gain_v (v_remote - v)), and h0 [J], the initial level.
+PARAMS = ("beta", "alpha", "h_d", "tlc", "strict", "v_max", "tau_max", "dt", "vdt", "gain_x", "gain_v", "h0")
+(P_BETA, P_ALPHA, P_H_D, P_TLC, P_STRICT, P_V_MAX, P_TAU_MAX, P_DT, P_VDT, P_GAIN_X, P_GAIN_V,
+ P_H0) = range(len(PARAMS))
+
+#: Entries of a side's state ``s``: the tank [J]; the force applied over the previous sample [N], the TLC's
+#: and (strict) the dissipative share of it [N]; the measured position of the previous sample [m]; the
+#: newest sequence number accepted; the running sums delivered, sent, received and TLC energy [J]; the
+#: strict counters (samples whose premise failed, their overdraw [J]); the newest remote data accepted
+#: (x [m], v [m/s], f [N]); and the packet to emit at the next sample (:data:`PACKET`'s fields).
+STATE = ("h", "tau_prev", "tlc_prev", "diss_prev", "x_prev", "last_seq", "delivered", "sent", "received",
+         "tlc_energy", "violations", "violation_work", "r_x", "r_v", "r_f",
+         "out_seq", "out_energy", "out_x", "out_v", "out_f")
+(S_H, S_TAU_PREV, S_TLC_PREV, S_DISS_PREV, S_X_PREV, S_LAST_SEQ, S_DELIVERED, S_SENT, S_RECEIVED,
+ S_TLC_ENERGY, S_VIOLATIONS, S_VIOLATION_WORK, S_R_X, S_R_V, S_R_F, S_OUT) = range(len(STATE) - 4)
+
+#: Per-sample signals ``act`` writes, in order, with the side's suffix; the master's list has E_tlc last.
+SIDE_SIGNALS = ("H", "tau_tl", "E_delivered", "E_sent", "E_received", "strict_violations", "strict_deficit")
+_MASTER_SIGNALS = ("H_m", "tau_m_tl", "E_delivered_m", "E_sent_m", "E_received_m", "strict_violations_m",
+                   "strict_deficit_m", "E_tlc")
+_SLAVE_SIGNALS = ("H_s", "tau_s_tl", "E_delivered_s", "E_sent_s", "E_received_s", "strict_violations_s",
+                  "strict_deficit_s")
+#: Index of E_tlc in a signal row (written only by a side that declares it: the master).
+_SIG_TLC = len(SIDE_SIGNALS)
+#: Every extra signal of the two-layer couplings (master's, slave's, then the derived E_flight).
+SIGNALS = _MASTER_SIGNALS + _SLAVE_SIGNALS + ("E_flight",)
+
+#: Shrinks the strict bound by a few ulps' worth so that h - tau dq >= 0 survives floating-point round-off.
+_STRICT_GUARD = 1.0 - 1e-12
+
+
+# --------------------------------------------------------------------------------------------------------
+# The laws (helpers first: eager compilation of the kernels below needs them defined)
+
+
+@njit
+def tlc_damping(h, alpha, h_d):
+    """TLC damping d [N s/m] = alpha (h_d - h) below the desired level h_d [J], else 0 (§3.3)."""
+    return alpha * (h_d - h) if h < h_d else 0.0
+
+
+@njit
+def predictive_saturation(tau_tl, h, v, dt):
+    """Largest part of the demand ``tau_tl`` [N] the tank ``h`` [J] can pay over the next sample (§3.4).
+
+    Predicts the next displacement as ``v dt`` [m]. Dissipative demands (tau_tl v <= 0) always pass while
+    h > 0. The division only happens when tau_tl v dt > h > 0, hence v != 0; the result then has the sign
+    of tau_tl.
+    """
+    if h <= 0.0:
+        return 0.0
+    if tau_tl * v * dt <= h:  # the predicted energy drawn over the next sample [J]
+        return tau_tl
+    return h / (v * dt)
+
+
+@njit
+def strict_limit(h, v_max, dt):
+    """Bound on |tau| [N] that keeps the tank h [J] >= 0 if |v| <= v_max [m/s] over the next sample (§3.4).
+
+    |tau dq| <= h / (v_max dt) * v_max dt = h, shrunk by 1e-12 relative so the inequality also holds after
+    rounding.
+    """
+    return _STRICT_GUARD * h / (v_max * dt) if h > 0.0 else 0.0
+
+
+@njit
+def strict_dissipative(tau_tl, v):
+    """The dissipative part [N] of the demand under strict saturation: all of it if it opposes the velocity
+    (tau_tl v < 0; it then passes whole, whatever the tank), else 0."""
+    return tau_tl if tau_tl * v < 0.0 else 0.0
+
+
+@njit
+def strict_saturation(tau_tl, h, v, v_max, dt):
+    """Strict variant (docs/algorithms.md §3.4, as corrected in docs/two_layer.md): tau_PL [N].
+
+    A demand that opposes the velocity passes whole (:func:`strict_dissipative`). Any other demand (v = 0
+    included) is limited to |tau_PL| <= :func:`strict_limit` (h, max(v_max, |v|), dt). (Above v_max the
+    premise is already failing; the limit then also keeps the predicted work |tau v| dt within h, as the
+    predictive variant does.)
+    """
+    if tau_tl * v < 0.0:
+        return tau_tl
+    speed = abs(v)
+    if speed < v_max:
+        speed = v_max
+    lim = strict_limit(h, speed, dt)
+    return lim if tau_tl > lim else (-lim if tau_tl < -lim else tau_tl)
+
+
+@njit
+def strict_premise_fails(dq, dissipative, vdt):
+    """True when the strict guarantee's premise failed over one sample: |dq| > vdt = v_max dt [m], or the
+    dissipative part [N] of the held force did positive work (dissipative * dq > 0: a reversal inside the
+    sample against it)."""
+    return abs(dq) > vdt or dissipative * dq > 0.0
+
+
+@njit
+def receive(s, rx):
+    """Accept the received packet ``rx`` (:data:`PACKET`) if its sequence number is newer than every one
+    accepted before: store its data (x, v, f) in ``s`` and return its energy [J]; else return 0 (an older
+    or repeated packet carries no energy, nor newer data: dropping it can only lose energy)."""
+    seq = rx[0]
+    if seq > s[S_LAST_SEQ]:
+        s[S_LAST_SEQ] = seq
+        s[S_R_X] = rx[2]
+        s[S_R_V] = rx[3]
+        s[S_R_F] = rx[4]
+        return rx[1]
+    return 0.0
+
+
+@njit
+def passivity_layer(k, p, s, meas, h_in, tau_tl, tau, sig):
+    """§3.5 for one side at sample k: tank update, outgoing packet, TLC, saturation and force limit.
+
+    Args:
+        k: sample; p: (len(PARAMS),) parameters; s: (len(STATE),) state, updated in place.
+        meas: (x, v, a, f) measured at k [m, m/s, m/s^2, N].
+        h_in: energy [J] accepted from the received packet (:func:`receive`).
+        tau_tl: the transparency layer's demand [N].
+        tau: (1,) out: the force to apply over [k, k+1) [N].
+        sig: out: the side's signals (:data:`SIDE_SIGNALS`, then E_tlc if the row has room for it).
+    """
+    x = meas[0]
+    v = meas[1]
+    x_prev = x if k == 0 else s[S_X_PREV]  # before sample 0 no force was held: no work
+    dq = x - x_prev
+    d_hi = s[S_TAU_PREV] * dq  # exact work of the held force over [k-1, k] (ZOH)
+    delivered = s[S_DELIVERED] + d_hi
+    s[S_DELIVERED] = delivered
+    tlc_energy = s[S_TLC_ENERGY] - s[S_TLC_PREV] * dq
+    s[S_TLC_ENERGY] = tlc_energy
+    strict = p[P_STRICT] != 0.0
+    if strict and strict_premise_fails(dq, s[S_DISS_PREV], p[P_VDT]):
+        s[S_VIOLATIONS] += 1.0
+        h_prev = s[S_H]
+        # The outflow beyond what the sample started with (level, if positive, and the packet received).
+        over = d_hi - h_in - (h_prev if h_prev > 0.0 else 0.0)
+        if over > 0.0:
+            s[S_VIOLATION_WORK] += over
+    received = s[S_RECEIVED] + h_in
+    s[S_RECEIVED] = received
+    h = s[S_H] + h_in - d_hi
+    sent_now = p[P_BETA] * h if h > 0.0 else 0.0  # never send negative energy
+    h -= sent_now
+    sent = s[S_SENT] + sent_now
+    s[S_SENT] = sent
+    s[S_H] = h
+
+    tau_tlc = -tlc_damping(h, p[P_ALPHA], p[P_H_D]) * v if p[P_TLC] != 0.0 else 0.0
+    if strict:
+        tau_pl = strict_saturation(tau_tl, h, v, p[P_V_MAX], p[P_DT])
+        diss = strict_dissipative(tau_tl, v)
+        diss += tau_tlc  # the TLC's -d v opposes v: dissipative, never limited by the tank
+    else:
+        tau_pl = predictive_saturation(tau_tl, h, v, p[P_DT])
+        diss = 0.0
+    raw = tau_pl + tau_tlc
+    bound = p[P_TAU_MAX]
+    out = bound if raw > bound else (-bound if raw < -bound else raw)
+    # The TLC's (and the dissipative) share of the applied force: the clip scales the sum, so scale each
+    # part alike.
+    if out == raw:
+        s[S_TLC_PREV] = tau_tlc
+        s[S_DISS_PREV] = diss
+    else:
+        scale = out / raw
+        s[S_TLC_PREV] = tau_tlc * scale
+        s[S_DISS_PREV] = diss * scale
+    s[S_TAU_PREV] = out
+    s[S_X_PREV] = x
+    tau[0] = out
+
+    # The packet for k+1 (latency 1): this sample's number, the energy sent, the measurement.
+    s[S_OUT] = k
+    s[S_OUT + 1] = sent_now
+    s[S_OUT + 2] = x
+    s[S_OUT + 3] = v
+    s[S_OUT + 4] = meas[3]
+
+    sig[0] = h
+    sig[1] = tau_tl
+    sig[2] = delivered
+    sig[3] = sent
+    sig[4] = received
+    sig[5] = s[S_VIOLATIONS]
+    sig[6] = s[S_VIOLATION_WORK]
+    if sig.shape[0] > _SIG_TLC:
+        sig[_SIG_TLC] = tlc_energy
+
+
+@njit(EMIT)
+def emit_packet(k, p, s, meas, tx):
+    """The packet built by ``act`` at k-1 (latency 1; :data:`IDLE_PACKET` at k = 0, from :func:`reset`)."""
+    for j in range(tx.shape[0]):
+        tx[j] = s[S_OUT + j]
+
+
+@njit(ACT)
+def act_force(k, p, s, meas, rx, tau, sig):
+    """Force demand, tau_TL = gain_x f_remote (PF master: gain_x = -force_gain), then the passivity layer."""
+    h_in = receive(s, rx)
+    tau_tl = p[P_GAIN_X] * s[S_R_F]
+    passivity_layer(k, p, s, meas, h_in, tau_tl, tau, sig)
+
+
+@njit(ACT)
+def act_pd(k, p, s, meas, rx, tau, sig):
+    """PD demand, tau_TL = gain_x (x_remote - x) + gain_v (v_remote - v), then the passivity layer."""
+    h_in = receive(s, rx)
+    tau_tl = p[P_GAIN_X] * (s[S_R_X] - meas[0]) + p[P_GAIN_V] * (s[S_R_V] - meas[1])
+    passivity_layer(k, p, s, meas, h_in, tau_tl, tau, sig)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Once per run (Python)
+
+
+def side_params(cfg: PassivityConfig, *, dt: float, master: bool, gain_x: float,
+                gain_v: float = 0.0) -> np.ndarray:
+    """One side's ``p`` (:data:`PARAMS`) from the passivity config; the TLC runs on the master if alpha > 0."""
+    p = np.zeros(len(PARAMS))
+    p[P_BETA], p[P_ALPHA], p[P_H_D] = cfg.beta, cfg.alpha, cfg.h_d
+    p[P_TLC] = 1.0 if master and cfg.alpha > 0.0 else 0.0
+    p[P_STRICT] = 1.0 if cfg.saturation == "strict" else 0.0
+    p[P_V_MAX], p[P_TAU_MAX], p[P_DT] = cfg.v_max, cfg.tau_max, dt
+    p[P_VDT] = float(cfg.v_max) * float(dt)
+    p[P_GAIN_X], p[P_GAIN_V] = gain_x, gain_v
+    p[P_H0] = cfg.h_m0 if master else cfg.h_s0
+    return p
+
+
+def params_pf(experiment) -> tuple[np.ndarray, np.ndarray]:
+    """(p_m, p_s) of two_layer_pf: :func:`act_force` with -force_gain, :func:`act_pd` with (k_s, b_s)."""
+    a, dt = experiment.architecture, experiment.sim.dt
+    return (side_params(a, dt=dt, master=True, gain_x=-float(a.force_gain)),
+            side_params(a, dt=dt, master=False, gain_x=a.k_s, gain_v=a.b_s))
+
+
+def params_pp(experiment) -> tuple[np.ndarray, np.ndarray]:
+    """(p_m, p_s) of two_layer_pp: :func:`act_pd` on both sides, (k_m, b_m) and (k_s, b_s)."""
+    a, dt = experiment.architecture, experiment.sim.dt
+    return (side_params(a, dt=dt, master=True, gain_x=a.k_m, gain_v=a.b_m),
+            side_params(a, dt=dt, master=False, gain_x=a.k_s, gain_v=a.b_s))
+
+
+def reset(experiment, p_m, p_s, s_m, s_s, meas_m, meas_s) -> None:
+    """Initial state: each tank at its h0, nothing accepted yet, the idle packet waiting for sample 0."""
+    for p, s in ((p_m, s_m), (p_s, s_s)):
+        s[:] = 0.0
+        s[S_H] = p[P_H0]
+        s[S_LAST_SEQ] = IDLE_PACKET[0]
+        s[S_OUT:S_OUT + PACKET.width] = IDLE_PACKET
+
+
+def _idle(experiment) -> tuple[np.ndarray, np.ndarray]:
+    return np.array(IDLE_PACKET), np.array(IDLE_PACKET)
+
+
+def derive(signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``E_flight`` (n,) [J]: sent by either side and not (yet) accepted by the other, including the packet
+    waiting for emission at k+1 and any a lossy channel dropped (observer only: no controller reads it)."""
+    return {"E_flight": (signals["E_sent_m"] - signals["E_received_s"])
+            + (signals["E_sent_s"] - signals["E_received_m"])}
+
+
+def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
+    """Tank minima, energies at the end of the run, bookkeeping residual and force ratios.
+
+    ``work_m``/``work_s`` are the true actuator work sum_k tau(k) (x(k+1) - x(k)) over the recorded
+    samples (last one excluded: its end position is not recorded), from the true positions.
+    ``tau_ratio_*`` = RMS(tau) / RMS(tau_tl): how much of the transparency demand was applied.
+    ``strict_violations``: samples (both sides) where the strict guarantee's premise failed;
+    ``strict_deficit_bound_*`` [J]: the sum over that side's such samples of the outflow beyond what the
+    sample started with, max(Delta H_I - H^+ - max(H, 0), 0) (each at most the sample's work); with
+    ``strict`` the side's tank never fell below minus it. Both 0 for ``predictive``.
+    """
+    h_m, h_s = signals["H_m"], signals["H_s"]
+    if not len(h_m):
+        return {}
+    a = experiment.architecture
+    h0 = a.h_m0 + a.h_s0
+    e_del = signals["E_delivered_m"] + signals["E_delivered_s"]
+    residual = h_m + h_s + signals["E_flight"] + e_del - h0
+
+    def work(tau, x):
+        return float(np.dot(tau[:-1], np.diff(x)))
+
+    return {
+        "min_tank_m": float(h_m.min()),
+        "min_tank_s": float(h_s.min()),
+        "E_delivered_m": float(signals["E_delivered_m"][-1]),
+        "E_delivered_s": float(signals["E_delivered_s"][-1]),
+        "E_delivered": float(e_del[-1]),
+        "E_tlc": float(signals["E_tlc"][-1]),
+        "E_initial": float(h0),
+        "max_bookkeeping_error": float(np.max(np.abs(residual))),
+        "work_m": work(signals["tau_m"], signals["x_m"]),
+        "work_s": work(signals["tau_s"], signals["x_s"]),
+        "tau_ratio_m": rms_ratio(signals["tau_m"], signals["tau_m_tl"]),
+        "tau_ratio_s": rms_ratio(signals["tau_s"], signals["tau_s_tl"]),
+        "strict_violations": int(signals["strict_violations_m"][-1] + signals["strict_violations_s"][-1]),
+        "strict_deficit_bound_m": float(signals["strict_deficit_m"][-1]),
+        "strict_deficit_bound_s": float(signals["strict_deficit_s"][-1]),
+    }
+
+
+# --------------------------------------------------------------------------------------------------------
+# Registry
+
+# Representative run: the seed's contact sine with its 10-sample delay, with enough energy in the tanks
+# for the slave to follow (PF does not harvest energy from the operator in free motion).
+_EXAMPLE = {"channel": {"delay": 10}}
+
+
+def _spec(name: str, config: type, summary: str, params, act_master) -> CouplingSpec:
+    return CouplingSpec(
+        name=name, config=config, summary=summary,
+        master=Side(emit=emit_packet, act=act_master, state=STATE, signals=_MASTER_SIGNALS),
+        slave=Side(emit=emit_packet, act=act_pd, state=STATE, signals=_SLAVE_SIGNALS),
+        packet_ms=PACKET, packet_sm=PACKET, params=params, latency=1, loss_policy="hold", idle=_idle,
+        reset=reset, derived_signals=("E_flight",), derive=derive, metrics=metrics,
+        example={**_EXAMPLE, "architecture": {"type": name, "h_m0": 20.0, "h_s0": 20.0}})
+
+
+TWO_LAYER_PF = register(_spec("two_layer_pf", TwoLayerPFConfig, "two-layer (Franken 2011): PF over energy tanks",
+                              params_pf, act_force))
+TWO_LAYER_PP = register(_spec("two_layer_pp", TwoLayerPPConfig, "two-layer (Franken 2011): PP over energy tanks",
+                              params_pp, act_pd))
