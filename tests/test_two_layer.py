@@ -7,6 +7,7 @@ initial energies (derandomized, few short runs).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -15,25 +16,28 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from teleop_mj import architectures, config
-from teleop_mj.architectures.two_layer import (
-    IDLE_PACKET,
-    PositionForce,
-    PositionPosition,
-    TankSide,
-    TwoLayer,
-    TwoLayerPFConfig,
+import numba
+from numba.core.runtime import _nrt_python as nrt
+
+from teleop_mj import config
+from teleop_mj.core import engine
+from teleop_mj.core.channel import Line
+from teleop_mj.core.couplings import Packet, Side, min_delay, spec_of
+from teleop_mj.core.couplings import two_layer as tl
+from teleop_mj.core.couplings.two_layer import (
     predictive_saturation,
+    strict_dissipative,
     strict_limit,
-    strict_premise_holds,
+    strict_premise_fails,
     strict_saturation,
     tlc_damping,
 )
-from teleop_mj.core.channel import DelayLine
+from teleop_mj.core.signatures import ACT
 from teleop_mj.errors import ConfigError
 from teleop_mj.output.recording import panel_of
 from teleop_mj.sim import Simulation, simulate
 from conftest import CONFIGS, experiment
+import reference_two_layer as ref
 
 TL = ("two_layer_pf", "two_layer_pp")
 
@@ -55,7 +59,42 @@ def _true_work(s: dict, side: str) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(tau[:-1] * np.diff(x))])
 
 
-# ---------------------------------------------------------------------------------------------- pure laws
+class KernelSide:
+    """One side's compiled passivity layer driven by hand, with ``step`` shaped like the reference
+    :class:`reference_two_layer.TankSide` (:func:`~teleop_mj.core.couplings.two_layer.receive`, then
+    :func:`~teleop_mj.core.couplings.two_layer.passivity_layer` with the given demand), its state read
+    through the kernel's layout (:data:`~teleop_mj.core.couplings.two_layer.STATE`)."""
+
+    def __init__(self, *, h0: float, beta: float, saturation: str, v_max: float, tau_max: float, dt: float,
+                 tlc: bool, alpha: float = 0.0, h_d: float = 0.0) -> None:
+        cfg = tl.TwoLayerPPConfig(type="two_layer_pp", alpha=alpha, beta=beta, h_d=h_d, saturation=saturation,
+                                  v_max=v_max, tau_max=tau_max)
+        self.p = tl.side_params(cfg, dt=dt, master=tlc, gain_x=0.0)
+        self.p[tl.P_H0] = h0  # may be negative here (a config refuses that)
+        self.s = np.zeros(len(tl.STATE))
+        tl.reset(None, self.p, self.p, self.s, self.s, None, None)
+        self.meas, self.rx = np.zeros(4), np.array(tl.IDLE_PACKET)
+        self.tau, self.sig = np.zeros(1), np.zeros(len(tl.SIDE_SIGNALS) + 1)
+        self.k = 0
+
+    def step(self, x: float, v: float, seq: float, energy: float, tau_tl: float) -> tuple[float, float]:
+        self.meas[0], self.meas[1] = x, v
+        self.rx[0], self.rx[1] = seq, energy
+        h_in = tl.receive(self.s, self.rx)
+        tl.passivity_layer(self.k, self.p, self.s, self.meas, h_in, tau_tl, self.tau, self.sig)
+        self.k += 1
+        return float(self.tau[0]), float(self.s[tl.S_OUT + 1])
+
+    def __getattr__(self, name: str) -> float:
+        names = {"h": tl.S_H, "delivered": tl.S_DELIVERED, "sent": tl.S_SENT, "received": tl.S_RECEIVED,
+                 "tlc_energy": tl.S_TLC_ENERGY, "violations": tl.S_VIOLATIONS,
+                 "violation_work": tl.S_VIOLATION_WORK, "diss_prev": tl.S_DISS_PREV, "last_seq": tl.S_LAST_SEQ}
+        if name not in names:
+            raise AttributeError(name)
+        return float(self.s[names[name]])
+
+
+# ---------------------------------------------------------------------------------------------- the laws
 
 
 def test_predictive_saturation_cases():
@@ -89,52 +128,158 @@ def test_strict_limit_and_tlc():
     assert tlc_damping(0.0, 0.1, 0.5) == pytest.approx(0.05)  # d_max = alpha H_d (§3.3 units note)
 
 
+def test_scalar_laws_match_the_reference_forms_on_random_inputs():
+    """Every scalar law of the kernels against the independent reference forms (tests/reference_two_layer.py),
+    bit for bit, on seeded random inputs with the boundary values (empty and negative tanks, v = 0, demands
+    on both sides of the limits) mixed in."""
+    rng = np.random.default_rng(7)
+    n = 4000
+
+    def draw(scale):
+        x = rng.normal(0.0, scale, n) * 10 ** rng.uniform(-3, 1, n)
+        x[rng.random(n) < 0.1] = 0.0
+        return x
+
+    tau_tl, h, v, dq, diss = draw(20.0), draw(0.05), draw(0.5), draw(1e-3), draw(5.0)
+    v_max, dt = rng.uniform(0.05, 5.0, n), rng.choice([1e-3, 5e-4, 1 / 1024], n)
+    alpha, h_d = rng.uniform(0, 20, n), rng.uniform(0, 1, n)
+    for i in range(n):
+        a = (float(tau_tl[i]), float(h[i]), float(v[i]), float(v_max[i]), float(dt[i]))
+        assert predictive_saturation(a[0], a[1], a[2], a[4]) == ref.predictive_saturation(a[0], a[1], a[2], a[4])
+        assert strict_limit(a[1], a[3], a[4]) == ref.strict_limit(a[1], a[3], a[4])
+        assert (strict_saturation(*a), strict_dissipative(a[0], a[2])) == ref.strict_saturation(*a)
+        assert tlc_damping(a[1], float(alpha[i]), float(h_d[i])) == ref.tlc_damping(a[1], float(alpha[i]),
+                                                                                     float(h_d[i]))
+        assert strict_premise_fails(float(dq[i]), float(diss[i]), a[3] * a[4]) == \
+            (not ref.strict_premise_holds(float(dq[i]), float(diss[i]), a[3], a[4]))
+    limited = [strict_saturation(*a) != a[0] for a in zip(tau_tl, h, v, v_max, dt)]
+    assert 0.2 < np.mean(limited) < 0.95  # both branches were exercised
+
+
+@pytest.mark.parametrize("saturation", ["predictive", "strict"])
+@pytest.mark.parametrize("tlc", [False, True])
+def test_passivity_layer_matches_the_reference_tank_on_random_inputs(saturation, tlc):
+    """The compiled passivity layer (receive + passivity_layer) against the reference TankSide.step over random
+    demands, packets (new, repeated, reordered, idle), displacements and a force limit that binds: the force,
+    the packet's energy and every entry of the bookkeeping, bit for bit, in every sample."""
+    rng = np.random.default_rng(3 + tlc)
+    kw = dict(h0=float(rng.choice([-0.05, 0.0, 0.02])), beta=0.1, saturation=saturation, v_max=0.5, tau_max=25.0,
+              dt=1e-3, tlc=tlc, alpha=8.0, h_d=0.3)
+    kernel, pure = KernelSide(**kw), ref.TankSide(**kw)
+    x, seq = 0.0, -1
+    clipped = refused = 0
+    for k in range(3000):
+        x += float(rng.normal(0.0, 1e-3))
+        v = float(rng.normal(0.0, 0.8))
+        u = rng.random()
+        if u < 0.3:
+            seq += int(rng.integers(1, 4))
+            packet = (seq, float(rng.exponential(2e-3)))
+        elif u < 0.4:
+            packet = (seq - int(rng.integers(0, 5)), float(rng.exponential(2e-3)))  # repeated or late
+            refused += 1
+        else:
+            packet = (-1, 0.0)
+        tau_tl = float(rng.normal(0.0, 30.0))
+        got = kernel.step(x, v, float(packet[0]), packet[1], tau_tl)
+        want = pure.step(x, v, packet[0], packet[1], tau_tl)
+        assert got == want, k
+        clipped += abs(got[0]) == 25.0
+        for name in ("h", "delivered", "sent", "received", "tlc_energy", "violations", "violation_work",
+                     "diss_prev", "last_seq"):
+            assert getattr(kernel, name) == getattr(pure, name), (k, name)
+    assert clipped > 10 and refused > 100
+    if saturation == "strict":
+        assert pure.violations > 100 and pure.violation_work > 0.0
+
+
+@pytest.mark.parametrize("act", ["act_force", "act_pd"])
+def test_demand_kernels_match_the_reference_layers(act):
+    """The transparency demand of each act kernel (recorded as tau_tl) against the reference layers, with the
+    remote data of the newest accepted packet only (an older packet's data is ignored, as its energy)."""
+    rng = np.random.default_rng(11)
+    arch = {"type": "two_layer_pf", "force_gain": 0.7} if act == "act_force" else \
+        {"type": "two_layer_pp", "k_m": 13.0, "b_m": 3.0}
+    exp = experiment(architecture=arch, channel={"delay": 3})
+    p_m, _ = spec_of(exp.architecture.type).params(exp)
+    demand, _ = ref.layers(exp.architecture)
+    s = np.zeros(len(tl.STATE))
+    tl.reset(exp, p_m, p_m, s, s, None, None)
+    tau, sig = np.zeros(1), np.zeros(len(tl.SIDE_SIGNALS) + 1)
+    remote, last = (0.0, 0.0, 0.0), -1
+    for k in range(500):
+        seq = k - int(rng.integers(0, 4))
+        rx = np.array([seq, 0.0, *rng.normal(0.0, 1.0, 3)])
+        meas = np.array([*rng.normal(0.0, 1.0, 3), 0.0])
+        if seq > last:
+            remote, last = tuple(rx[2:]), seq
+        getattr(tl, act)(k, p_m, s, meas, rx, tau, sig)
+        assert sig[1] == demand(meas[0], meas[1], meas[3], remote), k
+
+
 def test_packets_are_never_negative_and_the_sent_fraction_is_beta():
-    side = TankSide(h0=1.0, beta=0.25, saturation="predictive", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
+    side = KernelSide(h0=1.0, beta=0.25, saturation="predictive", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
     _, out = side.step(0.0, 0.0, -1, 0.0, 0.0)
     assert out == 0.25 and side.h == 0.75
-    side = TankSide(h0=-0.1, beta=0.25, saturation="predictive", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
+    side = KernelSide(h0=-0.1, beta=0.25, saturation="predictive", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
     _, out = side.step(0.0, 0.0, -1, 0.0, 0.0)
     assert out == 0.0 and side.h == -0.1  # a negative tank sends nothing (it would pull energy, §3.2)
 
 
 def test_repeated_or_reordered_packets_add_no_energy():
-    side = TankSide(h0=0.0, beta=0.0, saturation="strict", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
+    side = KernelSide(h0=0.0, beta=0.0, saturation="strict", v_max=2.0, tau_max=50.0, dt=1e-3, tlc=False)
     for seq, energy in [(3, 0.1), (3, 0.1), (2, 0.5), (4, 0.2), (4, 0.2), (-1, 0.0)]:
         side.step(0.0, 0.0, seq, energy, 0.0)
     assert side.h == pytest.approx(0.3) and side.received == pytest.approx(0.3)
 
 
-class _StutterLine(DelayLine):
-    """A bad channel: every other sample it delivers again what it delivered the sample before (so half the
-    packets arrive twice and the other half never)."""
+def test_the_packet_is_emitted_one_sample_after_it_is_built():
+    """latency 1: emit at k sends what act built at k-1 (seq k-1, its energy, the measurement), the idle
+    packet at k = 0; the spec declares it, and the config's minimum delay is the same number."""
+    spec = spec_of("two_layer_pf")
+    assert spec.latency == min_delay(spec) == tl.PassivityConfig.min_delay == 1
+    assert spec.packet_ms == spec.packet_sm == tl.PACKET and tl.PACKET.summed == ("energy",)
+    exp = experiment(architecture={"type": "two_layer_pf", "beta": 0.5}, channel={"delay": 1})
+    p_m, p_s = spec.params(exp)
+    s = np.zeros(len(tl.STATE))
+    spec.reset(exp, p_m, p_s, s, np.zeros(len(tl.STATE)), None, None)
+    tx, tau, sig = np.zeros(5), np.zeros(1), np.zeros(8)
+    tl.emit_packet(0, p_m, s, np.zeros(4), tx)
+    assert tuple(tx) == tl.IDLE_PACKET == tuple(spec.idle_packets(exp)[0])
+    meas = np.array([0.1, 0.2, 0.3, 0.4])
+    tl.act_force(0, p_m, s, meas, np.array(tl.IDLE_PACKET), tau, sig)
+    tl.emit_packet(1, p_m, s, meas, tx)
+    assert tuple(tx) == (0.0, 0.5 * exp.architecture.h_m0, 0.1, 0.2, 0.4)
 
-    def __init__(self, delay: int, *, idle) -> None:
-        super().__init__(delay, idle=idle)
-        self._last = idle
 
-    def transfer(self, k, packet):
-        out = super().transfer(k, packet)
-        if k % 2:
-            return self._last
-        self._last = out
-        return out
+def _stutter_line(steps: int, delay: int) -> Line:
+    """A bad channel of ``delay`` samples: every other sample it delivers again what it delivered the sample
+    before (so half the packets arrive twice and the other half never)."""
+    due = [[k - delay] if k % 2 == 0 else [k - 1 - delay] for k in range(steps)]
+    due = [d if d[0] >= 0 else [] for d in due]
+    ptr = np.concatenate([[0], np.cumsum([len(d) for d in due])]).astype(np.int64)
+    src = np.array([j for d in due for j in d], dtype=np.int64)
+    return Line(engine.CHANNEL_SCHEDULE, delay + 1, ptr, src, np.zeros(steps, dtype=np.uint8), True,
+                np.zeros(steps))
 
 
 @pytest.mark.parametrize("name", TL)
 def test_a_duplicating_channel_cannot_duplicate_energy(name):
-    """Sequence numbers: with a channel that repeats packets, the energy accepted never exceeds the energy
-    sent, and the identity still holds (lost packets stay counted as sent and never received)."""
+    """Sequence numbers: with a channel that repeats packets (with their energy: the merge sums the energy of
+    every packet it is given), the energy accepted never exceeds the energy sent, and the identity still
+    holds (lost packets stay counted as sent and never received)."""
     exp = experiment(architecture={"type": name, "h_m0": 2.0, "h_s0": 2.0, "beta": 0.05},
                      channel={"delay": 7}, sim={"duration": 3.0})
     sim = Simulation(exp)
-    c = sim.coupling
-    sim.ch_ms = _StutterLine(6, idle=c.idle_master)
-    sim.ch_sm = _StutterLine(6, idle=c.idle_slave)
+    sim.ch_ms = _stutter_line(sim.steps, 6)
+    sim.ch_sm = _stutter_line(sim.steps, 6)
     r = sim.run()
+    s = r.signals
     assert r.stable
-    assert 0.0 < c.slave.received <= c.master.sent and 0.0 < c.master.received <= c.slave.sent
-    assert c.slave.received < 0.75 * c.master.sent  # about half the packets were lost, none counted twice
+    received_s, sent_m = s["E_received_s"][-1], s["E_sent_m"][-1]
+    received_m, sent_s = s["E_received_m"][-1], s["E_sent_s"][-1]
+    assert 0.0 < received_s <= sent_m and 0.0 < received_m <= sent_s
+    assert received_s < 0.75 * sent_m  # about half the packets were lost, none counted twice
     residual, scale = _identity_residual(r)
     assert np.max(np.abs(residual)) < 1e-12 * scale
 
@@ -183,14 +328,14 @@ def test_strict_saturation_keeps_tanks_nonnegative_and_bounds_delivered_energy(n
     assert s["E_tlc"][-1] > 1e-2 and delivered_by_transparency.max() > 2 * h0 * 0.9
 
 
-def _strict_side(rng, h0: float) -> TankSide:
-    return TankSide(h0=h0, beta=float(rng.uniform(0, 0.2)), saturation="strict", v_max=1.0, tau_max=50.0,
+def _strict_side(rng, h0: float) -> KernelSide:
+    return KernelSide(h0=h0, beta=float(rng.uniform(0, 0.2)), saturation="strict", v_max=1.0, tau_max=50.0,
                     dt=1e-3, tlc=True, alpha=float(rng.uniform(0, 50)), h_d=0.5)
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_strict_guarantee_both_sides_on_the_pure_law(seed):
-    """Issue 12.5, the statement of docs/two_layer.md on TankSide.step over random demands, packets and
+def test_strict_guarantee_both_sides_on_the_kernel(seed):
+    """Issue 12.5, the statement of docs/two_layer.md on the compiled passivity layer over random demands, packets and
     displacements: (a) while every sample meets the premise (|dq| <= v_max dt, no reversal against the
     dissipative part), H >= 0 in every sample; (b) otherwise H(k) >= -D(k), D = strict_deficit_bound, and each
     sample adds to D at most its own work max(tau dq, 0)."""
@@ -210,7 +355,7 @@ def test_strict_guarantee_both_sides_on_the_pure_law(seed):
             if case == "premise":  # a displacement the premise allows: no reversal against the dissipative part
                 dq = float(rng.uniform(0.0, 1.0)) * vdt
                 dq = -dq if side.diss_prev > 0.0 or (side.diss_prev == 0.0 and rng.random() < 0.5) else dq
-                assert strict_premise_holds(dq, side.diss_prev, 1.0, 1e-3)
+                assert not strict_premise_fails(dq, side.diss_prev, 1.0 * 1e-3)
             else:
                 dq = float(rng.normal(0.0, 1.5)) * vdt
             work = tau * dq
@@ -227,17 +372,19 @@ def test_strict_guarantee_both_sides_on_the_pure_law(seed):
 
 def test_strict_saturation_cases():
     """Dissipative demands pass whatever the tank; any other (v = 0 included) is limited to h / (v_max dt)."""
-    assert strict_saturation(-30.0, 0.0, 1.0, 2.0, 1e-3) == (-30.0, -30.0)  # empty tank, opposing v: passes
-    assert strict_saturation(30.0, -1.0, -0.1, 2.0, 1e-3) == (30.0, 30.0)
-    assert strict_saturation(30.0, 0.0, 1.0, 2.0, 1e-3) == (0.0, 0.0)  # empty tank, along v: nothing
-    assert strict_saturation(30.0, 1e-3, 0.0, 2.0, 1e-3) == (strict_limit(1e-3, 2.0, 1e-3), 0.0)  # at rest: limited
-    tau, diss = strict_saturation(30.0, 0.01, 0.5, 2.0, 1e-3)
+    assert (strict_saturation(-30.0, 0.0, 1.0, 2.0, 1e-3), strict_dissipative(-30.0, 1.0)) == (-30.0, -30.0)  # empty tank, opposing v: passes
+    assert (strict_saturation(30.0, -1.0, -0.1, 2.0, 1e-3), strict_dissipative(30.0, -0.1)) == (30.0, 30.0)
+    assert (strict_saturation(30.0, 0.0, 1.0, 2.0, 1e-3), strict_dissipative(30.0, 1.0)) == (0.0, 0.0)  # empty tank, along v: nothing
+    assert strict_saturation(30.0, 1e-3, 0.0, 2.0, 1e-3) == strict_limit(1e-3, 2.0, 1e-3)  # at rest: limited
+    assert strict_dissipative(30.0, 0.0) == 0.0
+    tau, diss = strict_saturation(30.0, 0.01, 0.5, 2.0, 1e-3), strict_dissipative(30.0, 0.5)
     assert tau == pytest.approx(5.0) and tau < 5.0 and diss == 0.0  # h/(v_max dt), shrunk by the guard
-    assert strict_saturation(-30.0, 0.01, -0.5, 2.0, 1e-3)[0] == pytest.approx(-5.0)
-    assert strict_saturation(3.0, 0.01, 0.5, 2.0, 1e-3) == (3.0, 0.0)  # affordable
-    assert strict_premise_holds(2e-3, 0.0, 2.0, 1e-3) and not strict_premise_holds(2.1e-3, 0.0, 2.0, 1e-3)
+    assert strict_saturation(-30.0, 0.01, -0.5, 2.0, 1e-3) == pytest.approx(-5.0)
+    assert (strict_saturation(3.0, 0.01, 0.5, 2.0, 1e-3), strict_dissipative(3.0, 0.5)) == (3.0, 0.0)  # affordable
+    vdt = 2.0 * 1e-3
+    assert not strict_premise_fails(2e-3, 0.0, vdt) and strict_premise_fails(2.1e-3, 0.0, vdt)
     # a dissipative part (-1 N, it opposed v > 0) and the device then moved along it (reversed): premise failed
-    assert not strict_premise_holds(-1e-4, -1.0, 2.0, 1e-3) and strict_premise_holds(1e-4, -1.0, 2.0, 1e-3)
+    assert strict_premise_fails(-1e-4, -1.0, vdt) and not strict_premise_fails(1e-4, -1.0, vdt)
 
 
 @pytest.mark.parametrize("name", TL)
@@ -269,6 +416,11 @@ def test_strict_overdraw_is_bounded_when_the_premise_fails():
         bound = m[f"strict_deficit_bound_{side}"]
         assert 0.0 < bound < 0.02
         assert -bound - 1e-15 <= m[f"min_tank_{side}"] < -0.5 * bound  # bounded, and the bound is close
+        # Sample by sample: the running overdraw D(k) grows only, and H(k) >= -D(k).
+        running = r.signals[f"strict_deficit_{side}"]
+        assert running[-1] == bound and np.all(np.diff(running) >= 0.0)
+        assert np.all(r.signals[f"H_{side}"] >= -running - 1e-15)
+        assert np.any(r.signals[f"H_{side}"] < -0.5 * running)  # and it is nearly attained along the way
     # What the actuators delivered exceeds the initial energy by no more than the TLC's intake + the deficits.
     e_out = _true_work(r.signals, "m") + _true_work(r.signals, "s")
     assert np.max(e_out) <= 10.0 + m["E_tlc"] + m["strict_deficit_bound_m"] + m["strict_deficit_bound_s"] + 1e-9
@@ -386,129 +538,150 @@ def test_invariants_hold_for_random_settings(name, saturation, delay, k_s, b_s, 
 
 
 def test_combine_sums_the_energy_of_packets_arriving_together():
-    """Issue 13.12: several packets in one sample deliver the sum of their energies with the newest data;
-    over a jittery FIFO channel with no loss nothing is then lost, while keeping only the newest packet
-    (the bug this guards against) would lose a large part of the energy sent."""
-    c = TwoLayer(PositionForce(k_s=40, b_s=64, force_gain=1), TwoLayerPFConfig(type="two_layer_pf"), dt=1e-3)
-    assert c.combine([(3, 0.1, 1.0, 2.0, 3.0), (4, 0.25, 4.0, 5.0, 6.0)]) == (4, 0.1 + 0.25, 4.0, 5.0, 6.0)
-    assert c.combine([(7, 0.5, 0.0, 0.0, 0.0)]) == (7, 0.5, 0.0, 0.0, 0.0)
-
-    class KeepsNewest(TwoLayer):
-        def combine(self, packets):
-            return packets[-1]
-
+    """Issue 13.12: several packets in one sample deliver the sum of their energies with the newest data
+    (``energy`` is the packet's summed field); over a jittery FIFO channel with no loss nothing is then lost,
+    while keeping only the newest packet (the bug this guards against: no summed field) would lose a large
+    part of the energy sent."""
+    assert tl.PACKET.summed_mask().tolist() == [0.0, 1.0, 0.0, 0.0, 0.0]
+    assert ref.combine([(3, 0.1, 1.0, 2.0, 3.0), (4, 0.25, 4.0, 5.0, 6.0)]) == (4, 0.1 + 0.25, 4.0, 5.0, 6.0)
     exp = experiment(architecture={"type": "two_layer_pp", "h_m0": 2.0, "h_s0": 2.0, "beta": 0.05},
                      channel={"delay": 10, "jitter": {"type": "uniform", "max": 8}}, sim={"duration": 3.0})
+    newest = Packet(tl.PACKET.fields)  # no summed field: the newest packet's energy only
     lost = {}
-    for cls in (TwoLayer, KeepsNewest):
+    for variant in ("summed", "newest"):
         sim = Simulation(exp)
-        sim.coupling = cls(sim.coupling.layer, exp.architecture, dt=exp.sim.dt)
-        common = dict(latency=1, steps=sim.steps, policy=sim.coupling.loss_policy, held=sim.coupling.held,
-                      combine=sim.coupling.combine)
-        from teleop_mj.core import channel as ch
-        rng = np.random.default_rng(1)
-        d_ms, d_sm = exp.channel.delays
-        sim.ch_ms = ch.create(exp.channel, direction="ms", delay=d_ms, idle=IDLE_PACKET, rng=rng, **common)
-        sim.ch_sm = ch.create(exp.channel, direction="sm", delay=d_sm, idle=IDLE_PACKET, rng=rng, **common)
+        if variant == "newest":
+            sim.spec = dataclasses.replace(sim.spec, packet_ms=newest, packet_sm=newest)
         r = sim.run()
-        c = sim.coupling
+        s = r.signals
         assert r.stable
         residual, scale = _identity_residual(r)
         assert np.max(np.abs(residual)) < 1e-12 * scale  # the identity holds either way: loss counts as flight
         # Energy sent but never accepted, beyond what the last 19 samples (max delay) may still carry.
-        sent = c.master.sent + c.slave.sent
-        lost[cls] = (r.signals["E_flight"][-1] - 19 * 0.05 * (r.signals["H_m"][-19:].max()
-                                                              + r.signals["H_s"][-19:].max())) / sent
-    assert lost[TwoLayer] < 0.0 < 0.2 < lost[KeepsNewest]
+        sent = s["E_sent_m"][-1] + s["E_sent_s"][-1]
+        lost[variant] = (s["E_flight"][-1] - 19 * 0.05 * (s["H_m"][-19:].max() + s["H_s"][-19:].max())) / sent
+    assert lost["summed"] < 0.0 < 0.2 < lost["newest"]
+
+
+@numba.njit(ACT)
+def _act_constant(k, p, s, meas, rx, tau, sig):
+    """Another transparency layer: a constant demand p[gain_x], over the same passivity layer."""
+    h_in = tl.receive(s, rx)
+    tl.passivity_layer(k, p, s, meas, h_in, p[tl.P_GAIN_X], tau, sig)
 
 
 def test_transparency_layer_is_swappable_without_touching_the_passivity_layer():
-    """A layer that always demands +F gets bounded by the tank like any other."""
-
-    class Constant(PositionForce):
-        def master(self, x, v, f_h, remote):
-            return 0.0
-
-        def slave(self, x, v, f_e, remote):
-            return 30.0
-
-    cfg = TwoLayerPFConfig(type="two_layer_pf", h_m0=0.0, h_s0=0.1, beta=0.0, saturation="strict")
-    c = TwoLayer(Constant(k_s=0, b_s=0, force_gain=0), cfg, dt=1e-3)
-    c.allocate(2001)
+    """A layer that always demands +F (three lines, above) gets bounded by the tank like any other."""
+    cfg = tl.TwoLayerPFConfig(type="two_layer_pf", h_m0=0.0, h_s0=0.1, beta=0.0, saturation="strict")
+    p = tl.side_params(cfg, dt=1e-3, master=False, gain_x=30.0)
+    st_ = np.zeros(len(tl.STATE))
+    tl.reset(None, p, p, st_, st_, None, None)
+    idle, tau, sig = np.array(tl.IDLE_PACKET), np.zeros(1), np.zeros(len(tl.SIDE_SIGNALS))
     x, v = 0.0, 0.0
     for k in range(2000):  # the slave pushed by its own actuator, unit mass, no damping, ZOH exact
-        tau = c.act_slave(k, (x, v, 0.0, 0.0), IDLE_PACKET)
-        x, v = x + v * 1e-3 + 0.5 * tau * 1e-6, v + tau * 1e-3
-    c.act_slave(2000, (x, v, 0.0, 0.0), IDLE_PACKET)  # accounts the work of the last held force
-    assert c.slave.h >= 0.0  # exactly; the sum below carries its own round-off
-    assert 0.09 < c.slave.delivered <= 0.1 + 1e-15
-    assert 0.5 * v * v == pytest.approx(c.slave.delivered, rel=1e-9)  # the tank paid the kinetic energy
+        _act_constant(k, p, st_, np.array([x, v, 0.0, 0.0]), idle, tau, sig)
+        x, v = x + v * 1e-3 + 0.5 * tau[0] * 1e-6, v + tau[0] * 1e-3
+    _act_constant(2000, p, st_, np.array([x, v, 0.0, 0.0]), idle, tau, sig)  # accounts the last held force
+    assert st_[tl.S_H] >= 0.0  # exactly; the sum below carries its own round-off
+    assert 0.09 < st_[tl.S_DELIVERED] <= 0.1 + 1e-15
+    assert 0.5 * v * v == pytest.approx(st_[tl.S_DELIVERED], rel=1e-9)  # the tank paid the kinetic energy
 
 
-class _PureTwoLayer(TwoLayer):
-    """The coupling written with the pure forms: the layer's methods and TankSide.step (the loop inlines them)."""
-
-    def __init__(self, layer, cfg, *, dt):
-        super().__init__(layer, cfg, dt=dt)
-        self._out = {"m": IDLE_PACKET, "s": IDLE_PACKET}
-        self._data = {"m": (0.0, 0.0, 0.0), "s": (0.0, 0.0, 0.0)}
-        self.emit_master = lambda k, meas: self._out["m"]
-        self.emit_slave = lambda k, meas: self._out["s"]
-        self.act_master = lambda k, meas, rx: self._act("m", k, meas, rx)
-        self.act_slave = lambda k, meas, rx: self._act("s", k, meas, rx)
-
-    def _act(self, tag, k, meas, rx):
-        x, v, _, f = meas
-        side, law = (self.master, self.layer.master) if tag == "m" else (self.slave, self.layer.slave)
-        if rx[0] > side.last_seq:
-            self._data[tag] = rx[2:]
-        tau_tl = law(x, v, f, self._data[tag])
-        tau, out = side.step(x, v, rx[0], rx[1], tau_tl)
-        self._out[tag] = (k, out, x, v, f)
-        sig, i = self._signals, k & self._index_mask  # the simulator's chunked buffers (Coupling.allocate)
-        sig[f"H_{tag}"][i], sig[f"tau_{tag}_tl"][i], sig[f"E_delivered_{tag}"][i] = side.h, tau_tl, side.delivered
-        if tag == "m":
-            sig["E_tlc"][i] = side.tlc_energy
-        else:
-            m = self.master
-            sig["E_flight"][i] = (m.sent - side.received) + (side.sent - m.received)
-        return tau
+def test_a_swapped_layer_runs_in_the_engine():
+    """The same constant layer as the slave's law of a registered spec (one Side replaced): the engine runs
+    it, the tank bounds it (strict: H_s >= 0 while the premise holds) and the bookkeeping still closes."""
+    exp = experiment(architecture={"type": "two_layer_pf", "saturation": "strict", "k_s": 30.0, "h_s0": 0.1,
+                                   "v_max": 5.0}, channel={"delay": 10}, sim={"duration": 2.0})
+    sim = Simulation(exp)
+    sim.spec = dataclasses.replace(sim.spec, slave=dataclasses.replace(sim.spec.slave, act=_act_constant))
+    r = sim.run()
+    s, m = r.signals, r.metrics
+    assert np.all(s["tau_s_tl"] == 30.0) and np.any(s["tau_s"] < 30.0)
+    assert np.min(s["H_s"]) >= -m["strict_deficit_bound_s"]
+    residual, scale = _identity_residual(r)
+    assert np.max(np.abs(residual)) < 1e-12 * scale
 
 
-class _SubclassedPF(PositionForce):
-    """Same laws as PositionForce, but not that class: the coupling calls its methods (generic path)."""
-
-
-class _SubclassedPP(PositionPosition):
-    pass
+_REPLAYED = ("tau_m", "tau_s", "H_m", "H_s", "tau_m_tl", "tau_s_tl", "E_delivered_m", "E_delivered_s", "E_tlc",
+             "E_flight", "E_sent_m", "E_sent_s", "E_received_m", "E_received_s", "strict_violations_m",
+             "strict_violations_s", "strict_deficit_m", "strict_deficit_s")
 
 
 @pytest.mark.parametrize("name", TL)
 @pytest.mark.parametrize("saturation", ["predictive", "strict"])
 @pytest.mark.parametrize("lossy", [False, True])
-def test_inlined_loop_is_bit_identical_to_the_pure_laws(name, saturation, lossy):
-    """The per-sample closures (fast path of the shipped layers, and the generic path of any other layer)
-    give exactly the trace of TankSide.step + the layer's methods: every signal, every bit."""
+def test_kernels_match_the_reference_along_a_run(name, saturation, lossy):
+    """Along a simulated run (the compiled laws in the engine), the reference forms replayed on the run's own
+    measurements and channel schedule (tests/reference_two_layer.py: TankSide, the layers, the former
+    combine/held hooks) give exactly the coupling's forces and every signal it records, every bit."""
     channel = {"delay": 10, "jitter": {"type": "uniform", "max": 8}, "reorder": True, "loss": 0.3} if lossy \
         else {"delay": 10}
     exp = experiment(architecture={"type": name, "saturation": saturation, "h_m0": 0.3, "h_s0": 0.3,
                                    "alpha": 2.0, "v_max": 0.5, "tau_max": 40.0},
                      channel=channel, sim={"duration": 4.0})
-    fast = simulate(exp)
-    layer = Simulation(exp).coupling.layer
-    sub = (_SubclassedPF if name == "two_layer_pf" else _SubclassedPP)(**vars(layer))
-    for make in (lambda: _PureTwoLayer(layer, exp.architecture, dt=exp.sim.dt),
-                 lambda: TwoLayer(sub, exp.architecture, dt=exp.sim.dt)):
-        sim = Simulation(exp)
-        sim.coupling = make()
-        r = sim.run()
-        assert set(r.signals) == set(fast.signals)
-        for key, values in fast.signals.items():
-            np.testing.assert_array_equal(r.signals[key], values, err_msg=key)
-            assert r.signals[key].tobytes() == values.tobytes(), key  # also the signs of zeros
-        assert {k: v for k, v in r.metrics.items() if k != "us_per_step"} == \
-            {k: v for k, v in fast.metrics.items() if k != "us_per_step"}
-    assert fast.stable and np.any(fast.signals["tau_s"] != fast.signals["tau_s_tl"])  # the layer did cut
+    sim = Simulation(exp)
+    r = sim.run()
+    want = ref.replay(exp, r.signals, sim.ch_ms, sim.ch_sm)
+    assert set(_REPLAYED) <= set(want) and set(_REPLAYED) <= set(r.signals)
+    for key in _REPLAYED:
+        assert r.signals[key].tobytes() == want[key].tobytes(), key  # also the signs of zeros
+    m = r.metrics
+    assert m["strict_violations"] == want["strict_violations_m"][-1] + want["strict_violations_s"][-1]
+    assert (m["strict_deficit_bound_m"], m["strict_deficit_bound_s"]) == (want["strict_deficit_m"][-1],
+                                                                         want["strict_deficit_s"][-1])
+    assert r.stable and np.any(r.signals["tau_s"] != r.signals["tau_s_tl"])  # the layer did cut
+    if saturation == "strict":
+        assert m["strict_violations"] > 0
+
+
+def test_the_replay_also_holds_with_noisy_sensors():
+    """The same with the measurements a noisy encoder and force sensor gave the controllers."""
+    exp = config.load(CONFIGS / "fig34_two_layer_pp_contact_sine_noisy.yaml",
+                      ["sim.duration=3", "architecture.saturation=strict", "architecture.v_max=0.3"])
+    sim = Simulation(exp)
+    r = sim.run()
+    want = ref.replay(exp, r.signals, sim.ch_ms, sim.ch_sm)
+    assert "x_m_meas" in r.signals and r.metrics["strict_violations"] > 0
+    for key in _REPLAYED:
+        assert r.signals[key].tobytes() == want[key].tobytes(), key
+
+
+def _allocations(fn, n: int = 50) -> int:
+    """NRT allocations (arrays, and the views the call makes of its array arguments) of n calls of an ACT law."""
+    p, s = tl.side_params(tl.TwoLayerPPConfig(type="two_layer_pp"), dt=1e-3, master=True, gain_x=1.0), \
+        np.zeros(len(tl.STATE))
+    args = (p, s, np.ones(4), np.array([0.0, 0.1, 1.0, 1.0, 1.0]), np.zeros(1), np.zeros(8))
+    fn(0, *args)  # compiled before counting
+    before = nrt.memsys_get_stats_alloc()
+    for k in range(1, n + 1):
+        fn(k, *args)
+    return nrt.memsys_get_stats_alloc() - before
+
+
+@numba.njit(ACT)
+def _act_noop(k, p, s, meas, rx, tau, sig):
+    tau[0] = 0.0
+
+
+@numba.njit(ACT)
+def _act_allocating(k, p, s, meas, rx, tau, sig):
+    scratch = np.zeros(2)
+    tau[0] = scratch[0] + tl.receive(s, rx)
+
+
+def test_the_per_sample_laws_allocate_nothing():
+    """An act law costs exactly the allocations of a law that does nothing (the calls' own views of their
+    arguments): no array, list or tuple on the heap per sample; a law that builds one array is seen."""
+    enabled = nrt.memsys_stats_enabled()
+    nrt.memsys_enable_stats()
+    try:
+        baseline = _allocations(_act_noop)
+        assert _allocations(_act_allocating) == baseline + 50
+        for fn in (tl.act_force, tl.act_pd, _act_constant):
+            assert _allocations(fn) == baseline, fn
+    finally:
+        if not enabled:
+            nrt.memsys_disable_stats()
 
 
 def test_config_needs_a_delay_and_rejects_bad_values():
@@ -527,18 +700,20 @@ def test_config_needs_a_delay_and_rejects_bad_values():
 def test_signals_go_to_the_energy_and_actuator_panels(tmp_path: Path):
     from teleop_mj.cli import main
 
-    names = architectures.registered()["two_layer_pf"].factory(
-        config.load(CONFIGS / "fig27_two_layer_pf_contact_sine.yaml")).signal_names
+    spec = spec_of("two_layer_pf")
+    names = spec.signal_names + spec.derived_signals
+    assert set(names) == set(tl.SIGNALS) and len(names) == len(tl.SIGNALS)
     assert {panel_of(n) for n in names if n.startswith(("H_", "E_"))} == {"energy"}
     assert panel_of("tau_m_tl") == panel_of("tau_s_tl") == "actuator"
     out = tmp_path / "run"
     assert main(["run", str(CONFIGS / "fig27_two_layer_pf_contact_sine.yaml"), "--set", "sim.duration=0.5",
                  "--out", str(out)]) == 0
     trace = np.load(out / "trace.npz")
-    for n in ("H_m", "H_s", "tau_m_tl", "tau_s_tl", "E_flight", "E_delivered_m", "E_delivered_s", "E_tlc"):
+    for n in ("H_m", "H_s", "tau_m_tl", "tau_s_tl", "E_flight", "E_delivered_m", "E_delivered_s", "E_tlc") + names:
         assert trace[n].shape == (500,)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert {"min_tank_m", "min_tank_s", "E_delivered", "E_tlc", "work_m", "work_s"} <= set(metrics)
+    assert {"min_tank_m", "min_tank_s", "E_delivered", "E_tlc", "work_m", "work_s", "strict_violations",
+            "strict_deficit_bound_m", "strict_deficit_bound_s"} <= set(metrics)
 
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("fig*_two_layer_*.yaml")), ids=lambda p: p.stem)
