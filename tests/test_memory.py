@@ -51,15 +51,16 @@ def test_a_long_run_needs_little_more_than_its_final_arrays():
 
 @pytest.mark.slow
 def test_coupling_measured_and_channel_signals_are_bounded_too():
-    """Two-layer PF with noisy sensors over a lossy, jittery line: the coupling's 8 signals, the 8 measured
-    ones and the channels' ages add 8 B/sample each; the growth stays within 50 % of the final arrays
-    (measured +34 %: the inputs drawn before the run, i.e. both lines' per-packet delays, arrival times
-    and loss flags and the sensor noise, ~68 B/sample, and the metrics' temporaries)."""
+    """Two-layer PF with noisy sensors over a lossy, jittery line: the coupling's 16 signals (15 recorded,
+    E_flight derived), the 8 measured ones and the channels' ages add 8 B/sample each; the growth stays
+    within 50 % of the final arrays (measured +31 %: the inputs drawn before the run, i.e. both lines'
+    per-packet delays, arrival times and loss flags and the sensor noise, ~68 B/sample, and the metrics'
+    temporaries)."""
     sections = dict(architecture={"type": "two_layer_pf"},
                     sensors={"master": {"position_noise": 1e-4}, "slave": {"force_noise": 0.05}},
                     channel={"delay": 10, "loss": 0.1, "jitter": {"type": "uniform", "max": 3}})
     slope, final, _ = _per_sample(5.0, 15.0, **sections)  # both longer than a chunk (equal fixed parts)
-    assert final == 8 * (9 + 1 + 8 + 8 + 2)  # t + base, x_ref, measured, coupling, two ages
+    assert final == 8 * (9 + 1 + 8 + 16 + 2)  # t + base, x_ref, measured, coupling, two ages
     assert slope <= 1.5 * final, f"{slope:.1f} B/sample against {final:.1f} B/sample of arrays"
 
 
