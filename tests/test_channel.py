@@ -17,7 +17,7 @@ from teleop_mj import config
 from teleop_mj.core.channel import constant_line, create, draws, gilbert_elliott, network_line
 from teleop_mj.core.engine import CHANNEL_CONSTANT, CHANNEL_SCHEDULE, network_schedule
 from teleop_mj.errors import ConfigError
-from teleop_mj.sim import Simulation, simulate
+from teleop_mj.core.loop import Simulation, simulate
 from channel_reference import ReferenceLine, engine_deliveries, reference_deliveries
 from conftest import experiment
 

@@ -142,7 +142,7 @@ def test_rerun_into_the_same_directory_leaves_no_stale_output(tmp_path: Path):
 
 def test_lossy_channel_without_delay_really_loses_packets():
     """A zero-delay lossy channel must not take the loop's pass-through shortcut."""
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     clean = simulate(config.load(FIG3, ["sim.duration=2"]))
     lossy = simulate(config.load(FIG3, ["sim.duration=2", "channel.loss=0.5"]))

@@ -225,7 +225,7 @@ def test_cli_run_with_a_swapped_architecture_is_the_extends_run(tmp_path: Path):
     import json
 
     from teleop_mj.cli import main
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     sets = ["architecture.type=pp", "sim.duration=2.0"]  # contact from t = 1.47 s (sin(0.2 pi t) = 0.8)
     out = tmp_path / "run"

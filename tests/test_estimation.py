@@ -243,7 +243,7 @@ def test_the_loop_sensors_run_the_same_recursion_as_make_estimator(kind: str, cu
     """One form: the velocity and acceleration the simulation's controllers saw are, bit for bit, what
     make_estimator gives over the measured positions (same kernel, same parameters and prior)."""
     from conftest import experiment
-    from teleop_mj.sim import Simulation
+    from teleop_mj.core.loop import Simulation
 
     estimator = {"type": kind, "q": 2.0e4, "r": 1.0e-6, **({"cutoff_hz": cutoff_hz} if cutoff_hz else {})}
     if kind in ("kf", "kp"):

@@ -28,7 +28,7 @@ from teleop_mj.analysis.hybrid_identification import (
     periodic_residual,
     port_spectra,
 )
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

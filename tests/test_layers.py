@@ -2,8 +2,7 @@
 
 Layer order, lowest first (README, "Layout"): errors < config < estimation < core < analysis < motor < output
 < io < apps < cli. ``teleop_mj/jit.py`` (how kernels are compiled, imports nothing of the package) is layer
-``errors``; ``teleop_mj/sim.py`` and ``teleop_mj/architectures/`` (the loop and the couplings) are
-layer ``core``; ``teleop_mj/__init__.py`` is the lazy facade (it imports only ``errors`` when loaded).
+``errors``; ``teleop_mj/__init__.py`` is the lazy facade (it imports only ``errors`` when loaded).
 
 * Every ``import`` / ``from`` of the package (parsed with :mod:`ast`, those inside functions too, relative
   ones resolved, string literals given to ``importlib.import_module``) names a module of its own layer or a
@@ -37,7 +36,7 @@ PACKAGE = ROOT / "teleop_mj"
 #: The layers, lowest first: a module may import its own layer or a lower one.
 LAYERS = ("errors", "config", "estimation", "core", "analysis", "motor", "output", "io", "apps", "cli")
 #: Modules outside a layer folder, and their layer.
-LOOSE = {"teleop_mj.errors": "errors", "teleop_mj.jit": "errors", "teleop_mj.sim": "core", "teleop_mj.architectures": "core",
+LOOSE = {"teleop_mj.errors": "errors", "teleop_mj.jit": "errors",
          "teleop_mj.__main__": "cli"}
 #: The top-level package: a lazy facade any module may import (it loads only ``errors``).
 FACADE = "teleop_mj"
@@ -148,16 +147,16 @@ def test_the_checks_see_every_form_of_import_and_call():
     assert violations("import importlib\nimportlib.import_module('teleop_mj.apps.gallery')", mod) == [
         "teleop_mj.apps.gallery (apps)"]
     assert violations("from teleop_mj.config import Experiment\nimport teleop_mj", "teleop_mj.config.loading") == []
-    assert violations("from teleop_mj.architectures import config_model", "teleop_mj.config.loading") == [
-        "teleop_mj.architectures (core)"]
+    assert violations("from teleop_mj.core.couplings import spec_of", "teleop_mj.config.loading") == [
+        "teleop_mj.core.couplings (core)"]
     assert violations("from teleop_mj.io.outputs import staged", "teleop_mj.output.scene") == [
         "teleop_mj.io.outputs (io)"]
-    assert imported("def f():\n    import teleop_mj.sim\n", mod, top_level_only=True) == []
-    assert imported("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import teleop_mj.sim\n", mod,
+    assert imported("def f():\n    import teleop_mj.core.loop\n", mod, top_level_only=True) == []
+    assert imported("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import teleop_mj.core.loop\n", mod,
                     top_level_only=True) == ["typing", "typing.TYPE_CHECKING"]
-    assert imported("try:\n    import teleop_mj.sim\nexcept ImportError:\n    pass\n", mod,
-                    top_level_only=True) == ["teleop_mj.sim"]
-    assert layer_of("teleop_mj.architectures.tdpa") == "core" and layer_of("teleop_mj.apps.sweep.grid") == "apps"
+    assert imported("try:\n    import teleop_mj.core.loop\nexcept ImportError:\n    pass\n", mod,
+                    top_level_only=True) == ["teleop_mj.core.loop"]
+    assert layer_of("teleop_mj.core.couplings.tdpa") == "core" and layer_of("teleop_mj.apps.sweep.grid") == "apps"
     assert _build_parser_calls("from teleop_mj import cli\ndef f():\n    cli.build_parser().parse_args([])") == 1
     assert _build_parser_calls("build_parser('run')") == 1 and _build_parser_calls("x = build_parser") == 0
 
@@ -228,7 +227,7 @@ def test_no_import_cycle_at_module_level():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]  # the finder finds
     assert _cycles({"a": {"b"}, "b": set()}) == []
     graph = _module_graph()
-    assert "teleop_mj.core.plant" in graph["teleop_mj.sim"]  # the graph is not empty
+    assert "teleop_mj.core.plant" in graph["teleop_mj.core.loop"]  # the graph is not empty
     assert not _cycles(graph)
 
 
@@ -250,18 +249,15 @@ def test_output_never_imports_the_loop():
     for module, path in MODULES.items():
         if layer_of(module) in ("output", "io"):
             names = {resolve(n) for n in imported(path.read_text(), module)}
-            assert "teleop_mj.sim" not in names, module
+            assert "teleop_mj.core.loop" not in names, module
 
 
 def test_the_config_sees_every_architecture_without_importing_one():
-    """config -> architectures is no import: the couplings register their models into the config's registry."""
-    from teleop_mj import architectures
+    """config -> couplings is no import: the couplings register their models into the config's registry."""
     from teleop_mj.config import registry
     from teleop_mj.core import couplings
 
-    # Both registries while the families move to core/couplings (issue 14): every model of either, no other.
-    expected = {name: e.config for name, e in architectures.registered().items()}
-    expected.update({name: spec.config for name, spec in couplings.registered().items()})
+    expected = {name: spec.config for name, spec in couplings.registered().items()}
     assert registry.models() == expected
     with pytest.raises(KeyError) as caught:
         registry.config_model("nope")
@@ -393,9 +389,9 @@ def test_a_fresh_process_loading_a_config_sees_every_architecture():
     import sys
 
     code = ("import sys\nfrom teleop_mj import config\n"
-            "before = [m for m in sys.modules if m.startswith('teleop_mj.architectures') or m == 'teleop_mj.sim']\n"
+            "before = [m for m in sys.modules if m.startswith('teleop_mj.core.couplings') or m == 'teleop_mj.core.loop']\n"
             "e = config.load('configs/channel_tdpa_pf.yaml')\n"
-            "print(before, e.architecture.type, 'teleop_mj.architectures' in sys.modules)")
+            "print(before, e.architecture.type, 'teleop_mj.core.couplings' in sys.modules)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT,
                           env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stderr

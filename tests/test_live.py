@@ -15,7 +15,7 @@ import pytest
 
 from teleop_mj.cli import main
 from teleop_mj.output.recording import has_display, normalise_address
-from teleop_mj.sim import BASE_SIGNALS, Simulation
+from teleop_mj.core.loop import BASE_SIGNALS, Simulation
 from conftest import CONFIGS, experiment, rerun_cli
 
 FIG3 = CONFIGS / "fig03_four_channel_contact_sine.yaml"

@@ -16,7 +16,7 @@ import pytest
 from teleop_mj.core import resources
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
-from teleop_mj.sim import BASE_SIGNALS, CHUNK, Simulation, simulate
+from teleop_mj.core.loop import BASE_SIGNALS, CHUNK, Simulation, simulate
 from conftest import CONFIGS, experiment
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from teleop_mj.core.couplings.model_mediated import act_master, model_energy, passivity_margin
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 from conftest import experiment
 
 K_E, B_E, X_E = 200.0, 10.0, 0.8  # the seed's wall (configs/base/seed.yaml)

@@ -14,7 +14,7 @@ import pytest
 from teleop_mj import config
 from teleop_mj.core import couplings
 from teleop_mj.core.plant import MODELS_DIR, Plant, can_collide
-from teleop_mj.sim import Simulation
+from teleop_mj.core.loop import Simulation
 from conftest import experiment
 
 MJCF = sorted(MODELS_DIR.rglob("*.xml"))

@@ -179,7 +179,7 @@ def test_a_command_still_gets_its_full_parser(capsys):
 def test_the_package_names_resolve_lazily():
     for name in teleop_mj.__all__:
         assert getattr(teleop_mj, name) is not None
-    assert teleop_mj.simulate is importlib.import_module("teleop_mj.sim").simulate
+    assert teleop_mj.simulate is importlib.import_module("teleop_mj.core.loop").simulate
     assert teleop_mj.config is importlib.import_module("teleop_mj.config")  # submodules as attributes
     with pytest.raises(AttributeError):
         teleop_mj.no_such_name  # noqa: B018
@@ -306,7 +306,7 @@ def test_the_installed_wheel_runs_from_another_folder(venv, tmp_path):
                                                                 "trace.npz"]
     import numpy as np
 
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     here = simulate(teleop_mj.load(CONFIGS / f"{FIG3}.yaml", ["sim.duration=1"]))
     trace = np.load(work / "out" / "trace.npz")

@@ -19,7 +19,7 @@ from teleop_mj.core import couplings
 from teleop_mj.core.couplings import registry as coupling_registry
 from teleop_mj.core.couplings.spec import CouplingSpec, min_delay
 from teleop_mj.errors import ConfigError
-from teleop_mj.sim import BASE_SIGNALS, simulate
+from teleop_mj.core.loop import BASE_SIGNALS, simulate
 from conftest import CONFIGS
 
 #: docs/contract.md, "Metrics": what every run reports.

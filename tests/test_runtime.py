@@ -13,7 +13,7 @@ from teleop_mj.core import channel
 from teleop_mj.core import resources
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
-from teleop_mj.sim import Simulation
+from teleop_mj.core.loop import Simulation
 from teleop_mj.apps.sweep import parse_grid
 from conftest import CONFIGS, ROOT
 
@@ -143,7 +143,7 @@ def test_estimate_bounds_a_coupling_with_signals():
 
 
 def test_chunk_is_the_simulators():
-    from teleop_mj import sim
+    from teleop_mj.core import loop as sim
 
     assert resources.CHUNK == sim.CHUNK
 
@@ -442,7 +442,7 @@ def test_the_probe_reports_the_metric_names_of_the_full_run():
     architecture of the registry."""
     from teleop_mj.cli.commands.compare import known_metrics
     from teleop_mj.core import couplings
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     for name in couplings.registered():
         exp = config.load(FIG3, [f"architecture={{type: {name}}}", "channel.delay=10", "sim.duration=0.3"])

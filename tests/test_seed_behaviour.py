@@ -13,7 +13,7 @@ import pytest
 
 from teleop_mj import config
 from teleop_mj.analysis.seed_behaviour import SEED_PAIRS, behaviour, contact_figures, measure_pair, table, tracking_lag
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

@@ -9,7 +9,7 @@ import pytest
 from teleop_mj import architectures, config
 from teleop_mj.core import signals
 from teleop_mj.output import plotting, recording
-from teleop_mj.sim import BASE_SIGNALS, MEASURED_SIGNALS, simulate
+from teleop_mj.core.loop import BASE_SIGNALS, MEASURED_SIGNALS, simulate
 from conftest import ROOT
 
 UNITS = {"m", "m/s", "m/s^2", "N", "J", "sqrt(W)", "s", "samples", "W", "N/m", "N s/m"}

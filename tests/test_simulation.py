@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from teleop_mj.core import couplings
-from teleop_mj.sim import BASE_SIGNALS, simulate
+from teleop_mj.core.loop import BASE_SIGNALS, simulate
 from conftest import experiment
 
 CONTRACT_METRICS = {"contact_force_rmse", "position_rmse", "max_penetration", "contact_samples", "stable",

@@ -12,7 +12,7 @@ from teleop_mj import config
 from teleop_mj.analysis.hybrid import PlantDiscretization, contact_loop_poles
 from teleop_mj.errors import ConfigError
 from teleop_mj.core.metrics import DECAY_RATIO, MOTION_FLOOR, PEAK_FRACTION, classify_stability
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 from conftest import CONFIGS, experiment
 
 DT = 1e-3

@@ -15,7 +15,7 @@ import pytest
 from teleop_mj import config
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 from teleop_mj.apps.sweep import TIMING_COLUMNS, parse_grid, run_sweep
 from teleop_mj.apps.sweep.stability_map import map_data
 from conftest import CONFIGS, ROOT

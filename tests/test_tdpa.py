@@ -16,7 +16,7 @@ from teleop_mj import config
 from teleop_mj.core.couplings import min_delay, spec_of
 from teleop_mj.core.couplings import tdpa as kernels
 from teleop_mj.core.couplings.tdpa import STRICT_GUARD, pc_force, port_energies, prediction_excess
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 from conftest import CONFIGS, experiment
 from reference_tdpa import pc_force as reference_pc_force
 from reference_tdpa import reference_sides

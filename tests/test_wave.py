@@ -15,7 +15,7 @@ from teleop_mj.errors import ConfigError
 from teleop_mj.core.couplings import wave
 from teleop_mj.output.recording import blueprint, panel_of
 from teleop_mj.core.couplings import min_delay, spec_of
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 from conftest import CONFIGS, experiment
 import reference_wave as ref
 

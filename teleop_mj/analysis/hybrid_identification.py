@@ -442,7 +442,7 @@ def identify(
             replaced by the terminations; everything else is kept).
         excitation: default :class:`Excitation` (P = 4000 samples, 12 bins, 6 periods, 3 discarded).
         terminations: default :class:`Terminations` (the seed's hand and wall, passive and bilateral).
-        simulate: ``experiment -> Result`` (default :func:`teleop_mj.sim.simulate`).
+        simulate: ``experiment -> Result`` (default :func:`teleop_mj.core.loop.simulate`).
 
     Raises:
         ValueError: an architecture without a hybrid model, a run that diverged or oscillates, or one that
@@ -452,7 +452,7 @@ def identify(
     import time
 
     if simulate is None:
-        from teleop_mj.sim import simulate
+        from teleop_mj.core.loop import simulate
     ex = excitation or Excitation()
     term = terminations or Terminations()
     e1, e2 = identification_experiments(experiment, ex, term)

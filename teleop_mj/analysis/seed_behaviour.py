@@ -78,7 +78,7 @@ def behaviour(free: dict[str, np.ndarray], contact: dict[str, np.ndarray], *, dt
 def measure_pair(free: str | Path, contact: str | Path) -> Behaviour:
     """Run both configs (no recording) and measure them. Raises ValueError if a run diverged."""
     from teleop_mj import config
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     signals = []
     for path in (free, contact):

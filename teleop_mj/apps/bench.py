@@ -65,7 +65,7 @@ def bare_loop_us(experiment: config.Experiment, *, contact: bool = False) -> flo
 def architecture_us(experiment: config.Experiment) -> dict[str, float]:
     """Full-loop figures of one experiment: loop, collection and recording, per step [µs]."""
     from teleop_mj.output.recording import experiment_properties, write_rrd
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     result = simulate(experiment)
     with tempfile.TemporaryDirectory() as tmp:

@@ -191,7 +191,7 @@ def render(path: Path, out_dir: Path, *, overrides: tuple[str, ...] = (), dpi: i
     Returns:
         ``(entry, signals, info)``; on a failure, the entry carries the error and signals is None.
     """
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     num = figure_number(path)
     png = out_dir / f"{path.stem}.png"

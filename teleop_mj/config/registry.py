@@ -1,6 +1,6 @@
 """The architecture config models, by ``architecture.type``: filled from above, read by the loader.
 
-An architecture (a coupling, :mod:`teleop_mj.architectures`) sits in a higher layer than the config, yet
+An architecture (a coupling, :mod:`teleop_mj.core.couplings`) sits in a higher layer than the config, yet
 ``architecture`` is validated by the model its ``type`` names. So the config never imports an architecture:
 the architectures put their models here when their package is imported (:func:`register_model`), and
 :func:`config_model` imports the packages named in ``teleop_mj.ARCHITECTURE_PROVIDERS`` (a plain tuple of
@@ -60,12 +60,7 @@ def config_model(name: str) -> type:
 
 def min_delay(name: str) -> int:
     """The smallest ``channel.delay`` [samples] architecture ``name`` runs with, as its coupling's spec
-    declared it (:func:`teleop_mj.core.couplings.spec.min_delay`).
-
-    A model registered without a spec (a family not yet ported from ``teleop_mj.architectures``) still
-    answers with its ``min_delay`` class attribute, until its port registers a spec.
+    declared it (:func:`teleop_mj.core.couplings.spec.min_delay`); 0 for a model registered without one.
     """
     _load_providers()
-    if name in _MIN_DELAY:
-        return _MIN_DELAY[name]
-    return int(getattr(_MODELS.get(name), "min_delay", 0))
+    return _MIN_DELAY.get(name, 0)

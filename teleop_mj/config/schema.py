@@ -6,7 +6,7 @@ a :class:`~teleop_mj.errors.ConfigError` with a one-line message that names the 
 ``master.mass: must be > 0 (got -1)``.
 
 The key names are part of the public contract (docs: ``docs/contract.md``). Architectures bring their own
-config models through :mod:`teleop_mj.config.registry` (filled when :mod:`teleop_mj.architectures` is
+config models through :mod:`teleop_mj.config.registry` (filled when :mod:`teleop_mj.core.couplings` is
 imported), so ``architecture`` is validated by the model that its ``type`` names.
 """
 from __future__ import annotations

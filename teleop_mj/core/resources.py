@@ -1,6 +1,6 @@
 """Memory and work of a run, estimated from its config before anything is allocated.
 
-A run stores its trace in float64 tables allocated before the loop (:mod:`teleop_mj.sim`): the compiled
+A run stores its trace in float64 tables allocated before the loop (:mod:`teleop_mj.core.loop`): the compiled
 engine (:mod:`teleop_mj.core.engine`) writes every signal of sample k straight into column k of its final
 (signals, steps) table, so a run's memory grows with its samples; the channel's ring buffers grow with the
 delay. Both are known from the config alone, so a config that would need more memory than the limit
@@ -61,7 +61,7 @@ GiB = 1 << 30
 #: Default of ``teleop-mj sweep --max-points``: the largest grid a sweep expands.
 DEFAULT_MAX_POINTS = 100_000
 
-#: Samples per engine call: :data:`teleop_mj.sim.CHUNK` (not imported: this module loads no simulator).
+#: Samples per engine call: :data:`teleop_mj.core.loop.CHUNK` (not imported: this module loads no simulator).
 CHUNK = 4096
 #: One value of a final (steps,) float64 array (a row of a table, ``t``, ``x_ref``, a line's ``age``).
 TRACE_BYTES_PER_VALUE = 8

@@ -20,7 +20,7 @@ __all__ = ["evaluate", "recording_name", "warm"]
 
 def warm() -> None:
     """Import everything a point needs (a worker initializer: start-up paid once per worker)."""
-    import teleop_mj.sim  # noqa: F401
+    import teleop_mj.core.loop  # noqa: F401
 
 
 def recording_name(point: Point) -> str:
@@ -50,7 +50,7 @@ def evaluate(base: dict, point: Point, *, name: str, rrd_dir: str | None = None,
     out: dict[str, Any] = {"point": point, "stable": None, "reason": "", "metrics": {}, "error": ""}
     try:
         from teleop_mj import config
-        from teleop_mj.sim import simulate
+        from teleop_mj.core.loop import simulate
 
         data = config.apply_overrides(base, [*fixed, *point])
         experiment = config.load_dict(data, name=name)

@@ -36,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _startup_s() -> float:
-    code = "import teleop_mj.sim, teleop_mj.output.recording, teleop_mj.cli.commands.run, rerun"
+    code = "import teleop_mj.core.loop, teleop_mj.output.recording, teleop_mj.cli.commands.run, rerun"
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True)
     return time.perf_counter() - t0
@@ -75,7 +75,7 @@ def _main(args: argparse.Namespace) -> int:
           f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
 
     from teleop_mj.io.run_dir import write_outputs
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     exp = config.load(MAIN_CONFIG, ["sim.duration=60"])
     best = None

@@ -44,7 +44,7 @@ def _cell(value) -> str:
 
 def known_metrics(experiments) -> set[str]:
     """The metric names the runs of ``experiments`` report, from a probe of each over a few samples."""
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     names: set[str] = set()
     for exp in experiments:
@@ -56,7 +56,7 @@ def known_metrics(experiments) -> set[str]:
 def table(paths: list[Path], overrides=(), metrics=DEFAULT_METRICS) -> str:
     """The Markdown table. Raises ConfigError (before the runs) for a name in ``metrics`` that none of the
     configs reports; the default names are shown where some config reports them."""
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     experiments = [config.load(path, overrides) for path in paths]
     if tuple(metrics) != DEFAULT_METRICS:

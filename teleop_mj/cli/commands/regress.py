@@ -44,7 +44,7 @@ def shipped_configs() -> list[Path]:
 
 
 def measure(path: Path) -> dict:
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     result = simulate(config.load(path))
     m = result.metrics

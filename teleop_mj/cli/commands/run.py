@@ -53,7 +53,7 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
         OutputError: ``out`` is in use by another run, or its disk is too full for the estimated outputs.
     """
     from teleop_mj.core.progress import RUN_PROGRESS_AFTER, Progress
-    from teleop_mj.sim import Simulation
+    from teleop_mj.core.loop import Simulation
 
     exp = config.load(path, overrides)
     out = out if out is not None else default_out(exp.name)

@@ -18,3 +18,4 @@ from teleop_mj.core.couplings import four_channel  # noqa: E402,F401
 from teleop_mj.core.couplings import model_mediated  # noqa: E402,F401
 from teleop_mj.core.couplings import tdpa  # noqa: E402,F401
 from teleop_mj.core.couplings import wave  # noqa: E402,F401
+from teleop_mj.core.couplings import two_layer  # noqa: E402,F401

@@ -303,7 +303,6 @@ class _WaveConfig(Strict):
             not passive; for demonstration only). Default: a missing wave is a zero wave.
     """
 
-    min_delay: ClassVar[int] = 1  # the wave loop is algebraic with N = 0 (docs/algorithms.md §0)
 
     b: Positive = 25.0
     b_s: NonNegative = 64.0
