@@ -1,7 +1,7 @@
 """Many worlds in one MuJoCo model: N experiments of one structure stepped together by the engine.
 
 World i is a copy of the single run's scene (master, slave and wall: :func:`teleop_mj.core.plant.build_model`)
-attached to one model under the prefix ``w{i}/`` (:func:`build_model`). The copies share the model's
+attached to one model under the prefix ``g{i // GROUP}/w{i}/`` (:func:`prefix`, :func:`build_model`). The copies share the model's
 options (time step, integrator) and nothing else: every geom is visual only (``contype = conaffinity =
 0``, so contact detection stays off, :func:`~teleop_mj.core.plant.can_collide`), each wall is the upper
 limit of its own slave joint with its own ``solref``, and each world is a separate kinematic tree, so
@@ -46,9 +46,15 @@ SHARED = ("sim.dt", "sim.substeps", "sim.integrator", "sim.duration", "sim.force
           "operator.type")
 
 
+#: Worlds per group: the worlds are attached GROUP at a time into group specs, then the groups into the
+#: model (MjSpec.attach costs time in the size of the spec attached to: one flat attach per world took
+#: 12 s for 1000 worlds, grouped 0.7 s).
+GROUP = 32
+
+
 def prefix(i: int) -> str:
     """The name prefix of world ``i``'s bodies, joints, actuators and sensors in the combined model."""
-    return f"w{i}/"
+    return f"g{i // GROUP}/w{i}/"
 
 
 def _get(experiment: Experiment, dotted: str) -> Any:
@@ -163,19 +169,28 @@ def build_model(experiments: Sequence[Experiment], *, scene: Path | str = SCENE)
     """
     check_shared(experiments)
     first = experiments[0]
-    parent = mujoco.MjSpec()
     children = [_world_spec(e, scene=scene) for e in experiments]
-    for name in _OPTIONS:
-        setattr(parent.option, name, getattr(children[0].option, name))
+
+    def empty() -> mujoco.MjSpec:
+        spec = mujoco.MjSpec()
+        for name in _OPTIONS:  # equal options: attach then reports no conflict
+            setattr(spec.option, name, getattr(children[0].option, name))
+        return spec
+
+    parent = empty()
+    for g0 in range(0, len(children), GROUP):
+        group = empty()
+        for i in range(g0, min(g0 + GROUP, len(children))):
+            child = children[i]
+            if i:
+                for light in list(child.lights):
+                    child.delete(light)
+                child.delete(child.geom("floor"))
+            group.attach(child, prefix=f"w{i}/", frame=group.worldbody.add_frame())
+        parent.attach(group, prefix=f"g{g0 // GROUP}/", frame=parent.worldbody.add_frame())
     parent.option.timestep = first.sim.dt / first.sim.substeps
     parent.option.integrator = _INTEGRATORS[first.sim.integrator]
     parent.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
-    for i, child in enumerate(children):
-        if i:
-            for light in list(child.lights):
-                child.delete(light)
-            child.delete(child.geom("floor"))
-        parent.attach(child, prefix=prefix(i), frame=parent.worldbody.add_frame())
     try:
         model = parent.compile()
     except ValueError as exc:
