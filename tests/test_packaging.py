@@ -320,7 +320,7 @@ def test_the_installed_wheel_runs_from_another_folder(venv, tmp_path):
     assert proc.returncode == 2 and "pass --file" in proc.stderr and proc.stderr.count("\n") == 1
 
     # bench and gallery find their shipped configs
-    proc = _in(venv, work, "teleop-mj", "bench", "--duration", "0.05", "--repeat", "1", "--only", "pp")
+    proc = _in(venv, work, "teleop-mj", "bench", "--quick", "--duration", "0.05", "--only", "pp")
     assert proc.returncode == 0 and re.search(r"^pp\s+\d", proc.stdout, re.M), proc.stdout + proc.stderr
     proc = _in(venv, work, "teleop-mj", "gallery", "--only", "fig03_four_channel_contact_sine_d0", "--set",
                "sim.duration=0.5", "--motor-log", "none", "--out", "gallery", "--quiet")

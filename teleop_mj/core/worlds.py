@@ -262,12 +262,17 @@ class Worlds:
         mujoco.mj_forward(self.model, self.data)  # sensors valid at t = 0
         self.index = world_index(self.model, self.W)
         self.nstep = first.sim.substeps
+        #: wall time of the loop [s] and samples run over all worlds (set by :meth:`run`)
+        self.loop_s = 0.0
+        self.world_steps = 0
         self._ran = False
 
-    def run(self) -> list[Any]:
+    def run(self, *, results: bool = True) -> list[Any]:
         """Simulate every world to the end (or to its divergence); one :class:`teleop_mj.sim.Result` per
-        world, in order. ``metrics["us_per_step"]`` is the loop's time per
-        world-step (all worlds' samples), ``timing["loop_s"]`` the loop's wall time (shared)."""
+        world, in order. ``metrics["us_per_step"]`` is the loop's time per world-step (all worlds'
+        samples), ``timing["loop_s"]`` the loop's wall time (shared). ``results=False``: run the loop only
+        and return nothing (the kernel's benchmark); :attr:`loop_s` and :attr:`world_steps` are set
+        either way."""
         from teleop_mj.sim import CHUNK
 
         if self._ran:
@@ -360,6 +365,8 @@ class Worlds:
         self.loop_s = loop_s
         n = np.where(done >= 0, done, steps)
         self.world_steps = int(n.sum())
+        if not results:
+            return []
         return [self._result(w, int(n[w]), done[w] >= 0, base, measured, tab_m, tab_s, ideal[w], loop_s)
                 for w in range(W)]
 

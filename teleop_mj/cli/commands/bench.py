@@ -1,150 +1,140 @@
-"""``teleop-mj bench``: µs per step of each architecture's full loop next to a bare ``mj_step`` loop.
+"""``teleop-mj bench``: µs per step of each architecture's loop and full run next to a bare ``mj_step`` loop.
 
-For every registered architecture, the seed's contact scenario (``configs/base/seed.yaml`` with the
-architecture's registry example) is simulated and recorded; the figure is (loop + trace collection +
-Rerun recording) / steps. The bare loop runs on the same compiled model: read positions and velocities,
-write a PD force, ``mj_step``; it is also timed with MuJoCo's contact detection switched back on, to show
-what disabling it (``mjDSBL_CONTACT``, :func:`teleop_mj.core.plant.can_collide`) saves. Then a 60 s
-experiment at 1 kHz is simulated and written (trace, metrics, config, recording) and its wall time
-reported, with interpreter start-up and imports measured separately in a fresh process.
+For every architecture the compiled engine runs (:func:`teleop_mj.core.couplings.registered`, each with its
+registry example on the seed's contact scenario), best of ``--repeat`` interleaved runs:
+
+* ``bare``: a Python loop of ``mj_step`` on the same model with cached views (read state, write ctrl,
+  step); ``loop``: the compiled engine; ``full``: what ``teleop-mj run`` does (build, loop, signals and
+  metrics, the run directory with its recording); each as µs/step and as a ratio to ``bare``, and where
+  the full run's time goes.
+* the engine over ``--worlds`` worlds of ``pp`` in one model (µs per world-step);
+* first-run compile time (a fresh process with an empty kernel cache) and the warm start (cache filled);
+* the bare loop with MuJoCo's contact detection on and off, and a 60 s experiment written end to end.
+
+The architectures not yet ported to the compiled engine are listed as skipped. The measurements are
+:mod:`teleop_mj.apps.bench`; this module parses, calls and prints. ``--quick``: a smoke run of the same
+output (0.5 s runs, one repetition, 20 worlds, no compile probe) for tests.
 """
 from __future__ import annotations
 
 import argparse
-import subprocess
-import sys
-import tempfile
-import time
-from pathlib import Path
 
-import mujoco
-
-from teleop_mj import architectures, config
-from teleop_mj.errors import ConfigError
-from teleop_mj.core.plant import Plant
+from teleop_mj import config
+from teleop_mj.apps import bench
+from teleop_mj.apps.bench import SEED_BASE  # noqa: F401  (bench_sweep's scenario base)
 from teleop_mj.config.shipped import configs_dir
+from teleop_mj.errors import ConfigError
 
-__all__ = ["register", "bare_loop_us", "architecture_us", "experiment_for"]
+__all__ = ["register", "SEED_BASE", "TARGET_LOOP", "TARGET_FULL", "TARGET_WORLD_US"]
 
-SEED_BASE = configs_dir() / "base" / "seed.yaml"
 MAIN_CONFIG = configs_dir() / "fig03_four_channel_contact_sine.yaml"
+#: Issue 14's targets: loop / bare, full / bare, and µs per world-step of pp over 1000 worlds.
+TARGET_LOOP, TARGET_FULL, TARGET_WORLD_US = 1.3, 1.8, 0.6
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="µs per step of each architecture against a bare mj_step loop")
-    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per architecture")
-    p.add_argument("--repeat", type=int, default=3, help="repetitions; the best is reported")
-    p.add_argument("--only", action="append", default=None, help="benchmark only these architectures")
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per architecture (default 20)")
+    p.add_argument("--repeat", type=int, default=3, help="repetitions; the best is reported (default 3)")
+    p.add_argument("--only", action="append", default=None, metavar="NAME",
+                   help="benchmark only this architecture (repeatable)")
+    p.add_argument("--worlds", type=int, default=1000, help="worlds of the many-worlds kernel (default 1000)")
+    p.add_argument("--worlds-duration", type=float, default=2.0,
+                   help="simulated seconds of each world (default 2)")
+    p.add_argument("--quick", action="store_true",
+                   help="a fast smoke run: 0.5 s runs, one repetition, 20 worlds of 0.2 s, no compile probe")
     p.set_defaults(func=_main)
 
 
-def experiment_for(name: str, *, duration: float) -> config.Experiment:
-    data = config.loading._resolve_extends(SEED_BASE)
-    entry = architectures.registered()[name]
-    data = config.loading._merge(data, {"architecture": {"type": name}})
-    data = config.loading._merge(data, entry.example)
-    data = config.loading._merge(data, {"sim": {"duration": duration}, "name": f"bench_{name}"})
-    return config.load_dict(data, name=f"bench_{name}")
-
-
-def bare_loop_us(experiment: config.Experiment, *, contact: bool = False) -> float:
-    """µs per step of the reference loop on the same model (positions, velocities, PD force, mj_step).
-
-    ``contact=True`` turns MuJoCo's contact detection back on (the plant disables it when no geom can
-    collide, :func:`teleop_mj.core.plant.can_collide`), to measure what that saves.
-    """
-    plant = Plant(experiment)
-    m, d = plant.model, plant.data
-    if contact:
-        m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-    ix = plant.index
-    qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
-    iqm, iqs, idm, ids, itm, its = ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s
-    kp, kd = 100.0, 10.0
-    step = mujoco.mj_step
-    n = experiment.sim.steps
-    qpos_at, qvel_at = qpos.item, qvel.item  # Python floats, as the simulator's loop reads them
-    t0 = time.perf_counter()
-    for _ in range(n):
-        x_m, x_s, v_m, v_s = qpos_at(iqm), qpos_at(iqs), qvel_at(idm), qvel_at(ids)
-        ctrl[itm] = kp * (x_s - x_m) + kd * (v_s - v_m)
-        ctrl[its] = kp * (x_m - x_s) + kd * (v_m - v_s)
-        step(m, d)
-    return (time.perf_counter() - t0) / n * 1e6
-
-
-def architecture_us(experiment: config.Experiment) -> dict[str, float]:
-    """Full-loop figures of one experiment: loop, collection and recording, per step [µs]."""
-    from teleop_mj.output.recording import experiment_properties, write_rrd
-    from teleop_mj.sim import simulate
-
-    result = simulate(experiment)
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        write_rrd(Path(tmp) / "b.rrd", result.signals, config_yaml=config.to_yaml(experiment),
-                  metrics=result.metrics, name=experiment.name, command="bench",
-                  properties=experiment_properties(experiment))
-        rrd = time.perf_counter() - t0
-    n = result.metrics["steps"]
-    loop = result.timing["loop_s"] / n * 1e6
-    total = (result.timing["loop_s"] + result.timing["collect_s"] + rrd) / n * 1e6
-    # "stable" here: ran every step (the per-step figures of a shorter, diverged run are flagged)
-    return {"loop_us": loop, "full_us": total, "steps": n, "stable": result.reason == "completed"}
-
-
-def _startup_s() -> float:
-    code = "import teleop_mj.sim, teleop_mj.output.recording, teleop_mj.cli.commands.run, rerun"
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], check=True)
-    return time.perf_counter() - t0
+def _check(args: argparse.Namespace) -> list[tuple[str, bool]]:
+    for key, value, ok in (("--duration", args.duration, args.duration > 0),
+                           ("--repeat", args.repeat, args.repeat >= 1),
+                           ("--worlds", args.worlds, args.worlds >= 1),
+                           ("--worlds-duration", args.worlds_duration, args.worlds_duration > 0)):
+        if not ok:
+            raise ConfigError(f"{key}: must be {'>= 1' if isinstance(value, int) else '> 0'} (got {value})")
+    runnable, pending = bench.architectures()
+    names = args.only or runnable + pending
+    for name in names:
+        if name not in runnable and name not in pending:
+            raise ConfigError(f"--only: unknown architecture {name!r} (one of: {', '.join(runnable + pending)})")
+    return [(name, name in runnable) for name in dict.fromkeys(names)]
 
 
 def _main(args: argparse.Namespace) -> int:
-    names = args.only or sorted(architectures.registered())
-    unknown = [n for n in names if n not in architectures.registered()]
-    if unknown:
-        raise ConfigError(f"--only: unknown architecture {unknown[0]!r}")
-    print(f"teleop-mj bench: seed contact scenario, {args.duration:g} s at 1 kHz, best of {args.repeat}")
-    print("loop: the simulation loop with its trace buffers; full: loop + trace collection + .rrd written")
+    names = _check(args)
+    if args.quick:
+        args.duration, args.repeat = min(args.duration, 0.5), 1
+        args.worlds, args.worlds_duration = min(args.worlds, 20), min(args.worlds_duration, 0.2)
+    runnable = [n for n, ok in names if ok]
+    print(f"teleop-mj bench: seed contact scenario, {args.duration:g} s at 1 kHz, best of {args.repeat}; "
+          f"load average {bench.load_average()} (other jobs on the machine raise every figure)")
+    print("bare: Python loop of mj_step on the same model, cached views (read state, write ctrl, step)")
+    print("loop: the compiled engine; full: what `teleop-mj run` does (build, loop, signals and metrics, "
+          "trace.npz, metrics.json, config.yaml, recording.rrd)")
     print(f"{'architecture':<16}{'bare µs/step':>14}{'loop µs/step':>14}{'loop/bare':>11}"
           f"{'full µs/step':>14}{'full/bare':>11}")
-    architecture_us(experiment_for(names[0], duration=1.0))  # warm up: imports, Rerun's first stream
-    for name in names:
-        exp = experiment_for(name, duration=args.duration)
+    if runnable:  # warm up: the kernels from the cache, Rerun's first stream, the first model compile
+        bench.run_figures(bench.experiment_for(runnable[0], duration=min(args.duration, 0.2)))
+    rows = []
+    for name, ok in names:
+        if not ok:
+            print(f"{name:<16}{'skipped: not yet on the compiled engine':>64}")
+            continue
+        exp = bench.experiment_for(name, duration=args.duration)
         bares, runs = [], []
         for _ in range(args.repeat):  # interleaved, best of each: robust to other load on the machine
-            bares.append(bare_loop_us(exp))
-            runs.append(architecture_us(exp))
+            bares.append(bench.bare_loop_us(exp))
+            runs.append(bench.run_figures(exp))
         bare = min(bares)
-        best = min(runs, key=lambda r: r["full_us"])
-        flag = "" if best["stable"] else "  (diverged: fewer steps)"
-        print(f"{name:<16}{bare:>14.2f}{best['loop_us']:>14.2f}{best['loop_us'] / bare:>11.2f}"
-              f"{best['full_us']:>14.2f}{best['full_us'] / bare:>11.2f}{flag}")
+        n = runs[0]["steps"]
+        loop = min(r["loop_s"] for r in runs) / n * 1e6
+        best = min(runs, key=lambda r: r["full_s"])
+        full = best["full_s"] / n * 1e6
+        rows.append((name, best, n))
+        flag = "" if best["completed"] else "  (diverged: fewer steps)"
+        print(f"{name:<16}{bare:>14.2f}{loop:>14.2f}{loop / bare:>11.2f}{full:>14.2f}{full / bare:>11.2f}{flag}")
+    if rows:
+        print(f"targets (issue 14): loop/bare <= {TARGET_LOOP}, full/bare <= {TARGET_FULL}")
+        print("\nwhere the full run's time goes, µs/step (the best full run of each):")
+        print(f"{'architecture':<16}{'build':>9}{'loop':>9}{'collect':>9}{'files':>9}{'rrd':>9}{'other':>9}")
+        for name, r, n in rows:
+            parts = [r["build_s"], r["loop_s"], r["collect_s"], r["files_s"], r["rrd_s"]]
+            other = r["full_s"] - sum(parts)
+            print(f"{name:<16}" + "".join(f"{x / n * 1e6:>9.2f}" for x in parts + [other]))
 
-    # Contact detection off (the plant's choice: no geom can collide) against on, same model, interleaved.
-    exp = experiment_for(names[0], duration=args.duration)
-    ons, offs = [], []
-    for _ in range(args.repeat):
-        ons.append(bare_loop_us(exp, contact=True))
-        offs.append(bare_loop_us(exp))
-    on, off = min(ons), min(offs)
-    print(f"\nbare mj_step loop, contact detection on: {on:.2f} µs/step, off (mjDSBL_CONTACT, as run): "
-          f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
+    w = bench.worlds_figures("pp", n=args.worlds, duration=args.worlds_duration, repeat=args.repeat)
+    print(f"\nkernel over {w['worlds']} worlds of pp in one model ({args.worlds_duration:g} s each, walls of "
+          f"100..5000 N/m): {w['us_per_world_step']:.3f} µs per world-step (target <= {TARGET_WORLD_US}); "
+          f"bare mj_step of that model in free motion: {w['bare_us_per_world_step']:.3f} µs per world-step; "
+          f"build {w['build_s']:.2f} s; {w['completed']} of {w['worlds']} worlds ran to the end")
 
-    from teleop_mj.io.run_dir import write_outputs
-    from teleop_mj.sim import simulate
+    if args.quick:
+        print("first run: compile probe skipped (--quick)")
+    else:
+        c = bench.compile_figures()
+        cold, warm = c["cold"], c["warm"]
+        print(f"first run (fresh process, empty NUMBA_CACHE_DIR): import with compile {cold['import_s']:.2f} s, "
+              f"first 0.05 s run {cold['first_run_s']:.2f} s (process {cold['process_s']:.2f} s); warm (cache "
+              f"filled): import {warm['import_s']:.2f} s, first run {warm['first_run_s']:.2f} s "
+              f"(process {warm['process_s']:.2f} s)")
 
-    exp = config.load(MAIN_CONFIG, ["sim.duration=60"])
-    best = None
-    for _ in range(args.repeat):
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            result = simulate(exp)
-            write_outputs(Path(tmp) / "out", result)
-            wall = time.perf_counter() - t0
-        best = wall if best is None else min(best, wall)
-    startup = _startup_s()
-    print(f"\n60 s experiment at 1 kHz ({MAIN_CONFIG.name}), simulated and written with its recording: "
-          f"{best:.3f} s wall")
-    print(f"interpreter start-up and imports (fresh process, excluded above): {startup:.3f} s")
+    if runnable:
+        # Contact detection off (the plant's choice: no geom can collide) against on, same model, interleaved.
+        exp = bench.experiment_for(runnable[0], duration=args.duration)
+        ons, offs = [], []
+        for _ in range(args.repeat):
+            ons.append(bench.bare_loop_us(exp, contact=True))
+            offs.append(bench.bare_loop_us(exp))
+        on, off = min(ons), min(offs)
+        print(f"bare mj_step loop, contact detection on: {on:.2f} µs/step, off (mjDSBL_CONTACT, as run): "
+              f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
+
+    seconds = 1 if args.quick else 60
+    main = config.load(MAIN_CONFIG, [f"sim.duration={seconds}"])
+    if main.architecture.type in runnable:
+        best = min(bench.run_figures(main)["full_s"] for _ in range(args.repeat))
+        print(f"{seconds} s experiment at 1 kHz ({MAIN_CONFIG.name}), simulated and written with its recording: "
+              f"{best:.3f} s wall (interpreter start-up and imports excluded)")
+    print(f"load average after: {bench.load_average()}")
     return 0

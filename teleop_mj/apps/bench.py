@@ -1,0 +1,196 @@
+"""The measurements of ``teleop-mj bench`` (issue 14's benchmark), as library functions.
+
+Every figure is the best of several repetitions (interleaved where two figures are compared), so other
+jobs on a shared machine raise them less; they are still wall-clock times and are reported with the load
+average. The scenario is the seed's contact experiment (``configs/base/seed.yaml``: 1 kHz, a wall at
+0.8 m, the human-intention PID on a 0.1 Hz sine) with the architecture's registry example
+(:attr:`~teleop_mj.core.couplings.CouplingSpec.example`).
+
+* :func:`bare_loop_us`: the floor, a Python loop on the same compiled model that reads positions and
+  velocities through cached views, writes a PD force into ``ctrl`` and calls ``mj_step``.
+* :func:`run_figures`: one run as ``teleop-mj run`` does it: build (:class:`teleop_mj.sim.Simulation`:
+  model, operator, sensors, channel), the loop (the compiled engine), the collection (signals and
+  metrics), and the run directory written (``trace.npz``, ``metrics.json``, ``config.yaml``,
+  ``recording.rrd``: :func:`teleop_mj.io.run_dir.write_outputs`), each timed.
+* :func:`worlds_figures`: the engine over N worlds of one model (:mod:`teleop_mj.core.worlds`), µs per
+  world-step, with the bare ``mj_step`` of that model beside it.
+* :func:`compile_figures`: a fresh process importing the package and running a first experiment, once with
+  an empty kernel cache (``NUMBA_CACHE_DIR``: every kernel compiles) and once with the cache it filled.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+
+from teleop_mj import config
+from teleop_mj.config.shipped import configs_dir
+from teleop_mj.core import couplings
+from teleop_mj.core.plant import Plant
+
+__all__ = ["SEED_BASE", "experiment_for", "architectures", "bare_loop_us", "run_figures", "worlds_figures",
+           "compile_figures", "load_average"]
+
+SEED_BASE = configs_dir() / "base" / "seed.yaml"
+
+
+def _scenario(name: str, duration: float) -> dict:
+    data = config.loading._resolve_extends(SEED_BASE)
+    data = config.loading._merge(data, {"architecture": {"type": name}})
+    data = config.loading._merge(data, couplings.spec_of(name).example)
+    return config.loading._merge(data, {"sim": {"duration": duration}, "name": f"bench_{name}"})
+
+
+def experiment_for(name: str, *, duration: float) -> config.Experiment:
+    """The seed's contact scenario for architecture ``name`` (its registry example applied), ``duration`` s."""
+    return config.load_dict(_scenario(name, duration), name=f"bench_{name}")
+
+
+def architectures() -> tuple[list[str], list[str]]:
+    """(runnable, not yet runnable): the architectures the compiled engine runs (registered couplings), and
+    the config's other architecture types (the couplings of :mod:`teleop_mj.architectures` not yet ported
+    to :mod:`teleop_mj.core.couplings`), both sorted."""
+    from teleop_mj.config.registry import models
+
+    runnable = sorted(couplings.registered())
+    return runnable, sorted(set(models()) - set(runnable))
+
+
+def bare_loop_us(experiment: config.Experiment, *, contact: bool = False) -> float:
+    """µs per step of the floor loop on the experiment's model (see the module docstring).
+
+    ``contact=True`` turns MuJoCo's contact detection back on (the plant disables it when no geom can
+    collide, :func:`teleop_mj.core.plant.can_collide`), to measure what that saves.
+    """
+    plant = Plant(experiment)
+    m, d = plant.model, plant.data
+    if contact:
+        m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    ix = plant.index
+    ctrl = d.ctrl
+    iqm, iqs, idm, ids, itm, its = ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s
+    kp, kd = 100.0, 10.0
+    step = mujoco.mj_step
+    n = experiment.sim.steps
+    qpos_at, qvel_at = d.qpos.item, d.qvel.item  # cached views, read as Python floats
+    t0 = time.perf_counter()
+    for _ in range(n):
+        x_m, x_s, v_m, v_s = qpos_at(iqm), qpos_at(iqs), qvel_at(idm), qvel_at(ids)
+        ctrl[itm] = kp * (x_s - x_m) + kd * (v_s - v_m)
+        ctrl[its] = kp * (x_m - x_s) + kd * (v_m - v_s)
+        step(m, d)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def run_figures(experiment: config.Experiment, *, rrd: bool = True) -> dict:
+    """One run timed as ``teleop-mj run`` does it, in a temporary directory.
+
+    Returns seconds ``build_s`` (the Simulation), ``loop_s`` (the engine), ``collect_s`` (signals and
+    metrics), ``files_s`` (trace.npz, metrics.json, config.yaml), ``rrd_s`` (recording.rrd), ``full_s``
+    (all of it, staging and the directory's rename included); ``steps`` run; ``completed`` (False: the
+    run diverged, its figures are over fewer steps).
+    """
+    from teleop_mj.io.run_dir import write_outputs
+    from teleop_mj.sim import Simulation
+
+    with tempfile.TemporaryDirectory(prefix="teleop-mj-bench-") as tmp:
+        t0 = time.perf_counter()
+        sim = Simulation(experiment)
+        t1 = time.perf_counter()
+        result = sim.run()
+        written = write_outputs(Path(tmp) / "out", result, rrd=rrd)
+        t2 = time.perf_counter()
+    return {"build_s": t1 - t0, "loop_s": result.timing["loop_s"], "collect_s": result.timing["collect_s"],
+            "files_s": written.get("files_s", 0.0), "rrd_s": written.get("rrd_s", 0.0), "full_s": t2 - t0,
+            "steps": result.metrics["steps"], "completed": result.reason == "completed"}
+
+
+def _worlds_experiments(name: str, n: int, duration: float) -> list[config.Experiment]:
+    """``n`` seed contact scenarios of ``name`` whose walls' stiffness spans 100 .. 5000 N/m."""
+    data = _scenario(name, duration)
+    return [config.load_dict(config.loading._merge(data, {"environment": {
+        "stiffness": 100.0 + 4900.0 * i / max(n - 1, 1)}}), name=f"bench_{name}_{i}") for i in range(n)]
+
+
+def worlds_figures(name: str = "pp", *, n: int = 1000, duration: float = 2.0, repeat: int = 3) -> dict:
+    """The engine over ``n`` worlds of one model (best of ``repeat``), and the bare ``mj_step`` of that model.
+
+    Returns ``us_per_world_step`` (loop time over all worlds' samples), ``build_s`` (best build of the
+    worlds: configs excluded), ``bare_us_per_world_step`` (a Python loop of ``mj_step`` on the same model
+    from its initial state with no forces: the physics of free motion, no contact), ``completed`` worlds.
+    """
+    from teleop_mj.core.worlds import Worlds
+
+    exps = _worlds_experiments(name, n, duration)
+    best, build, completed = float("inf"), float("inf"), 0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        w = Worlds(exps)
+        build = min(build, time.perf_counter() - t0)
+        w.run(results=False)
+        best = min(best, w.loop_s / max(w.world_steps, 1) * 1e6)
+        completed = w.world_steps // exps[0].sim.steps
+    model = w.model
+    data = mujoco.MjData(model)
+    steps = max(10, min(exps[0].sim.steps, 2000))
+    bare = float("inf")
+    for _ in range(repeat):
+        mujoco.mj_resetData(model, data)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(model, data)
+        bare = min(bare, (time.perf_counter() - t0) / (steps * n) * 1e6)
+    return {"us_per_world_step": best, "build_s": build, "bare_us_per_world_step": bare, "completed": completed,
+            "worlds": n, "steps": exps[0].sim.steps}
+
+
+_CHILD = """
+import json, time
+t0 = time.perf_counter()
+import teleop_mj.sim
+from teleop_mj.apps.bench import experiment_for
+t1 = time.perf_counter()
+teleop_mj.sim.simulate(experiment_for("pp", duration=0.05))
+t2 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1}))
+"""
+
+
+def _child(cache: str) -> dict:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    package_root = str(Path(__file__).resolve().parents[2])
+    env["PYTHONPATH"] = os.pathsep.join([package_root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True, timeout=900)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"bench: the compile-time probe failed ({last})")
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    out["process_s"] = wall
+    return out
+
+
+def compile_figures() -> dict:
+    """First-run compile time: a fresh process imports ``teleop_mj.sim`` (which compiles or loads every
+    kernel) and simulates 0.05 s of ``pp``, first with an empty ``NUMBA_CACHE_DIR`` (``cold``), then with
+    the cache that run filled (``warm``). Each is ``{"import_s", "first_run_s", "process_s"}`` [s]
+    (``process_s``: the whole process, interpreter start-up included)."""
+    with tempfile.TemporaryDirectory(prefix="teleop-mj-numba-") as cache:
+        cold = _child(cache)
+        warm = _child(cache)
+    return {"cold": cold, "warm": warm}
+
+
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages, or "n/a"."""
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "n/a"
