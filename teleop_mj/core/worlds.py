@@ -16,9 +16,14 @@ scalar each in the engine). Per world: masses, damping, the wall (position, stif
 gains, delays, channel, sensors, seed, operator parameters and bounds.
 
 Each world is the same computation as its single run (:func:`teleop_mj.sim.simulate`): the same laws on
-the same numbers in the same order, and MuJoCo's per-tree arithmetic, so the traces are bit-identical
-(``tests/test_worlds.py``). A world that leaves its bounds stops (its trace ends there, the engine's
-``done``/``status``); the others go on unchanged.
+the same numbers in the same order, and MuJoCo's per-tree arithmetic. Worlds that MuJoCo does not
+constrain (a ``spring`` environment, free motion) are therefore bit-identical to their single runs, and so
+is a model of one world. Worlds at their walls at the same time agree with their single runs to rounding
+(about 1e-14 of a signal's range), not bit for bit: MuJoCo picks the constraint solver's starting point
+(``qacc_warmstart`` or ``qacc_smooth``) by one cost summed over the whole model, so a world may start from
+the other point than in its own model (``tests/test_worlds.py``). A world that leaves its bounds stops
+(its trace ends there, the engine's ``done``/``status``); the others go on unchanged: MuJoCo still steps
+it, in its own constraint island.
 """
 from __future__ import annotations
 
@@ -292,10 +297,10 @@ class Worlds:
                 spec.reset(p.experiment, p_m[w], p_s[w], s_m[w], s_s[w], np.array([x_m[w], v_m[w], 0.0, 0.0]),
                            np.array([x_s[w], v_s[w], 0.0, f_e[w]]))
         n_m, n_s = len(spec.master.signals), len(spec.slave.signals)
-        cols = steps
-        tab_m, tab_s, base = np.empty((W, n_m, cols)), np.empty((W, n_s, cols)), np.empty((W, 8, cols))
+        tab_m, tab_s, base = np.empty((W, n_m, steps)), np.empty((W, n_s, steps)), np.empty((W, 8, steps))
         ideal = [p.sensor_m.ideal and p.sensor_s.ideal for p in parts]
-        measured = np.empty((W, 8, 0 if all(ideal) else cols))
+        # one flag for all worlds: a world with ideal sensors records them too, and its Result leaves them out
+        measured = np.empty((W, 8, 0 if all(ideal) else steps))
         env_kind = np.zeros(W, dtype=np.int64)
         env_par = np.zeros((W, 3))
         profiles: list[np.ndarray] = []
@@ -314,11 +319,12 @@ class Worlds:
             (lo_m, hi_m), (lo_s, hi_s) = _position_bounds(p.experiment)
             bounds[w] = (lo_m, hi_m, lo_s, hi_s)
         env_prof = _stack(profiles) if env_kind.any() else np.zeros((W, 0))
+        # Per line: kind, delay, ptr, src, ring, last, have, rx (rx_s for ms, rx_m for sm), idle, lost. Rows
+        # are padded to the widest world: a constant line never reads its schedule, a ring of more than
+        # delay + 1 rows delivers the same packets.
         line_args = []
-        self._lines = []
         for tag, width in (("ms", spec.packet_ms.width), ("sm", spec.packet_sm.width)):
             lines = [getattr(p, f"ch_{tag}") for p in parts]
-            self._lines.append(lines)
             idle = _stack([getattr(p, f"idle_{tag}") for p in parts], width=width)
             lost = (_stack([ln.lost for ln in lines], dtype=np.uint8) if any(len(ln.lost) for ln in lines)
                     else np.zeros((W, 0), dtype=np.uint8))
@@ -328,7 +334,6 @@ class Worlds:
                           _stack([ln.src for ln in lines], dtype=np.int64),
                           np.zeros((W, max(ln.ring_rows for ln in lines), width)),
                           idle.copy(), np.zeros(W, dtype=np.int64), np.zeros((W, width)), idle, lost]
-        # line_args per line: kind, delay, ptr, src, ring, last, have, rx, idle, lost (rx_s for ms, rx_m for sm)
         ops = [p.operator for p in parts]
         op_s = np.zeros((W, max(ops[0].state_size, 1)))
         noise_m = self._noise([p.sensor_m for p in parts])
