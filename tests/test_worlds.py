@@ -77,9 +77,13 @@ def test_mixed_channels_and_sensors_pad_per_world():
             load("pp", *spring, "channel.delay=5"),
             config.load(CONFIGS / "channel_pp.yaml", [*spring, "sim.seed=3"]),
             load("pp", *spring, "sensors.master.position_noise=1e-4", "sensors.master.estimator.type=kf")]
-    for e, r in zip(exps, worlds.simulate_worlds(exps)):
+    results = worlds.simulate_worlds(exps)
+    for e, r in zip(exps, results):
         assert_same(r, simulate(e))
-    assert "channel_ms_age" in r.signals or "x_m_meas" in r.signals
+    # what each world records is its own: the lossy line's ages, the noisy sensor's measurements
+    assert "channel_ms_age" in results[0].signals and "channel_ms_age" not in results[1].signals
+    assert "x_m_meas" in results[3].signals and "x_m_meas" not in results[1].signals
+    assert not np.array_equal(results[0].signals["channel_ms_age"], results[2].signals["channel_ms_age"])  # seeds
 
 
 def test_one_world_at_its_wall_is_its_single_run_bit_for_bit():
