@@ -6,7 +6,8 @@ import re
 
 import pytest
 
-from teleop_mj import architectures, config
+from teleop_mj import config
+from teleop_mj.core import couplings
 from teleop_mj.core import signals
 from teleop_mj.output import plotting, recording
 from teleop_mj.core.loop import BASE_SIGNALS, MEASURED_SIGNALS, simulate
@@ -54,10 +55,10 @@ def test_the_recorder_and_the_figures_read_the_table(monkeypatch):
     assert BASE_SIGNALS is signals.BASE_SIGNALS and MEASURED_SIGNALS is signals.MEASURED_SIGNALS
 
 
-@pytest.mark.parametrize("name", sorted(architectures.registered()))
+@pytest.mark.parametrize("name", sorted(couplings.registered()))
 def test_every_signal_of_every_architecture_is_in_the_table(name: str):
     """A short run of each architecture with noisy sensors and a lossy channel (the most signals)."""
-    entry = architectures.registered()[name]
+    entry = couplings.registered()[name]
     data = config.loading._resolve_extends(ROOT / "configs" / "fig05_four_channel_noise.yaml")
     data = config.loading._merge(data, {"architecture": {"type": name}})
     data = config.loading._merge(data, entry.example)

@@ -22,6 +22,7 @@ from numba.core.runtime import _nrt_python as nrt
 from teleop_mj import config
 from teleop_mj.core import engine
 from teleop_mj.core.channel import Line
+from teleop_mj.config import registry
 from teleop_mj.core.couplings import Packet, Side, min_delay, spec_of
 from teleop_mj.core.couplings import two_layer as tl
 from teleop_mj.core.couplings.two_layer import (
@@ -237,7 +238,7 @@ def test_the_packet_is_emitted_one_sample_after_it_is_built():
     """latency 1: emit at k sends what act built at k-1 (seq k-1, its energy, the measurement), the idle
     packet at k = 0; the spec declares it, and the config's minimum delay is the same number."""
     spec = spec_of("two_layer_pf")
-    assert spec.latency == min_delay(spec) == tl.PassivityConfig.min_delay == 1
+    assert spec.latency == min_delay(spec) == registry.min_delay(spec.name) == 1
     assert spec.packet_ms == spec.packet_sm == tl.PACKET and tl.PACKET.summed == ("energy",)
     exp = experiment(architecture={"type": "two_layer_pf", "beta": 0.5}, channel={"delay": 1})
     p_m, p_s = spec.params(exp)
