@@ -14,16 +14,16 @@ from teleop_mj.core.signatures import ACT
 
 
 @njit(ACT)
-def _echo_master(k, p, s, meas, rx, tau, sig):
-    act_master(k, p, s, meas, rx, tau, sig)
-    sig[0] = tau[0]
-    sig[1] = float(k)
+def _echo_master(k, w, p, s, meas, rx, tau, sig):
+    act_master(k, w, p, s, meas, rx, tau, sig)
+    sig[w, 0] = tau[w, 0]
+    sig[w, 1] = float(k)
 
 
 @njit(ACT)
-def _echo_slave(k, p, s, meas, rx, tau, sig):
-    act_slave(k, p, s, meas, rx, tau, sig)
-    sig[0] = tau[0]
+def _echo_slave(k, w, p, s, meas, rx, tau, sig):
+    act_slave(k, w, p, s, meas, rx, tau, sig)
+    sig[w, 0] = tau[w, 0]
 
 
 def echo_spec(name: str = "four_channel"):

@@ -61,7 +61,8 @@ def _pid(kp: float, ki: float, kd: float, ref: float, dt: float, steps: int) -> 
 
 def _forces(human: operator.Operator, x, v, state: np.ndarray) -> list[float]:
     """The compiled law called sample by sample, as the engine calls it."""
-    return [human.law(k, human.params, state, human.ref, float(x[k]), float(v[k])) for k in range(len(x))]
+    p, s, ref = human.params[None, :], state.reshape(1, -1), human.ref[None, :]  # world 0 of one
+    return [human.law(k, 0, p, s, ref, float(x[k]), float(v[k])) for k in range(len(x))]
 
 
 def test_pid_uses_the_integral_of_the_errors_before_k() -> None:

@@ -72,55 +72,58 @@ def _call_mj_step(typingctx, fn, model, data):
 
 
 @njit
-def _deliver(k, kind, delay, ptr, src, ring, last, have, tx, rx, idle, summed, lost, hold):
-    """One direction of the channel at sample k: store ``tx`` (sent at k), write into ``rx`` what is due.
+def _deliver(k, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, summed, lost, hold):
+    """One direction of the channel of world w at sample k: store ``tx[w]`` (sent at k), write into ``rx[w]``
+    what is due.
 
-    ``ring`` (R, P) holds the packets of the last R samples at row seq % R. Constant delay d (R = d + 1):
-    the packet sent at k - d, ``idle`` before. Schedule: ``src[ptr[k]:ptr[k+1]]`` are the fresh packets
-    due at k (ascending seq; stale ones already removed); they merge field by field (``summed`` fields
-    add in seq order, the others take the newest); none: ``hold`` re-delivers ``last`` with its summed
-    fields zeroed (``have[0]`` once something arrived), else ``idle``.
+    ``ring[w]`` (R, P) holds the packets of the last R samples at row seq % R. Constant delay d (R = d + 1):
+    the packet sent at k - d, ``idle[w]`` before. Schedule: ``src[w, ptr[w, k]:ptr[w, k+1]]`` are the fresh
+    packets due at k (ascending seq; stale ones already removed); they merge field by field (``summed``
+    fields add in seq order, the others take the newest); none: ``hold`` re-delivers ``last[w]`` with its
+    summed fields zeroed (``have[w]`` once something arrived), else ``idle[w]``. Whole arrays and an index,
+    never per-world views (each would cost a reference count per call).
     """
-    R = ring.shape[0]
-    P = tx.shape[0]
-    if kind == CHANNEL_CONSTANT:
-        row = ring[k % R]
+    R = ring.shape[1]
+    P = tx.shape[1]
+    if kind[w] == CHANNEL_CONSTANT:
+        d = delay[w]
+        i = k % R
         for j in range(P):
-            row[j] = tx[j]
-        if k >= delay:
-            old = ring[(k - delay) % R]
+            ring[w, i, j] = tx[w, j]
+        if k >= d:
+            i = (k - d) % R
             for j in range(P):
-                rx[j] = old[j]
+                rx[w, j] = ring[w, i, j]
         else:
             for j in range(P):
-                rx[j] = idle[j]
+                rx[w, j] = idle[w, j]
         return
-    if not lost[k]:
-        row = ring[k % R]
+    if not lost[w, k]:
+        i = k % R
         for j in range(P):
-            row[j] = tx[j]
-    i0 = ptr[k]
-    i1 = ptr[k + 1]
+            ring[w, i, j] = tx[w, j]
+    i0 = ptr[w, k]
+    i1 = ptr[w, k + 1]
     if i1 > i0:
-        newest = ring[src[i1 - 1] % R]
+        newest = src[w, i1 - 1] % R
         for j in range(P):
             if summed[j] != 0.0:
                 acc = 0.0
                 for i in range(i0, i1):
-                    acc += ring[src[i] % R, j]
-                last[j] = acc
+                    acc += ring[w, src[w, i] % R, j]
+                last[w, j] = acc
             else:
-                last[j] = newest[j]
-            rx[j] = last[j]
-        have[0] = 1
-    elif hold and have[0]:
+                last[w, j] = ring[w, newest, j]
+            rx[w, j] = last[w, j]
+        have[w] = 1
+    elif hold and have[w]:
         for j in range(P):
             if summed[j] != 0.0:
-                last[j] = 0.0
-            rx[j] = last[j]
+                last[w, j] = 0.0
+            rx[w, j] = last[w, j]
     else:
         for j in range(P):
-            rx[j] = idle[j]
+            rx[w, j] = idle[w, j]
 
 
 F2 = types.float64[:, ::1]
@@ -178,43 +181,39 @@ def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sen
         for w in range(W):
             if done[w] >= 0:
                 continue
-            ix = index[w]
-            x_m = qpos[ix[0]]
-            x_s = qpos[ix[1]]
-            v_m = qvel[ix[2]]
-            v_s = qvel[ix[3]]
-            f_h = op_fn(k, op_p[w], op_s[w], op_ref[w], x_m, v_m)
-            mm = meas_m[w]
-            ms = meas_s[w]
-            sen_m(k, sen_mp[w], sen_ms[w], noise_m[w, 0], noise_m[w, 1], x_m, v_m, f_h, mm)
-            sen_s(k, sen_sp[w], sen_ss[w], noise_s[w, 0], noise_s[w, 1], x_s, v_s, f_e[w], ms)
+            x_m = qpos[index[w, 0]]
+            x_s = qpos[index[w, 1]]
+            v_m = qvel[index[w, 2]]
+            v_s = qvel[index[w, 3]]
+            f_h = op_fn(k, w, op_p, op_s, op_ref, x_m, v_m)
+            sen_m(k, w, sen_mp, sen_ms, noise_m, x_m, v_m, f_h, meas_m)
+            sen_s(k, w, sen_sp, sen_ss, noise_s, x_s, v_s, f_e[w], meas_s)
             if record_measured:
                 for j in range(4):
-                    measured[w, j, k] = mm[j]
-                    measured[w, 4 + j, k] = ms[j]
-            emit_m(k, p_m[w], s_m[w], mm, tx_ms[w])
-            emit_s(k, p_s[w], s_s[w], ms, tx_sm[w])
-            _deliver(k, kind_ms[w], delay_ms[w], ptr_ms[w], src_ms[w], ring_ms[w], last_ms[w],
-                     have_ms[w:w + 1], tx_ms[w], rx_s[w], idle_ms[w], summed_ms, lost_ms[w], hold)
-            _deliver(k, kind_sm[w], delay_sm[w], ptr_sm[w], src_sm[w], ring_sm[w], last_sm[w],
-                     have_sm[w:w + 1], tx_sm[w], rx_m[w], idle_sm[w], summed_sm, lost_sm[w], hold)
-            act_m(k, p_m[w], s_m[w], mm, rx_m[w], tau_m[w], sig_m[w])
-            act_s(k, p_s[w], s_s[w], ms, rx_s[w], tau_s[w], sig_s[w])
-            ctrl[ix[4]] = tau_m[w, 0]
-            ctrl[ix[5]] = tau_s[w, 0]
-            ctrl[ix[6]] = f_h
+                    measured[w, j, k] = meas_m[w, j]
+                    measured[w, 4 + j, k] = meas_s[w, j]
+            emit_m(k, w, p_m, s_m, meas_m, tx_ms)
+            emit_s(k, w, p_s, s_s, meas_s, tx_sm)
+            _deliver(k, w, kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, tx_ms, rx_s, idle_ms,
+                     summed_ms, lost_ms, hold)
+            _deliver(k, w, kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, tx_sm, rx_m, idle_sm,
+                     summed_sm, lost_sm, hold)
+            act_m(k, w, p_m, s_m, meas_m, rx_m, tau_m, sig_m)
+            act_s(k, w, p_s, s_s, meas_s, rx_s, tau_s, sig_s)
+            ctrl[index[w, 4]] = tau_m[w, 0]
+            ctrl[index[w, 5]] = tau_s[w, 0]
+            ctrl[index[w, 6]] = f_h
             if env_kind[w] != 0:
                 # exogenous (and, for a spring, state-feedback) environment force, held over the sample
                 f_env[w] = env_prof[w, k] + env[w, 0] * (x_s - env[w, 2]) + env[w, 1] * v_s
-                qfrc[ix[3]] = -f_env[w]
-            row = base[w]
-            row[0, k] = x_m
-            row[1, k] = x_s
-            row[2, k] = v_m
-            row[3, k] = v_s
-            row[4, k] = f_h
-            row[6, k] = tau_m[w, 0]
-            row[7, k] = tau_s[w, 0]
+                qfrc[index[w, 3]] = -f_env[w]
+            base[w, 0, k] = x_m
+            base[w, 1, k] = x_s
+            base[w, 2, k] = v_m
+            base[w, 3, k] = v_s
+            base[w, 4, k] = f_h
+            base[w, 6, k] = tau_m[w, 0]
+            base[w, 7, k] = tau_s[w, 0]
             for j in range(n_sig_m):
                 tab_m[w, j, k] = sig_m[w, j]
             for j in range(n_sig_s):
@@ -225,22 +224,19 @@ def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sen
         for w in range(W):
             if done[w] >= 0:
                 continue
-            ix = index[w]
-            fe = sensordata[ix[7]]
+            fe = sensordata[index[w, 7]]
             if env_kind[w] != 0:
                 fe = fe + f_env[w]
             f_e[w] = fe
             base[w, 5, k] = fe
-            row = base[w]
-            b = bounds[w]
             # NaN fails every comparison, so this also catches non-finite values.
-            if not (b[0] < row[0, k] < b[1]):
+            if not (bounds[w, 0] < base[w, 0, k] < bounds[w, 1]):
                 status[w] = BOUND_POSITION_M
-            elif not (b[2] < row[1, k] < b[3]):
+            elif not (bounds[w, 2] < base[w, 1, k] < bounds[w, 3]):
                 status[w] = BOUND_POSITION_S
-            elif not (-force_bound < row[6, k] < force_bound):
+            elif not (-force_bound < base[w, 6, k] < force_bound):
                 status[w] = BOUND_FORCE_M
-            elif not (-force_bound < row[7, k] < force_bound):
+            elif not (-force_bound < base[w, 7, k] < force_bound):
                 status[w] = BOUND_FORCE_S
             if status[w] != BOUND_OK:
                 done[w] = k + 1

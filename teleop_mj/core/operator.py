@@ -47,23 +47,23 @@ def evaluate(profile: Profile, t: np.ndarray) -> np.ndarray:
 
 
 @njit(OPERATOR)
-def pid_force(k, p, s, ref, x_m, v_m):
+def pid_force(k, w, p, s, ref, x_m, v_m):
     """f_h = kp e + ki integral(e) dt - kd v_m, e = x_ref - x_m (seed §2.1 human-intention controller).
 
     p = (kp [N/m], ki [N/(m s)], kd [N s/m], dt [s]); s = (integral of e [m s],); ref = x_ref (steps,) [m].
     The operator feels the true handle position and velocity (the hand is on the device: no encoder). The
     integral is by forward Euler over the held sample.
     """
-    e = ref[k] - x_m
-    f = p[0] * e + p[1] * s[0] - p[2] * v_m
-    s[0] += e * p[3]
+    e = ref[w, k] - x_m
+    f = p[w, 0] * e + p[w, 1] * s[w, 0] - p[w, 2] * v_m
+    s[w, 0] += e * p[w, 3]
     return f
 
 
 @njit(OPERATOR)
-def profile_force(k, p, s, ref, x_m, v_m):
+def profile_force(k, w, p, s, ref, x_m, v_m):
     """f_h(t_k) = profile(t_k), open loop; ref = the profile (steps,) [N]."""
-    return ref[k]
+    return ref[w, k]
 
 
 @dataclass(frozen=True)

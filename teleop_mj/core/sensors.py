@@ -39,37 +39,37 @@ _EST = 6
 
 
 @njit(SENSOR)
-def measure(k, p, s, noise_x, noise_f, x, v, f, meas):
+def measure(k, w, p, s, noise, x, v, f, meas):
     """meas = (x_hat [m], v_hat [m/s], a_hat [m/s^2], f_hat [N]) of sample k (see the module docstring).
 
     p = (mode, dt, 1/dt, has position noise, resolution [m], has force noise, estimator parameters ...);
     the estimator's parameters ``p[6:]`` and state ``s`` are those of its kernel in
     :mod:`teleop_mj.estimation.online` (ideal/true: s = (v(k-1),)).
     """
-    mode = int(p[0])
-    if p[3] != 0.0:
-        x = x + noise_x[k]
-    if p[4] != 0.0:
-        x = math.floor(x / p[4] + 0.5) * p[4]
-    if p[5] != 0.0:
-        f = f + noise_f[k]
-    meas[3] = f
+    mode = int(p[w, 0])
+    if p[w, 3] != 0.0:
+        x = x + noise[w, 0, k]
+    if p[w, 4] != 0.0:
+        x = math.floor(x / p[w, 4] + 0.5) * p[w, 4]
+    if p[w, 5] != 0.0:
+        f = f + noise[w, 1, k]
+    meas[w, 3] = f
     if mode == 0:  # ideal sensors on both sides: the loop's original form, a = dv * (1/dt)
-        meas[0] = x
-        meas[1] = v
-        meas[2] = (v - s[0]) * p[2]
-        s[0] = v
+        meas[w, 0] = x
+        meas[w, 1] = v
+        meas[w, 2] = (v - s[w, 0]) * p[w, 2]
+        s[w, 0] = v
     elif mode == 1:  # true velocity beside a measured position
-        meas[0] = x
-        meas[1] = v
-        meas[2] = (v - s[0]) / p[1]
-        s[0] = v
-    elif mode == 2:
-        meas[0], meas[1], meas[2] = difference_step(p[_EST:], s, x, 0)
+        meas[w, 0] = x
+        meas[w, 1] = v
+        meas[w, 2] = (v - s[w, 0]) / p[w, 1]
+        s[w, 0] = v
+    elif mode == 2:  # the estimators' kernels take the world's rows (views: estimators are the slow path)
+        meas[w, 0], meas[w, 1], meas[w, 2] = difference_step(p[w, _EST:], s[w], x, 0)
     elif mode == 3 or mode == 4:
-        meas[0], meas[1], meas[2] = kalman_step(p[_EST:], s, x, mode - 3)
+        meas[w, 0], meas[w, 1], meas[w, 2] = kalman_step(p[w, _EST:], s[w], x, mode - 3)
     else:
-        meas[0], meas[1], meas[2] = steady_state_step(p[_EST:], s, x, mode - 5)
+        meas[w, 0], meas[w, 1], meas[w, 2] = steady_state_step(p[w, _EST:], s[w], x, mode - 5)
 
 
 class SideSensor:

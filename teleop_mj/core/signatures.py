@@ -1,24 +1,30 @@
 """The fixed signatures of the compiled laws the engine calls (one compiled engine for every law).
 
 Every law is an ``@njit`` function compiled for one of these; the engine takes it as a first-class function,
-so adding a law never recompiles the engine. Vectors are C-contiguous float64 (:data:`~teleop_mj.jit.F8`).
+so adding a law never recompiles the engine. A law sees the arrays of every world, shaped (worlds, n)
+(C-contiguous float64, :data:`F2`), and the index ``w`` of the world it computes: it reads and writes row
+``w`` only (``p[w, i]``), so the engine never builds a per-world view (each costs a reference count) and
+a single run is the one-world case (W = 1).
 """
 from __future__ import annotations
 
 from numba import types
 
-from teleop_mj.jit import F8
+__all__ = ["EMIT", "ACT", "OPERATOR", "SENSOR", "F2", "F3"]
 
-__all__ = ["EMIT", "ACT", "OPERATOR", "SENSOR"]
+#: (worlds, n) and (worlds, m, n) C-contiguous float64 arrays.
+F2 = types.float64[:, ::1]
+F3 = types.float64[:, :, ::1]
 
-#: Coupling side, ``emit(k, p, s, meas, tx)``: write the packet sent at sample k into ``tx``.
-EMIT = types.void(types.int64, F8, F8, F8, F8)
-#: Coupling side, ``act(k, p, s, meas, rx, tau, sig)``: write the actuator force(s) [N] into ``tau`` and this
-#: sample's extra signals (the side's declared ``signals``, in order) into ``sig``.
-ACT = types.void(types.int64, F8, F8, F8, F8, F8, F8)
-#: Operator, ``operator(k, p, s, ref, x_m, v_m) -> f_h`` [N]; ``ref`` is the world's (steps,) precomputed
-#: input (reference position [m] or force profile [N]).
-OPERATOR = types.float64(types.int64, F8, F8, F8, types.float64, types.float64)
-#: Sensor, ``sensor(k, p, s, noise_x, noise_f, x, v, f, meas)``: write (x_hat, v_hat, a_hat, f_hat) into
-#: ``meas`` from the true position x [m], velocity v [m/s] and force f [N] of sample k.
-SENSOR = types.void(types.int64, F8, F8, F8, F8, types.float64, types.float64, types.float64, F8)
+#: Coupling side, ``emit(k, w, p, s, meas, tx)``: write the packet world w sends at sample k into ``tx[w]``.
+EMIT = types.void(types.int64, types.int64, F2, F2, F2, F2)
+#: Coupling side, ``act(k, w, p, s, meas, rx, tau, sig)``: write world w's actuator force(s) [N] into
+#: ``tau[w]`` and this sample's extra signals (the side's declared ``signals``, in order) into ``sig[w]``.
+ACT = types.void(types.int64, types.int64, F2, F2, F2, F2, F2, F2)
+#: Operator, ``operator(k, w, p, s, ref, x_m, v_m) -> f_h`` [N]; ``ref[w]`` is world w's (steps,)
+#: precomputed input (reference position [m] or force profile [N]).
+OPERATOR = types.float64(types.int64, types.int64, F2, F2, F2, types.float64, types.float64)
+#: Sensor, ``sensor(k, w, p, s, noise, x, v, f, meas)``: write world w's (x_hat, v_hat, a_hat, f_hat) into
+#: ``meas[w]`` from the true position x [m], velocity v [m/s] and force f [N] of sample k; ``noise[w]`` is
+#: (2, steps|0): position [m] and force [N] noise.
+SENSOR = types.void(types.int64, types.int64, F2, F2, F3, types.float64, types.float64, types.float64, F2)

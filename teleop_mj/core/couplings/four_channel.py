@@ -169,23 +169,25 @@ def gains_of(experiment) -> FourChannelGains:
 
 
 @njit(ACT)
-def act_master(k, p, s, meas, rx, tau, sig):
+def act_master(k, w, p, s, meas, rx, tau, sig):
     """tau_m = -(B_m v_m + K_m x_m) - (M_4 a_s + B_4 v_s + K_4 x_s) + C_mf f_h - C_2 f_e.
 
     p = (B_m, K_m, M_4, B_4, K_4, C_mf, C_2); meas = (x_m, v_m, a_m, f_h); rx = (x_s, v_s, a_s, f_e) delayed.
     """
-    tau[0] = (-(p[0] * meas[1] + p[1] * meas[0]) - (p[2] * rx[2] + p[3] * rx[1] + p[4] * rx[0])
-              + p[5] * meas[3] - p[6] * rx[3])
+    tau[w, 0] = (-(p[w, 0] * meas[w, 1] + p[w, 1] * meas[w, 0])
+                 - (p[w, 2] * rx[w, 2] + p[w, 3] * rx[w, 1] + p[w, 4] * rx[w, 0])
+                 + p[w, 5] * meas[w, 3] - p[w, 6] * rx[w, 3])
 
 
 @njit(ACT)
-def act_slave(k, p, s, meas, rx, tau, sig):
+def act_slave(k, w, p, s, meas, rx, tau, sig):
     """tau_s = -(B_s v_s + K_s x_s) + (M_1 a_m + B_1 v_m + K_1 x_m) + C_3 f_h - C_sf f_e.
 
     p = (B_s, K_s, M_1, B_1, K_1, C_3, C_sf); meas = (x_s, v_s, a_s, f_e); rx = (x_m, v_m, a_m, f_h) delayed.
     """
-    tau[0] = (-(p[0] * meas[1] + p[1] * meas[0]) + (p[2] * rx[2] + p[3] * rx[1] + p[4] * rx[0])
-              + p[5] * rx[3] - p[6] * meas[3])
+    tau[w, 0] = (-(p[w, 0] * meas[w, 1] + p[w, 1] * meas[w, 0])
+                 + (p[w, 2] * rx[w, 2] + p[w, 3] * rx[w, 1] + p[w, 4] * rx[w, 0])
+                 + p[w, 5] * rx[w, 3] - p[w, 6] * meas[w, 3])
 
 
 def params(experiment) -> tuple[np.ndarray, np.ndarray]:

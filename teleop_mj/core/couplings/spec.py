@@ -47,10 +47,10 @@ MEASUREMENT = ("x", "v", "a", "f")
 
 
 @njit(EMIT)
-def send_measurement(k, p, s, meas, tx):
+def send_measurement(k, w, p, s, meas, tx):
     """The packet is the side's measurement (x, v, a, f), unchanged (PP, PF, four-channel)."""
-    for i in range(tx.shape[0]):
-        tx[i] = meas[i]
+    for i in range(tx.shape[1]):
+        tx[w, i] = meas[w, i]
 
 
 @dataclass(frozen=True)
