@@ -6,8 +6,8 @@ So the cache directory is keyed by a hash of the package's sources and numba's v
 package compiles afresh (once), and two versions never share compiled code. ``NUMBA_CACHE_DIR`` set by the
 user wins. Parameters always reach kernels as arguments (arrays), never as module globals.
 
-First use on a machine compiles every kernel (about CACHE_COLD_S seconds, printed by ``teleop-mj bench``);
-later processes load them from the cache in a fraction of that.
+First use on a machine compiles every kernel (about 8 s here, measured by ``teleop-mj bench``; the CLI
+says so before it starts, :func:`cache_is_warm`); later processes load them from the cache in about 1 s.
 
 A module of the lowest layer (it imports nothing of the package), so that every layer that defines kernels
 (``estimation``, ``core``) compiles them the same way; :mod:`teleop_mj.jit` re-exports it.
@@ -21,7 +21,7 @@ from pathlib import Path
 import numba
 from numba import types
 
-__all__ = ["njit", "cache_dir", "F8", "I8", "source_key"]
+__all__ = ["njit", "cache_dir", "cache_is_warm", "F8", "I8", "source_key"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -41,6 +41,12 @@ def cache_dir() -> Path:
         return Path(os.environ["NUMBA_CACHE_DIR"])
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return base / "teleop_mj" / f"numba-{source_key()}"
+
+
+def cache_is_warm() -> bool:
+    """True when :func:`cache_dir` already holds compiled kernels (an index file of numba's cache)."""
+    d = cache_dir()
+    return d.is_dir() and next(d.rglob("*.nbi"), None) is not None
 
 
 # Before any kernel is decorated: the cache locator reads it at decoration time.

@@ -23,6 +23,12 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                      help="also run the tests marked slow (what CI runs)")
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Load (or, on a cold machine, compile and cache) the kernels before any test: every test then sees a
+    warm cache, so no command prints the first-compile note in the middle of a test's output."""
+    import teleop_mj.core.loop  # noqa: F401
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if config.getoption("--full"):
         return

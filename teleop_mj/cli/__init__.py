@@ -112,6 +112,19 @@ def _on_sigterm(signum, frame) -> None:
     raise Terminated
 
 
+#: Commands that run the compiled engine (the first of them on a machine compiles its kernels).
+SIMULATING = ("run", "sweep", "bench", "bench_sweep", "compare", "regress", "gallery", "hybrid")
+
+
+def _note_first_compile() -> None:
+    """Say so on stderr when the kernels are not compiled yet: the first run on a machine waits for them."""
+    from teleop_mj import jit
+
+    if not jit.cache_is_warm():
+        print(f"teleop-mj: compiling the simulation kernels once for this installation (about 10 s; kept in "
+              f"{jit.cache_dir()})", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     module = _command_module(argv)
@@ -120,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
+        if module in SIMULATING:
+            _note_first_compile()
         return int(args.func(args) or 0)
     except (ConfigError, InputError) as exc:
         print(f"teleop-mj: error: {exc}", file=sys.stderr)
