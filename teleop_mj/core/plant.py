@@ -25,7 +25,7 @@ from teleop_mj.config import Experiment
 from teleop_mj.errors import ConfigError
 from teleop_mj.config.shipped import models_dir
 
-__all__ = ["MODELS_DIR", "SCENE", "WALL_SOLIMP", "Plant", "build_model", "can_collide"]
+__all__ = ["MODELS_DIR", "SCENE", "WALL_SOLIMP", "Plant", "build_model", "scene_spec", "can_collide"]
 
 #: The MJCF models: the checkout's ``models/`` or the installed package's (:mod:`teleop_mj.config.shipped`).
 MODELS_DIR = models_dir()
@@ -59,23 +59,16 @@ def can_collide(model: mujoco.MjModel) -> bool:
     return bool(np.any(match & (body[:, None] != body[None, :])))
 
 
-def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjModel:
-    """Compile the scene with the experiment's masses, damping, wall and time step.
-
-    Contact detection is disabled (``mjDSBL_CONTACT``) when :func:`can_collide` is False.
-    """
+def scene_spec(experiment: Experiment, *, scene: Path | str = SCENE) -> mujoco.MjSpec:
+    """The scene with the experiment's masses, damping and wall (joint range and body), not compiled: the
+    one place a config becomes a device model (a single run's model, and each world of
+    :mod:`teleop_mj.core.worlds`). The wall's solref is set on the compiled model (:func:`build_model`)."""
     spec = mujoco.MjSpec.from_file(str(scene))
-    spec.option.timestep = experiment.sim.dt / experiment.sim.substeps
-    spec.option.integrator = _INTEGRATORS[experiment.sim.integrator]
-    # A diverging run is a result: keep the non-finite state for the loop's bound check to see, instead
-    # of MuJoCo's silent reset to the home pose (which would look like a bounded trace).
-    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     for name, dev in (("master", experiment.master), ("slave", experiment.slave)):
         body = spec.body(name)
         body.explicitinertial = True
         body.mass = dev.mass
         spec.joint(f"x_{name[0]}").damping = [dev.damping, 0.0, 0.0]
-
     env = experiment.environment
     joint = spec.joint("x_s")
     wall = spec.body("wall")
@@ -87,6 +80,21 @@ def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjMode
         # Free motion: keep the (never reached) limit so the f_e sensor exists and reads 0.
         joint.range = [-1.0e9, 1.0e9]
         spec.delete(wall)
+    return spec
+
+
+def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjModel:
+    """Compile the scene with the experiment's masses, damping, wall and time step.
+
+    Contact detection is disabled (``mjDSBL_CONTACT``) when :func:`can_collide` is False.
+    """
+    spec = scene_spec(experiment, scene=scene)
+    spec.option.timestep = experiment.sim.dt / experiment.sim.substeps
+    spec.option.integrator = _INTEGRATORS[experiment.sim.integrator]
+    # A diverging run is a result: keep the non-finite state for the loop's bound check to see, instead
+    # of MuJoCo's silent reset to the home pose (which would look like a bounded trace).
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    env = experiment.environment
     try:
         model = spec.compile()
     except ValueError as exc:  # MuJoCo's compiler refuses values the config schema lets through
