@@ -86,7 +86,7 @@ def engine_deliveries(line, packets: np.ndarray, *, idle, summed) -> np.ndarray:
     kind, delay = np.array([line.kind], dtype=np.int64), np.array([line.delay], dtype=np.int64)
     ptr, src, lost = line.ptr[None, :].copy(), line.src[None, :].copy(), line.lost[None, :].copy()
     for k in range(steps):
-        _deliver(k, 0, kind, delay, ptr, src, ring, last, have, packets[k:k + 1], rx, idle, summed,
+        _deliver(k, k % ring.shape[1], 0, kind, delay, ptr, src, ring, last, have, packets[k:k + 1], rx, idle, summed,
                  lost, 1 if line.hold else 0)
         out[k] = rx[0]
     return out

@@ -72,11 +72,12 @@ def _call_mj_step(typingctx, fn, model, data):
 
 
 @njit
-def _deliver(k, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, summed, lost, hold):
+def _deliver(k, slot, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, summed, lost, hold):
     """One direction of the channel of world w at sample k: store ``tx[w]`` (sent at k), write into ``rx[w]``
     what is due.
 
-    ``ring[w]`` (R, P) holds the packets of the last R samples at row seq % R. Constant delay d (R = d + 1):
+    ``ring[w]`` (R, P) holds the packets of the last R samples at row seq % R; ``slot`` = k % R (the same
+    for every world: the rings are padded to one R, computed once per sample). Constant delay d (d < R):
     the packet sent at k - d, ``idle[w]`` before. Schedule: ``src[w, ptr[w, k]:ptr[w, k+1]]`` are the fresh
     packets due at k (ascending seq; stale ones already removed); they merge field by field (``summed``
     fields add in seq order, the others take the newest); none: ``hold`` re-delivers ``last[w]`` with its
@@ -87,11 +88,12 @@ def _deliver(k, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, summed
     P = tx.shape[1]
     if kind[w] == CHANNEL_CONSTANT:
         d = delay[w]
-        i = k % R
         for j in range(P):
-            ring[w, i, j] = tx[w, j]
+            ring[w, slot, j] = tx[w, j]
         if k >= d:
-            i = (k - d) % R
+            i = slot - d  # (k - d) % R without a division: 0 <= d < R
+            if i < 0:
+                i += R
             for j in range(P):
                 rx[w, j] = ring[w, i, j]
         else:
@@ -99,9 +101,8 @@ def _deliver(k, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, summed
                 rx[w, j] = idle[w, j]
         return
     if not lost[w, k]:
-        i = k % R
         for j in range(P):
-            ring[w, i, j] = tx[w, j]
+            ring[w, slot, j] = tx[w, j]
     i0 = ptr[w, k]
     i1 = ptr[w, k + 1]
     if i1 > i0:
@@ -177,7 +178,11 @@ def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sen
     n_sig_m = sig_m.shape[1]
     n_sig_s = sig_s.shape[1]
     f_env = np.zeros(W)
+    R_ms = ring_ms.shape[1]
+    R_sm = ring_sm.shape[1]
     for k in range(k0, k1):
+        slot_ms = k % R_ms
+        slot_sm = k % R_sm
         for w in range(W):
             if done[w] >= 0:
                 continue
@@ -194,9 +199,9 @@ def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sen
                     measured[w, 4 + j, k] = meas_s[w, j]
             emit_m(k, w, p_m, s_m, meas_m, tx_ms)
             emit_s(k, w, p_s, s_s, meas_s, tx_sm)
-            _deliver(k, w, kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, tx_ms, rx_s, idle_ms,
+            _deliver(k, slot_ms, w, kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, tx_ms, rx_s, idle_ms,
                      summed_ms, lost_ms, hold)
-            _deliver(k, w, kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, tx_sm, rx_m, idle_sm,
+            _deliver(k, slot_sm, w, kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, tx_sm, rx_m, idle_sm,
                      summed_sm, lost_sm, hold)
             act_m(k, w, p_m, s_m, meas_m, rx_m, tau_m, sig_m)
             act_s(k, w, p_s, s_s, meas_s, rx_s, tau_s, sig_s)
