@@ -336,11 +336,14 @@ class _Sides:
         self.sig_s = np.zeros(len(self.spec.slave.signals))
 
     def master(self, k: int, meas, rx) -> dict:
-        self.spec.master.act(k, self.p_m, self.s_m, np.array(meas, float), np.array(rx, float), self.tau, self.sig_m)
+        # w = 0 on (1, n) views of the 1-D buffers, so the law mutates this object's state
+        self.spec.master.act(k, 0, self.p_m[None, :], self.s_m[None, :], np.array(meas, float)[None, :],
+                             np.array(rx, float)[None, :], self.tau[None, :], self.sig_m[None, :])
         return {"tau_m": self.tau[0], **dict(zip(self.spec.master.signals, self.sig_m))}
 
     def slave(self, k: int, meas, rx) -> dict:
-        self.spec.slave.act(k, self.p_s, self.s_s, np.array(meas, float), np.array(rx, float), self.tau, self.sig_s)
+        self.spec.slave.act(k, 0, self.p_s[None, :], self.s_s[None, :], np.array(meas, float)[None, :],
+                            np.array(rx, float)[None, :], self.tau[None, :], self.sig_s[None, :])
         return {"tau_s": self.tau[0], **dict(zip(self.spec.slave.signals, self.sig_s))}
 
 
@@ -520,7 +523,7 @@ def test_compiled_laws_match_the_reference_on_random_inputs(name, variant):
               else ref.MasterPP(_gains(exp, "master"), x_m0))
     tx = np.zeros(3)
     spec = sides.spec
-    spec.master.emit(0, sides.p_m, sides.s_m, np.zeros(4), tx)
+    spec.master.emit(0, 0, sides.p_m[None, :], sides.s_m[None, :], np.zeros((1, 4)), tx[None, :])
     assert tuple(tx) == (0.0, x_m0, 1.0)  # the first packet: no wave yet, the initial position
     used = {True: 0, False: 0}
     for k in range(300):
@@ -532,14 +535,14 @@ def test_compiled_laws_match_the_reference_on_random_inputs(name, variant):
         want = master.step(x, v, w, fresh)
         for key in spec.master.signals + ("tau_m",):
             assert got[key] == pytest.approx(want[key], rel=1e-12, abs=1e-12), (k, key)
-        spec.master.emit(k + 1, sides.p_m, sides.s_m, np.zeros(4), tx)
+        spec.master.emit(k + 1, 0, sides.p_m[None, :], sides.s_m[None, :], np.zeros((1, 4)), tx[None, :])
         assert tx[0] == got["wave_u_m"] and tx[1] == x and tx[2] == 1.0  # sent at the next sample
         got = sides.slave(k, meas, (w, xr, float(fresh)))
         want = slave.step(x, v, w, xr, fresh)
         for key in spec.slave.signals + ("tau_s",):
             assert got[key] == pytest.approx(want[key], rel=1e-12, abs=1e-12), (k, key)
         tx2 = np.zeros(2)
-        spec.slave.emit(k + 1, sides.p_s, sides.s_s, np.zeros(4), tx2)
+        spec.slave.emit(k + 1, 0, sides.p_s[None, :], sides.s_s[None, :], np.zeros((1, 4)), tx2[None, :])
         assert tx2[0] == got["wave_v_s"] and tx2[1] == 1.0
     assert min(used.values()) > 50
 
@@ -607,8 +610,8 @@ def test_the_compiled_laws_allocate_nothing():
         assert "define" in ir
         return "NRT_MemInfo_alloc" in ir
 
-    def control(k, p, s, meas, rx, tau, sig):
-        tau[0] = np.zeros(2).sum() + p[0]
+    def control(k, w, p, s, meas, rx, tau, sig):
+        tau[w, 0] = np.zeros(2).sum() + p[w, 0]
 
     assert allocates(control, ACT)
     for law in (wave.act_master_pf, wave.act_master_pp, wave.act_slave):

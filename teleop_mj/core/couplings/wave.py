@@ -70,7 +70,8 @@ Compiled form (docs/contract.md; :mod:`teleop_mj.core.couplings.spec`). Each law
 :func:`act_master_pf`, :func:`act_master_pp` and :func:`act_slave` (the decoders with their PD loops, the
 filters and the drift correction), built from the plain ``@njit`` helpers :func:`low_pass` and
 :func:`limit_correction`; :func:`emit_master` / :func:`emit_slave` send the wave computed by the last ``act``
-(``latency = 1``). Layouts::
+(``latency = 1``). Each law reads and writes row ``w`` of the (worlds, n) arrays only
+(:mod:`teleop_mj.core.signatures`). Layouts of a row::
 
     master state   (v_f, x_md, u_m, x_m)     filter state of v_m, PP desired position [m], packet to send
     slave state    (u_f, x_sd, v_s)          filter state of u_s, desired position [m], packet to send
@@ -425,47 +426,47 @@ _UF, _XSD, _VS = 0, 1, 2
 
 
 @njit(EMIT)
-def emit_master(k, p, s, meas, tx):
+def emit_master(k, w, p, s, meas, tx):
     """The packet (u_m, x_m, 1) built by the master's last ``act`` (latency 1)."""
-    tx[0] = s[_UM]
-    tx[1] = s[_XM]
-    tx[2] = 1.0
+    tx[w, 0] = s[w, _UM]
+    tx[w, 1] = s[w, _XM]
+    tx[w, 2] = 1.0
 
 
 @njit(EMIT)
-def emit_slave(k, p, s, meas, tx):
+def emit_slave(k, w, p, s, meas, tx):
     """The packet (v_s, 1) built by the slave's last ``act`` (latency 1)."""
-    tx[0] = s[_VS]
-    tx[1] = 1.0
+    tx[w, 0] = s[w, _VS]
+    tx[w, 1] = 1.0
 
 
 @njit(ACT)
-def act_master_pf(k, p, s, meas, rx, tau, sig):
+def act_master_pf(k, w, p, s, meas, rx, tau, sig):
     """PF master (velocity in): F_m = b xdot_m + sqrt(2b) v_m, u_m = sqrt(2b) xdot_m + v_m,
     tau_m = -F_m - b_m xdot_m [N] (docs/algorithms.md §2.1).
 
     meas = (x_m, v_m, a_m, f_h); rx = (v_s, fresh) sent N samples ago (a re-delivered one, fresh = 0, is a
     zero wave unless naive_hold); sig = (wave_u_m, wave_v_m, P_port_m = F_m xdot_m [W]).
     """
-    x = meas[0]
-    v = meas[1]
-    w_in = rx[0] if (rx[1] != 0.0 or p[_NAIVE_M] != 0.0) else 0.0
-    w = low_pass(p[_A], p[_CA], s[_VF], w_in)
-    s[_VF] = w
-    b = p[_B]
-    r = p[_R]
-    f = b * v + r * w
-    u = r * v + w
-    s[_UM] = u
-    s[_XM] = x
-    tau[0] = -f - p[_BM] * v
-    sig[0] = u
-    sig[1] = w
-    sig[2] = f * v
+    x = meas[w, 0]
+    v = meas[w, 1]
+    w_in = rx[w, 0] if (rx[w, 1] != 0.0 or p[w, _NAIVE_M] != 0.0) else 0.0
+    wf = low_pass(p[w, _A], p[w, _CA], s[w, _VF], w_in)
+    s[w, _VF] = wf
+    b = p[w, _B]
+    r = p[w, _R]
+    f = b * v + r * wf
+    u = r * v + wf
+    s[w, _UM] = u
+    s[w, _XM] = x
+    tau[w, 0] = -f - p[w, _BM] * v
+    sig[w, 0] = u
+    sig[w, 1] = wf
+    sig[w, 2] = f * v
 
 
 @njit(ACT)
-def act_master_pp(k, p, s, meas, rx, tau, sig):
+def act_master_pp(k, w, p, s, meas, rx, tau, sig):
     """PP master (force in): its PD on x_md closed with the decoder (docs/algorithms.md §2.1),
 
         c_m = B_m xdot_m + K_m (x_m - x_md(k-1)),  F_m = (b c_m + G_m sqrt(2b) v_m) / (b + G_m),
@@ -473,29 +474,29 @@ def act_master_pp(k, p, s, meas, rx, tau, sig):
 
     tau_m = -F_m [N]. sig = (wave_u_m, wave_v_m, P_port_m = F_m xdot_md [W], v_md = xdot_md [m/s]).
     """
-    x = meas[0]
-    v = meas[1]
-    w_in = rx[0] if (rx[1] != 0.0 or p[_NAIVE_M] != 0.0) else 0.0
-    w = low_pass(p[_A], p[_CA], s[_VF], w_in)
-    s[_VF] = w
-    b = p[_B]
-    xm = s[_XMD]
-    c = p[_BM] * v + p[_KM] * (x - xm)
-    f = (b * c + p[_GM_R] * w) / p[_B_GM]
-    xd = (f - p[_R] * w) / b
-    s[_XMD] = xm + p[_DT] * xd
-    u = p[_IR] * f - w
-    s[_UM] = u
-    s[_XM] = x
-    tau[0] = -f
-    sig[0] = u
-    sig[1] = w
-    sig[2] = f * xd
-    sig[3] = xd
+    x = meas[w, 0]
+    v = meas[w, 1]
+    w_in = rx[w, 0] if (rx[w, 1] != 0.0 or p[w, _NAIVE_M] != 0.0) else 0.0
+    wf = low_pass(p[w, _A], p[w, _CA], s[w, _VF], w_in)
+    s[w, _VF] = wf
+    b = p[w, _B]
+    xm = s[w, _XMD]
+    c = p[w, _BM] * v + p[w, _KM] * (x - xm)
+    f = (b * c + p[w, _GM_R] * wf) / p[w, _B_GM]
+    xd = (f - p[w, _R] * wf) / b
+    s[w, _XMD] = xm + p[w, _DT] * xd
+    u = p[w, _IR] * f - wf
+    s[w, _UM] = u
+    s[w, _XM] = x
+    tau[w, 0] = -f
+    sig[w, 0] = u
+    sig[w, 1] = wf
+    sig[w, 2] = f * xd
+    sig[w, 3] = xd
 
 
 @njit(ACT)
-def act_slave(k, p, s, meas, rx, tau, sig):
+def act_slave(k, w, p, s, meas, rx, tau, sig):
     """Slave (force in), PF and PP: the filtered, drift-corrected wave u_s into its PD loop closed with
     the decoder (docs/algorithms.md §2.1, §2.4),
 
@@ -505,27 +506,27 @@ def act_slave(k, p, s, meas, rx, tau, sig):
 
     tau_s = F_s [N]. meas = (x_s, v_s, a_s, f_e); rx = (u_m, x_m, fresh); sig = (wave_u_s, wave_v_s, v_sd).
     """
-    x = meas[0]
-    v = meas[1]
-    u_in = rx[0] if (rx[2] != 0.0 or p[_NAIVE_S] != 0.0) else 0.0
-    u = low_pass(p[_A], p[_CA], s[_UF], u_in)
-    s[_UF] = u
-    xs = s[_XSD]
-    drift = p[_DRIFT]
+    x = meas[w, 0]
+    v = meas[w, 1]
+    u_in = rx[w, 0] if (rx[w, 2] != 0.0 or p[w, _NAIVE_S] != 0.0) else 0.0
+    u = low_pass(p[w, _A], p[w, _CA], s[w, _UF], u_in)
+    s[w, _UF] = u
+    xs = s[w, _XSD]
+    drift = p[w, _DRIFT]
     if drift != 0.0:
         # x_m(k - N); before the first packet u = 0, so the clip keeps the correction at 0.
-        u = limit_correction(u, drift * (rx[1] - xs))
-    b = p[_B]
-    c = p[_NBS] * v + p[_KS] * (xs - x)
-    f = (p[_GS_R] * u + b * c) / p[_B_GS]
-    xd = (p[_R] * u - f) / b
-    s[_XSD] = xs + p[_DT] * xd
-    v_out = p[_IR] * f - u
-    s[_VS] = v_out
-    tau[0] = f
-    sig[0] = u
-    sig[1] = v_out
-    sig[2] = xd
+        u = limit_correction(u, drift * (rx[w, 1] - xs))
+    b = p[w, _B]
+    c = p[w, _NBS] * v + p[w, _KS] * (xs - x)
+    f = (p[w, _GS_R] * u + b * c) / p[w, _B_GS]
+    xd = (p[w, _R] * u - f) / b
+    s[w, _XSD] = xs + p[w, _DT] * xd
+    v_out = p[w, _IR] * f - u
+    s[w, _VS] = v_out
+    tau[w, 0] = f
+    sig[w, 0] = u
+    sig[w, 1] = v_out
+    sig[w, 2] = xd
 
 
 # --------------------------------------------------------------------------------------------------------
