@@ -105,7 +105,9 @@ def test_kernels_match_the_reference_on_seeded_random_inputs(kind, pc):
     x0 = rng.normal(0.0, 0.1, 2)
     kernels.reset(e, p_m, p_s, s_m, s_s, np.array([x0[0], 0.1, 0.0, 0.0]), np.array([x0[1], 0.0, 0.0, 1.0]))
     refs = reference_sides(e, x0[0], x0[1])
-    sides = ((kernels.emit_master, kernels.act_master, p_m, s_m), (kernels.emit_slave, kernels.act_slave, p_s, s_s))
+    # The engine's calling convention with one world (w = 0): (1, n) views, so the kernels mutate s_m, s_s.
+    sides = ((kernels.emit_master, kernels.act_master, p_m[None, :], s_m.reshape(1, -1)),
+             (kernels.emit_slave, kernels.act_slave, p_s[None, :], s_s.reshape(1, -1)))
     n = 2000
     x = x0 + np.cumsum(rng.normal(0.0, 1e-3, (n, 2)), axis=0)
     meas = np.stack([x, rng.normal(0.0, 0.5, (n, 2)), rng.normal(0.0, 5.0, (n, 2)), rng.normal(0.0, 10.0, (n, 2))],
@@ -114,20 +116,20 @@ def test_kernels_match_the_reference_on_seeded_random_inputs(kind, pc):
     remote = rng.normal(0.0, 0.3, (n, 2, 4))
     e_in_rx = np.cumsum(rng.exponential(3e-3, (n, 2)), axis=0)  # cumulative, as received
     e_in_rx[n // 2:] *= 0.2  # budgets also run out (W < 0)
-    tx, tau, sig = np.empty(5), np.empty(1), np.empty(4)
+    tx, tau, sig = np.empty((1, 5)), np.empty((1, 1)), np.empty((1, 4))
     clipped = passed = 0
     for k in range(n):
         for j, ((emit, act, p, s), ref) in enumerate(zip(sides, refs)):
             m = meas[k, j].copy()
-            emit(k, p, s, m, tx)
-            assert tuple(tx) == ref.emit(tuple(m))
+            emit(k, 0, p, s, m[None, :], tx)
+            assert tuple(tx[0]) == ref.emit(tuple(m))
             rx = np.append(remote[k, j], e_in_rx[k, j])
-            act(k, p, s, m, rx, tau, sig)
-            assert tau[0] == ref.act(tuple(m), tuple(rx))
-            assert tuple(sig) == ref.signals[-1]
-            assert tuple(s) == (ref.e_in, ref.e_out, ref.tau_prev, ref.x_prev)
-            clipped += tau[0] != sig[3]
-            passed += tau[0] == sig[3]
+            act(k, 0, p, s, m[None, :], rx[None, :], tau, sig)
+            assert tau[0, 0] == ref.act(tuple(m), tuple(rx))
+            assert tuple(sig[0]) == ref.signals[-1]
+            assert tuple(s[0]) == (ref.e_in, ref.e_out, ref.tau_prev, ref.x_prev)
+            clipped += tau[0, 0] != sig[0, 3]
+            passed += tau[0, 0] == sig[0, 3]
     assert clipped > 200 and passed > 200  # both branches of the PC were exercised
 
 
@@ -200,21 +202,20 @@ def test_per_sample_kernels_allocate_nothing():
     from numba import types
 
     from teleop_mj.core.couplings import four_channel
-    from teleop_mj.jit import F8
-    from teleop_mj.core.signatures import ACT, EMIT
+    from teleop_mj.core.signatures import ACT, EMIT, F2
 
-    f = types.float64
+    f, i = types.float64, types.int64
     laws = [(kernels.emit_master, EMIT), (kernels.emit_slave, EMIT), (kernels.act_master, ACT), (kernels.act_slave, ACT),
-            (four_channel.act_master, ACT), (four_channel.act_slave, ACT), (kernels.observe, types.void(F8, f)),
-            (kernels._control, types.void(F8, F8, F8, F8, F8, F8)), (kernels.pc_force, f(f, f, f, f, f))]
+            (four_channel.act_master, ACT), (four_channel.act_slave, ACT), (kernels.observe, types.void(i, F2, f)),
+            (kernels._control, types.void(i, F2, F2, F2, F2, F2, F2)), (kernels.pc_force, f(f, f, f, f, f))]
 
     def allocates(fn, sig) -> bool:
         ir = "".join(_compiled_fresh(fn, sig).inspect_llvm().values())
         return any(name in ir for name in ("NRT_MemInfo_alloc", "NRT_Allocate", "NRT_MemInfo_new"))
 
-    def grows(k, p, s, meas, tx):
-        tmp = np.zeros(tx.shape[0])
-        tx[0] = tmp.sum()
+    def grows(k, w, p, s, meas, tx):
+        tmp = np.zeros(tx.shape[1])
+        tx[w, 0] = tmp.sum()
 
     assert allocates(grows, EMIT)
     assert [fn.__name__ for fn, sig in laws if allocates(fn, sig)] == []

@@ -223,70 +223,74 @@ def pc_force(tau_tl, budget, v, dt, eps):
 
 
 @njit
-def observe(s, x):
-    """The observer's port bookkeeping at sample k: w = tau(k-1) (x(k) - x(k-1)) [J] into E_out (w > 0)
-    or E_in (w <= 0), then x_prev = x [m]. ``s``: the side's state (:data:`STATE`), updated in place."""
-    w = s[_TAU_PREV] * (x - s[_X_PREV])  # exact under the ZOH: tau(k-1) was held over [k-1, k)
-    if w > 0.0:
-        s[_E_OUT] += w
+def observe(w, s, x):
+    """The observer's port bookkeeping at sample k: work = tau(k-1) (x(k) - x(k-1)) [J] into E_out
+    (work > 0) or E_in (work <= 0), then x_prev = x [m]. ``s``: (worlds, 4) states (:data:`STATE`), row
+    ``w`` updated in place; x: world w's measured position [m]."""
+    work = s[w, _TAU_PREV] * (x - s[w, _X_PREV])  # exact under the ZOH: tau(k-1) was held over [k-1, k)
+    if work > 0.0:
+        s[w, _E_OUT] += work
     else:
-        s[_E_IN] -= w
-    s[_X_PREV] = x
+        s[w, _E_IN] -= work
+    s[w, _X_PREV] = x
 
 
 @njit
-def _control(p, s, meas, rx, tau, sig):
-    """The PC on the demand already in ``tau[0]``: W = rx E_in - E_out, tau = pc_force(tau_tl, W guard, v);
-    keeps tau for the next observer step and writes the side's signals (E_in, E_out, E_obs, tau_tl)."""
-    tau_tl = tau[0]
-    obs = rx[_RX_E_IN] - s[_E_OUT]  # W_j(k) = E_in,other(k-N) - E_out,j(k)
-    out = pc_force(tau_tl, obs * p[_GUARD], meas[1], p[_DT], p[_EPS])
-    tau[0] = out
-    s[_TAU_PREV] = out
-    sig[0] = s[_E_IN]
-    sig[1] = s[_E_OUT]
-    sig[2] = obs
-    sig[3] = tau_tl
+def _control(w, p, s, meas, rx, tau, sig):
+    """World w's PC on the demand already in ``tau[w, 0]``: W = rx E_in - E_out, tau = pc_force(tau_tl,
+    W guard, v); keeps tau for the next observer step and writes the side's signals (E_in, E_out, E_obs,
+    tau_tl). Arrays (worlds, n) as the ACT law's; only row ``w`` is read and written."""
+    tau_tl = tau[w, 0]
+    obs = rx[w, _RX_E_IN] - s[w, _E_OUT]  # W_j(k) = E_in,other(k-N) - E_out,j(k)
+    out = pc_force(tau_tl, obs * p[w, _GUARD], meas[w, 1], p[w, _DT], p[w, _EPS])
+    tau[w, 0] = out
+    s[w, _TAU_PREV] = out
+    sig[w, 0] = s[w, _E_IN]
+    sig[w, 1] = s[w, _E_OUT]
+    sig[w, 2] = obs
+    sig[w, 3] = tau_tl
 
 
 @njit(EMIT)
-def emit_master(k, p, s, meas, tx):
-    """Observer step on the measured x_m(k), then the packet (x_m, v_m, a_m, f_h, E_in,m(k))."""
-    observe(s, meas[0])
+def emit_master(k, w, p, s, meas, tx):
+    """Observer step on the measured x_m(k), then the packet (x_m, v_m, a_m, f_h, E_in,m(k)) into
+    ``tx[w]``."""
+    observe(w, s, meas[w, 0])
     for i in range(4):
-        tx[i] = meas[i]
-    tx[4] = s[_E_IN]
+        tx[w, i] = meas[w, i]
+    tx[w, 4] = s[w, _E_IN]
 
 
 @njit(EMIT)
-def emit_slave(k, p, s, meas, tx):
-    """Observer step on the measured x_s(k), then the packet (x_s, v_s, a_s, f_e, E_in,s(k))."""
-    observe(s, meas[0])
+def emit_slave(k, w, p, s, meas, tx):
+    """Observer step on the measured x_s(k), then the packet (x_s, v_s, a_s, f_e, E_in,s(k)) into
+    ``tx[w]``."""
+    observe(w, s, meas[w, 0])
     for i in range(4):
-        tx[i] = meas[i]
-    tx[4] = s[_E_IN]
+        tx[w, i] = meas[w, i]
+    tx[w, 4] = s[w, _E_IN]
 
 
 @njit(ACT)
-def act_master(k, p, s, meas, rx, tau, sig):
+def act_master(k, w, p, s, meas, rx, tau, sig):
     """tau_m = pc_force(tau_m,TL, W_m, v_m): the plain PF/PP master law (:mod:`.four_channel`) under the PC.
 
-    p = :data:`PARAMS`; meas = (x_m, v_m, a_m, f_h); rx = (x_s, v_s, a_s, f_e, E_in,s) delayed;
+    Row w of: p = :data:`PARAMS`; meas = (x_m, v_m, a_m, f_h); rx = (x_s, v_s, a_s, f_e, E_in,s) delayed;
     sig = (E_in_m, E_out_m, E_obs_m, tau_m_tl).
     """
-    plain_act_master(k, p, s, meas, rx, tau, sig)
-    _control(p, s, meas, rx, tau, sig)
+    plain_act_master(k, w, p, s, meas, rx, tau, sig)
+    _control(w, p, s, meas, rx, tau, sig)
 
 
 @njit(ACT)
-def act_slave(k, p, s, meas, rx, tau, sig):
+def act_slave(k, w, p, s, meas, rx, tau, sig):
     """tau_s = pc_force(tau_s,TL, W_s, v_s): the plain PF/PP slave law (:mod:`.four_channel`) under the PC.
 
-    p = :data:`PARAMS`; meas = (x_s, v_s, a_s, f_e); rx = (x_m, v_m, a_m, f_h, E_in,m) delayed;
+    Row w of: p = :data:`PARAMS`; meas = (x_s, v_s, a_s, f_e); rx = (x_m, v_m, a_m, f_h, E_in,m) delayed;
     sig = (E_in_s, E_out_s, E_obs_s, tau_s_tl).
     """
-    plain_act_slave(k, p, s, meas, rx, tau, sig)
-    _control(p, s, meas, rx, tau, sig)
+    plain_act_slave(k, w, p, s, meas, rx, tau, sig)
+    _control(w, p, s, meas, rx, tau, sig)
 
 
 # --------------------------------------------------------------------------------------------------------
