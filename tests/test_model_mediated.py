@@ -149,13 +149,13 @@ def test_over_a_lossy_jittery_channel():
 def test_the_master_law_keeps_its_model_and_updates_only_outside_it():
     """act_master alone: an idle (invalid) packet, as ``on_loss: zero`` delivers, leaves the model; a new
     model is taken only at zero penetration, and placed at the master if the master is inside it."""
-    s = np.zeros(6)
-    tau, sig = np.zeros(1), np.zeros(2)
+    s = np.zeros((1, 6))  # one world (w = 0), rows as the engine passes them
+    tau, sig = np.zeros((1, 1)), np.zeros((1, 2))
     idle = np.zeros(4)
 
     def step(x, rx):
-        act_master(0, np.zeros(1), s, np.array([x, 0.0, 0.0, 0.0]), rx, tau, sig)
-        return tau[0], sig[0], sig[1]
+        act_master(0, 0, np.zeros((1, 1)), s, np.array([[x, 0.0, 0.0, 0.0]]), rx[None, :], tau, sig)
+        return tau[0, 0], sig[0, 0], sig[0, 1]
 
     assert step(0.9, idle) == (0.0, 0.0, 0.0)  # no model yet: free
     assert step(0.9, np.array([200.0, 10.0, 0.8, 1.0])) == (0.0, 200.0, 0.9)  # inside: the wall at the master

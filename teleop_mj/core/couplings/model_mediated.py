@@ -81,93 +81,92 @@ _M_KT, _M_XT, _M_VALIDT, _M_KR, _M_XR, _M_VALIDR = range(6)
 
 
 @njit(ACT)
-def act_master(k, p, s, meas, rx, tau, sig):
+def act_master(k, w, p, s, meas, rx, tau, sig):
     """tau_m = -K_r max(x_m - x_r, 0), the rendered model updated only at zero penetration.
 
     meas = (x_m, v_m, a_m, f_h); rx = (K^, B^, x_e^, valid) sent by the slave; s = (K_t, x_t, valid_t,
     K_r, x_r, valid_r): the newest model received (target) and the one rendered; sig = (K_r, x_r).
     """
-    if rx[3] > 0.5:
-        s[_M_KT] = rx[0]
-        s[_M_XT] = rx[2]
-        s[_M_VALIDT] = 1.0
-    x = meas[0]
-    if s[_M_VALIDT] > 0.5 and (s[_M_VALIDR] < 0.5 or x <= s[_M_XR]):
+    if rx[w, 3] > 0.5:
+        s[w, _M_KT] = rx[w, 0]
+        s[w, _M_XT] = rx[w, 2]
+        s[w, _M_VALIDT] = 1.0
+    x = meas[w, 0]
+    if s[w, _M_VALIDT] > 0.5 and (s[w, _M_VALIDR] < 0.5 or x <= s[w, _M_XR]):
         # No stored energy before (x <= x_r) nor after (x_r >= x): the update injects none (§7).
-        s[_M_KR] = s[_M_KT]
-        s[_M_XR] = max(s[_M_XT], x)
-        s[_M_VALIDR] = 1.0
-    pen = x - s[_M_XR]
-    if s[_M_VALIDR] > 0.5 and pen > 0.0:
-        tau[0] = -s[_M_KR] * pen
+        s[w, _M_KR] = s[w, _M_KT]
+        s[w, _M_XR] = max(s[w, _M_XT], x)
+        s[w, _M_VALIDR] = 1.0
+    pen = x - s[w, _M_XR]
+    if s[w, _M_VALIDR] > 0.5 and pen > 0.0:
+        tau[w, 0] = -s[w, _M_KR] * pen
     else:
-        tau[0] = 0.0
-    sig[0] = s[_M_KR]
-    sig[1] = s[_M_XR]
+        tau[w, 0] = 0.0
+    sig[w, 0] = s[w, _M_KR]
+    sig[w, 1] = s[w, _M_XR]
 
 
 @njit(EMIT)
-def emit_slave(k, p, s, meas, tx):
+def emit_slave(k, w, p, s, meas, tx):
     """The model (K^, B^, x_e^, valid) that :func:`act_slave` left at k-1."""
     for i in range(4):
-        tx[i] = s[_S_OUT + i]
+        tx[w, i] = s[w, _S_OUT + i]
 
 
 @njit(ACT)
-def act_slave(k, p, s, meas, rx, tau, sig):
+def act_slave(k, w, p, s, meas, rx, tau, sig):
     """One RLS step of the wall fit on contact samples, then the slave's PD (+ model feedforward).
 
     p = (k_s, b_s, feedforward, lambda, p0, min_samples, contact_force); meas = (x_s, v_s, a_s, f_e);
     rx = (x_m, v_m, a_m, f_h) delayed; s: theta (3), P (3x3, row-major), x_s(k-1), v_s(k-1), x_c, n, and
     the model to send (K^, B^, x_e^, valid); sig = (K^, B^, x_e^).
     """
-    f = meas[3]
-    if f > p[_P_FC]:
-        if s[_S_N] == 0.0:
-            s[_S_XC] = s[_S_XPREV]
-        phi0 = s[_S_XPREV] - s[_S_XC]
-        phi1 = s[_S_VPREV]
+    f = meas[w, 3]
+    if f > p[w, _P_FC]:
+        if s[w, _S_N] == 0.0:
+            s[w, _S_XC] = s[w, _S_XPREV]
+        phi0 = s[w, _S_XPREV] - s[w, _S_XC]
+        phi1 = s[w, _S_VPREV]
         phi2 = 1.0
-        lam = p[_P_LAMBDA]
+        lam = p[w, _P_LAMBDA]
         # RLS (docs/algorithms.md §5.2): e = y - phi'theta, g = P phi / (lambda + phi'P phi),
         # theta += g e, P = (P - g phi'P) / lambda, symmetrised.
-        pp = s[_S_P:_S_P + 9]
-        q0 = pp[0] * phi0 + pp[1] * phi1 + pp[2] * phi2
-        q1 = pp[3] * phi0 + pp[4] * phi1 + pp[5] * phi2
-        q2 = pp[6] * phi0 + pp[7] * phi1 + pp[8] * phi2
+        q0 = s[w, _S_P] * phi0 + s[w, _S_P + 1] * phi1 + s[w, _S_P + 2] * phi2
+        q1 = s[w, _S_P + 3] * phi0 + s[w, _S_P + 4] * phi1 + s[w, _S_P + 5] * phi2
+        q2 = s[w, _S_P + 6] * phi0 + s[w, _S_P + 7] * phi1 + s[w, _S_P + 8] * phi2
         den = lam + phi0 * q0 + phi1 * q1 + phi2 * q2
-        e = f - (s[_S_THETA] * phi0 + s[_S_THETA + 1] * phi1 + s[_S_THETA + 2] * phi2)
+        e = f - (s[w, _S_THETA] * phi0 + s[w, _S_THETA + 1] * phi1 + s[w, _S_THETA + 2] * phi2)
         g0, g1, g2 = q0 / den, q1 / den, q2 / den
-        s[_S_THETA] += g0 * e
-        s[_S_THETA + 1] += g1 * e
-        s[_S_THETA + 2] += g2 * e
+        s[w, _S_THETA] += g0 * e
+        s[w, _S_THETA + 1] += g1 * e
+        s[w, _S_THETA + 2] += g2 * e
         g = (g0, g1, g2)
         q = (q0, q1, q2)  # P symmetric: phi'P = q'
         for i in range(3):
             for j in range(i, 3):
-                v = (pp[3 * i + j] - g[i] * q[j]) / lam
+                v = (s[w, _S_P + 3 * i + j] - g[i] * q[j]) / lam
                 if j != i:
-                    v = 0.5 * (v + (pp[3 * j + i] - g[j] * q[i]) / lam)
-                    pp[3 * j + i] = v
-                pp[3 * i + j] = v
-        s[_S_N] += 1.0
-        kk = s[_S_THETA]
-        if s[_S_N] >= p[_P_NMIN] and kk > 0.0:
-            s[_S_OUT] = kk
-            s[_S_OUT + 1] = max(s[_S_THETA + 1], 0.0)
-            s[_S_OUT + 2] = s[_S_XC] - s[_S_THETA + 2] / kk
-            s[_S_OUT + 3] = 1.0
-    s[_S_XPREV] = meas[0]
-    s[_S_VPREV] = meas[1]
-    x_d = rx[0]
-    v_d = rx[1]
-    t = p[_P_KS] * (x_d - meas[0]) + p[_P_BS] * (v_d - meas[1])
-    if p[_P_FF] > 0.5 and s[_S_OUT + 3] > 0.5 and x_d > s[_S_OUT + 2]:
-        t += max(s[_S_OUT] * (x_d - s[_S_OUT + 2]) + s[_S_OUT + 1] * v_d, 0.0)
-    tau[0] = t
-    sig[0] = s[_S_OUT]
-    sig[1] = s[_S_OUT + 1]
-    sig[2] = s[_S_OUT + 2]
+                    v = 0.5 * (v + (s[w, _S_P + 3 * j + i] - g[j] * q[i]) / lam)
+                    s[w, _S_P + 3 * j + i] = v
+                s[w, _S_P + 3 * i + j] = v
+        s[w, _S_N] += 1.0
+        kk = s[w, _S_THETA]
+        if s[w, _S_N] >= p[w, _P_NMIN] and kk > 0.0:
+            s[w, _S_OUT] = kk
+            s[w, _S_OUT + 1] = max(s[w, _S_THETA + 1], 0.0)
+            s[w, _S_OUT + 2] = s[w, _S_XC] - s[w, _S_THETA + 2] / kk
+            s[w, _S_OUT + 3] = 1.0
+    s[w, _S_XPREV] = meas[w, 0]
+    s[w, _S_VPREV] = meas[w, 1]
+    x_d = rx[w, 0]
+    v_d = rx[w, 1]
+    t = p[w, _P_KS] * (x_d - meas[w, 0]) + p[w, _P_BS] * (v_d - meas[w, 1])
+    if p[w, _P_FF] > 0.5 and s[w, _S_OUT + 3] > 0.5 and x_d > s[w, _S_OUT + 2]:
+        t += max(s[w, _S_OUT] * (x_d - s[w, _S_OUT + 2]) + s[w, _S_OUT + 1] * v_d, 0.0)
+    tau[w, 0] = t
+    sig[w, 0] = s[w, _S_OUT]
+    sig[w, 1] = s[w, _S_OUT + 1]
+    sig[w, 2] = s[w, _S_OUT + 2]
 
 
 def params(experiment) -> tuple[np.ndarray, np.ndarray]:
