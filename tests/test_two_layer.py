@@ -76,13 +76,16 @@ class KernelSide:
         tl.reset(None, self.p, self.p, self.s, self.s, None, None)
         self.meas, self.rx = np.zeros(4), np.array(tl.IDLE_PACKET)
         self.tau, self.sig = np.zeros(1), np.zeros(len(tl.SIDE_SIGNALS) + 1)
+        # The kernels' one-world (1, n) views of the same memory (world w = 0).
+        self._args = tuple(a.reshape(1, -1) for a in (self.p, self.s, self.meas, self.rx, self.tau, self.sig))
         self.k = 0
 
     def step(self, x: float, v: float, seq: float, energy: float, tau_tl: float) -> tuple[float, float]:
         self.meas[0], self.meas[1] = x, v
         self.rx[0], self.rx[1] = seq, energy
-        h_in = tl.receive(self.s, self.rx)
-        tl.passivity_layer(self.k, self.p, self.s, self.meas, h_in, tau_tl, self.tau, self.sig)
+        p, s, meas, rx, tau, sig = self._args
+        h_in = tl.receive(0, s, rx)
+        tl.passivity_layer(self.k, 0, p, s, meas, h_in, tau_tl, tau, sig)
         self.k += 1
         return float(self.tau[0]), float(self.s[tl.S_OUT + 1])
 
@@ -214,7 +217,8 @@ def test_demand_kernels_match_the_reference_layers(act):
         meas = np.array([*rng.normal(0.0, 1.0, 3), 0.0])
         if seq > last:
             remote, last = tuple(rx[2:]), seq
-        getattr(tl, act)(k, p_m, s, meas, rx, tau, sig)
+        getattr(tl, act)(k, 0, p_m[None, :], s.reshape(1, -1), meas[None, :], rx[None, :], tau.reshape(1, -1),
+                         sig.reshape(1, -1))
         assert sig[1] == demand(meas[0], meas[1], meas[3], remote), k
 
 
@@ -245,11 +249,12 @@ def test_the_packet_is_emitted_one_sample_after_it_is_built():
     s = np.zeros(len(tl.STATE))
     spec.reset(exp, p_m, p_s, s, np.zeros(len(tl.STATE)), None, None)
     tx, tau, sig = np.zeros(5), np.zeros(1), np.zeros(8)
-    tl.emit_packet(0, p_m, s, np.zeros(4), tx)
+    p_m, s2, tx2 = p_m[None, :], s.reshape(1, -1), tx.reshape(1, -1)  # world 0 of (1, n) arrays
+    tl.emit_packet(0, 0, p_m, s2, np.zeros((1, 4)), tx2)
     assert tuple(tx) == tl.IDLE_PACKET == tuple(spec.idle_packets(exp)[0])
-    meas = np.array([0.1, 0.2, 0.3, 0.4])
-    tl.act_force(0, p_m, s, meas, np.array(tl.IDLE_PACKET), tau, sig)
-    tl.emit_packet(1, p_m, s, meas, tx)
+    meas = np.array([[0.1, 0.2, 0.3, 0.4]])
+    tl.act_force(0, 0, p_m, s2, meas, np.array([tl.IDLE_PACKET]), tau.reshape(1, -1), sig.reshape(1, -1))
+    tl.emit_packet(1, 0, p_m, s2, meas, tx2)
     assert tuple(tx) == (0.0, 0.5 * exp.architecture.h_m0, 0.1, 0.2, 0.4)
 
 
@@ -565,10 +570,10 @@ def test_combine_sums_the_energy_of_packets_arriving_together():
 
 
 @numba.njit(ACT)
-def _act_constant(k, p, s, meas, rx, tau, sig):
-    """Another transparency layer: a constant demand p[gain_x], over the same passivity layer."""
-    h_in = tl.receive(s, rx)
-    tl.passivity_layer(k, p, s, meas, h_in, p[tl.P_GAIN_X], tau, sig)
+def _act_constant(k, w, p, s, meas, rx, tau, sig):
+    """Another transparency layer: a constant demand p[w, gain_x], over the same passivity layer."""
+    h_in = tl.receive(w, s, rx)
+    tl.passivity_layer(k, w, p, s, meas, h_in, p[w, tl.P_GAIN_X], tau, sig)
 
 
 def test_transparency_layer_is_swappable_without_touching_the_passivity_layer():
@@ -577,12 +582,13 @@ def test_transparency_layer_is_swappable_without_touching_the_passivity_layer():
     p = tl.side_params(cfg, dt=1e-3, master=False, gain_x=30.0)
     st_ = np.zeros(len(tl.STATE))
     tl.reset(None, p, p, st_, st_, None, None)
-    idle, tau, sig = np.array(tl.IDLE_PACKET), np.zeros(1), np.zeros(len(tl.SIDE_SIGNALS))
+    idle, tau, sig = np.array([tl.IDLE_PACKET]), np.zeros((1, 1)), np.zeros((1, len(tl.SIDE_SIGNALS)))
+    p2, s2 = p[None, :], st_.reshape(1, -1)  # world 0 of (1, n) arrays; s2 shares st_'s memory
     x, v = 0.0, 0.0
     for k in range(2000):  # the slave pushed by its own actuator, unit mass, no damping, ZOH exact
-        _act_constant(k, p, st_, np.array([x, v, 0.0, 0.0]), idle, tau, sig)
-        x, v = x + v * 1e-3 + 0.5 * tau[0] * 1e-6, v + tau[0] * 1e-3
-    _act_constant(2000, p, st_, np.array([x, v, 0.0, 0.0]), idle, tau, sig)  # accounts the last held force
+        _act_constant(k, 0, p2, s2, np.array([[x, v, 0.0, 0.0]]), idle, tau, sig)
+        x, v = x + v * 1e-3 + 0.5 * tau[0, 0] * 1e-6, v + tau[0, 0] * 1e-3
+    _act_constant(2000, 0, p2, s2, np.array([[x, v, 0.0, 0.0]]), idle, tau, sig)  # accounts the last held force
     assert st_[tl.S_H] >= 0.0  # exactly; the sum below carries its own round-off
     assert 0.09 < st_[tl.S_DELIVERED] <= 0.1 + 1e-15
     assert 0.5 * v * v == pytest.approx(st_[tl.S_DELIVERED], rel=1e-9)  # the tank paid the kinetic energy
@@ -651,23 +657,24 @@ def _allocations(fn, n: int = 50) -> int:
     """NRT allocations (arrays, and the views the call makes of its array arguments) of n calls of an ACT law."""
     p, s = tl.side_params(tl.TwoLayerPPConfig(type="two_layer_pp"), dt=1e-3, master=True, gain_x=1.0), \
         np.zeros(len(tl.STATE))
-    args = (p, s, np.ones(4), np.array([0.0, 0.1, 1.0, 1.0, 1.0]), np.zeros(1), np.zeros(8))
-    fn(0, *args)  # compiled before counting
+    args = (p[None, :], s[None, :], np.ones((1, 4)), np.array([[0.0, 0.1, 1.0, 1.0, 1.0]]), np.zeros((1, 1)),
+            np.zeros((1, 8)))
+    fn(0, 0, *args)  # compiled before counting
     before = nrt.memsys_get_stats_alloc()
     for k in range(1, n + 1):
-        fn(k, *args)
+        fn(k, 0, *args)
     return nrt.memsys_get_stats_alloc() - before
 
 
 @numba.njit(ACT)
-def _act_noop(k, p, s, meas, rx, tau, sig):
-    tau[0] = 0.0
+def _act_noop(k, w, p, s, meas, rx, tau, sig):
+    tau[w, 0] = 0.0
 
 
 @numba.njit(ACT)
-def _act_allocating(k, p, s, meas, rx, tau, sig):
+def _act_allocating(k, w, p, s, meas, rx, tau, sig):
     scratch = np.zeros(2)
-    tau[0] = scratch[0] + tl.receive(s, rx)
+    tau[w, 0] = scratch[0] + tl.receive(w, s, rx)
 
 
 def test_the_per_sample_laws_allocate_nothing():

@@ -15,3 +15,4 @@ __all__ = ["CouplingSpec", "Packet", "Side", "send_measurement", "min_delay", "l
 
 # Registration by import, one line per family module (each calls register for its architectures).
 from teleop_mj.core.couplings import four_channel  # noqa: E402,F401
+from teleop_mj.core.couplings import two_layer  # noqa: E402,F401

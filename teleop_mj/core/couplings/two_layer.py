@@ -284,121 +284,127 @@ def strict_premise_fails(dq, dissipative, vdt):
 
 
 @njit
-def receive(s, rx):
-    """Accept the received packet ``rx`` (:data:`PACKET`) if its sequence number is newer than every one
-    accepted before: store its data (x, v, f) in ``s`` and return its energy [J]; else return 0 (an older
-    or repeated packet carries no energy, nor newer data: dropping it can only lose energy)."""
-    seq = rx[0]
-    if seq > s[S_LAST_SEQ]:
-        s[S_LAST_SEQ] = seq
-        s[S_R_X] = rx[2]
-        s[S_R_V] = rx[3]
-        s[S_R_F] = rx[4]
-        return rx[1]
+def receive(w, s, rx):
+    """Accept world w's received packet ``rx[w]`` (:data:`PACKET`; rx, s shaped (worlds, n)) if its sequence
+    number is newer than every one accepted before: store its data (x, v, f) in ``s[w]`` and return its
+    energy [J]; else return 0 (an older or repeated packet carries no energy, nor newer data: dropping it
+    can only lose energy)."""
+    seq = rx[w, 0]
+    if seq > s[w, S_LAST_SEQ]:
+        s[w, S_LAST_SEQ] = seq
+        s[w, S_R_X] = rx[w, 2]
+        s[w, S_R_V] = rx[w, 3]
+        s[w, S_R_F] = rx[w, 4]
+        return rx[w, 1]
     return 0.0
 
 
 @njit
-def passivity_layer(k, p, s, meas, h_in, tau_tl, tau, sig):
+def passivity_layer(k, w, p, s, meas, h_in, tau_tl, tau, sig):
     """§3.5 for one side at sample k: tank update, outgoing packet, TLC, saturation and force limit.
 
+    Every array is shaped (worlds, n); only row w is read and written.
+
     Args:
-        k: sample; p: (len(PARAMS),) parameters; s: (len(STATE),) state, updated in place.
-        meas: (x, v, a, f) measured at k [m, m/s, m/s^2, N].
+        k: sample; w: world; p: (worlds, len(PARAMS)) parameters; s: (worlds, len(STATE)) state, updated in
+            place.
+        meas: row w is (x, v, a, f) measured at k [m, m/s, m/s^2, N].
         h_in: energy [J] accepted from the received packet (:func:`receive`).
         tau_tl: the transparency layer's demand [N].
-        tau: (1,) out: the force to apply over [k, k+1) [N].
-        sig: out: the side's signals (:data:`SIDE_SIGNALS`, then E_tlc if the row has room for it).
+        tau: (worlds, 1) out: ``tau[w, 0]``, the force to apply over [k, k+1) [N].
+        sig: (worlds, n_sig) out: the side's signals (:data:`SIDE_SIGNALS`, then E_tlc if the row has room
+            for it).
     """
-    x = meas[0]
-    v = meas[1]
-    x_prev = x if k == 0 else s[S_X_PREV]  # before sample 0 no force was held: no work
+    x = meas[w, 0]
+    v = meas[w, 1]
+    x_prev = x if k == 0 else s[w, S_X_PREV]  # before sample 0 no force was held: no work
     dq = x - x_prev
-    d_hi = s[S_TAU_PREV] * dq  # exact work of the held force over [k-1, k] (ZOH)
-    delivered = s[S_DELIVERED] + d_hi
-    s[S_DELIVERED] = delivered
-    tlc_energy = s[S_TLC_ENERGY] - s[S_TLC_PREV] * dq
-    s[S_TLC_ENERGY] = tlc_energy
-    strict = p[P_STRICT] != 0.0
-    if strict and strict_premise_fails(dq, s[S_DISS_PREV], p[P_VDT]):
-        s[S_VIOLATIONS] += 1.0
-        h_prev = s[S_H]
+    d_hi = s[w, S_TAU_PREV] * dq  # exact work of the held force over [k-1, k] (ZOH)
+    delivered = s[w, S_DELIVERED] + d_hi
+    s[w, S_DELIVERED] = delivered
+    tlc_energy = s[w, S_TLC_ENERGY] - s[w, S_TLC_PREV] * dq
+    s[w, S_TLC_ENERGY] = tlc_energy
+    strict = p[w, P_STRICT] != 0.0
+    if strict and strict_premise_fails(dq, s[w, S_DISS_PREV], p[w, P_VDT]):
+        s[w, S_VIOLATIONS] += 1.0
+        h_prev = s[w, S_H]
         # The outflow beyond what the sample started with (level, if positive, and the packet received).
         over = d_hi - h_in - (h_prev if h_prev > 0.0 else 0.0)
         if over > 0.0:
-            s[S_VIOLATION_WORK] += over
-    received = s[S_RECEIVED] + h_in
-    s[S_RECEIVED] = received
-    h = s[S_H] + h_in - d_hi
-    sent_now = p[P_BETA] * h if h > 0.0 else 0.0  # never send negative energy
+            s[w, S_VIOLATION_WORK] += over
+    received = s[w, S_RECEIVED] + h_in
+    s[w, S_RECEIVED] = received
+    h = s[w, S_H] + h_in - d_hi
+    sent_now = p[w, P_BETA] * h if h > 0.0 else 0.0  # never send negative energy
     h -= sent_now
-    sent = s[S_SENT] + sent_now
-    s[S_SENT] = sent
-    s[S_H] = h
+    sent = s[w, S_SENT] + sent_now
+    s[w, S_SENT] = sent
+    s[w, S_H] = h
 
-    tau_tlc = -tlc_damping(h, p[P_ALPHA], p[P_H_D]) * v if p[P_TLC] != 0.0 else 0.0
+    tau_tlc = -tlc_damping(h, p[w, P_ALPHA], p[w, P_H_D]) * v if p[w, P_TLC] != 0.0 else 0.0
     if strict:
-        tau_pl = strict_saturation(tau_tl, h, v, p[P_V_MAX], p[P_DT])
+        tau_pl = strict_saturation(tau_tl, h, v, p[w, P_V_MAX], p[w, P_DT])
         diss = strict_dissipative(tau_tl, v)
         diss += tau_tlc  # the TLC's -d v opposes v: dissipative, never limited by the tank
     else:
-        tau_pl = predictive_saturation(tau_tl, h, v, p[P_DT])
+        tau_pl = predictive_saturation(tau_tl, h, v, p[w, P_DT])
         diss = 0.0
     raw = tau_pl + tau_tlc
-    bound = p[P_TAU_MAX]
+    bound = p[w, P_TAU_MAX]
     out = bound if raw > bound else (-bound if raw < -bound else raw)
     # The TLC's (and the dissipative) share of the applied force: the clip scales the sum, so scale each
     # part alike.
     if out == raw:
-        s[S_TLC_PREV] = tau_tlc
-        s[S_DISS_PREV] = diss
+        s[w, S_TLC_PREV] = tau_tlc
+        s[w, S_DISS_PREV] = diss
     else:
         scale = out / raw
-        s[S_TLC_PREV] = tau_tlc * scale
-        s[S_DISS_PREV] = diss * scale
-    s[S_TAU_PREV] = out
-    s[S_X_PREV] = x
-    tau[0] = out
+        s[w, S_TLC_PREV] = tau_tlc * scale
+        s[w, S_DISS_PREV] = diss * scale
+    s[w, S_TAU_PREV] = out
+    s[w, S_X_PREV] = x
+    tau[w, 0] = out
 
     # The packet for k+1 (latency 1): this sample's number, the energy sent, the measurement.
-    s[S_OUT] = k
-    s[S_OUT + 1] = sent_now
-    s[S_OUT + 2] = x
-    s[S_OUT + 3] = v
-    s[S_OUT + 4] = meas[3]
+    s[w, S_OUT] = k
+    s[w, S_OUT + 1] = sent_now
+    s[w, S_OUT + 2] = x
+    s[w, S_OUT + 3] = v
+    s[w, S_OUT + 4] = meas[w, 3]
 
-    sig[0] = h
-    sig[1] = tau_tl
-    sig[2] = delivered
-    sig[3] = sent
-    sig[4] = received
-    sig[5] = s[S_VIOLATIONS]
-    sig[6] = s[S_VIOLATION_WORK]
-    if sig.shape[0] > _SIG_TLC:
-        sig[_SIG_TLC] = tlc_energy
+    sig[w, 0] = h
+    sig[w, 1] = tau_tl
+    sig[w, 2] = delivered
+    sig[w, 3] = sent
+    sig[w, 4] = received
+    sig[w, 5] = s[w, S_VIOLATIONS]
+    sig[w, 6] = s[w, S_VIOLATION_WORK]
+    if sig.shape[1] > _SIG_TLC:
+        sig[w, _SIG_TLC] = tlc_energy
 
 
 @njit(EMIT)
-def emit_packet(k, p, s, meas, tx):
-    """The packet built by ``act`` at k-1 (latency 1; :data:`IDLE_PACKET` at k = 0, from :func:`reset`)."""
-    for j in range(tx.shape[0]):
-        tx[j] = s[S_OUT + j]
+def emit_packet(k, w, p, s, meas, tx):
+    """World w's packet ``tx[w]``: the one built by ``act`` at k-1 (latency 1; :data:`IDLE_PACKET` at k = 0,
+    from :func:`reset`)."""
+    for j in range(tx.shape[1]):
+        tx[w, j] = s[w, S_OUT + j]
 
 
 @njit(ACT)
-def act_force(k, p, s, meas, rx, tau, sig):
+def act_force(k, w, p, s, meas, rx, tau, sig):
     """Force demand, tau_TL = gain_x f_remote (PF master: gain_x = -force_gain), then the passivity layer."""
-    h_in = receive(s, rx)
-    tau_tl = p[P_GAIN_X] * s[S_R_F]
-    passivity_layer(k, p, s, meas, h_in, tau_tl, tau, sig)
+    h_in = receive(w, s, rx)
+    tau_tl = p[w, P_GAIN_X] * s[w, S_R_F]
+    passivity_layer(k, w, p, s, meas, h_in, tau_tl, tau, sig)
 
 
 @njit(ACT)
-def act_pd(k, p, s, meas, rx, tau, sig):
+def act_pd(k, w, p, s, meas, rx, tau, sig):
     """PD demand, tau_TL = gain_x (x_remote - x) + gain_v (v_remote - v), then the passivity layer."""
-    h_in = receive(s, rx)
-    tau_tl = p[P_GAIN_X] * (s[S_R_X] - meas[0]) + p[P_GAIN_V] * (s[S_R_V] - meas[1])
-    passivity_layer(k, p, s, meas, h_in, tau_tl, tau, sig)
+    h_in = receive(w, s, rx)
+    tau_tl = p[w, P_GAIN_X] * (s[w, S_R_X] - meas[w, 0]) + p[w, P_GAIN_V] * (s[w, S_R_V] - meas[w, 1])
+    passivity_layer(k, w, p, s, meas, h_in, tau_tl, tau, sig)
 
 
 # --------------------------------------------------------------------------------------------------------
