@@ -19,12 +19,11 @@ NUM = r"(\d+\.\d+)"
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory) -> str:
-    """One ``bench --quick`` over pp, four_channel and, while there is one, an architecture not yet ported."""
+    """One ``bench --quick`` over pp and four_channel."""
     import contextlib
     import io
 
-    runnable, pending = bench.architectures()
-    args = ["bench", "--quick", "--only", "pp", "--only", "four_channel"] + (["--only", pending[0]] if pending else [])
+    args = ["bench", "--quick", "--only", "pp", "--only", "four_channel"]
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         assert main(args) == 0
@@ -55,11 +54,14 @@ def test_the_breakdown_adds_up_to_the_full_run(quick):
         assert min(build, collect, files, rrd) >= 0 and rrd > 0  # the recording was written
 
 
-def test_unported_architectures_are_skipped_by_name(quick):
-    _, pending = bench.architectures()
-    if not pending:
-        pytest.skip("every architecture runs on the compiled engine")
-    assert re.search(rf"^{pending[0]}\s+skipped: not yet on the compiled engine$", quick, re.M), quick
+def test_every_architecture_a_config_can_name_is_benchmarked():
+    """Without --only, bench runs every registered coupling, which are all the types a config accepts."""
+    from teleop_mj.config.registry import models
+    from teleop_mj.cli.commands.bench import _check
+
+    assert bench.architectures() == sorted(models())
+    parsed = type("Args", (), dict(duration=1.0, repeat=1, worlds=1, worlds_duration=0.1, only=None))()
+    assert _check(parsed) == bench.architectures()
 
 
 def test_the_worlds_kernel_and_the_compile_line(quick):

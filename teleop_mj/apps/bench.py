@@ -52,14 +52,9 @@ def experiment_for(name: str, *, duration: float) -> config.Experiment:
     return config.load_dict(_scenario(name, duration), name=f"bench_{name}")
 
 
-def architectures() -> tuple[list[str], list[str]]:
-    """(runnable, not yet runnable): the architectures the compiled engine runs (registered couplings), and
-    the config's other architecture types (the couplings of :mod:`teleop_mj.architectures` not yet ported
-    to :mod:`teleop_mj.core.couplings`), both sorted."""
-    from teleop_mj.config.registry import models
-
-    runnable = sorted(couplings.registered())
-    return runnable, sorted(set(models()) - set(runnable))
+def architectures() -> list[str]:
+    """Every registered architecture (:mod:`teleop_mj.core.couplings`), sorted."""
+    return sorted(couplings.registered())
 
 
 def bare_loop_us(experiment: config.Experiment, *, contact: bool = False) -> float:

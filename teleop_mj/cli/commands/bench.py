@@ -11,7 +11,7 @@ registry example on the seed's contact scenario), best of ``--repeat`` interleav
 * first-run compile time (a fresh process with an empty kernel cache) and the warm start (cache filled);
 * the bare loop with MuJoCo's contact detection on and off, and a 60 s experiment written end to end.
 
-The architectures not yet ported to the compiled engine are listed as skipped. The measurements are
+The measurements are in
 :mod:`teleop_mj.apps.bench`; this module parses, calls and prints. ``--quick``: a smoke run of the same
 output (0.5 s runs, one repetition, 20 worlds, no compile probe) for tests.
 """
@@ -53,12 +53,12 @@ def _check(args: argparse.Namespace) -> list[tuple[str, bool]]:
                            ("--worlds-duration", args.worlds_duration, args.worlds_duration > 0)):
         if not ok:
             raise ConfigError(f"{key}: must be {'>= 1' if isinstance(value, int) else '> 0'} (got {value})")
-    runnable, pending = bench.architectures()
-    names = args.only or runnable + pending
+    known = bench.architectures()
+    names = args.only or known
     for name in names:
-        if name not in runnable and name not in pending:
-            raise ConfigError(f"--only: unknown architecture {name!r} (one of: {', '.join(runnable + pending)})")
-    return [(name, name in runnable) for name in dict.fromkeys(names)]
+        if name not in known:
+            raise ConfigError(f"--only: unknown architecture {name!r} (one of: {', '.join(known)})")
+    return list(dict.fromkeys(names))
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -66,7 +66,6 @@ def _main(args: argparse.Namespace) -> int:
     if args.quick:
         args.duration, args.repeat = min(args.duration, 0.5), 1
         args.worlds, args.worlds_duration = min(args.worlds, 20), min(args.worlds_duration, 0.2)
-    runnable = [n for n, ok in names if ok]
     print(f"teleop-mj bench: seed contact scenario, {args.duration:g} s at 1 kHz, best of {args.repeat}; "
           f"load average {bench.load_average()} (other jobs on the machine raise every figure)")
     print("bare: Python loop of mj_step on the same model, cached views (read state, write ctrl, step)")
@@ -74,13 +73,10 @@ def _main(args: argparse.Namespace) -> int:
           "trace.npz, metrics.json, config.yaml, recording.rrd)")
     print(f"{'architecture':<16}{'bare µs/step':>14}{'loop µs/step':>14}{'loop/bare':>11}"
           f"{'full µs/step':>14}{'full/bare':>11}")
-    if runnable:  # warm up: the kernels from the cache, Rerun's first stream, the first model compile
-        bench.run_figures(bench.experiment_for(runnable[0], duration=min(args.duration, 0.2)))
+    # warm up: the kernels from the cache, Rerun's first stream, the first model compile
+    bench.run_figures(bench.experiment_for(names[0], duration=min(args.duration, 0.2)))
     rows = []
-    for name, ok in names:
-        if not ok:
-            print(f"{name:<16}{'skipped: not yet on the compiled engine':>64}")
-            continue
+    for name in names:
         exp = bench.experiment_for(name, duration=args.duration)
         bares, runs = [], []
         for _ in range(args.repeat):  # interleaved, best of each: robust to other load on the machine
