@@ -115,22 +115,20 @@ def _main(args: argparse.Namespace) -> int:
               f"filled): import {warm['import_s']:.2f} s, first run {warm['first_run_s']:.2f} s "
               f"(process {warm['process_s']:.2f} s)")
 
-    if runnable:
-        # Contact detection off (the plant's choice: no geom can collide) against on, same model, interleaved.
-        exp = bench.experiment_for(runnable[0], duration=args.duration)
-        ons, offs = [], []
-        for _ in range(args.repeat):
-            ons.append(bench.bare_loop_us(exp, contact=True))
-            offs.append(bench.bare_loop_us(exp))
-        on, off = min(ons), min(offs)
-        print(f"bare mj_step loop, contact detection on: {on:.2f} µs/step, off (mjDSBL_CONTACT, as run): "
-              f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
+    # Contact detection off (the plant's choice: no geom can collide) against on, same model, interleaved.
+    exp = bench.experiment_for(names[0], duration=args.duration)
+    ons, offs = [], []
+    for _ in range(args.repeat):
+        ons.append(bench.bare_loop_us(exp, contact=True))
+        offs.append(bench.bare_loop_us(exp))
+    on, off = min(ons), min(offs)
+    print(f"bare mj_step loop, contact detection on: {on:.2f} µs/step, off (mjDSBL_CONTACT, as run): "
+          f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
 
     seconds = 1 if args.quick else 60
     main = config.load(MAIN_CONFIG, [f"sim.duration={seconds}"])
-    if main.architecture.type in runnable:
-        best = min(bench.run_figures(main)["full_s"] for _ in range(args.repeat))
-        print(f"{seconds} s experiment at 1 kHz ({MAIN_CONFIG.name}), simulated and written with its recording: "
-              f"{best:.3f} s wall (interpreter start-up and imports excluded)")
+    best = min(bench.run_figures(main)["full_s"] for _ in range(args.repeat))
+    print(f"{seconds} s experiment at 1 kHz ({MAIN_CONFIG.name}), simulated and written with its recording: "
+          f"{best:.3f} s wall (interpreter start-up and imports excluded)")
     print(f"load average after: {bench.load_average()}")
     return 0
