@@ -76,7 +76,7 @@ def engine_deliveries(line, packets: np.ndarray, *, idle, summed) -> np.ndarray:
     steps, width = packets.shape
     packets = np.ascontiguousarray(packets, dtype=float)
     # one world (w = 0): the engine's arrays are (worlds, ...)
-    ring = np.zeros((1, line.ring_rows, width))
+    ring = np.zeros((line.ring_rows, 1, width))
     idle = np.asarray(idle, dtype=float)[None, :].copy()
     last = idle.copy()
     have = np.zeros(1, dtype=np.int64)
@@ -86,7 +86,7 @@ def engine_deliveries(line, packets: np.ndarray, *, idle, summed) -> np.ndarray:
     kind, delay = np.array([line.kind], dtype=np.int64), np.array([line.delay], dtype=np.int64)
     ptr, src, lost = line.ptr[None, :].copy(), line.src[None, :].copy(), line.lost[None, :].copy()
     for k in range(steps):
-        _deliver(k, k % ring.shape[1], 0, kind, delay, ptr, src, ring, last, have, packets[k:k + 1], rx, idle, summed,
+        _deliver(k, k % ring.shape[0], 0, kind, delay, ptr, src, ring, last, have, packets[k:k + 1], rx, idle, summed,
                  lost, 1 if line.hold else 0)
         out[k] = rx[0]
     return out

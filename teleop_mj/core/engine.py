@@ -76,33 +76,34 @@ def _deliver(k, slot, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, 
     """One direction of the channel of world w at sample k: store ``tx[w]`` (sent at k), write into ``rx[w]``
     what is due.
 
-    ``ring[w]`` (R, P) holds the packets of the last R samples at row seq % R; ``slot`` = k % R (the same
-    for every world: the rings are padded to one R, computed once per sample). Constant delay d (d < R):
+    ``ring[:, w]`` (R, P) holds world w's packets of the last R samples at row seq % R; the ring is laid out
+    (R, worlds, P) so that one sample's writes of every world are contiguous, and ``slot`` = k % R is the
+    same for every world (the rings are padded to one R; computed once per sample). Constant delay d (d < R):
     the packet sent at k - d, ``idle[w]`` before. Schedule: ``src[w, ptr[w, k]:ptr[w, k+1]]`` are the fresh
     packets due at k (ascending seq; stale ones already removed); they merge field by field (``summed``
     fields add in seq order, the others take the newest); none: ``hold`` re-delivers ``last[w]`` with its
     summed fields zeroed (``have[w]`` once something arrived), else ``idle[w]``. Whole arrays and an index,
     never per-world views (each would cost a reference count per call).
     """
-    R = ring.shape[1]
+    R = ring.shape[0]
     P = tx.shape[1]
     if kind[w] == CHANNEL_CONSTANT:
         d = delay[w]
         for j in range(P):
-            ring[w, slot, j] = tx[w, j]
+            ring[slot, w, j] = tx[w, j]
         if k >= d:
             i = slot - d  # (k - d) % R without a division: 0 <= d < R
             if i < 0:
                 i += R
             for j in range(P):
-                rx[w, j] = ring[w, i, j]
+                rx[w, j] = ring[i, w, j]
         else:
             for j in range(P):
                 rx[w, j] = idle[w, j]
         return
     if not lost[w, k]:
         for j in range(P):
-            ring[w, slot, j] = tx[w, j]
+            ring[slot, w, j] = tx[w, j]
     i0 = ptr[w, k]
     i1 = ptr[w, k + 1]
     if i1 > i0:
@@ -111,10 +112,10 @@ def _deliver(k, slot, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, 
             if summed[j] != 0.0:
                 acc = 0.0
                 for i in range(i0, i1):
-                    acc += ring[w, src[w, i] % R, j]
+                    acc += ring[src[w, i] % R, w, j]
                 last[w, j] = acc
             else:
-                last[w, j] = ring[w, newest, j]
+                last[w, j] = ring[newest, w, j]
             rx[w, j] = last[w, j]
         have[w] = 1
     elif hold and have[w]:
@@ -147,7 +148,7 @@ _ENGINE_SIG = types.int64(
     _SEN_T, F2, F2, F3,                                     # slave sensor
     _EMIT_T, _ACT_T, F2, F2, F2,                            # master: emit, act, p, s, sig scratch (W, n_sig)
     _EMIT_T, _ACT_T, F2, F2, F2,                            # slave
-    I8, I8, I2, I2, F3, F2, I8, F2, F2, _U2,                # ms line: kind, delay, ptr, src, ring, last, have, rx, idle, lost
+    I8, I8, I2, I2, F3, F2, I8, F2, F2, _U2,                # ms line: kind, delay, ptr, src, ring (R, W, P), last, have, rx, idle, lost
     I8, I8, I2, I2, F3, F2, I8, F2, F2, _U2,                # sm line
     F8, F8, types.int64,                                    # summed_ms, summed_sm, hold (0/1)
     F2, F2, F2, F2,                                         # meas_m, meas_s (W, 4), tx_ms, tx_sm (W, P)
@@ -178,8 +179,8 @@ def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sen
     n_sig_m = sig_m.shape[1]
     n_sig_s = sig_s.shape[1]
     f_env = np.zeros(W)
-    R_ms = ring_ms.shape[1]
-    R_sm = ring_sm.shape[1]
+    R_ms = ring_ms.shape[0]
+    R_sm = ring_sm.shape[0]
     for k in range(k0, k1):
         slot_ms = k % R_ms
         slot_sm = k % R_sm

@@ -166,7 +166,7 @@ class Simulation:
         (lo_m, hi_m), (lo_s, hi_s) = _position_bounds(e)
         bounds = np.array([[lo_m, hi_m, lo_s, hi_s]], dtype=float)
         lines = [self.ch_ms, self.ch_sm]
-        rings = [np.zeros((1, line.ring_rows, width)) for line, width in
+        rings = [np.zeros((line.ring_rows, 1, width)) for line, width in
                  zip(lines, (spec.packet_ms.width, spec.packet_sm.width))]
         idle = [self.idle_ms[None, :].copy(), self.idle_sm[None, :].copy()]
         last = [i.copy() for i in idle]

@@ -332,7 +332,7 @@ class Worlds:
                           np.array([ln.delay for ln in lines], dtype=np.int64),
                           _stack([ln.ptr for ln in lines], dtype=np.int64),
                           _stack([ln.src for ln in lines], dtype=np.int64),
-                          np.zeros((W, max(ln.ring_rows for ln in lines), width)),
+                          np.zeros((max(ln.ring_rows for ln in lines), W, width)),  # (R, W, P)
                           idle.copy(), np.zeros(W, dtype=np.int64), np.zeros((W, width)), idle, lost]
         ops = [p.operator for p in parts]
         op_s = np.zeros((W, max(ops[0].state_size, 1)))
