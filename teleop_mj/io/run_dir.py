@@ -6,6 +6,7 @@ Used by ``teleop-mj run`` (:mod:`teleop_mj.cli.commands.run`), the gallery's ``-
 """
 from __future__ import annotations
 
+import functools
 import json
 import time
 from pathlib import Path
@@ -32,27 +33,33 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
     """
     exp = result.experiment
     timing = {}
+    metrics = dict(result.metrics)
+    metrics["reason"] = result.reason
+    t0 = time.perf_counter()
+    yaml_text = config.to_yaml(exp)  # also the recording's config document
+    yaml_s = time.perf_counter() - t0
     try:
         with staged(out_dir, replaces=RUN_FILES) as tmp:
-            t0 = time.perf_counter()
-            np.savez(tmp / "trace.npz", **result.signals)
-            metrics = dict(result.metrics)
-            metrics["reason"] = result.reason
-            (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-            yaml_text = config.to_yaml(exp)
-            (tmp / "config.yaml").write_text(yaml_text)
-            timing["files_s"] = time.perf_counter() - t0
+            def write_files() -> None:
+                t0 = time.perf_counter()
+                np.savez(tmp / "trace.npz", **result.signals)
+                (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+                (tmp / "config.yaml").write_text(yaml_text)
+                timing["files_s"] = yaml_s + time.perf_counter() - t0
+
             if rrd and exp.recording.rerun:
-                from teleop_mj.output import scene
-                from teleop_mj.output.recording import experiment_properties, write_rrd
+                from teleop_mj.output import recording, scene
 
                 t0 = time.perf_counter()
                 rate = exp.recording.scene_rate
-                write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
-                          name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
-                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0,
-                          properties=experiment_properties(exp))
-                timing["rrd_s"] = time.perf_counter() - t0
+                # the trace files are written while the SDK's writer thread encodes the recording
+                recording.write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
+                                    name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
+                                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 else None, scene_rate=rate or 50.0,
+                                    properties=recording.experiment_properties(exp), meanwhile=write_files)
+                timing["rrd_s"] = time.perf_counter() - t0 - (timing.get("files_s", yaml_s) - yaml_s)
+            else:
+                write_files()
         if live is not None:
             t0 = time.perf_counter()
             live.finish(result.signals, config_yaml=yaml_text, metrics=metrics)

@@ -39,7 +39,7 @@ import sys
 import urllib.parse
 import uuid
 from pathlib import Path
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -273,11 +273,12 @@ def _style(rec, sig: str) -> None:
     rec.log(entity_of(sig), _series_style(sig), static=True)
 
 
-#: Samples per ``send_columns`` call when a finished trace is sent, each block flushed before the next: the
-#: SDK then holds one block at a time, and writing a recording needs ~25 MB whatever the trace's length
-#: (one call per signal for the whole trace held ~385 B per sample: 220 MiB for 600 s at 1 kHz). Also
-#: faster (600 000 samples: 1.1 s against 3.5 s).
-SEND_BLOCK = 16384
+#: Samples per ``send_columns`` call when a finished trace is sent; before each block after the first the
+#: stream is flushed, so the SDK holds at most about one block at a time and writing a recording needs
+#: ~40 MB whatever the trace's length (one call per signal for the whole trace held ~385 B per sample:
+#: 220 MiB for 600 s at 1 kHz; blocks of 16384 samples ~30 MB). 32768 is above the seed's 20 s at 1 kHz, so
+#: such a run's recording is never flushed half-way and is encoded while the rest is built.
+SEND_BLOCK = 32768
 #: Longest wait [s] for a flush of the file sink (milliseconds normally). A sink that failed (a disk that
 #: filled while writing) can otherwise leave the flush waiting for ever; past this it raises, and the
 #: caller reports the full disk (:mod:`teleop_mj.io.outputs`).
@@ -305,14 +306,13 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
         if style:
             _style(rec, sig)
         series.append((sig, values))
-    blocks = range(0, t.size, SEND_BLOCK) if t.size > SEND_BLOCK else (0,)
-    for k0 in blocks:
-        k1 = k0 + SEND_BLOCK if t.size > SEND_BLOCK else t.size
+    for k0 in range(0, max(t.size, 1), SEND_BLOCK):
+        if k0:  # the previous block reaches the sinks before the next one is built; the last one is left
+            rec.flush(timeout_sec=FLUSH_TIMEOUT)  # to the caller's final flush, so its encoding overlaps what follows
+        k1 = min(k0 + SEND_BLOCK, t.size)
         times = [rr.TimeColumn(TIMELINE, duration=t[k0:k1])]
         for sig, values in series:
             rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=values[k0:k1]))
-        if t.size > SEND_BLOCK:
-            rec.flush(timeout_sec=FLUSH_TIMEOUT)  # the block reaches the sinks before the next one is built
     return panels
 
 
@@ -339,6 +339,7 @@ def write_rrd(
     scene_rate: float = 50.0,
     command: str = "run",
     properties: dict | None = None,
+    meanwhile: Callable[[], object] | None = None,
 ) -> Path:
     """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given).
 
@@ -351,8 +352,13 @@ def write_rrd(
         properties: more ``config`` property entries (:func:`experiment_properties`).
         connect: gRPC address of a running viewer (e.g. ``rerun+http://127.0.0.1:9876/proxy``), sent the
             whole recording at the end (see :class:`LiveStream` for streaming during the run).
-        scene: the run's :class:`~teleop_mj.output.scene.Scene`; None: no 3D view.
+        scene: the run's :class:`~teleop_mj.output.scene.Scene`, or a callable returning it (called once the
+            series are sent, so that building it overlaps their encoding); None: no 3D view.
         scene_rate: display rate of the 3D scene [Hz].
+        meanwhile: called once, when everything has been handed to the SDK and before the final flush: other
+            work (the run directory's other files) done while the SDK's writer thread still encodes and
+            writes the recording (its LZ4 compression is most of a recording's cost), instead of after it.
+            An exception from it propagates (the recording is still closed).
     """
     import rerun as rr
 
@@ -362,14 +368,22 @@ def write_rrd(
     if connect:
         sinks.append(rr.GrpcSink(connect))
     rec.set_sinks(*sinks)
-    send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
-    panels = _send_series(rec, signals)
-    _send_documents(rec, config_yaml, metrics)
-    if scene is not None:
-        send_scene(rec, scene, signals, rate=scene_rate)
-    rec.send_blueprint(blueprint(panels, title=name, scene=scene is not None))
-    rec.flush(timeout_sec=FLUSH_TIMEOUT)
-    rec.disconnect()
+    try:
+        send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
+        # the series first: they are most of what the writer thread encodes, and it encodes them while this
+        # thread builds the rest (documents, scene, blueprint, the caller's other files)
+        panels = _send_series(rec, signals)
+        _send_documents(rec, config_yaml, metrics)
+        if callable(scene):
+            scene = scene()
+        if scene is not None:
+            send_scene(rec, scene, signals, rate=scene_rate)
+        rec.send_blueprint(blueprint(panels, title=name, scene=scene is not None))
+        if meanwhile is not None:
+            meanwhile()
+        rec.flush(timeout_sec=FLUSH_TIMEOUT)
+    finally:
+        rec.disconnect()
     return path
 
 
