@@ -311,9 +311,24 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
             rec.flush(timeout_sec=FLUSH_TIMEOUT)  # to the caller's final flush, so its encoding overlaps what follows
         k1 = min(k0 + SEND_BLOCK, t.size)
         times = [rr.TimeColumn(TIMELINE, duration=t[k0:k1])]
+        offsets = _unit_offsets(k1 - k0)
         for sig, values in series:
-            rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=values[k0:k1]))
+            rec.send_columns(entity_of(sig), indexes=times, columns=_scalar_column(values[k0:k1], offsets))
     return panels
+
+
+def _unit_offsets(n: int) -> np.ndarray:
+    """(n + 1,) int32 offsets 0, 1, ..., n: one scalar per row of a column."""
+    return np.arange(n + 1, dtype=np.int32)
+
+
+def _scalar_column(values: np.ndarray, offsets: np.ndarray) -> list:
+    """The ``Scalars`` column of one series, one value per row: what ``rr.Scalars.columns(scalars=values)``
+    sends, built from the (shared) ``offsets`` of :func:`_unit_offsets` (a third of its Python cost: the
+    archetype's validation, the partition's ``ones``/``cumsum``, repeated per signal)."""
+    import rerun as rr
+
+    return [rr.ComponentColumn(rr.Scalars.descriptor_scalars(), rr.components.ScalarBatch(values), offsets=offsets)]
 
 
 def _send_documents(rec, config_yaml: str, metrics: dict) -> None:
@@ -541,8 +556,9 @@ class LiveStream:
         t = np.arange(k0, k1) * self.dt
         times = [rr.TimeColumn(TIMELINE, duration=t)]
         rec = self._rec
+        offsets = _unit_offsets(k1 - k0)
         for j, sig in enumerate(self.names):
-            rec.send_columns(entity_of(sig), indexes=times, columns=rr.Scalars.columns(scalars=block[:, j]))
+            rec.send_columns(entity_of(sig), indexes=times, columns=_scalar_column(block[:, j], offsets))
         if self.scene is not None:
             from teleop_mj.output.scene import display_indices
 
