@@ -24,7 +24,12 @@ RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
 
 def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None,
                   live=None) -> dict[str, float]:
-    """Write the run's files into ``out_dir`` atomically; returns write timings [s].
+    """Write the run's files into ``out_dir`` atomically; returns write timings [s] (``files_s``: the trace
+    files and the resolved yaml; ``rrd_s``: the rest of the recording's wall time).
+
+    The recording's series are handed to Rerun first; the yaml, the 3D scene and the trace files are made
+    while the SDK's writer thread still compresses them (:func:`~teleop_mj.output.recording.write_rrd`'s
+    ``meanwhile``), which is what bounds the time of a run directory.
 
     Args:
         connect: send the whole recording to this viewer address at the end (when not streamed live).
@@ -35,34 +40,43 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
     timing = {}
     metrics = dict(result.metrics)
     metrics["reason"] = result.reason
-    t0 = time.perf_counter()
-    yaml_text = config.to_yaml(exp)  # also the recording's config document
-    yaml_s = time.perf_counter() - t0
+    yaml_text: list[str] = []
+
+    def resolved_yaml() -> str:  # config.yaml and the recording's config document; made once, when first needed
+        if not yaml_text:
+            t0 = time.perf_counter()
+            yaml_text.append(config.to_yaml(exp))
+            timing["yaml_s"] = time.perf_counter() - t0
+        return yaml_text[0]
+
     try:
         with staged(out_dir, replaces=RUN_FILES) as tmp:
             def write_files() -> None:
+                text = resolved_yaml()
                 t0 = time.perf_counter()
                 np.savez(tmp / "trace.npz", **result.signals)
                 (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-                (tmp / "config.yaml").write_text(yaml_text)
-                timing["files_s"] = yaml_s + time.perf_counter() - t0
+                (tmp / "config.yaml").write_text(text)
+                timing["files_s"] = timing["yaml_s"] + time.perf_counter() - t0
 
             if rrd and exp.recording.rerun:
                 from teleop_mj.output import recording, scene
 
                 t0 = time.perf_counter()
                 rate = exp.recording.scene_rate
-                # the trace files are written while the SDK's writer thread encodes the recording
-                recording.write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
-                                    name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
-                                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 else None, scene_rate=rate or 50.0,
-                                    properties=recording.experiment_properties(exp), meanwhile=write_files)
-                timing["rrd_s"] = time.perf_counter() - t0 - (timing.get("files_s", yaml_s) - yaml_s)
+                # the yaml, the scene and the trace files are made while the SDK's writer thread encodes the
+                # series (write_rrd calls them after sending the series)
+                recording.write_rrd(
+                    tmp / "recording.rrd", result.signals, config_yaml=resolved_yaml, metrics=metrics, name=exp.name,
+                    connect=None if live is not None else connect or exp.recording.connect,
+                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 else None,
+                    scene_rate=rate or 50.0, properties=recording.experiment_properties(exp), meanwhile=write_files)
+                timing["rrd_s"] = time.perf_counter() - t0 - timing.get("files_s", 0.0)
             else:
                 write_files()
         if live is not None:
             t0 = time.perf_counter()
-            live.finish(result.signals, config_yaml=yaml_text, metrics=metrics)
+            live.finish(result.signals, config_yaml=resolved_yaml(), metrics=metrics)
             timing["live_s"] = time.perf_counter() - t0
     finally:
         if live is not None:

@@ -346,7 +346,7 @@ def write_rrd(
     path: str | Path,
     signals: dict[str, np.ndarray],
     *,
-    config_yaml: str,
+    config_yaml: str | Callable[[], str],
     metrics: dict,
     name: str = "teleop-mj",
     connect: str | None = None,
@@ -360,7 +360,8 @@ def write_rrd(
 
     Args:
         signals: name -> (n,) array; must contain ``t`` [s].
-        config_yaml: the resolved config, stored as a static text document at ``config``.
+        config_yaml: the resolved config, stored as a static text document at ``config``; or a callable
+            returning it (called once the series are sent: its cost overlaps their encoding).
         metrics: stored as JSON at ``metrics``, and as the ``metrics`` recording property.
         name: the recording name (the experiment's).
         command: the ``teleop-mj`` command writing it (``config`` property).
@@ -384,11 +385,12 @@ def write_rrd(
         sinks.append(rr.GrpcSink(connect))
     rec.set_sinks(*sinks)
     try:
-        send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
-        # the series first: they are most of what the writer thread encodes, and it encodes them while this
-        # thread builds the rest (documents, scene, blueprint, the caller's other files)
+        # the series first: they are most of what the SDK's writer thread encodes (LZ4, ~0.7 µs per sample
+        # of 9 signals), and it encodes them while this thread builds the rest (properties, documents, scene,
+        # blueprint, the caller's other files); the order of a recording's messages does not matter to it
         panels = _send_series(rec, signals)
-        _send_documents(rec, config_yaml, metrics)
+        send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
+        _send_documents(rec, config_yaml() if callable(config_yaml) else config_yaml, metrics)
         if callable(scene):
             scene = scene()
         if scene is not None:
