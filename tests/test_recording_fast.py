@@ -174,7 +174,7 @@ def test_blocks_are_flushed_between_them_only_and_meanwhile_runs_before_the_last
     calls = []
     recording.write_rrd(tmp_path / "r.rrd", signals, config_yaml="a: 1", metrics={}, name="blocks",
                         meanwhile=lambda: (calls.append(len(spy.events)), spy.events.append("meanwhile")))
-    assert spy.events == ["flush"] * mid_flushes + ["meanwhile", "flush"]
+    assert spy.events == ["flush"] * mid_flushes + ["meanwhile", "flush"] and calls == [mid_flushes]
     logged = _scalars(tmp_path / "r.rrd")
     for sig in ("x_m", "f_e"):
         np.testing.assert_array_equal(logged["/" + recording.entity_of(sig)], signals[sig], err_msg=sig)
