@@ -6,6 +6,7 @@ Used by ``teleop-mj run`` (:mod:`teleop_mj.cli.commands.run`), the gallery's ``-
 """
 from __future__ import annotations
 
+import functools
 import json
 import time
 from pathlib import Path
@@ -23,7 +24,12 @@ RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
 
 def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None,
                   live=None) -> dict[str, float]:
-    """Write the run's files into ``out_dir`` atomically; returns write timings [s].
+    """Write the run's files into ``out_dir`` atomically; returns write timings [s] (``files_s``: the trace
+    files and the resolved yaml; ``rrd_s``: the rest of the recording's wall time).
+
+    The recording's series are handed to Rerun first; the yaml, the 3D scene and the trace files are made
+    while the SDK's writer thread still compresses them (:func:`~teleop_mj.output.recording.write_rrd`'s
+    ``meanwhile``), which is what bounds the time of a run directory.
 
     Args:
         connect: send the whole recording to this viewer address at the end (when not streamed live).
@@ -32,30 +38,45 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
     """
     exp = result.experiment
     timing = {}
+    metrics = dict(result.metrics)
+    metrics["reason"] = result.reason
+    yaml_text: list[str] = []
+
+    def resolved_yaml() -> str:  # config.yaml and the recording's config document; made once, when first needed
+        if not yaml_text:
+            t0 = time.perf_counter()
+            yaml_text.append(config.to_yaml(exp))
+            timing["yaml_s"] = time.perf_counter() - t0
+        return yaml_text[0]
+
     try:
         with staged(out_dir, replaces=RUN_FILES) as tmp:
-            t0 = time.perf_counter()
-            np.savez(tmp / "trace.npz", **result.signals)
-            metrics = dict(result.metrics)
-            metrics["reason"] = result.reason
-            (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-            yaml_text = config.to_yaml(exp)
-            (tmp / "config.yaml").write_text(yaml_text)
-            timing["files_s"] = time.perf_counter() - t0
+            def write_files() -> None:
+                text = resolved_yaml()
+                t0 = time.perf_counter()
+                np.savez(tmp / "trace.npz", **result.signals)
+                (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+                (tmp / "config.yaml").write_text(text)
+                timing["files_s"] = timing["yaml_s"] + time.perf_counter() - t0
+
             if rrd and exp.recording.rerun:
-                from teleop_mj.output import scene
-                from teleop_mj.output.recording import experiment_properties, write_rrd
+                from teleop_mj.output import recording, scene
 
                 t0 = time.perf_counter()
                 rate = exp.recording.scene_rate
-                write_rrd(tmp / "recording.rrd", result.signals, config_yaml=yaml_text, metrics=metrics,
-                          name=exp.name, connect=None if live is not None else connect or exp.recording.connect,
-                          scene=scene.from_experiment(exp) if rate > 0 else None, scene_rate=rate or 50.0,
-                          properties=experiment_properties(exp))
-                timing["rrd_s"] = time.perf_counter() - t0
+                # the yaml, the scene and the trace files are made while the SDK's writer thread encodes the
+                # series (write_rrd calls them after sending the series)
+                recording.write_rrd(
+                    tmp / "recording.rrd", result.signals, config_yaml=resolved_yaml, metrics=metrics, name=exp.name,
+                    connect=None if live is not None else connect or exp.recording.connect,
+                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 else None,
+                    scene_rate=rate or 50.0, properties=recording.experiment_properties(exp), meanwhile=write_files)
+                timing["rrd_s"] = time.perf_counter() - t0 - timing.get("files_s", 0.0)
+            else:
+                write_files()
         if live is not None:
             t0 = time.perf_counter()
-            live.finish(result.signals, config_yaml=yaml_text, metrics=metrics)
+            live.finish(result.signals, config_yaml=resolved_yaml(), metrics=metrics)
             timing["live_s"] = time.perf_counter() - t0
     finally:
         if live is not None:
