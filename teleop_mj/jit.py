@@ -6,8 +6,11 @@ So the cache directory is keyed by a hash of the package's sources and numba's v
 package compiles afresh (once), and two versions never share compiled code. ``NUMBA_CACHE_DIR`` set by the
 user wins. Parameters always reach kernels as arguments (arrays), never as module globals.
 
-First use on a machine compiles every kernel (about 8 s here, measured by ``teleop-mj bench``; the CLI
-says so before it starts, :func:`cache_is_warm`); later processes load them from the cache in about 1 s.
+A kernel with a signature (``@njit(SIG)``) is compiled when it is first needed, not when its module is
+imported: a run compiles (or loads from the cache) the engine and the laws it uses (:func:`ready`), so a
+command that only reads configs compiles nothing and the first run on a machine compiles only what it
+runs (the engine and one family's laws: about 6 s here; the CLI says so before it starts,
+:func:`cache_is_warm`); later processes load them from the cache.
 
 A module of the lowest layer (it imports nothing of the package), so that every layer that defines kernels
 (``estimation``, ``core``) compiles them the same way; :mod:`teleop_mj.jit` re-exports it.
@@ -21,7 +24,7 @@ from pathlib import Path
 import numba
 from numba import types
 
-__all__ = ["njit", "cache_dir", "cache_is_warm", "F8", "I8", "source_key"]
+__all__ = ["njit", "ready", "cache_dir", "cache_is_warm", "F8", "I8", "source_key"]
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -58,6 +61,32 @@ I8 = types.int64[::1]
 
 
 def njit(*args, **kwargs):
-    """``numba.njit`` with the cache on (the package's only way to compile a kernel)."""
+    """``numba.njit`` with the cache on (the package's only way to compile a kernel).
+
+    ``njit(SIG)``: the kernel is compiled for ``SIG`` on first use (:func:`ready`, or a call), not at import;
+    ``SIG`` is kept as ``kernel.signature`` (what the engine's first-class function arguments require).
+    """
     kwargs.setdefault("cache", True)
+    if args and isinstance(args[0], numba.core.typing.templates.Signature):
+        sig, rest = args[0], args[1:]
+
+        def decorate(fn):
+            kernel = numba.njit(*rest, **kwargs)(fn)
+            kernel.signature = sig
+            return kernel
+
+        return decorate
     return numba.njit(*args, **kwargs)
+
+
+def ready(*kernels) -> None:
+    """Compile each kernel for its ``signature`` (or load it from the cache), once; others are left as they are."""
+    for kernel in kernels:
+        sig = getattr(kernel, "signature", None)
+        if sig is None:
+            continue
+        if tuple(sig.args) not in kernel.overloads:
+            kernel.compile(sig)
+        # As an eagerly compiled kernel: the engine then calls its machine code directly (a dispatcher that
+        # may still compile is called through a slow generic path, ~100 us per sample).
+        kernel.disable_compile()

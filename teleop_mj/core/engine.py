@@ -31,10 +31,10 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-from teleop_mj.jit import F8, I8, njit
+from teleop_mj.jit import F8, I8, njit, ready
 from teleop_mj.core.signatures import ACT, EMIT, OPERATOR, SENSOR
 
-__all__ = ["run_block", "mj_step_address", "network_schedule", "CHANNEL_CONSTANT",
+__all__ = ["run_block", "prepare", "mj_step_address", "network_schedule", "CHANNEL_CONSTANT",
            "CHANNEL_SCHEDULE", "INDEX_FIELDS", "BOUND_OK", "BOUND_POSITION_M", "BOUND_POSITION_S",
            "BOUND_FORCE_M", "BOUND_FORCE_S"]
 
@@ -250,6 +250,11 @@ def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sen
         if stop and stop_on_first:
             return k + 1
     return k1
+
+
+def prepare(*laws) -> None:
+    """Compile (or load from the cache) the engine and the laws a run passes to it (:func:`teleop_mj.jit.ready`)."""
+    ready(run_block, *laws)
 
 
 @njit(types.void(I8, types.uint8[::1], I8, I8, F8))

@@ -202,6 +202,8 @@ class Simulation:
                      env_kind, env_par, env_prof, bounds, float(e.sim.force_bound),
                      base, measured, 0 if ideal else 1, tab_m, tab_s, done, status, 1)
         run_block = engine.run_block
+        # compiled on first use (or loaded from the cache): outside the loop's timing
+        engine.prepare(human.law, measure, spec.master.emit, spec.master.act, spec.slave.emit, spec.slave.act)
         rows = base[0].T  # what on_block sees: (steps, 8), row k = sample k
         every = block_steps if on_block is not None else 0
         hook_s = 0.0

@@ -359,6 +359,7 @@ class Worlds:
                 env_kind, env_par, env_prof, bounds, float(self.experiments[0].sim.force_bound),
                 base, measured, record_measured, tab_m, tab_s, done, status, 0)
         run_block = engine.run_block
+        engine.prepare(ops[0].law, measure, spec.master.emit, spec.master.act, spec.slave.emit, spec.slave.act)
         t0 = time.perf_counter()
         k = 0
         while k < steps:
