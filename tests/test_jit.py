@@ -39,6 +39,6 @@ def test_the_first_run_on_a_machine_says_it_compiles(tmp_path):
            "--set", "sim.duration=0.05", "--quiet"]
     first = subprocess.run([*cmd, "--out", str(tmp_path / "a")], capture_output=True, text=True, env=env, timeout=300)
     assert first.returncode == 0, first.stderr
-    assert "compiling the simulation kernels once" in first.stderr
+    assert "compiling the simulation kernels" in first.stderr
     again = subprocess.run([*cmd, "--out", str(tmp_path / "b")], capture_output=True, text=True, env=env, timeout=300)
     assert again.returncode == 0 and "compiling" not in again.stderr, again.stderr

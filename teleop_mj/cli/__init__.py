@@ -121,8 +121,8 @@ def _note_first_compile() -> None:
     from teleop_mj import jit
 
     if not jit.cache_is_warm():
-        print(f"teleop-mj: compiling the simulation kernels once for this installation (about 10 s; kept in "
-              f"{jit.cache_dir()})", file=sys.stderr)
+        print(f"teleop-mj: first run of this installation: compiling the simulation kernels (several seconds, "
+              f"once; kept in {jit.cache_dir()})", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
