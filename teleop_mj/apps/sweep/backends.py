@@ -34,10 +34,19 @@ from typing import Any, Iterator
 from teleop_mj.errors import ConfigError
 from teleop_mj.apps.sweep.grid import Point
 from teleop_mj.apps.sweep.point import evaluate, warm
+from teleop_mj.apps.sweep.lockstep import evaluate_batch
 
 __all__ = ["Backend", "Serial", "LocalPool", "DaskBackend", "default_workers", "make_backend"]
 
 Task = tuple[dict, Point]
+#: A lockstep task: the base config and a batch of points (:func:`~teleop_mj.apps.sweep.lockstep.batches`).
+BatchTask = tuple[dict, tuple[Point, ...]]
+
+
+def _call(task, *, batch: bool, **kw) -> list[dict[str, Any]]:
+    """The outcomes of one task: a point (:func:`evaluate`) or a batch (:func:`evaluate_batch`)."""
+    base, what = task
+    return evaluate_batch(base, what, **kw) if batch else [evaluate(base, what, **kw)]
 
 
 _PR_SET_PDEATHSIG = 1
@@ -144,9 +153,11 @@ class Backend:
     name = "backend"
     workers = 1
 
-    def run(self, tasks: list[Task], *, name: str, rrd_dir: str | None,
-            fixed: Point = ()) -> Iterator[dict[str, Any]]:
-        """Outcomes of :func:`~teleop_mj.apps.sweep.point.evaluate` (``fixed``: the sweep's ``--set`` pairs)."""
+    def run(self, tasks: list[Task] | list[BatchTask], *, name: str, rrd_dir: str | None,
+            fixed: Point = (), batch: bool = False) -> Iterator[dict[str, Any]]:
+        """Outcomes of :func:`~teleop_mj.apps.sweep.point.evaluate` (``fixed``: the sweep's ``--set`` pairs);
+        ``batch``: the tasks are batches, run by :func:`~teleop_mj.apps.sweep.lockstep.evaluate_batch`,
+        and their outcomes are yielded batch by batch."""
         raise NotImplementedError
 
     def close(self, *, abort: bool = False) -> None:
@@ -162,10 +173,10 @@ class Backend:
 class Serial(Backend):
     name = "serial"
 
-    def run(self, tasks, *, name, rrd_dir, fixed=()):
+    def run(self, tasks, *, name, rrd_dir, fixed=(), batch=False):
         warm()
-        for base, point in tasks:
-            yield evaluate(base, point, name=name, rrd_dir=rrd_dir, fixed=fixed)
+        for task in tasks:
+            yield from _call(task, batch=batch, name=name, rrd_dir=rrd_dir, fixed=fixed)
 
 
 class LocalPool(Backend):
@@ -187,7 +198,7 @@ class LocalPool(Backend):
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
                                          initargs=(os.getpid(),))
 
-    def run(self, tasks, *, name, rrd_dir, fixed=()):
+    def run(self, tasks, *, name, rrd_dir, fixed=(), batch=False):
         queue = iter(tasks)
         pending = set()
 
@@ -196,7 +207,7 @@ class LocalPool(Backend):
                 task = next(queue, None)
                 if task is None:
                     return
-                pending.add(self._pool.submit(evaluate, *task, name=name, rrd_dir=rrd_dir, fixed=fixed))
+                pending.add(self._pool.submit(_call, task, batch=batch, name=name, rrd_dir=rrd_dir, fixed=fixed))
 
         fill()
         while pending:
@@ -205,7 +216,7 @@ class LocalPool(Backend):
                 pending.discard(future)
             fill()
             for future in done:
-                yield future.result()  # a broken pool raises here: the sweep stops, the rows stay
+                yield from future.result()  # a broken pool raises here: the sweep stops, the rows stay
 
     def close(self, *, abort: bool = False) -> None:
         """Stop the pool; ``abort`` (SIGTERM, Ctrl-C, an error) kills the running points instead of
@@ -234,15 +245,15 @@ class DaskBackend(Backend):
         self.workers = max(sum(self._client.nthreads().values()), 1)
         self.address = address
 
-    def run(self, tasks, *, name, rrd_dir, fixed=()):
+    def run(self, tasks, *, name, rrd_dir, fixed=(), batch=False):
         from distributed import as_completed
 
         self._client.run(warm)
-        futures = [self._client.submit(evaluate, base, point, name=name, rrd_dir=rrd_dir, fixed=fixed, pure=False)
-                   for base, point in tasks]
+        futures = [self._client.submit(_call, task, batch=batch, name=name, rrd_dir=rrd_dir, fixed=fixed, pure=False)
+                   for task in tasks]
         try:
             for future in as_completed(futures, loop=self._client.loop):  # our client, not a default one
-                yield future.result()
+                yield from future.result()
         finally:
             self._client.cancel([f for f in futures if not f.done()])
 

@@ -21,6 +21,7 @@ __all__ = ["evaluate", "recording_name", "warm"]
 def warm() -> None:
     """Import everything a point needs (a worker initializer: start-up paid once per worker)."""
     import teleop_mj.core.loop  # noqa: F401
+    import teleop_mj.core.worlds  # noqa: F401  (the lockstep engine's)
 
 
 def recording_name(point: Point) -> str:

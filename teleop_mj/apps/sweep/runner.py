@@ -26,12 +26,16 @@ from teleop_mj.core.resources import DEFAULT_MAX_POINTS
 from teleop_mj.core.progress import Progress
 from teleop_mj.apps.sweep.backends import Backend, make_backend
 from teleop_mj.apps.sweep.grid import Axis, Point, format_value, parse_grid, point_key, points
+from teleop_mj.apps.sweep.lockstep import BATCH_WORLDS, batches
 from teleop_mj.apps.sweep.table import ResultsTable
 
-__all__ = ["Plan", "SweepSummary", "plan", "run_sweep", "default_sweep_out", "MANIFEST", "RESULTS"]
+__all__ = ["Plan", "SweepSummary", "plan", "run_sweep", "default_sweep_out", "MANIFEST", "RESULTS", "ENGINES"]
 
 RESULTS = "results.csv"
 MANIFEST = "sweep.json"
+#: ``--engine`` values: ``lockstep`` (batches of points as worlds of one model,
+#: :mod:`~teleop_mj.apps.sweep.lockstep`) or ``process`` (one point per task).
+ENGINES = ("lockstep", "process")
 
 
 def default_sweep_out(config_path: str | Path) -> Path:
@@ -81,6 +85,8 @@ class SweepSummary:
     first_error: str = ""
     oscillating: int = 0
     diverged: int = 0
+    engine: str = "process"
+    batches: int = 0
 
 
 def _names_key(message: str, keys: tuple[str, ...]) -> bool:
@@ -152,6 +158,8 @@ def run_sweep(
     max_points: int = DEFAULT_MAX_POINTS,
     progress: bool = True,
     on_outcome: Callable[[dict], None] | None = None,
+    engine: str = "lockstep",
+    worlds: int = BATCH_WORLDS,
 ) -> SweepSummary:
     """Run (or resume) a sweep and write ``OUT/results.csv``, sorted in grid order at the end.
 
@@ -168,17 +176,26 @@ def run_sweep(
         progress: report progress on stderr (:mod:`teleop_mj.core.progress`: a bar on a terminal, a line every
             10 % of the points otherwise); the CLI's ``--quiet`` turns it off.
         on_outcome: called with each outcome as it arrives (tests, benchmarks).
+        engine: ``lockstep`` (default): the points that share a model structure run in batches of up to
+            ``worlds`` worlds of one MuJoCo model (:mod:`~teleop_mj.apps.sweep.lockstep`), the others one
+            by one; ``process``: every point is its own task. The tables agree (docs/sweeps.md).
+        worlds: the largest batch of the lockstep engine (also bounded by memory).
     """
     t0 = time.perf_counter()
+    if engine not in ENGINES:
+        raise ConfigError(f"--engine: must be one of {', '.join(ENGINES)} (got {engine!r})")
+    if worlds < 1:
+        raise ConfigError(f"--worlds: must be >= 1 (got {worlds})")
     p = plan(config_path, grid=grid, overrides=overrides, max_points=max_points)
     out = Path(out) if out is not None else default_sweep_out(config_path)
     check_out_dir(out)
     with claimed(out):  # a second sweep (or run) into the same directory is refused
         return _run(p, out, t0, workers=workers, scheduler=scheduler, rrd=rrd, retry_errors=retry_errors,
-                    progress=progress, on_outcome=on_outcome)
+                    progress=progress, on_outcome=on_outcome, engine=engine, worlds=worlds)
 
 
-def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors, progress, on_outcome) -> SweepSummary:
+def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors, progress, on_outcome,
+         engine="process", worlds=BATCH_WORLDS) -> SweepSummary:
     _check_manifest(out, p)
     try:
         table = ResultsTable.open(out / RESULTS, p.params)
@@ -192,8 +209,17 @@ def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors
             del table.rows[k]
     todo = [pt for pt, k in zip(p.points, keys) if k not in table.rows]
     skipped = len(p.points) - len(todo)
+    if engine == "lockstep" and todo:
+        # Batches of the whole grid, not of what is left: a resumed sweep runs an unfinished batch with
+        # the worlds it had, so its rows are the ones an uninterrupted sweep writes (docs/sweeps.md).
+        missing = set(todo)
+        tasks = [(p.base, b) for b in batches(p.base, p.points, name=p.name, fixed=p.fixed, worlds=worlds)
+                 if missing.intersection(b)]
+    else:
+        missing = None
+        tasks = [(p.base, pt) for pt in todo]
 
-    backend: Backend | None = make_backend(workers=workers, scheduler=scheduler, points=len(todo)) if todo else None
+    backend: Backend | None = make_backend(workers=workers, scheduler=scheduler, points=len(tasks)) if todo else None
     out.mkdir(parents=True, exist_ok=True)
     (out / MANIFEST).write_text(json.dumps(p.manifest(), indent=2) + "\n")
     rrd_dir = None
@@ -204,8 +230,10 @@ def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors
     aborted = True
     try:
         if backend is not None:
-            for outcome in backend.run([(p.base, pt) for pt in todo], name=p.name,
-                                       rrd_dir=str(rrd_dir) if rrd_dir else None, fixed=p.fixed):
+            for outcome in backend.run(tasks, name=p.name, rrd_dir=str(rrd_dir) if rrd_dir else None,
+                                       fixed=p.fixed, batch=missing is not None):
+                if missing is not None and outcome["point"] not in missing:
+                    continue  # a finished point of a batch run again: its row stays as written
                 table.add(point_key(outcome["point"]), outcome)
                 if bar is not None:
                     bar.update(bar.done + 1)
@@ -232,4 +260,6 @@ def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors
         first_error=next((r["error"] for r in rows if r.get("error")), ""),
         oscillating=sum(r.get("stability") == "oscillating" for r in rows),
         diverged=sum(r.get("stability") == "diverged" for r in rows),
+        engine=engine,
+        batches=len(tasks) if missing is not None else 0,
     )

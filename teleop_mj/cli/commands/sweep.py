@@ -1,5 +1,5 @@
 """``teleop-mj sweep CONFIG --grid KEY=V1,V2,... [--grid KEY=START:STOP:N] [--set KEY=VALUE] [--workers N]
-[--scheduler ADDRESS] [--out DIR] [--rrd] [--retry-errors]``.
+[--scheduler ADDRESS] [--engine lockstep|process] [--worlds N] [--out DIR] [--rrd] [--retry-errors]``.
 
 Runs every combination of the grid (first ``--grid`` slowest) and writes ``DIR/results.csv`` (default
 ``runs/<config stem>_sweep/``), one row per point, appended as points finish and sorted in grid order at
@@ -7,7 +7,9 @@ the end; re-running the command runs only the missing points. Progress goes to s
 terminal, a line every 10 % of the points otherwise) unless ``--quiet``. A failing point is a row with an
 error, not a failed sweep: exit 0, and a line on stderr (also with ``--quiet``) says how many of the points
 failed. When no point of the grid succeeded the sweep failed: exit 1, with the first error. Bad grid syntax
-or keys, a grid over ``--max-points``: exit 2, one line, nothing written. See docs/sweeps.md.
+or keys, a grid over ``--max-points``: exit 2, one line, nothing written. ``--engine lockstep`` (the
+default) runs the points that share a model structure in batches of up to ``--worlds`` worlds of one
+MuJoCo model, ``process`` one point per task; the tables agree (docs/sweeps.md, "Lockstep engine").
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import sys
 
 from teleop_mj.cli.arguments import out_dir_arg
 from teleop_mj.core.resources import DEFAULT_MAX_POINTS
+from teleop_mj.apps.sweep.lockstep import BATCH_WORLDS
 
 __all__ = ["register"]
 
@@ -31,6 +34,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, help="local worker processes (default: the cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on a Dask distributed scheduler instead (needs teleop-mj[dask])")
+    p.add_argument("--engine", choices=("lockstep", "process"), default="lockstep",
+                   help="lockstep (default): points of one model structure run as batches of worlds of one "
+                        "MuJoCo model; process: one point per task")
+    p.add_argument("--worlds", type=int, default=BATCH_WORLDS, metavar="N",
+                   help=f"worlds per lockstep batch at most (default {BATCH_WORLDS}; also bounded by memory)")
     p.add_argument("--out", type=out_dir_arg, default=None, help="output directory (default runs/<config stem>_sweep/)")
     p.add_argument("--rrd", action="store_true", help="also write each point's recording to DIR/points/")
     p.add_argument("--retry-errors", action="store_true", help="run again the points whose row has an error")
@@ -45,9 +53,11 @@ def _main(args: argparse.Namespace) -> int:
 
     s = run_sweep(args.config, grid=args.grid, overrides=args.overrides, out=args.out, workers=args.workers,
                   scheduler=args.scheduler, rrd=args.rrd, retry_errors=args.retry_errors,
-                  max_points=args.max_points, progress=not args.quiet)
+                  max_points=args.max_points, progress=not args.quiet, engine=args.engine, worlds=args.worlds)
     if not args.quiet:
         where = f"{s.backend}, {s.workers} worker(s)" if s.ran else "nothing to run"
+        if s.ran and s.engine == "lockstep":
+            where += f", lockstep in {s.batches} batch(es)"
         print(f"sweep: {s.total} points, {s.ran} run now ({where}), {s.skipped} already done; "
               f"{s.unstable} unstable ({s.oscillating} oscillating, {s.diverged} diverged), "
               f"{s.errors} with errors; {s.wall_s:.1f} s")
