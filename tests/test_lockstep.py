@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -205,3 +206,19 @@ def test_engine_option(tmp_path: Path, capsys):
                  "--out", str(tmp_path / "y")]) == 2
     assert capsys.readouterr().err.strip().endswith("--worlds: must be >= 1 (got 0)")
     assert not (tmp_path / "y").exists()
+
+
+def test_bench_sweep_reports_both_engines(capsys):
+    assert main(["bench-sweep", "--duration", "0.3", "--points", "4", "--workers", "1", "--worlds", "2",
+                 "--kernel-worlds", "3", "--no-map"]) == 0
+    out = capsys.readouterr().out
+    num = r"\s+(\d+\.\d+)"
+    for engine in ("process", "lockstep"):
+        m = re.search(rf"^{engine}, 1 worker \(in-process\)" + num * 7 + "$", out, re.M)
+        assert m, out
+        warm, cold, start, point_s, occupancy, us_loop, us_all = map(float, m.groups())
+        # all-in µs per world-step is the warm wall time over the world-steps: the two columns are one figure
+        assert warm * us_all * 300 / 1e6 == pytest.approx(1.0, rel=0.02)
+        assert 0 < us_loop <= us_all  # the loop is part of the point's time
+    assert re.search(r"^lockstep kernel, 3 worlds of pp in one model: \d+\.\d+ us per world-step", out, re.M)
+    assert re.search(r"^lockstep vs process, warm pts/s: \d+\.\d+x on 1 worker", out, re.M)
