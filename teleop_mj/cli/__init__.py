@@ -51,7 +51,7 @@ HELP = {
     "compare": "run several configs and print a Markdown table of their metrics",
     "sweep": "run a grid of experiments in parallel into a resumable results.csv",
     "map": "draw a stability / metric map of a sweep over two parameters (PNG)",
-    "bench_sweep": "sweep points/s on 1 vs N workers and the full-map wall time",
+    "bench_sweep": "sweep points/s and us per world-step of both engines, and each engine's full-map time",
     "plot": "PNG figures of a run directory (positions, velocities, forces, ...)",
     "gallery": "render every configs/figNN_*.yaml as the seed's figure NN, with an index",
 }

@@ -38,8 +38,8 @@ __all__ = ["register", "scenario", "throughput", "kernel", "full_map"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench-sweep", help="sweep points/s and us per world-step of both engines on 1 vs N workers, "
-                                           "the lockstep kernel, and the full-map wall time of each engine")
+    p = sub.add_parser("bench-sweep",
+                       help="sweep points/s and us per world-step of both engines, and each engine's full-map time")
     p.add_argument("--arch", default="pp", help="architecture (default pp)")
     p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per point (default 20)")
     p.add_argument("--points", type=int, default=24, help="points of the throughput test (default 24)")
@@ -178,8 +178,8 @@ def _main(args: argparse.Namespace) -> int:
         print(f"{engine} speed-up {args.workers} vs 1: warm {many['warm_pps'] / one['warm_pps']:.2f}x, "
               f"cold {many['cold_pps'] / one['cold_pps']:.2f}x")
     if len(engines) == 2:
-        print(f"lockstep vs process, warm pts/s: {rows['lockstep', 1]['warm_pps'] / rows['process', 1]['warm_pps']:.2f}x "
-              f"on 1 worker, {rows['lockstep', args.workers]['warm_pps'] / rows['process', args.workers]['warm_pps']:.2f}x "
+        ratio = {w: rows["lockstep", w]["warm_pps"] / rows["process", w]["warm_pps"] for w in (1, args.workers)}
+        print(f"lockstep vs process, warm pts/s: {ratio[1]:.2f}x on 1 worker, {ratio[args.workers]:.2f}x "
               f"on {args.workers} (a point taking longer in a worker than in-process means the cores were shared "
               "with other jobs)")
     if args.kernel_worlds and "lockstep" in engines:
