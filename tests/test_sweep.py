@@ -149,6 +149,7 @@ def test_same_table_on_a_dask_local_cluster(tmp_path: Path):
         s = run_sweep(PP, grid=GRID, overrides=SHORT, out=tmp_path / "dask", scheduler=cluster.scheduler_address,
                       progress=False)
     assert s.backend == "dask" and s.workers == 2 and s.ran == 8
+    assert (s.engine, s.batches) == ("lockstep", 2)  # the default engine: one batch per architecture, as tasks
     assert _deterministic(tmp_path / "serial" / "results.csv") == _deterministic(tmp_path / "dask" / "results.csv")
 
 
