@@ -7,6 +7,10 @@ kill is dropped and its point runs again. ``sweep.json`` in the output directory
 (the file resolved, ``--set`` applied) and the grid; resuming with another base config is refused (use
 another ``--out``), while adding values to the grid simply runs the new points.
 
+The lockstep engine resumes per batch: the batches are cut from the whole grid
+(:func:`~teleop_mj.apps.sweep.lockstep.batches`), a batch with any point missing runs again whole with
+the same worlds, and only its missing rows are written, so the table is the uninterrupted sweep's.
+
 All user errors (grid syntax, unknown keys, a base config that is invalid apart from the swept keys) are
 raised as :class:`~teleop_mj.errors.ConfigError` *before* the output directory is created.
 """
@@ -71,7 +75,8 @@ class SweepSummary:
     """What a sweep did. ``ran``: points run now; ``skipped``: already in the table; ``errors``/``unstable``
     (not settled) and, of those, ``oscillating``/``diverged``: among all rows of this grid; ``wall_s``: time
     of this invocation [s]; ``first_error``: the message of the first failed point in grid order ("" if
-    none)."""
+    none); ``engine``: ``lockstep`` or ``process``; ``batches``: the lockstep batches run now (0 for the
+    process engine)."""
 
     out: Path
     total: int
