@@ -163,7 +163,7 @@ def test_rrd_writes_each_worlds_recording(tmp_path: Path):
 
 def test_a_killed_lockstep_sweep_resumes_to_the_same_table(tmp_path: Path):
     grid = ["channel.delay=0:22:12"]
-    sets = ["sim.duration=2", "environment.position=0.05"]  # at the wall: worlds agree to rounding only
+    sets = ["sim.duration=4", "environment.position=0.05"]  # at the wall: worlds agree to rounding only
     ref = tmp_path / "ref"
     run_sweep(PP, grid=grid, overrides=sets, out=ref, workers=1, progress=False, worlds=2)
     out = tmp_path / "k"
