@@ -39,7 +39,7 @@ from teleop_mj.config import Experiment
 from teleop_mj.core import channel, engine, operator, resources
 from teleop_mj.core.couplings import CouplingSpec, spec_of
 from teleop_mj.core.metrics import compute_metrics
-from teleop_mj.core.plant import SCENE, WALL_SOLIMP, _INTEGRATORS, can_collide
+from teleop_mj.core.plant import SCENE, WALL_SOLIMP, _INTEGRATORS, can_collide, scene_spec
 from teleop_mj.core.sensors import SideSensor, measure
 from teleop_mj.errors import ConfigError
 
@@ -129,29 +129,6 @@ def world_parts(e: Experiment) -> WorldParts:
                       ch_ms, ch_sm)
 
 
-def _world_spec(e: Experiment, *, scene: Path | str = SCENE) -> mujoco.MjSpec:
-    """The scene configured for one experiment, as :func:`teleop_mj.core.plant.build_model` configures it
-    before compiling (masses, damping, the wall's joint range and body); the wall's solref is set on the
-    compiled model (:func:`build_model`)."""
-    spec = mujoco.MjSpec.from_file(str(scene))
-    for name, dev in (("master", e.master), ("slave", e.slave)):
-        body = spec.body(name)
-        body.explicitinertial = True
-        body.mass = dev.mass
-        spec.joint(f"x_{name[0]}").damping = [dev.damping, 0.0, 0.0]
-    env = e.environment
-    joint = spec.joint("x_s")
-    wall = spec.body("wall")
-    joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-    if env.type == "wall":
-        joint.range = [env.position - 1.0e6, env.position]
-        wall.pos = [env.position, 0.0, 0.0]
-    else:
-        joint.range = [-1.0e9, 1.0e9]  # the never reached limit keeps the f_e sensor (reads 0)
-        spec.delete(wall)
-    return spec
-
-
 # The model options a world's scene sets; the combined model takes them from world 0 (they are shared:
 # SHARED's dt, substeps and integrator, the scene's gravity and solver settings).
 _OPTIONS = ("timestep", "integrator", "gravity", "wind", "magnetic", "density", "viscosity", "impratio",
@@ -174,7 +151,7 @@ def build_model(experiments: Sequence[Experiment], *, scene: Path | str = SCENE)
     """
     check_shared(experiments)
     first = experiments[0]
-    children = [_world_spec(e, scene=scene) for e in experiments]
+    children = [scene_spec(e, scene=scene) for e in experiments]
 
     def empty() -> mujoco.MjSpec:
         spec = mujoco.MjSpec()
