@@ -25,7 +25,7 @@ from teleop_mj.config import Experiment
 from teleop_mj.errors import ConfigError
 from teleop_mj.config.shipped import models_dir
 
-__all__ = ["MODELS_DIR", "SCENE", "WALL_SOLIMP", "Plant", "build_model", "scene_spec", "can_collide"]
+__all__ = ["MODELS_DIR", "SCENE", "WALL_SOLIMP", "Plant", "build_model", "scene_spec", "set_wall", "can_collide"]
 
 #: The MJCF models: the checkout's ``models/`` or the installed package's (:mod:`teleop_mj.config.shipped`).
 MODELS_DIR = models_dir()
@@ -83,6 +83,16 @@ def scene_spec(experiment: Experiment, *, scene: Path | str = SCENE) -> mujoco.M
     return spec
 
 
+def set_wall(model: mujoco.MjModel, joint: str, env) -> None:
+    """Make the limit of slide joint ``joint`` the wall: normal stiffness ``env.stiffness`` [N/m] and damping
+    ``env.damping`` [N s/m] exactly, through MuJoCo's direct solref (-K, -B) scaled by the joint's inverse
+    weight (the constraint's impedance acts on the acceleration of that dof), and a flat solimp."""
+    jid = model.joint(joint).id
+    w = model.dof_invweight0[model.jnt_dofadr[jid]]
+    model.jnt_solref[jid] = (-env.stiffness * w, -env.damping * w)
+    model.jnt_solimp[jid] = WALL_SOLIMP
+
+
 def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjModel:
     """Compile the scene with the experiment's masses, damping, wall and time step.
 
@@ -101,10 +111,7 @@ def build_model(experiment: Experiment, *, scene: Path = SCENE) -> mujoco.MjMode
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ConfigError(f"model: MuJoCo cannot compile this experiment ({first})") from None
     if env.type == "wall":
-        jid = model.joint("x_s").id
-        w = model.dof_invweight0[model.jnt_dofadr[jid]]
-        model.jnt_solref[jid] = (-env.stiffness * w, -env.damping * w)
-        model.jnt_solimp[jid] = WALL_SOLIMP
+        set_wall(model, "x_s", env)
     if not can_collide(model):
         # Nothing to detect: the collision pass is pure cost (measured by ``teleop-mj bench``).
         model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT

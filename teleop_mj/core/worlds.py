@@ -39,7 +39,7 @@ from teleop_mj.config import Experiment
 from teleop_mj.core import channel, engine, operator, resources
 from teleop_mj.core.couplings import CouplingSpec, spec_of
 from teleop_mj.core.metrics import compute_metrics
-from teleop_mj.core.plant import SCENE, WALL_SOLIMP, _INTEGRATORS, can_collide, scene_spec
+from teleop_mj.core.plant import SCENE, _INTEGRATORS, can_collide, scene_spec, set_wall
 from teleop_mj.core.sensors import SideSensor, measure
 from teleop_mj.errors import ConfigError
 
@@ -181,10 +181,7 @@ def build_model(experiments: Sequence[Experiment], *, scene: Path | str = SCENE)
     for i, e in enumerate(experiments):
         env = e.environment
         if env.type == "wall":
-            jid = model.joint(f"{prefix(i)}x_s").id
-            w = model.dof_invweight0[model.jnt_dofadr[jid]]
-            model.jnt_solref[jid] = (-env.stiffness * w, -env.damping * w)
-            model.jnt_solimp[jid] = WALL_SOLIMP
+            set_wall(model, f"{prefix(i)}x_s", env)
     if not can_collide(model):
         model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     return model
