@@ -1,6 +1,5 @@
-"""``python -m teleop_mj``: the ``teleop-mj`` command line (:mod:`teleop_mj.cli`)."""
-import sys
+"""``python -m teleop_mj``: the ``teleop-mj`` command line, run as ``python -m teleop_mj.cli`` would run it
+(the top-level package itself never imports the CLI)."""
+import runpy
 
-from teleop_mj.cli import main
-
-sys.exit(main())
+runpy.run_module("teleop_mj.cli", run_name="__main__", alter_sys=True)
