@@ -18,6 +18,12 @@ from teleop_mj.errors import ConfigError, DivergenceError, InputError
 
 __version__ = "0.1.0"
 
+#: Modules that register the architectures and their config models when imported. The config layer
+#: (:func:`teleop_mj.config.registry.config_model`) imports them on its first look-up, so loading a config
+#: sees every architecture without the config naming a higher layer; a plain tuple, so ``import teleop_mj``
+#: stays light.
+ARCHITECTURE_PROVIDERS = ("teleop_mj.core.couplings",)
+
 __all__ = [
     "Experiment",
     "Result",
@@ -36,14 +42,14 @@ _LAZY = {
     "Experiment": "teleop_mj.config",
     "load": "teleop_mj.config",
     "load_dict": "teleop_mj.config",
-    "Result": "teleop_mj.sim",
-    "Simulation": "teleop_mj.sim",
-    "simulate": "teleop_mj.sim",
+    "Result": "teleop_mj.core.loop",
+    "Simulation": "teleop_mj.core.loop",
+    "simulate": "teleop_mj.core.loop",
 }
 
 if TYPE_CHECKING:  # pragma: no cover
     from teleop_mj.config import Experiment, load, load_dict
-    from teleop_mj.sim import Result, Simulation, simulate
+    from teleop_mj.core.loop import Result, Simulation, simulate
 
 
 def __getattr__(name: str):

@@ -23,6 +23,12 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                      help="also run the tests marked slow (what CI runs)")
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Load (or, on a cold machine, compile and cache) the kernels before any test: every test then sees a
+    warm cache, so no command prints the first-compile note in the middle of a test's output."""
+    import teleop_mj.core.loop  # noqa: F401
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if config.getoption("--full"):
         return
@@ -34,9 +40,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 def experiment(**sections) -> config.Experiment:
     """The seed's base experiment with nested overrides, e.g. experiment(channel={"delay": 3})."""
-    data = config._resolve_extends(CONFIGS / "base" / "seed.yaml")
+    data = config.loading._resolve_extends(CONFIGS / "base" / "seed.yaml")
     data.setdefault("architecture", {"type": "four_channel"})
-    data = config._merge(data, sections)
+    data = config.loading._merge(data, sections)
     return config.load_dict(data, name="test")
 
 

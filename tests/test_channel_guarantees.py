@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 from conftest import experiment
 
 BAD = {"delay": 10, "loss": 0.3, "jitter": {"type": "uniform", "max": 8}, "reorder": True}

@@ -109,7 +109,7 @@ def test_diverged_run_is_a_result(tmp_path: Path):
 
 
 def test_failure_while_writing_leaves_no_partial_directory(tmp_path: Path, monkeypatch):
-    import teleop_mj.recording as recording
+    import teleop_mj.output.recording as recording
 
     def boom(*a, **k):
         raise RuntimeError("disk full")
@@ -142,7 +142,7 @@ def test_rerun_into_the_same_directory_leaves_no_stale_output(tmp_path: Path):
 
 def test_lossy_channel_without_delay_really_loses_packets():
     """A zero-delay lossy channel must not take the loop's pass-through shortcut."""
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     clean = simulate(config.load(FIG3, ["sim.duration=2"]))
     lossy = simulate(config.load(FIG3, ["sim.duration=2", "channel.loss=0.5"]))

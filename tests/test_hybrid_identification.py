@@ -16,7 +16,7 @@ import pytest
 
 from teleop_mj import config
 from teleop_mj.cli import main
-from teleop_mj.hybrid_identification import (
+from teleop_mj.analysis.hybrid_identification import (
     FALSE_ALARM,
     MAX_RESIDUAL,
     NOISE_BINS,
@@ -28,7 +28,7 @@ from teleop_mj.hybrid_identification import (
     periodic_residual,
     port_spectra,
 )
-from teleop_mj.sim import simulate
+from teleop_mj.core.loop import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

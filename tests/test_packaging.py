@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 import teleop_mj
-from teleop_mj import shipped
+from teleop_mj.config import shipped
 from teleop_mj.cli import COMMANDS, HELP, build_parser, main, summary_parser
 from teleop_mj.errors import ConfigError
 from conftest import CONFIGS, ROOT
@@ -39,7 +39,8 @@ def test_a_checkout_finds_its_own_models_and_configs():
     assert shipped.models_dir() == ROOT / "models"
     assert shipped.configs_dir() == CONFIGS
     assert shipped.shipped_configs() == sorted(CONFIGS.glob("*.yaml"))
-    from teleop_mj import dc_motor, plant
+    from teleop_mj.motor import dc_motor
+    from teleop_mj.core import plant
 
     assert plant.SCENE == ROOT / "models" / "teleop" / "scene.xml" and plant.SCENE.is_file()
     assert dc_motor.MODEL_PATH == ROOT / "models" / "dc_motor" / "dc_motor.xml" and dc_motor.MODEL_PATH.is_file()
@@ -178,7 +179,7 @@ def test_a_command_still_gets_its_full_parser(capsys):
 def test_the_package_names_resolve_lazily():
     for name in teleop_mj.__all__:
         assert getattr(teleop_mj, name) is not None
-    assert teleop_mj.simulate is importlib.import_module("teleop_mj.sim").simulate
+    assert teleop_mj.simulate is importlib.import_module("teleop_mj.core.loop").simulate
     assert teleop_mj.config is importlib.import_module("teleop_mj.config")  # submodules as attributes
     with pytest.raises(AttributeError):
         teleop_mj.no_such_name  # noqa: B018
@@ -288,7 +289,7 @@ def test_the_wheel_holds_the_code_models_and_configs(wheel):
 def test_the_installed_wheel_runs_from_another_folder(venv, tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
-    where = _in(venv, work, "python", "-c", "import teleop_mj, teleop_mj.shipped as r; "
+    where = _in(venv, work, "python", "-c", "import teleop_mj, teleop_mj.config.shipped as r; "
                 "print(teleop_mj.__file__); print(r.models_dir()); print(r.configs_dir())")
     assert where.returncode == 0, where.stderr
     site = str(venv)
@@ -305,7 +306,7 @@ def test_the_installed_wheel_runs_from_another_folder(venv, tmp_path):
                                                                 "trace.npz"]
     import numpy as np
 
-    from teleop_mj.sim import simulate
+    from teleop_mj.core.loop import simulate
 
     here = simulate(teleop_mj.load(CONFIGS / f"{FIG3}.yaml", ["sim.duration=1"]))
     trace = np.load(work / "out" / "trace.npz")
@@ -319,7 +320,7 @@ def test_the_installed_wheel_runs_from_another_folder(venv, tmp_path):
     assert proc.returncode == 2 and "pass --file" in proc.stderr and proc.stderr.count("\n") == 1
 
     # bench and gallery find their shipped configs
-    proc = _in(venv, work, "teleop-mj", "bench", "--duration", "0.05", "--repeat", "1", "--only", "pp")
+    proc = _in(venv, work, "teleop-mj", "bench", "--quick", "--duration", "0.05", "--only", "pp")
     assert proc.returncode == 0 and re.search(r"^pp\s+\d", proc.stdout, re.M), proc.stdout + proc.stderr
     proc = _in(venv, work, "teleop-mj", "gallery", "--only", "fig03_four_channel_contact_sine_d0", "--set",
                "sim.duration=0.5", "--motor-log", "none", "--out", "gallery", "--quiet")

@@ -15,9 +15,9 @@ import pytest
 from teleop_mj import config
 from teleop_mj.cli import main
 from teleop_mj.errors import ConfigError
-from teleop_mj.sim import simulate
-from teleop_mj.sweep import TIMING_COLUMNS, parse_grid, run_sweep
-from teleop_mj.sweep.stability_map import map_data
+from teleop_mj.core.loop import simulate
+from teleop_mj.apps.sweep import TIMING_COLUMNS, parse_grid, run_sweep
+from teleop_mj.apps.sweep.stability_map import map_data
 from conftest import CONFIGS, ROOT
 
 PP = CONFIGS / "pp_contact_sine.yaml"
@@ -39,7 +39,7 @@ def _deterministic(path: Path) -> str:
 
 
 def _base() -> dict:
-    return config._resolve_extends(PP)
+    return config.loading._resolve_extends(PP)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -149,6 +149,7 @@ def test_same_table_on_a_dask_local_cluster(tmp_path: Path):
         s = run_sweep(PP, grid=GRID, overrides=SHORT, out=tmp_path / "dask", scheduler=cluster.scheduler_address,
                       progress=False)
     assert s.backend == "dask" and s.workers == 2 and s.ran == 8
+    assert (s.engine, s.batches) == ("lockstep", 2)  # the default engine: one batch per architecture, as tasks
     assert _deterministic(tmp_path / "serial" / "results.csv") == _deterministic(tmp_path / "dask" / "results.csv")
 
 
@@ -179,7 +180,7 @@ def test_killed_sweep_resumes_without_rerunning_finished_points(tmp_path: Path):
     out = tmp_path / "k"
     grid = ["channel.delay=0:22:12"]
     cmd = [sys.executable, "-m", "teleop_mj.cli", "sweep", str(PP), "--grid", grid[0], "--set", "sim.duration=3",
-           "--workers", "1", "--out", str(out), "--quiet"]
+           "--workers", "1", "--engine", "process", "--out", str(out), "--quiet"]
     proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
     csv_file = out / "results.csv"
     deadline = time.monotonic() + 60
@@ -194,7 +195,7 @@ def test_killed_sweep_resumes_without_rerunning_finished_points(tmp_path: Path):
     assert 3 <= complete < 12, "the sweep was not interrupted mid-way"
     ran = []
     s = run_sweep(PP, grid=grid, overrides=["sim.duration=3"], out=out, workers=1, progress=False,
-                  on_outcome=lambda o: ran.append(o["point"][0][1]))
+                  on_outcome=lambda o: ran.append(o["point"][0][1]), engine="process")
     assert s.ran == len(ran) == 12 - complete and s.skipped == complete
     finished = {int(line.split(",")[0]) for line in text.splitlines()[1:complete + 1]}
     assert not finished & set(ran)
@@ -272,7 +273,7 @@ def test_a_key_of_a_swept_section_type_is_typed_by_the_swept_types():
     the same grid sweeps: it is accepted (and typed float), and the PID points fail one by one; a key no
     swept type has is refused up front."""
     fig03 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
-    base = config._resolve_extends(fig03)
+    base = config.loading._resolve_extends(fig03)
     axes = parse_grid(["operator.type=pid,force", "operator.profile.value=0:2:3"], data=base)
     assert axes[1].values == (0.0, 1.0, 2.0)  # floats: the schema's type, although START, STOP are ints
     with pytest.raises(ConfigError, match="unknown key 'operator.profil'"):
@@ -287,7 +288,7 @@ def test_an_architecture_key_of_one_swept_type_is_accepted_and_fails_only_its_po
     one naming the key, the four-channel points run with the swept gamma; a key no swept type has is still
     refused up front."""
     fig03 = CONFIGS / "fig03_four_channel_contact_sine.yaml"
-    base = config._resolve_extends(fig03)
+    base = config.loading._resolve_extends(fig03)
     axes = parse_grid(["architecture.type=pp,four_channel", "architecture.gamma=0:1:3"], data=base)
     assert axes[1].values == (0.0, 0.5, 1.0)  # floats: four_channel's type
     with pytest.raises(ConfigError, match="unknown key 'architecture.gama'"):
