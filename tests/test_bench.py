@@ -100,4 +100,6 @@ def test_compile_probe_cold_compiles_and_warm_loads():
     for key in ("cold", "warm"):
         assert set(c[key]) == {"import_s", "first_run_s", "process_s"}
         assert c[key]["process_s"] > c[key]["import_s"] > 0
-    assert c["cold"]["import_s"] > c["warm"]["import_s"]  # compiling costs more than loading the cache
+    # kernels compile on first use (the first run), not at import: compiling costs more than loading the cache
+    assert c["cold"]["first_run_s"] > c["warm"]["first_run_s"] + 1.0
+    assert c["cold"]["process_s"] > c["warm"]["process_s"] + 1.0
