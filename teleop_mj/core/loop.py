@@ -23,22 +23,23 @@ its final arrays: 8 bytes per sample and signal. Python runs once per block of :
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from teleop_mj.config import Experiment
 from teleop_mj.core import channel, engine, operator, resources
-from teleop_mj.core.couplings import spec_of
+from teleop_mj.core.couplings import CouplingSpec, spec_of
 from teleop_mj.core.metrics import compute_metrics
 from teleop_mj.core.plant import Plant
 from teleop_mj.core.progress import Progress
 from teleop_mj.core.sensors import SideSensor, measure
 from teleop_mj.core.signals import BASE_SIGNALS, MEASURED_SIGNALS
 
-__all__ = ["Result", "Simulation", "simulate", "BASE_SIGNALS", "CHUNK"]
+__all__ = ["Result", "Simulation", "simulate", "Batch", "WorldParts", "world_parts", "BASE_SIGNALS", "CHUNK"]
 
 #: Samples per engine call (the progress report's granularity).
 CHUNK = 4096
@@ -72,6 +73,226 @@ class Result:
         return self.metrics["stability"]
 
 
+@dataclass(frozen=True)
+class WorldParts:
+    """What one experiment brings to the engine besides the model: its operator, sensors, coupling parameters
+    and channel lines, built in one place for a single run (:class:`Simulation`) and for every world of
+    :mod:`teleop_mj.core.worlds`, from the same seeded streams, so a world equals its single run.
+
+    Attributes:
+        experiment: the resolved config; spec: its coupling.
+        operator: the operator law and data; sensor_m, sensor_s: the sides' measurement.
+        p_m, p_s: the coupling's parameter vectors (n_p,); idle_ms, idle_sm: the idle packets (P,).
+        ch_ms, ch_sm: the two channel lines.
+    """
+
+    experiment: Experiment
+    spec: CouplingSpec
+    operator: operator.Operator
+    sensor_m: SideSensor
+    sensor_s: SideSensor
+    p_m: np.ndarray
+    p_s: np.ndarray
+    idle_ms: np.ndarray
+    idle_sm: np.ndarray
+    ch_ms: channel.Line
+    ch_sm: channel.Line
+
+
+def world_parts(e: Experiment) -> WorldParts:
+    """Build one experiment's operator, sensors, coupling parameters and channel lines (see
+    :class:`WorldParts`). Independent streams per consumer (``SeedSequence.spawn``: master sensor, slave
+    sensor, two reserved for a stochastic operator and future consumers, the ms and the sm line): adding a
+    consumer never shifts another's draws, so every seeded result stays unchanged."""
+    steps, dt = e.sim.steps, e.sim.dt
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(e.sim.seed).spawn(6)]
+    rng_master, rng_slave, _, _, rng_ms, rng_sm = rngs
+    spec = spec_of(e.architecture.type)
+    both_ideal = e.sensors.master.ideal and e.sensors.slave.ideal
+    sm = SideSensor(e.sensors.master, dt=dt, steps=steps, rng=rng_master, both_ideal=both_ideal)
+    ss = SideSensor(e.sensors.slave, dt=dt, steps=steps, rng=rng_slave, both_ideal=both_ideal)
+    p_m, p_s = (np.ascontiguousarray(p, dtype=float) for p in spec.params(e))
+    idle_ms, idle_sm = spec.idle_packets(e)
+    d_ms, d_sm = e.channel.delays
+    ch_ms = channel.create(e.channel, direction="ms", delay=d_ms, latency=spec.latency, steps=steps, rng=rng_ms,
+                           policy=spec.loss_policy)
+    ch_sm = channel.create(e.channel, direction="sm", delay=d_sm, latency=spec.latency, steps=steps, rng=rng_sm,
+                           policy=spec.loss_policy)
+    return WorldParts(e, spec, operator.create(e.operator, dt=dt, steps=steps), sm, ss, p_m, p_s, idle_ms, idle_sm,
+                      ch_ms, ch_sm)
+
+
+def _stack(rows: Sequence[np.ndarray], *, dtype=float, width: int | None = None) -> np.ndarray:
+    """(W, width) C-contiguous, rows left-aligned and zero-padded to the widest (or ``width``)."""
+    width = max([len(r) for r in rows] + [width or 0, 1])
+    if len(rows) == 1:  # one world (a single run): a view, never a copy of a run-length array
+        row = np.asarray(rows[0])
+        if len(row) == width and row.dtype == np.dtype(dtype) and row.flags.c_contiguous:
+            return row[None, :]
+    out = np.zeros((len(rows), width), dtype=dtype)
+    for i, r in enumerate(rows):
+        out[i, :len(r)] = r
+    return out
+
+
+class Batch:
+    """The engine's arrays for W worlds of one structure stepped by one ``MjData``, and their results.
+
+    One place builds what :func:`teleop_mj.core.engine.run_block` takes (parameters, states, channel lines,
+    tables) from the worlds' :class:`WorldParts`, and forms each world's :class:`Result` from the tables:
+    a single run is the batch of one world (:class:`Simulation`), a lockstep model the batch of N
+    (:mod:`teleop_mj.core.worlds`). Rows are padded to the widest world: a constant line never reads its
+    schedule, a ring of more than delay + 1 rows delivers the same packets.
+
+    Args:
+        parts: the worlds' parts, in index order; spec: their coupling (one for all).
+        model, data: the MuJoCo model and its data (state at t = 0, sensors valid: after ``mj_forward``).
+        index: (W, 8) int64, each world's MjData addresses (:data:`teleop_mj.core.engine.INDEX_FIELDS`).
+        stop_on_first: 1 stops the block at the first world that leaves its bounds (a single run), 0 lets
+            the others go on (worlds).
+    """
+
+    def __init__(self, parts: list[WorldParts], spec, *, model, data, index: np.ndarray, nstep: int,
+                 stop_on_first: int) -> None:
+        self.parts, self.spec = parts, spec
+        e0 = parts[0].experiment
+        self.W = W = len(parts)
+        self.steps = steps = e0.sim.steps
+        self.dt = e0.sim.dt
+        qpos, qvel, sens = data.qpos, data.qvel, data.sensordata
+        ix = index
+        x_m, x_s = qpos[ix[:, 0]].copy(), qpos[ix[:, 1]].copy()
+        v_m, v_s = qvel[ix[:, 2]].copy(), qvel[ix[:, 3]].copy()
+        f_e = sens[ix[:, 7]].copy()
+        n_sm, n_ss = max(len(spec.master.state), 1), max(len(spec.slave.state), 1)
+        p_m, p_s = _stack([p.p_m for p in parts]), _stack([p.p_s for p in parts])
+        s_m, s_s = np.zeros((W, n_sm)), np.zeros((W, n_ss))
+        if spec.reset is not None:
+            for w, p in enumerate(parts):
+                spec.reset(p.experiment, p_m[w], p_s[w], s_m[w], s_s[w], np.array([x_m[w], v_m[w], 0.0, 0.0]),
+                           np.array([x_s[w], v_s[w], 0.0, f_e[w]]))
+        n_m, n_s = len(spec.master.signals), len(spec.slave.signals)
+        self.tab_m, self.tab_s = np.empty((W, n_m, steps)), np.empty((W, n_s, steps))
+        self.base = np.empty((W, 8, steps))
+        self.ideal = [p.sensor_m.ideal and p.sensor_s.ideal for p in parts]
+        # one flag for all worlds: a world with ideal sensors records them too, and its Result leaves them out
+        self.measured = np.empty((W, 8, 0 if all(self.ideal) else steps))
+        env_kind = np.zeros(W, dtype=np.int64)
+        env_par = np.zeros((W, 3))
+        profiles: list[np.ndarray] = []
+        bounds = np.empty((W, 4))
+        for w, p in enumerate(parts):
+            env = p.experiment.environment
+            # environment.type force: an exogenous f_e(t), applied to the slave as -f_e (held over the
+            # sample); spring: f_e(k) = Ke (x_s(k) - position) + Be v_s(k) + profile(t_k), likewise held (a
+            # passive termination for the hybrid identification). The engine computes both, not MuJoCo.
+            env_kind[w] = 1 if env.type in ("force", "spring") else 0
+            if env.type == "spring":
+                env_par[w] = (env.stiffness, env.damping, env.position)
+            if env_kind[w] and env.profile is not None:
+                profiles.append(operator.evaluate(env.profile, np.arange(steps) * self.dt))
+            else:
+                profiles.append(np.zeros(steps if env_kind[w] else 0))
+            (lo_m, hi_m), (lo_s, hi_s) = _position_bounds(p.experiment)
+            bounds[w] = (lo_m, hi_m, lo_s, hi_s)
+        env_prof = _stack(profiles) if env_kind.any() else np.zeros((W, 0))
+        # Per line: kind, delay, ptr, src, ring (R, W, P), last, have, rx (rx_s for ms, rx_m for sm), idle, lost.
+        line_args = []
+        for tag, width in (("ms", spec.packet_ms.width), ("sm", spec.packet_sm.width)):
+            lines = [getattr(p, f"ch_{tag}") for p in parts]
+            idle = _stack([getattr(p, f"idle_{tag}") for p in parts], width=width)
+            lost = (_stack([ln.lost for ln in lines], dtype=np.uint8) if any(len(ln.lost) for ln in lines)
+                    else np.zeros((W, 0), dtype=np.uint8))
+            line_args += [np.array([ln.kind for ln in lines], dtype=np.int64),
+                          np.array([ln.delay for ln in lines], dtype=np.int64),
+                          _stack([ln.ptr for ln in lines], dtype=np.int64),
+                          _stack([ln.src for ln in lines], dtype=np.int64),
+                          np.zeros((max(ln.ring_rows for ln in lines), W, width)),
+                          idle.copy(), np.zeros(W, dtype=np.int64), np.zeros((W, width)), idle, lost]
+        ops = [p.operator for p in parts]
+        op_s = np.zeros((W, max(ops[0].state_size, 1)))
+        sen_ms = np.stack([p.sensor_m.initial_state(x_m[w], v_m[w]) for w, p in enumerate(parts)])
+        sen_ss = np.stack([p.sensor_s.initial_state(x_s[w], v_s[w]) for w, p in enumerate(parts)])
+        self.done = np.full(W, -1, dtype=np.int64)
+        self.status = np.zeros(W, dtype=np.int64)
+        hold = 1 if parts[0].ch_ms.hold else 0
+        head = (engine.mj_step_address(), model._address, data._address, nstep,
+                data.qpos, data.qvel, data.ctrl, data.sensordata, data.qfrc_applied, ix,
+                ops[0].law, _stack([o.params for o in ops]), op_s, _stack([o.ref for o in ops]),
+                measure, _stack([p.sensor_m.params for p in parts]), sen_ms, _noise([p.sensor_m for p in parts]),
+                measure, _stack([p.sensor_s.params for p in parts]), sen_ss, _noise([p.sensor_s for p in parts]),
+                spec.master.emit, spec.master.act, p_m, s_m, np.zeros((W, n_m)),
+                spec.slave.emit, spec.slave.act, p_s, s_s, np.zeros((W, n_s)))
+        tail = (spec.packet_ms.summed_mask(), spec.packet_sm.summed_mask(), hold,
+                np.zeros((W, 4)), np.zeros((W, 4)), np.zeros((W, spec.packet_ms.width)),
+                np.zeros((W, spec.packet_sm.width)), np.zeros((W, 1)), np.zeros((W, 1)), f_e,
+                env_kind, env_par, env_prof, bounds, float(e0.sim.force_bound),
+                self.base, self.measured, 0 if all(self.ideal) else 1, self.tab_m, self.tab_s, self.done,
+                self.status, stop_on_first)
+        self._args = (*head, *line_args, *tail)
+        # compiled on first use (or loaded from the cache), before any loop is timed
+        engine.prepare(ops[0].law, measure, spec.master.emit, spec.master.act, spec.slave.emit, spec.slave.act)
+
+    def run_block(self, k0: int, k1: int) -> int:
+        """Samples k0 .. k1-1 of every running world (:func:`teleop_mj.core.engine.run_block`)."""
+        return engine.run_block(k0, k1, *self._args)
+
+    def samples(self) -> np.ndarray:
+        """(W,) samples recorded per world: where it stopped, or the whole run."""
+        return np.where(self.done >= 0, self.done, self.steps)
+
+    def result(self, w: int, *, loop_s: float, us_per_step: float, bad_qacc: bool, hook_s: float = 0.0) -> Result:
+        """World ``w``'s :class:`Result`: views of the tables (no copy: a diverged run's views keep the whole
+        allocation, whose unwritten pages the OS never had to provide), its metrics and stop reason."""
+        p, spec, dt = self.parts[w], self.spec, self.dt
+        e = p.experiment
+        n = int(self.samples()[w])
+        base = self.base
+        reason = "completed"
+        if self.done[w] >= 0:
+            r = base[w, :, n - 1]
+            reason = f"diverged at t = {(n - 1) * dt:.4f} s (sample {n - 1}): " + _what_left(e, r[0], r[1], r[6], r[7])
+        elif bad_qacc:
+            reason = "diverged: MuJoCo reported a bad acceleration (mjWARN_BADQACC)"
+        t1 = time.perf_counter()
+        signals: dict[str, np.ndarray] = {"t": np.arange(n) * dt}
+        for j, name in enumerate(BASE_SIGNALS):
+            signals[name] = base[w, j, :n]
+        if p.operator.x_ref is not None:
+            signals["x_ref"] = p.operator.x_ref[:n]
+        if not self.ideal[w]:
+            for j, name in enumerate(MEASURED_SIGNALS):
+                signals[name] = self.measured[w, j, :n]
+        for j, name in enumerate(spec.master.signals):
+            signals[name] = self.tab_m[w, j, :n]
+        for j, name in enumerate(spec.slave.signals):
+            signals[name] = self.tab_s[w, j, :n]
+        if spec.derive is not None:
+            signals.update(spec.derive(signals))
+        for tag, line in (("ms", p.ch_ms), ("sm", p.ch_sm)):
+            if line.age is not None:
+                signals[f"channel_{tag}_age"] = line.age[:n]
+        metrics = compute_metrics(e, signals, stop_reason=reason)
+        stable = metrics["stable"]
+        if spec.metrics is not None:
+            metrics.update(spec.metrics(e, signals))
+        metrics["steps"] = n
+        metrics["us_per_step"] = us_per_step
+        timing = {"loop_s": loop_s, "collect_s": time.perf_counter() - t1, "hook_s": hook_s}
+        return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
+
+
+def _noise(sensors: list[SideSensor]) -> np.ndarray:
+    """(W, 2, steps|0): the sides' noise draws; a world without noise gets zeros (its law never reads them)."""
+    width = max(s.noise.shape[1] for s in sensors)
+    if len(sensors) == 1 and sensors[0].noise.flags.c_contiguous:
+        return sensors[0].noise[None]  # one world: a view of its draws
+    out = np.zeros((len(sensors), 2, width))
+    for w, s in enumerate(sensors):
+        out[w, :, :s.noise.shape[1]] = s.noise
+    return out
+
+
 class Simulation:
     """Owns every part of one run. ``run()`` may be called once."""
 
@@ -79,12 +300,6 @@ class Simulation:
         self.experiment = e = experiment
         self.steps = e.sim.steps
         self.dt = e.sim.dt
-        # Independent streams per consumer (SeedSequence.spawn): adding a consumer never shifts another's draws.
-        # rng_operator and rng_extra are reserved (a stochastic operator, future consumers): taking their
-        # places keeps every existing stream, and so every seeded result, unchanged.
-        seeds = np.random.SeedSequence(e.sim.seed).spawn(6)
-        rngs = [np.random.default_rng(s) for s in seeds]
-        self.rng_master, self.rng_slave, self.rng_operator, self.rng_extra, rng_ms, rng_sm = rngs
         self.spec = spec = spec_of(e.architecture.type)
         self.coupling = spec
         # Before anything of the run's length is allocated: a run over sim.max_memory_mb, or one that cannot
@@ -92,19 +307,9 @@ class Simulation:
         # killer) minutes into the run.
         self.estimate = resources.check(e, coupling=spec, physical=True)
         self.plant = Plant(e)
-        self.operator = operator.create(e.operator, dt=self.dt, steps=self.steps)
-        both_ideal = e.sensors.master.ideal and e.sensors.slave.ideal
-        self.sensor_m = SideSensor(e.sensors.master, dt=self.dt, steps=self.steps, rng=self.rng_master,
-                                   both_ideal=both_ideal)
-        self.sensor_s = SideSensor(e.sensors.slave, dt=self.dt, steps=self.steps, rng=self.rng_slave,
-                                   both_ideal=both_ideal)
-        self.p_m, self.p_s = (np.ascontiguousarray(p, dtype=float) for p in spec.params(e))
-        self.idle_ms, self.idle_sm = spec.idle_packets(e)
-        d_ms, d_sm = e.channel.delays
-        self.ch_ms = channel.create(e.channel, direction="ms", delay=d_ms, latency=spec.latency, steps=self.steps,
-                                    rng=rng_ms, policy=spec.loss_policy)
-        self.ch_sm = channel.create(e.channel, direction="sm", delay=d_sm, latency=spec.latency, steps=self.steps,
-                                    rng=rng_sm, policy=spec.loss_policy)
+        self.parts = parts = world_parts(e)
+        self.operator, self.sensor_m, self.sensor_s = parts.operator, parts.sensor_m, parts.sensor_s
+        self.ch_ms, self.ch_sm = parts.ch_ms, parts.ch_sm
         self._ran = False
 
     def trace_bytes(self) -> int:
@@ -133,78 +338,17 @@ class Simulation:
         if self._ran:
             raise RuntimeError("a Simulation runs once; build a new one")
         self._ran = True
-        e, spec = self.experiment, self.spec
-        steps, dt = self.steps, self.dt
-        plant, human = self.plant, self.operator
-        sm, ss = self.sensor_m, self.sensor_s
-        model, data = plant.model, plant.data
+        steps, plant = self.steps, self.plant
         ix = plant.index
         index = np.array([[ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s, ix.f_h, ix.f_e]],
                          dtype=np.int64)
-        x_m, x_s = float(data.qpos[ix.qpos_m]), float(data.qpos[ix.qpos_s])
-        v_m, v_s = float(data.qvel[ix.dof_m]), float(data.qvel[ix.dof_s])
-        f_e0 = float(data.sensordata[ix.f_e])
-        s_m = np.zeros((1, max(len(spec.master.state), 1)))
-        s_s = np.zeros((1, max(len(spec.slave.state), 1)))
-        if spec.reset is not None:
-            spec.reset(e, self.p_m, self.p_s, s_m[0], s_s[0], np.array([x_m, v_m, 0.0, 0.0]),
-                       np.array([x_s, v_s, 0.0, f_e0]))
-        n_m, n_s = len(spec.master.signals), len(spec.slave.signals)
-        tab_m, tab_s = np.empty((1, n_m, steps)), np.empty((1, n_s, steps))
-        base = np.empty((1, 8, steps))
-        ideal = sm.ideal and ss.ideal
-        measured = np.empty((1, 8, 0 if ideal else steps))
-        env = e.environment
-        env_kind = np.array([1 if env.type in ("force", "spring") else 0], dtype=np.int64)
-        env_par = np.zeros((1, 3))
-        if env.type == "spring":
-            env_par[0] = (env.stiffness, env.damping, env.position)
-        if env.type in ("force", "spring") and env.profile is not None:
-            env_prof = operator.evaluate(env.profile, np.arange(steps) * dt)[None, :].copy()
-        else:
-            env_prof = np.zeros((1, steps if env_kind[0] else 0))
-        (lo_m, hi_m), (lo_s, hi_s) = _position_bounds(e)
-        bounds = np.array([[lo_m, hi_m, lo_s, hi_s]], dtype=float)
-        lines = [self.ch_ms, self.ch_sm]
-        rings = [np.zeros((line.ring_rows, 1, width)) for line, width in
-                 zip(lines, (spec.packet_ms.width, spec.packet_sm.width))]
-        idle = [self.idle_ms[None, :].copy(), self.idle_sm[None, :].copy()]
-        last = [i.copy() for i in idle]
-        rx_s, rx_m = np.zeros_like(idle[0]), np.zeros_like(idle[1])
-        have = [np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)]
-        hold = 1 if self.ch_ms.hold else 0
-        state = dict(
-            op_s=np.zeros((1, max(human.state_size, 1))),
-            sen_ms=sm.initial_state(x_m, v_m)[None, :].copy(), sen_ss=ss.initial_state(x_s, v_s)[None, :].copy(),
-        )
-        meas_m, meas_s = np.zeros((1, 4)), np.zeros((1, 4))
-        tx_ms, tx_sm = np.zeros((1, spec.packet_ms.width)), np.zeros((1, spec.packet_sm.width))
-        tau_m, tau_s = np.zeros((1, 1)), np.zeros((1, 1))
-        sig_m, sig_s = np.zeros((1, n_m)), np.zeros((1, n_s))
-        f_e = np.array([f_e0])
-        done = np.full(1, -1, dtype=np.int64)
-        status = np.zeros(1, dtype=np.int64)
-        nstep = plant.nstep
-        args_head = (engine.mj_step_address(), model._address, data._address, nstep,
-                     data.qpos, data.qvel, data.ctrl, data.sensordata, data.qfrc_applied, index,
-                     human.law, human.params[None, :].copy(), state["op_s"], human.ref[None, :],
-                     measure, sm.params[None, :].copy(), state["sen_ms"], sm.noise[None],
-                     measure, ss.params[None, :].copy(), state["sen_ss"], ss.noise[None],
-                     spec.master.emit, spec.master.act, self.p_m[None, :].copy(), s_m, sig_m,
-                     spec.slave.emit, spec.slave.act, self.p_s[None, :].copy(), s_s, sig_s)
-        line_args = []
-        for line, ring, lst, hv, rx, idl in ((self.ch_ms, rings[0], last[0], have[0], rx_s, idle[0]),
-                                              (self.ch_sm, rings[1], last[1], have[1], rx_m, idle[1])):
-            line_args += [np.array([line.kind], dtype=np.int64), np.array([line.delay], dtype=np.int64),
-                          line.ptr[None, :], line.src[None, :], ring, lst, hv, rx, idl, line.lost[None, :]]
-        args_tail = (spec.packet_ms.summed_mask(), spec.packet_sm.summed_mask(), hold,
-                     meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, f_e,
-                     env_kind, env_par, env_prof, bounds, float(e.sim.force_bound),
-                     base, measured, 0 if ideal else 1, tab_m, tab_s, done, status, 1)
-        run_block = engine.run_block
-        # compiled on first use (or loaded from the cache): outside the loop's timing
-        engine.prepare(human.law, measure, spec.master.emit, spec.master.act, spec.slave.emit, spec.slave.act)
-        rows = base[0].T  # what on_block sees: (steps, 8), row k = sample k
+        # the parts as they stand now (a caller may have replaced a line, the operator or a sensor, as the spec)
+        parts = dataclasses.replace(self.parts, operator=self.operator, sensor_m=self.sensor_m, sensor_s=self.sensor_s,
+                                    ch_ms=self.ch_ms, ch_sm=self.ch_sm)
+        batch = Batch([parts], self.spec, model=plant.model, data=plant.data, index=index, nstep=plant.nstep,
+                      stop_on_first=1)
+        done = batch.done
+        rows = batch.base[0].T  # what on_block sees: (steps, 8), row k = sample k
         every = block_steps if on_block is not None else 0
         hook_s = 0.0
         k = 0
@@ -213,7 +357,7 @@ class Simulation:
             k1 = min(steps, (k // CHUNK + 1) * CHUNK)
             if every:
                 k1 = min(k1, (k // every + 1) * every)
-            k_next = run_block(k, k1, *args_head, *line_args, *args_tail)
+            k_next = batch.run_block(k, k1)
             n_done = k_next if done[0] < 0 else int(done[0])
             th = time.perf_counter()
             if on_block is not None and (n_done % every == 0 or n_done == steps or done[0] >= 0):
@@ -224,47 +368,13 @@ class Simulation:
             k = k_next
             if done[0] >= 0:
                 break
-        n = int(done[0]) if done[0] >= 0 else steps
+        n = int(batch.samples()[0])
         loop_time = time.perf_counter() - t0
         if progress is not None:
             progress.update(n)
             progress.close()
-        reason = "completed"
-        if done[0] >= 0:
-            k = n - 1
-            r = base[0, :, k]
-            reason = f"diverged at t = {k * dt:.4f} s (sample {k}): " + _what_left(e, r[0], r[1], r[6], r[7])
-        elif plant.bad_qacc():
-            reason = "diverged: MuJoCo reported a bad acceleration (mjWARN_BADQACC)"
-
-        t1 = time.perf_counter()
-        # Views of the final tables: no copy (a diverged run's views keep the whole allocation, whose
-        # unwritten pages the OS never had to provide).
-        signals: dict[str, np.ndarray] = {"t": np.arange(n) * dt}
-        for j, name in enumerate(BASE_SIGNALS):
-            signals[name] = base[0, j, :n]
-        if human.x_ref is not None:
-            signals["x_ref"] = human.x_ref[:n]
-        if not ideal:
-            for j, name in enumerate(MEASURED_SIGNALS):
-                signals[name] = measured[0, j, :n]
-        for j, name in enumerate(spec.master.signals):
-            signals[name] = tab_m[0, j, :n]
-        for j, name in enumerate(spec.slave.signals):
-            signals[name] = tab_s[0, j, :n]
-        if spec.derive is not None:
-            signals.update(spec.derive(signals))
-        for tag, line in (("ms", self.ch_ms), ("sm", self.ch_sm)):
-            if line.age is not None:
-                signals[f"channel_{tag}_age"] = line.age[:n]
-        metrics = compute_metrics(e, signals, stop_reason=reason)
-        stable = metrics["stable"]
-        if spec.metrics is not None:
-            metrics.update(spec.metrics(e, signals))
-        metrics["steps"] = n
-        metrics["us_per_step"] = loop_time / max(n, 1) * 1e6
-        timing = {"loop_s": loop_time, "collect_s": time.perf_counter() - t1, "hook_s": hook_s}
-        return Result(experiment=e, signals=signals, metrics=metrics, stable=stable, reason=reason, timing=timing)
+        return batch.result(0, loop_s=loop_time, us_per_step=loop_time / max(n, 1) * 1e6,
+                            bad_qacc=plant.bad_qacc(), hook_s=hook_s)
 
 
 def _position_bounds(e: Experiment) -> tuple[tuple[float, float], tuple[float, float]]:
