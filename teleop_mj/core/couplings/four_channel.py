@@ -200,7 +200,7 @@ def params(experiment) -> tuple[np.ndarray, np.ndarray]:
 
 _MASTER = Side(emit=send_measurement, act=act_master)
 _SLAVE = Side(emit=send_measurement, act=act_slave)
-_PACKET = Packet(MEASUREMENT)
+_PACKET = Packet(MEASUREMENT, vector=MEASUREMENT)
 
 
 def _spec(name: str, config: type, summary: str, example: dict | None = None) -> CouplingSpec:

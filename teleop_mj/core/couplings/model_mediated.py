@@ -232,7 +232,7 @@ MMT = register(CouplingSpec(
                state=("theta_k", "theta_b", "theta_c") + tuple(f"P{i}{j}" for i in range(3) for j in range(3))
                + ("x_prev", "v_prev", "x_c", "n", "K_hat", "B_hat", "x_e_hat", "valid"),
                signals=("K_wall_s", "B_wall_s", "x_wall_s")),
-    packet_ms=Packet(MEASUREMENT),
+    packet_ms=Packet(MEASUREMENT, vector=MEASUREMENT),
     packet_sm=Packet(("K_hat", "B_hat", "x_e_hat", "valid")),
     params=params,
     reset=reset,
@@ -240,4 +240,5 @@ MMT = register(CouplingSpec(
     derive=_derive,
     metrics=_metrics,
     example={"channel": {"delay": 100}},
+    max_axes=1,  # the wall model (K, B, x_e) is one-dimensional
 ))

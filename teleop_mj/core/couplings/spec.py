@@ -25,6 +25,15 @@ Over a lossy or jittery channel a sample may see no new packet: the channel then
 packet); several packets arriving together are merged field by field (``summed`` fields add, the others
 take the newest). Increments (energy) are ``summed``: never counted twice, never lost when packets merge.
 
+**Task spaces of d axes** (docs/design.md, "Axes"). A device's task space has d axes (d = 1 for the 1-DoF
+scene). A law learns d from its arrays (``d = meas.shape[1] // 4``; ``tau`` is (worlds, d)), never from a
+global. Packets, states and signals are laid out by :func:`layout`: the names in order, a *vector* name
+(declared in ``Packet.vector``, ``Side.vector_state``, ``Side.vector_signals``) taking d consecutive entries
+(one per axis), a scalar name one entry (energies, tank levels, flags, counters: a power is summed over the
+axes, ``P = sum_i f_i v_i``). With d = 1 every layout is the 1-DoF layout of before, so 1-DoF results are
+bit-identical. A parameter that may differ per axis (a diagonal gain matrix) likewise takes d consecutive
+entries of ``p`` in the order the coupling's ``params`` documents.
+
 Everything here is data except the four laws, which are ``@njit`` functions compiled for :data:`EMIT` /
 :data:`ACT` (so one compiled engine calls any coupling, and the disk cache holds each law once).
 """
@@ -39,16 +48,38 @@ from teleop_mj.jit import njit
 from teleop_mj.core.signatures import ACT, EMIT
 
 __all__ = ["EMIT", "ACT", "Side", "Packet", "CouplingSpec", "send_measurement", "min_delay", "line_delay",
-           "MEASUREMENT"]
+           "MEASUREMENT", "layout", "layout_size"]
 
 
 #: Field names of a measurement packet.
 MEASUREMENT = ("x", "v", "a", "f")
 
 
+def layout(names: tuple[str, ...], vector: tuple[str, ...], d: int) -> dict[str, slice]:
+    """Where each name lives in a row laid out for d axes: ``{name: slice}``, in order; a name in ``vector``
+    takes d consecutive entries, any other one entry. ``layout(("x", "E"), ("x",), 3)`` is
+    ``{"x": slice(0, 3), "E": slice(3, 4)}``."""
+    if d < 1:
+        raise ValueError(f"axes: d must be >= 1 (got {d})")
+    unknown = set(vector) - set(names)
+    if unknown:
+        raise ValueError(f"vector names not in the layout: {sorted(unknown)}")
+    out, i = {}, 0
+    for name in names:
+        n = d if name in vector else 1
+        out[name] = slice(i, i + n)
+        i += n
+    return out
+
+
+def layout_size(names: tuple[str, ...], vector: tuple[str, ...], d: int) -> int:
+    """Entries of a row laid out by :func:`layout` for d axes."""
+    return len(names) + (d - 1) * len([n for n in names if n in vector])
+
+
 @njit(EMIT)
 def send_measurement(k, w, p, s, meas, tx):
-    """The packet is the side's measurement (x, v, a, f), unchanged (PP, PF, four-channel)."""
+    """The packet is the side's measurement (x, v, a, f) (each d axes), unchanged (PP, PF, four-channel)."""
     for i in range(tx.shape[1]):
         tx[w, i] = meas[w, i]
 
@@ -61,23 +92,39 @@ class Packet:
         fields: names of the packet's float64 entries, in order.
         summed: the fields that carry increments (energy [J]): summed when several packets arrive in one
             sample, zeroed when the last packet is re-delivered (``hold``).
+        vector: the fields with one entry per task axis (d entries, :func:`layout`); the others are scalars.
     """
 
     fields: tuple[str, ...]
     summed: tuple[str, ...] = ()
+    vector: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         unknown = set(self.summed) - set(self.fields)
         if unknown:
             raise ValueError(f"summed fields not in the packet: {sorted(unknown)}")
+        layout(self.fields, self.vector, 1)
 
     @property
     def width(self) -> int:
+        """Entries of the 1-DoF packet (d = 1)."""
         return len(self.fields)
 
-    def summed_mask(self) -> np.ndarray:
-        """(width,) float64: 1.0 for summed fields, 0.0 for the others (the engine's form)."""
-        return np.array([1.0 if name in self.summed else 0.0 for name in self.fields])
+    def size(self, d: int = 1) -> int:
+        """Entries of the packet for d axes."""
+        return layout_size(self.fields, self.vector, d)
+
+    def layout(self, d: int = 1) -> dict[str, slice]:
+        """``{field: slice}`` of the packet for d axes (:func:`layout`)."""
+        return layout(self.fields, self.vector, d)
+
+    def summed_mask(self, d: int = 1) -> np.ndarray:
+        """(size(d),) float64: 1.0 for the entries of summed fields, 0.0 for the others (the engine's form)."""
+        mask = np.zeros(self.size(d))
+        for name, where in self.layout(d).items():
+            if name in self.summed:
+                mask[where] = 1.0
+        return mask
 
 
 @dataclass(frozen=True)
@@ -87,13 +134,29 @@ class Side:
     Attributes:
         emit, act: ``@njit`` functions compiled for :data:`EMIT` and :data:`ACT`.
         state: names of the entries of ``s`` (float64; all zero before :attr:`CouplingSpec.reset`).
-        signals: names of the per-sample signals ``act`` writes into ``sig`` (recorded as (n,) arrays).
+        signals: names of the per-sample signals ``act`` writes into ``sig`` (recorded as (n,) arrays, or
+            (n, d) for a vector signal when d > 1).
+        vector_state, vector_signals: the names among ``state`` / ``signals`` with one entry per axis.
     """
 
     emit: Any
     act: Any
     state: tuple[str, ...] = ()
     signals: tuple[str, ...] = ()
+    vector_state: tuple[str, ...] = ()
+    vector_signals: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        layout(self.state, self.vector_state, 1)
+        layout(self.signals, self.vector_signals, 1)
+
+    def state_layout(self, d: int = 1) -> dict[str, slice]:
+        """``{state name: slice}`` of ``s`` for d axes."""
+        return layout(self.state, self.vector_state, d)
+
+    def signal_layout(self, d: int = 1) -> dict[str, slice]:
+        """``{signal name: slice}`` of ``sig`` for d axes."""
+        return layout(self.signals, self.vector_signals, d)
 
 
 @dataclass(frozen=True)
@@ -118,6 +181,7 @@ class CouplingSpec:
             ``derive(signals) -> {name: array}``.
         metrics: ``metrics(experiment, signals) -> {name: value}`` coupling-specific metrics.
         example: config overrides for a representative run (``teleop-mj bench``, the contract tests).
+        max_axes: the largest task-space dimension d the laws support (None: any d >= 1).
     """
 
     name: str
@@ -136,6 +200,7 @@ class CouplingSpec:
     derive: Callable[[dict], dict] | None = None
     metrics: Callable[[Any, dict], dict] | None = None
     example: dict = field(default_factory=dict)
+    max_axes: int | None = None
 
     def __post_init__(self) -> None:
         if self.latency not in (0, 1):

@@ -149,7 +149,7 @@ __all__ = [
 SIGNALS = ("E_in_m", "E_out_m", "E_in_s", "E_out_s", "E_obs_m", "E_obs_s", "tau_m_tl", "tau_s_tl")
 
 #: The packet each side sends: its measurement and its cumulative E_in [J] (nothing summed: see above).
-PACKET = Packet(MEASUREMENT + ("E_in",))
+PACKET = Packet(MEASUREMENT + ("E_in",), vector=MEASUREMENT)
 #: Each side's state entries (all 0 but x_prev before sample 0).
 STATE = ("E_in", "E_out", "tau_prev", "x_prev")
 #: Each side's parameters: the plain law's 7 gains first (read by the four-channel kernels), then the PC's.
