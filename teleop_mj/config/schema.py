@@ -14,7 +14,8 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
+from pydantic_core import PydanticCustomError
 
 from teleop_mj.config.registry import min_delay as registered_min_delay
 
@@ -27,6 +28,7 @@ __all__ = [
     "MasterConfig",
     "SlaveConfig",
     "EnvironmentConfig",
+    "GEOMETRIC_ENVIRONMENTS",
     "Profile",
     "PidOperator",
     "ForceOperator",
@@ -145,6 +147,35 @@ class SlaveConfig(DeviceConfig):
     damping: NonNegative = 10.0
 
 
+#: Environment types that are geometry (a geom contacted by the slave's ``ee_tip``); they need an
+#: articulated slave (``slave.model``) and take 3-vectors (:mod:`teleop_mj.core.contact`, docs/devices.md).
+GEOMETRIC_ENVIRONMENTS = ("plane", "box")
+
+
+def _vector(value: Any, n: int, what: str) -> tuple[float, ...]:
+    """``value`` as a tuple of ``n`` finite floats (ints accepted, bools refused), else ValueError."""
+    if not isinstance(value, (list, tuple)) or len(value) != n or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        # The loader appends "(got ...)" for a scalar input itself.
+        got = f" (got {_flow_value(value)})" if isinstance(value, (list, tuple)) else ""
+        raise ValueError(f"must be {what}{got}")
+    if not all(math.isfinite(v) for v in value):
+        raise ValueError(f"must be finite (got {_flow_value(value)})")
+    return tuple(float(v) for v in value)
+
+
+def _unit(value: tuple[float, ...], what: str) -> tuple[float, ...]:
+    """``value`` divided by its norm; a zero (or sub-1e-9) vector has no direction and is refused."""
+    norm = math.sqrt(sum(v * v for v in value))
+    if norm < 1e-9:
+        raise ValueError(f"must be a non-zero {what} (got {_flow_value(value)})")
+    return tuple(v / norm for v in value)
+
+
+def _flow_value(value: Any) -> str:
+    return "[" + ", ".join(map(repr, value)) + "]" if isinstance(value, (list, tuple)) else repr(value)
+
+
 class EnvironmentConfig(Strict):
     """The remote environment.
 
@@ -160,18 +191,79 @@ class EnvironmentConfig(Strict):
     from the sampled state and held over the sample (a passive environment termination for the hybrid
     identification, docs/algorithms.md §1.5(a)). ``profile`` is only valid with ``type: force`` or
     ``spring``.
+
+    Geometric environments (an articulated slave, ``slave.model``, only; docs/devices.md): a static geom
+    touched by the slave's ``ee_tip`` sphere, with normal force ``Ke * penetration + Be * v_n`` (clamped
+    >= 0) exactly (:mod:`teleop_mj.core.contact`).
+    ``plane``: the half-space behind the plane through ``position`` (a point [x, y, z] [m], world frame) with
+    outward ``normal`` [nx, ny, nz] (pointing from the environment to the free side; any non-zero vector,
+    normalised here: the resolved config holds the unit vector).
+    ``box``: a box of centre ``position`` [m], half-extents ``size`` [m] and orientation ``quat``
+    [w, x, y, z] (MuJoCo's convention, normalised here; default: axis-aligned).
+    ``friction``: Coulomb coefficient mu of the contact (plane and box only); absent: frictionless.
     """
 
-    type: Literal["wall", "none", "force", "spring"] = "wall"
-    position: float = 0.8
+    type: Literal["wall", "none", "force", "spring", "plane", "box"] = "wall"
+    position: Union[float, tuple[float, float, float]] = 0.8
     stiffness: Positive = 200.0
     damping: NonNegative = 10.0
     profile: "Profile | None" = None
+    normal: tuple[float, float, float] | None = None
+    size: tuple[float, float, float] | None = None
+    quat: tuple[float, float, float, float] | None = None
+    friction: Positive | None = None
+
+    @field_validator("position", mode="wrap")
+    @classmethod
+    def _position(cls, value: Any, handler: Any, info: Any) -> Any:
+        if info.data.get("type") in GEOMETRIC_ENVIRONMENTS:
+            return _vector(value, 3, f"a point [x, y, z] [m] for type {info.data['type']}")
+        # The 1-DoF types: a strict number, exactly as before the geometric types existed.
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise PydanticCustomError("float_type", "Input should be a valid number")
+        return float(value)
+
+    @field_validator("normal", mode="before")
+    @classmethod
+    def _normal(cls, value: Any) -> Any:
+        return None if value is None else _unit(_vector(value, 3, "a 3-vector [nx, ny, nz]"), "3-vector")
+
+    @field_validator("size", mode="before")
+    @classmethod
+    def _size(cls, value: Any) -> Any:
+        if value is None:
+            return None
+        size = _vector(value, 3, "half-extents [sx, sy, sz] [m]")
+        if min(size) <= 0.0:
+            raise ValueError(f"half-extents must be > 0 (got {_flow_value(size)})")
+        return size
+
+    @field_validator("quat", mode="before")
+    @classmethod
+    def _quat(cls, value: Any) -> Any:
+        return None if value is None else _unit(_vector(value, 4, "a quaternion [w, x, y, z]"), "quaternion")
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: Any) -> dict:
+        # Absent geometric keys stay absent: a 1-DoF run's resolved config.yaml is what it was before them.
+        data = handler(self)
+        for key in ("normal", "size", "quat", "friction"):
+            if data.get(key, 0) is None:
+                del data[key]
+        return data
 
     @model_validator(mode="after")
     def _profile_only_for_force(self) -> "EnvironmentConfig":
         if self.profile is not None and self.type not in ("force", "spring"):
             raise ValueError(f"profile: only with environment.type force or spring (got type {self.type})")
+        only = {"normal": ("plane",), "size": ("box",), "quat": ("box",), "friction": GEOMETRIC_ENVIRONMENTS}
+        for key, types in only.items():
+            if getattr(self, key) is not None and self.type not in types:
+                raise ValueError(f"{key}: only with environment.type {' or '.join(types)} (got type {self.type})")
+        if self.type == "plane" and self.normal is None:
+            raise ValueError("normal: type plane needs its outward normal [nx, ny, nz] (missing)")
+        if self.type == "box" and self.size is None:
+            raise ValueError("size: type box needs its half-extents [sx, sy, sz] [m] (missing)")
         return self
 
 
@@ -398,6 +490,11 @@ class Experiment(Strict):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "Experiment":
+        env = self.environment.type
+        if env in GEOMETRIC_ENVIRONMENTS and getattr(self.slave, "model", None) is None:
+            # The 1-DoF scene's slave is a slide joint with no geometry to touch a plane or a box.
+            raise ValueError(f"environment.type: {env} needs an articulated slave (slave.model, an MJCF file "
+                             "with an ee_tip geom); the 1-DoF scene has only the wall")
         arch = self.architecture
         min_delay = registered_min_delay(arch.type)  # the coupling's spec says it (core/couplings/spec.min_delay)
         for key, value in zip(("channel.delay", "channel.delay_back"), self.channel.delays):
