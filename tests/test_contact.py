@@ -182,6 +182,65 @@ def test_the_normal_force_is_ke_p_plus_be_dp_at_every_sample_and_never_pulls():
     assert ke == pytest.approx(env.stiffness, rel=1e-3) and be == pytest.approx(env.damping, rel=1e-3)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_damping_part_is_be_times_the_normal_velocity(seed):
+    """A press at constant normal velocity: the tip held 2 mm deep and moving at v_n (set directly as the
+    state), for speeds into and out of the plane; the force minus Ke p is Be v_n (clamped at -Ke p)."""
+    rng = np.random.default_rng(60 + seed)
+    normal = random_unit(rng)
+    env = plane_at_tip("panda7", normal, damping=80.0)
+    env = env.model_copy(update={"position": tuple(np.asarray(env.position) + 2e-3 * normal)})  # 2 mm deep
+    scene = Scene("panda7", env)
+    m, d = scene.model, scene.data
+    mujoco.mj_jacSite(m, d, scene.jac, None, scene.site)
+    lift = np.linalg.pinv(scene.jac)
+    for v_n in (0.3, 0.1, 0.01, 0.0, -0.01, -0.02, -0.1):  # dp/dt: > 0 pressing in
+        d.qvel[:] = lift @ (-v_n * normal)
+        mujoco.mj_forward(m, d)
+        p = contact.penetration(env, scene.ee, scene.radius)
+        assert p == pytest.approx(2e-3, abs=1e-12)
+        damping_part = -scene.f_e @ normal - env.stiffness * p
+        assert damping_part == pytest.approx(max(env.damping * v_n, -env.stiffness * p), abs=1e-3 * F)
+
+
+def test_worlds_of_one_model_each_have_their_own_pair():
+    """Two slaves at the same place in one model (the worlds' layout: attached specs under prefixes),
+    each with its own plane and stiffness: each touches only its own, with its own law."""
+    normal = np.array([0.0, 0.0, 1.0])
+    envs = [plane_at_tip("panda7", normal, stiffness=k) for k in (1000.0, 3000.0)]
+    parent = None
+    for i, env in enumerate(envs):
+        child, _ = devices.load_spec("panda7", tip="ee_tip")
+        devices.compensate_gravity(child)
+        contact.add_environment(child, env)
+        if parent is None:
+            parent = mujoco.MjSpec()
+            for option in ("timestep", "integrator", "gravity", "cone", "impratio", "enableflags"):
+                setattr(parent.option, option, getattr(child.option, option))  # no attach conflict
+        parent.attach(child, prefix=f"w{i}/", frame=parent.worldbody.add_frame())
+    model = parent.compile()
+    for i, env in enumerate(envs):
+        contact.set_contact(model, env, pair=f"w{i}/environment")
+        assert contact.contact_weight(model, f"w{i}/environment") == pytest.approx(
+            contact.contact_weight(Scene("panda7", env).model), rel=1e-12)
+    data = mujoco.MjData(model)
+    data.qpos[:] = np.tile(mujoco.MjModel.from_xml_path(str(devices.DEVICES_DIR / "panda7.xml")).qpos0, 2)
+    jac = np.zeros((3, model.nv))
+    for _ in range(2000):
+        mujoco.mj_forward(model, data)
+        data.qfrc_applied[:] = 0.0
+        for i in range(2):
+            mujoco.mj_jacSite(model, data, jac, None, model.site(f"w{i}/ee").id)
+            data.qfrc_applied[:] += jac.T @ (-F * normal)
+        mujoco.mj_step(model, data)
+    mujoco.mj_forward(model, data)
+    assert data.ncon == 2  # no contact across worlds
+    for i, env in enumerate(envs):
+        f_e = data.sensordata[contact.force_sensor(model, f"w{i}/f_e").adr:][:3]
+        p = contact.penetration(env, data.site(f"w{i}/ee").xpos, 0.01)
+        assert -f_e @ normal == pytest.approx(F, rel=1e-3) and p == pytest.approx(F / env.stiffness, rel=1e-3)
+
+
 def test_solref_uses_mujocos_own_diagonal_in_every_configuration():
     """``efc_diagA`` of the contact's normal row is contact_weight (body_invweight0 of the tip's body) at
     random poses, while the true J M^-1 J^T along the normal changes with the pose: the law must not use

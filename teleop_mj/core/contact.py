@@ -25,7 +25,8 @@ constant, so the law holds in every configuration although the true ``A = J M^-1
 
 Friction (``environment.friction`` = mu): ``condim 3`` with an elliptic cone. Inside the cone the normal
 and tangential rows are separate, so the normal law above is unchanged; the tangential rows are made
-nearly hard (``impratio`` 1e8: their R is diagA / 1e4) and their reference acceleration is a deadbeat
+nearly hard (``impratio`` 1e8, set with or without friction so that worlds share options: their R is
+diagA / 1e4) and their reference acceleration is a deadbeat
 damper (``solreffriction = (0, -i_max / dt)``: the tangential velocity is cancelled in one step), so a
 tangential push below mu f_n holds the tip (creep ~ (R_f / b) f_t, about 1e-8 m/s). Beyond the cone it
 slides. Without friction the contact is ``condim 1``.
@@ -126,8 +127,10 @@ def add_environment(spec: mujoco.MjSpec, env: EnvironmentConfig, *, tip: str = "
     else:
         pair.condim = 3
         pair.friction = [env.friction, env.friction, 0.0, 0.0, 0.0]
-        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-        spec.option.impratio = FRICTION_IMPRATIO
+    # Set with or without friction (a frictionless condim-1 contact ignores both): worlds of one model,
+    # some with friction and some without, then share their options.
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = FRICTION_IMPRATIO
     # The force law needs MuJoCo's constant (qpos0) diagonal, not the exact configuration-dependent one.
     spec.option.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_DIAGEXACT)
     s = spec.add_sensor()
