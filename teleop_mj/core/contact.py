@@ -28,7 +28,7 @@ and tangential rows are separate, so the normal law above is unchanged; the tang
 nearly hard (``impratio`` 1e8, set with or without friction so that worlds share options: their R is
 diagA / 1e4) and their reference acceleration is a deadbeat
 damper (``solreffriction = (0, -i_max / dt)``: the tangential velocity is cancelled in one step), so a
-tangential push below mu f_n holds the tip (creep ~ (R_f / b) f_t, about 1e-8 m/s). Beyond the cone it
+tangential push below mu f_n holds the tip (measured creep ~1e-7 m/s). Beyond the cone it
 slides. Without friction the contact is ``condim 1``.
 
 The force the slave applies to the environment, ``f_e``, is MuJoCo's ``contact`` sensor of the pair (data
