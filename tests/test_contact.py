@@ -121,6 +121,17 @@ def test_a_constant_push_against_a_plane_of_any_orientation_gives_F_and_F_over_K
     assert scene.data.contact[0].dist == pytest.approx(-depth, abs=1e-12)  # = MuJoCo's collision depth
 
 
+@pytest.mark.parametrize("integrator, solver", [("EULER", "NEWTON"), ("IMPLICIT", "NEWTON"), ("RK4", "NEWTON"),
+                                                ("IMPLICITFAST", "CG"), ("IMPLICITFAST", "PGS")])
+def test_the_push_holds_for_every_integrator_and_solver(integrator, solver):
+    normal = random_unit(np.random.default_rng(100))
+    scene = Scene("panda7", plane_at_tip("panda7", normal))
+    scene.model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator}")
+    scene.model.opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{solver}")
+    fn, pen, _ = press(scene, normal)
+    assert fn == pytest.approx(F, rel=1e-3) and pen == pytest.approx(F / KE, rel=1e-3)
+
+
 @pytest.mark.parametrize("angle", [0.3, 2.5])
 def test_the_planar_slave_presses_a_plane_of_normal_in_its_plane(angle):
     normal = np.array([np.cos(angle), np.sin(angle), 0.0])

@@ -228,7 +228,10 @@ def test_load_spec_accepts_a_device_and_removes_its_actuators_and_sensors(tmp_pa
     spec, device = devices.load_spec(f, key="master.model")
     model = spec.compile()
     assert model.nu == 0 and model.nsensor == 0
-    assert device.removed == ("actuator m", "sensor p") and device.joints == ("j",)
+    assert device.removed == ("actuator m", "sensor p") and device.joints == ("j",) and device.home == (0.0,)
+    _, panda = devices.load_spec("panda7", tip="ee_tip")
+    np.testing.assert_array_equal(panda.home, model_of("panda7").key("home").qpos)
+    assert panda.joints == tuple(f"joint{i}" for i in range(1, 8))
 
 
 @pytest.mark.parametrize("body, extra, message", [

@@ -49,6 +49,7 @@ class Device:
         end_effector: the end-effector site's name.
         tip: the collision geom touching the environment, or None (a master).
         moving_mass: total mass of the bodies that move (not welded to the world) [kg].
+        home: the start pose [rad or m per joint]: keyframe ``home`` if the file has one, else ``qpos0``.
         removed: ``"actuator NAME"`` / ``"sensor NAME"`` entries :func:`load_spec` took out of the file.
     """
 
@@ -57,6 +58,7 @@ class Device:
     end_effector: str
     tip: str | None
     moving_mass: float
+    home: tuple[float, ...] = ()
     removed: tuple[str, ...] = ()
 
 
@@ -142,8 +144,10 @@ def check_model(model: mujoco.MjModel, *, path: Path, end_effector: str = "ee", 
         if model.geom_bodyid[gid] == 0 or model.body_weldid[model.geom_bodyid[gid]] == 0:
             raise refuse(f"geom {tip!r} does not move with the device")
     moving = model.body_weldid != 0
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    home = model.key_qpos[key] if key >= 0 else model.qpos0
     return Device(path=Path(path), joints=tuple(joints), end_effector=end_effector, tip=tip,
-                  moving_mass=float(np.sum(model.body_mass[moving])))
+                  moving_mass=float(np.sum(model.body_mass[moving])), home=tuple(float(q) for q in home))
 
 
 def compensate_gravity(spec: mujoco.MjSpec) -> None:
