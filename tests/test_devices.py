@@ -162,6 +162,24 @@ def test_every_device_is_a_bare_device_with_named_damped_limited_joints(name):
         assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ee_tip") < 0
 
 
+#: What docs/devices.md says of each model: joint ranges [rad], damping [N m s/rad], armature [kg m^2].
+DOCUMENTED = {
+    "planar2_master": ([(-1.5708, 1.5708), (-2.6, 2.6)], 0.002, 1e-4),
+    "planar2_slave": ([(-2.5, 2.5), (-2.6, 2.6)], 0.5, 0.01),
+    "phantom3": ([(-1.0, 1.0), (-0.5, 1.75), (-2.5, 1.5)], 0.001, 2e-4),
+    "panda7": (PANDA_LIMITS, 1.0, 0.1),
+}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_limits_damping_and_armature_read_back_as_documented(name):
+    ranges, damping, armature = DOCUMENTED[name]
+    model = model_of(name)
+    np.testing.assert_array_equal(model.jnt_range, ranges)
+    np.testing.assert_array_equal(model.dof_damping, np.full(model.nv, damping))
+    np.testing.assert_array_equal(model.dof_armature, np.full(model.nv, armature))
+
+
 def test_panda_limits_and_masses_are_the_published_ones():
     model = model_of("panda7")
     np.testing.assert_array_equal(model.jnt_range, PANDA_LIMITS)

@@ -253,7 +253,7 @@ class EnvironmentConfig(Strict):
         return data
 
     @model_validator(mode="after")
-    def _profile_only_for_force(self) -> "EnvironmentConfig":
+    def _keys_of_the_type(self) -> "EnvironmentConfig":
         if self.profile is not None and self.type not in ("force", "spring"):
             raise ValueError(f"profile: only with environment.type force or spring (got type {self.type})")
         only = {"normal": ("plane",), "size": ("box",), "quat": ("box",), "friction": GEOMETRIC_ENVIRONMENTS}
