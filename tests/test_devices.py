@@ -257,8 +257,8 @@ def test_load_spec_accepts_a_device_and_removes_its_actuators_and_sensors(tmp_pa
     ('<body><joint type="hinge"/><geom size="0.1"/><site name="ee"/></body>', "", "unnamed joint"),
     ('<body name="l"><joint name="j" type="hinge"/><geom size="0.1"/></body>', "", "no site 'ee'"),
     ('<geom size="0.1"/><site name="ee"/>', "", "no joints"),
-    ('<body name="l"><joint name="j" type="hinge" limited="true" range="1 0"/><geom size="0.1"/><site name="ee"/></body>', "",
-     "MuJoCo cannot"),
+    ('<body name="l"><joint name="j" type="hinge" limited="true" range="1 0"/><geom size="0.1"/>'
+     '<site name="ee"/></body>', "", "MuJoCo cannot"),
 ])
 def test_load_spec_refuses_what_is_not_a_device(tmp_path, body, extra, message):
     f = _xml(tmp_path, body, extra)
