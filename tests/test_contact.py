@@ -159,6 +159,45 @@ def test_the_touched_face_of_a_rotated_box_gives_the_same(face):
     np.testing.assert_allclose(f_e, (f_e @ normal) * normal, atol=1e-6 * F)  # along the normal only
 
 
+def test_plane_quat_turns_z_onto_the_normal():
+    rng = np.random.default_rng(5)
+    for n in [random_unit(rng) for _ in range(20)] + [np.array([0, 0, 1.0]), np.array([0, 0, -1.0])]:
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, contact.plane_quat(n))
+        np.testing.assert_allclose(rot.reshape(3, 3)[:, 2], n, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["plane", "box"])
+def test_the_closed_form_penetration_is_mujocos_collision_depth(kind):
+    """Sphere centres scattered around a tilted plane / a rotated box (faces, edges, corners, inside):
+    ``contact.penetration`` equals MuJoCo's -dist wherever MuJoCo reports the contact."""
+    rng = np.random.default_rng(17)
+    radius = 0.01
+    spec = mujoco.MjSpec.from_string(
+        f'<mujoco><worldbody><body name="probe" mocap="true"><geom name="ee_tip" type="sphere" size="{radius}"'
+        ' contype="0" conaffinity="0"/></body></worldbody></mujoco>')
+    if kind == "plane":
+        env = EnvironmentConfig(type="plane", position=[0.1, -0.2, 0.3], normal=list(random_unit(rng)))
+    else:
+        env = EnvironmentConfig(type="box", position=[0.1, -0.2, 0.3], size=[0.05, 0.02, 0.08],
+                                quat=list(rng.normal(size=4)))
+    contact.add_environment(spec, env)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    seen = 0
+    for _ in range(400):
+        centre = np.asarray(env.position) + rng.uniform(-0.1, 0.1, 3)
+        data.mocap_pos[0] = centre
+        mujoco.mj_forward(model, data)
+        depth = contact.penetration(env, centre, radius)
+        if data.ncon:
+            seen += 1
+            assert -data.contact[0].dist == pytest.approx(depth, abs=1e-9)
+        else:
+            assert depth <= 1e-9
+    assert seen > 50
+
+
 # -- the force law, sample by sample --------------------------------------------------------------------
 
 def test_the_normal_force_is_ke_p_plus_be_dp_at_every_sample_and_never_pulls():
