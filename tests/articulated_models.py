@@ -42,7 +42,7 @@ SPATIAL3 = """
     <mesh name="{p}wedge" vertex="0 0 0  0.04 0 0  0 0.04 0  0 0 0.04"/>
   </asset>
   <worldbody>
-    <geom name="{p}environment" type="plane" pos="0.25 0 0" euler="0.3 0 0" size="0.3 0.3 0.01"
+    <geom name="{p}environment" type="plane" pos="0.25 0 0" quat="0.988771077936 0.149438132474 0 0" size="0.3 0.3 0.01"
           rgba="0.6 0.8 0.6 1" contype="2" conaffinity="1"/>
     <body name="{p}turret" pos="0 0 0.2">
       <joint name="{p}yaw" type="hinge" axis="0 0 1"/>
@@ -53,12 +53,12 @@ SPATIAL3 = """
         <joint name="{p}shoulder" type="hinge" axis="0 1 0"/>
         <geom name="{p}upper_geom" type="capsule" fromto="0 0 0 0.13335 0 0" size="0.012" rgba="0.8 0.3 0.2 1"
               contype="0" conaffinity="0"/>
-        <body name="{p}lower" pos="0.13335 0 0" euler="0 0.4 0">
+        <body name="{p}lower" pos="0.13335 0 0" quat="0.980066577841 0 0.198669330795 0">
           <joint name="{p}elbow" type="hinge" axis="0 1 0"/>
           <geom name="{p}lower_geom" type="ellipsoid" pos="0.066 0 0" size="0.066 0.01 0.01" rgba="0.8 0.3 0.2 1"
                 contype="0" conaffinity="0"/>
           <geom name="{p}ee_tip" type="sphere" pos="0.13335 0 0" size="0.01" rgba="0.1 0.1 0.1 1" contype="1"
-                conaffinity="2"/>
+                conaffinity="2" margin="{margin}"/>
           <site name="{p}ee" pos="0.13335 0 0"/>
         </body>
       </body>
@@ -72,8 +72,9 @@ def planar2(prefix: str = "") -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(PLANAR2.format(p=prefix))
 
 
-def spatial3(prefix: str = "") -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_string(SPATIAL3.format(p=prefix))
+def spatial3(prefix: str = "", *, margin: float = 0.0) -> mujoco.MjModel:
+    """``margin`` [m]: MuJoCo reports contacts up to that distance apart (``contact.dist`` > 0)."""
+    return mujoco.MjModel.from_xml_string(SPATIAL3.format(p=prefix, margin=margin))
 
 
 def combined() -> mujoco.MjModel:
@@ -81,7 +82,7 @@ def combined() -> mujoco.MjModel:
     spec = mujoco.MjSpec()
     spec.modelname = "both"
     for prefix, xml, pos in (("master/", PLANAR2, (0.0, 0.0, 0.0)), ("slave/", SPATIAL3, (0.0, 0.6, 0.0))):
-        child = mujoco.MjSpec.from_string(xml.format(p=""))
+        child = mujoco.MjSpec.from_string(xml.format(p="", margin=0))
         frame = spec.worldbody.add_frame(pos=list(pos))
         spec.attach(child, frame=frame, prefix=prefix)
     return spec.compile()

@@ -44,7 +44,7 @@ import numpy as np
 from teleop_mj.output.scene import Shape, display_indices
 
 __all__ = ["FORCE_SCALE", "MAX_CONTACTS", "AXES", "Part", "Geom", "Layout", "Frames", "layout", "geoms",
-           "frames", "force_vectors", "send_articulated"]
+           "frames", "force_vectors", "send_articulated", "eye"]
 
 #: Length of a force arrow per newton [m/N] (the 1-DoF scene's: 30 N -> 0.15 m).
 FORCE_SCALE = 0.005
@@ -451,3 +451,14 @@ def send_articulated(rec, parts, signals: dict, *, rate: float, force_scale: flo
             rec.send_columns(f"{root}/contact", indexes=times,
                              columns=rr.Points3D.columns(positions=fr.contacts[valid]).partition(fr.count))
     return int(idx.size)
+
+
+def eye(parts) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(camera position, look target) [m] of a 3D view that holds every part: the target is the centre of
+    the parts' bounding spheres (``offset + stat.center``, radius ``stat.extent``, MuJoCo's own), the camera
+    in front of it (-y), above, at 2.5 radii."""
+    centres = np.array([np.asarray(p.offset, dtype=float) + p.model.stat.center for p in parts])
+    centre = centres.mean(axis=0)
+    radius = max(float(np.linalg.norm(c - centre)) + float(p.model.stat.extent) for c, p in zip(centres, parts))
+    position = centre + radius * np.array([0.3, -2.2, 1.2])
+    return tuple(float(x) for x in position), tuple(float(x) for x in centre)
