@@ -218,6 +218,29 @@ def test_the_shared_model_with_prefixes_gives_the_separate_models_poses(tmp_path
     np.testing.assert_array_equal(lay.qpos, [2, 3, 4])  # slave/yaw, slave/shoulder, slave/elbow
 
 
+def test_frames_sent_block_by_block_equal_the_whole_trace(tmp_path: Path):
+    """What a stream sending the scene during the run would do: blocks of 130 samples, their display indices."""
+    import rerun as rr
+
+    from teleop_mj.output.scene import display_indices
+
+    signals = trace(1003)
+    resolved = art.resolve(parts(), signals)
+    rec = recording.new_stream("blocks")
+    rec.set_sinks(rr.FileSink(str(tmp_path / "blocks.rrd")))
+    art.send_static(rec, resolved)
+    sent = sum(art.send_frames(rec, resolved, signals["t"], display_indices(min(k + 130, 1003), DT, RATE, start=k))
+               for k in range(0, 1003, 130))
+    rec.flush(timeout_sec=60)
+    rec.disconnect()
+    whole = read(write(tmp_path / "whole.rrd", signals, parts()))
+    blocks = read(tmp_path / "blocks.rrd")
+    assert sent == 51
+    for ent in ("/scene/master/link2", "/scene/slave/lower", "/scene/slave/f_e", "/scene/slave/contact"):
+        assert {k: v for k, v in blocks[ent].items() if k != "t"} == {k: v for k, v in whole[ent].items() if k != "t"}
+        np.testing.assert_array_equal(blocks[ent]["t"], whole[ent]["t"])
+
+
 def test_rerun_calls_do_not_grow_with_the_trace(tmp_path: Path):
     import rerun as rr
 

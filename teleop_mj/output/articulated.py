@@ -43,8 +43,8 @@ import numpy as np
 
 from teleop_mj.output.scene import Shape, display_indices
 
-__all__ = ["FORCE_SCALE", "MAX_CONTACTS", "AXES", "Part", "Geom", "Layout", "Frames", "layout", "geoms",
-           "frames", "force_vectors", "send_articulated", "eye"]
+__all__ = ["FORCE_SCALE", "MAX_CONTACTS", "AXES", "Part", "Geom", "Layout", "Frames", "Resolved", "layout",
+           "geoms", "frames", "force_vectors", "resolve", "send_static", "send_frames", "send_articulated", "eye"]
 
 #: Length of a force arrow per newton [m/N] (the 1-DoF scene's: 30 N -> 0.15 m).
 FORCE_SCALE = 0.005
@@ -383,9 +383,107 @@ def _part_colour(model: mujoco.MjModel, lay: Layout) -> tuple[int, int, int]:
     return (128, 128, 128)
 
 
+@dataclass(frozen=True, eq=False)
+class Resolved:
+    """A part checked against its model and the trace (:func:`resolve`): its layout, its joint trace
+    (T, nq_part) and its force as world-frame vectors (T, 3) [N] (None: no arrow)."""
+
+    part: Part
+    layout: Layout
+    q: np.ndarray
+    force: np.ndarray | None
+
+
+def resolve(parts, signals: dict) -> list[Resolved]:
+    """Check every part against its model and the trace, before anything is sent.
+
+    A part's force is drawn when it names one that the trace has and the part has a site.
+
+    Raises:
+        ValueError: prefixes repeat or hold '/', a trace does not fit its model or ``t``, a site or geom is missing.
+    """
+    t = np.asarray(signals["t"])
+    prefixes = [p.prefix for p in parts]
+    if len(set(prefixes)) != len(prefixes) or any(not p or "/" in p for p in prefixes):
+        raise ValueError(f"scene parts: prefixes must be distinct names without '/' (got {prefixes})")
+    seen: set[int] = set()
+    out = []
+    for part in parts:
+        lay = layout(part, world_geoms=id(part.model) not in seen)  # a shared model's world geoms: drawn once
+        seen.add(id(part.model))
+        q = _trace(part, signals, lay)
+        if q.shape[0] != t.size:
+            raise ValueError(f"scene part {part.prefix!r}: joint trace has {q.shape[0]} samples, t has {t.size}")
+        force = None
+        if part.force is not None and part.force in signals and lay.site >= 0:
+            force = force_vectors(signals[part.force], part.task)
+            if force.shape[0] != t.size:
+                raise ValueError(f"scene part {part.prefix!r}: {part.force} has {force.shape[0]} samples, "
+                                 f"t has {t.size}")
+        out.append(Resolved(part=part, layout=lay, q=q, force=force))
+    return out
+
+
+def send_static(rec, resolved: list[Resolved]) -> None:
+    """The scene's static rows: view coordinates, each part's offset, every geom, the poses of the bodies
+    welded to the world (at ``qpos0``), the arrows' and contact points' styling."""
+    import rerun as rr
+
+    rec.log("scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for r in resolved:
+        part, lay = r.part, r.layout
+        root = f"scene/{part.prefix}"
+        rec.log(root, rr.Transform3D(translation=part.offset), static=True)
+        rest = frames(part, part.model.qpos0[lay.qpos][None, :], np.zeros(1, dtype=np.intp), lay)
+        for j, name in enumerate(lay.names):
+            for gm in lay.geoms[j]:
+                rec.log(f"{root}/{name}/{gm.shape.name}", _archetype(gm), static=True)
+            if not lay.moving[j]:  # welded to the world: its pose at qpos0 is its pose
+                rec.log(f"{root}/{name}", rr.Transform3D(translation=rest.pos[0, j],
+                                                         quaternion=_xyzw(rest.quat[0, j])), static=True)
+        if r.force is not None:
+            rec.log(f"{root}/{part.force}", rr.Arrows3D.from_fields(colors=[_part_colour(part.model, lay)],
+                                                                     radii=0.004, labels=[part.force]), static=True)
+        if lay.contact_geom >= 0:
+            rec.log(f"{root}/contact", rr.Points3D.from_fields(colors=[(220, 30, 30)], radii=0.006), static=True)
+
+
+def send_frames(rec, resolved: list[Resolved], t: np.ndarray, idx: np.ndarray, *,
+                force_scale: float = FORCE_SCALE) -> int:
+    """The scene's rows at the samples ``idx`` of the trace: per part one ``send_columns`` per moving body
+    (``Transform3D`` translation and quaternion), one for its arrow, one for its contact points.
+
+    Sending the display indices of consecutive blocks (``display_indices(k1, dt, rate, start=k0)``) gives the
+    same rows as one call over the whole trace. Returns ``idx.size``.
+    """
+    import rerun as rr
+
+    from teleop_mj.output.recording import TIMELINE
+
+    if idx.size == 0:
+        return 0
+    times = [rr.TimeColumn(TIMELINE, duration=np.asarray(t, dtype=float)[idx])]
+    for r in resolved:
+        part, lay = r.part, r.layout
+        root = f"scene/{part.prefix}"
+        fr = frames(part, r.q, idx, lay)
+        for j in np.flatnonzero(lay.moving):
+            rec.send_columns(f"{root}/{lay.names[j]}", indexes=times,
+                             columns=rr.Transform3D.columns(translation=fr.pos[:, j], quaternion=_xyzw(fr.quat[:, j])))
+        if r.force is not None:
+            rec.send_columns(f"{root}/{part.force}", indexes=times,
+                             columns=rr.Arrows3D.columns(origins=fr.origins(), vectors=r.force[idx] * force_scale))
+        if fr.count is not None:
+            valid = np.arange(MAX_CONTACTS)[None, :] < fr.count[:, None]
+            rec.send_columns(f"{root}/contact", indexes=times,
+                             columns=rr.Points3D.columns(positions=fr.contacts[valid]).partition(fr.count))
+    return int(idx.size)
+
+
 def send_articulated(rec, parts, signals: dict, *, rate: float, force_scale: float = FORCE_SCALE) -> int:
     """Log the articulated scene of a finished trace: geometry once (static), body poses, force arrows and
-    contact points at ``rate`` [Hz], one ``send_columns`` per entity.
+    contact points at ``rate`` [Hz], one ``send_columns`` per entity (:func:`resolve`, :func:`send_static`,
+    :func:`send_frames`).
 
     Args:
         rec: a Rerun recording stream.
@@ -398,59 +496,14 @@ def send_articulated(rec, parts, signals: dict, *, rate: float, force_scale: flo
         The number of displayed samples (rows per moving body).
 
     Raises:
-        ValueError: a part's trace does not fit its model, a site or geom is missing, a prefix repeats.
+        ValueError: a part's trace does not fit its model, a site or geom is missing, a prefix repeats
+            (checked before anything is sent).
     """
-    import rerun as rr
-
-    from teleop_mj.output.recording import TIMELINE
-
     t = np.asarray(signals["t"], dtype=float)
-    prefixes = [p.prefix for p in parts]
-    if len(set(prefixes)) != len(prefixes) or any(not p or "/" in p for p in prefixes):
-        raise ValueError(f"scene parts: prefixes must be distinct names without '/' (got {prefixes})")
-    seen: set[int] = set()
-    resolved = []
-    for part in parts:  # everything checked before anything is sent
-        lay = layout(part, world_geoms=id(part.model) not in seen)
-        seen.add(id(part.model))
-        q = _trace(part, signals, lay)
-        if q.shape[0] != t.size:
-            raise ValueError(f"scene part {part.prefix!r}: joint trace has {q.shape[0]} samples, t has {t.size}")
-        force = None
-        if part.force is not None and part.force in signals and lay.site >= 0:
-            force = force_vectors(signals[part.force], part.task)
-        resolved.append((part, lay, q, force))
+    resolved = resolve(parts, signals)
     idx = display_indices(t.size, float(t[1] - t[0]), rate) if t.size >= 2 else np.arange(t.size)
-    times = [rr.TimeColumn(TIMELINE, duration=t[idx])]
-
-    rec.log("scene", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    for part, lay, q, force in resolved:
-        root = f"scene/{part.prefix}"
-        rec.log(root, rr.Transform3D(translation=part.offset), static=True)
-        fr = frames(part, q, idx, lay)
-        rest = frames(part, part.model.qpos0[lay.qpos][None, :], np.zeros(1, dtype=np.intp), lay)
-        for j, name in enumerate(lay.names):
-            path = f"{root}/{name}"
-            for gm in lay.geoms[j]:
-                rec.log(f"{path}/{gm.shape.name}", _archetype(gm), static=True)
-            if not lay.moving[j] or idx.size == 0:  # welded to the world: its pose at qpos0 is its pose
-                rec.log(path, rr.Transform3D(translation=rest.pos[0, j], quaternion=_xyzw(rest.quat[0, j])),
-                        static=True)
-                continue
-            rec.send_columns(path, indexes=times,
-                             columns=rr.Transform3D.columns(translation=fr.pos[:, j], quaternion=_xyzw(fr.quat[:, j])))
-        colour = _part_colour(part.model, lay)
-        if force is not None and idx.size:
-            rec.log(f"{root}/{part.force}", rr.Arrows3D.from_fields(colors=[colour], radii=0.004,
-                                                                     labels=[part.force]), static=True)
-            rec.send_columns(f"{root}/{part.force}", indexes=times,
-                             columns=rr.Arrows3D.columns(origins=fr.origins(), vectors=force[idx] * force_scale))
-        if fr.count is not None and idx.size:
-            rec.log(f"{root}/contact", rr.Points3D.from_fields(colors=[(220, 30, 30)], radii=0.006), static=True)
-            valid = np.arange(MAX_CONTACTS)[None, :] < fr.count[:, None]
-            rec.send_columns(f"{root}/contact", indexes=times,
-                             columns=rr.Points3D.columns(positions=fr.contacts[valid]).partition(fr.count))
-    return int(idx.size)
+    send_static(rec, resolved)
+    return send_frames(rec, resolved, t, idx, force_scale=force_scale)
 
 
 def eye(parts) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
