@@ -377,3 +377,13 @@ def test_force_vectors_embed_the_task_axes():
     for task in (("x",), ("x", "x"), ("x", "w")):
         with pytest.raises(ValueError, match="task axes"):
             art.force_vectors(f, task)
+
+
+def test_the_camera_looks_across_the_parts():
+    """Slave 0.6 m along +y of the master: the camera on the +x side, so +y (the slave) is on the right."""
+    (px, py, pz), target = art.eye(parts())
+    assert px - target[0] > 4 * abs(py - target[1]) and pz > target[2]
+    right = np.cross(np.subtract(target, (px, py, pz)), (0.0, 0.0, 1.0))
+    assert right[1] > 0
+    (qx, qy, _), t1 = art.eye(parts()[:1])  # one part: from the front
+    assert qy < t1[1] and abs(qx - t1[0]) < 1e-9

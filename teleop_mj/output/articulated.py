@@ -507,11 +507,18 @@ def send_articulated(rec, parts, signals: dict, *, rate: float, force_scale: flo
 
 
 def eye(parts) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """(camera position, look target) [m] of a 3D view that holds every part: the target is the centre of
-    the parts' bounding spheres (``offset + stat.center``, radius ``stat.extent``, MuJoCo's own), the camera
-    in front of it (-y), above, at 2.5 radii."""
+    """(camera position, look target) [m] of a 3D view that shows the parts side by side.
+
+    The target is the centre of the parts' bounding spheres (``offset + stat.center``, radius
+    ``stat.extent``, MuJoCo's own); the camera looks across the line from the first part to the last
+    (horizontally perpendicular to it, so the first part is on the left), from above, at 2.5 radii. One
+    part, or parts stacked vertically: from the front (-y).
+    """
     centres = np.array([np.asarray(p.offset, dtype=float) + p.model.stat.center for p in parts])
     centre = centres.mean(axis=0)
     radius = max(float(np.linalg.norm(c - centre)) + float(p.model.stat.extent) for c, p in zip(centres, parts))
-    position = centre + radius * np.array([0.3, -2.2, 1.2])
+    spread = (centres[-1] - centres[0])[:2]
+    norm = float(np.linalg.norm(spread))
+    across = np.array([spread[1], -spread[0]]) / norm if norm > 1e-9 else np.array([0.0, -1.0])
+    position = centre + radius * np.array([2.2 * across[0], 2.2 * across[1], 1.2])
     return tuple(float(x) for x in position), tuple(float(x) for x in centre)
