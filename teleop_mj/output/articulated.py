@@ -243,12 +243,16 @@ def _joint_qpos(model: mujoco.MjModel, j: int) -> range:
 def layout(part: Part, *, world_geoms: bool = True) -> Layout:
     """Resolve a part against its model: the bodies drawn, their geoms, the qpos its trace writes.
 
+    The model is shared (several parts) when some body's name starts with ``<prefix>/``: the part then has
+    those bodies, the world's geoms named ``<prefix>/...`` and the joints named so; otherwise it is the
+    whole model.
+
     Args:
-        world_geoms: draw the world body's geoms that carry no part prefix (in a shared model, only the
-            first part of that model should).
+        world_geoms: also draw the world body's geoms that carry no prefix at all (of a shared model, only
+            its first part does).
 
     Raises:
-        ValueError: the site or contact geom is not in the model; a shared model with no body of the prefix.
+        ValueError: the site or contact geom is not in the model; a body has a name the scene uses itself.
     """
     model = part.model
     shared = any(_name(model, "body", b).startswith(part.prefix + "/") for b in range(model.nbody))

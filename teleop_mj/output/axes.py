@@ -39,7 +39,7 @@ def vector_signals(signals: dict[str, np.ndarray]) -> dict[str, int]:
     """The (T, d) signals of a trace (T = ``len(t)``), name -> d, in the trace's order."""
     n = np.shape(signals["t"])[0]
     return {k: int(np.shape(v)[1]) for k, v in signals.items()
-            if k != "t" and np.ndim(v) == 2 and np.shape(v)[0] == n}
+            if k != "t" and np.ndim(v) == 2 and np.shape(v)[0] == n and np.shape(v)[1] > 0}
 
 
 def axis_names(name: str, d: int, axes: dict[str, Iterable[str]] | None = None) -> tuple[str, ...]:
