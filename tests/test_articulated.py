@@ -338,6 +338,7 @@ def test_the_blueprint_has_a_panel_per_quantity(recorded):
     (dict(q=np.zeros((10, 3))), r"'master': joint trace of shape \(10, 3\), expected \(T, 2\)"),
     (dict(site="tip"), "no site 'tip'"),
     (dict(contact_geom="nope"), "no geom 'nope'"),
+    (dict(offset=(0.0, 1.0)), r"offset \(0.0, 1.0\) is not a finite 3-vector"),
 ])
 def test_a_part_that_does_not_fit_its_model_is_refused_before_anything_is_sent(bad, match, tmp_path: Path):
     import rerun as rr
@@ -350,7 +351,9 @@ def test_a_part_that_does_not_fit_its_model_is_refused_before_anything_is_sent(b
         art.send_articulated(rec, [part], signals, rate=RATE)
     with pytest.raises(ValueError, match="prefixes must be distinct"):
         art.send_articulated(rec, parts()[:1] * 2, signals, rate=RATE)
+    rec.flush(timeout_sec=60)
     rec.disconnect()
+    assert not [e for e in read(tmp_path / "bad.rrd") if e.startswith("/scene")]  # nothing half-sent
 
 
 def test_geometry_in_the_body_frame():

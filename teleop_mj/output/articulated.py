@@ -404,7 +404,8 @@ def resolve(parts, signals: dict) -> list[Resolved]:
     A part's force is drawn when it names one that the trace has and the part has a site.
 
     Raises:
-        ValueError: prefixes repeat or hold '/', a trace does not fit its model or ``t``, a site or geom is missing.
+        ValueError: prefixes repeat or hold '/', an offset is not a 3-vector, a trace does not fit its model
+            or ``t``, a site or geom is missing.
     """
     t = np.asarray(signals["t"])
     prefixes = [p.prefix for p in parts]
@@ -413,6 +414,9 @@ def resolve(parts, signals: dict) -> list[Resolved]:
     seen: set[int] = set()
     out = []
     for part in parts:
+        offset = np.asarray(part.offset, dtype=float)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise ValueError(f"scene part {part.prefix!r}: offset {part.offset!r} is not a finite 3-vector [m]")
         lay = layout(part, world_geoms=id(part.model) not in seen)  # a shared model's world geoms: drawn once
         seen.add(id(part.model))
         q = _trace(part, signals, lay)
