@@ -268,6 +268,9 @@ def _resolve_extends(path: Path, seen: tuple[Path, ...] = (), *, what: str = "")
     jitter = data.get("channel", {}).get("jitter") if isinstance(data.get("channel"), dict) else None
     if isinstance(jitter, dict) and isinstance(jitter.get("file"), str) and not Path(jitter["file"]).is_absolute():
         jitter["file"] = str(path.parent / jitter["file"])  # a path in a config is relative to that file
+    op = data.get("operator")
+    if isinstance(op, dict) and isinstance(op.get("file"), str) and not Path(op["file"]).is_absolute():
+        op["file"] = str(path.parent / op["file"])  # operator.file (replay) likewise
     parents = data.pop("extends", None)
     if parents is None:
         return data
@@ -355,7 +358,7 @@ def apply_overrides(data: dict, overrides: list[tuple[str, Any]]) -> dict:
     return data
 
 
-_TAGS = {"pid", "force"}  # discriminator tags pydantic puts in error locations
+_TAGS = {"pid", "force", "replay", "arm"}  # discriminator tags pydantic puts in error locations
 _FIELD_FIRST = re.compile(r"^([A-Za-z_][\w.]*): (.*)$")
 
 
@@ -444,7 +447,19 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Exper
     experiment = load_dict(data, name=default_name(path))
     if experiment.channel.jitter.type == "trace":
         read_delay_trace(experiment.channel.jitter.file)  # ConfigError naming the file and line
+    if experiment.operator.type == "replay":
+        check_replay(experiment)
     return experiment
+
+
+def check_replay(experiment: Experiment) -> None:
+    """Read and check a replay operator's recording against the run (docs/algorithms.md §8.1): one line
+    naming ``operator.file`` / ``operator.signal`` for every problem, before anything runs."""
+    from teleop_mj.config.recorded import check_span, read_recording
+
+    op = experiment.operator
+    t, _ = read_recording(op.file, op.signal)
+    check_span(t, dt=experiment.sim.dt, steps=experiment.sim.steps)
 
 
 def to_yaml(experiment: Experiment) -> str:

@@ -30,6 +30,9 @@ __all__ = [
     "Profile",
     "PidOperator",
     "ForceOperator",
+    "ReplayOperator",
+    "ArmOperator",
+    "ARM_DEFAULTS",
     "ChannelConfig",
     "JitterConfig",
     "BurstLossConfig",
@@ -233,6 +236,69 @@ class ForceOperator(Strict):
     profile: Profile = Profile(type="constant", value=0.0)
 
 
+class ReplayOperator(Strict):
+    """A recorded signal replayed as the operator (docs/algorithms.md §8.1).
+
+    ``file``: a run's ``trace.npz`` or a CSV whose header is ``t,<signal>,...`` (``t`` [s] strictly
+    increasing); a relative path is relative to the config file that names it (as ``channel.jitter.file``),
+    or to the working directory for a ``--set`` value. ``signal``: the recorded column, ``f_h`` (the
+    operator force [N], applied open loop) or ``x_ref`` (the reference [m] of the intention PID, whose gains
+    ``kp``, ``ki``, ``kd`` are given as for ``type: pid``, with its defaults). The samples are resampled to
+    ``sim.dt``: taken as they are when the file's time base is the run's (t_i = i dt), else linearly
+    interpolated. The file must cover the run, [0, (steps - 1) dt]: a run longer than the file is refused
+    (there is no recorded value to hold). The file is read and checked when the config is loaded.
+    """
+
+    type: Literal["replay"]
+    file: str
+    signal: Literal["f_h", "x_ref"] = "f_h"
+    kp: NonNegative | None = None
+    ki: NonNegative | None = None
+    kd: NonNegative | None = None
+
+    @model_validator(mode="after")
+    def _gains_only_for_x_ref(self) -> "ReplayOperator":
+        if self.signal == "f_h":
+            for key in ("kp", "ki", "kd"):
+                if getattr(self, key) is not None:
+                    raise ValueError(f"{key}: only with signal: x_ref (a replayed f_h is applied open loop)")
+        return self
+
+    def gains(self) -> tuple[float, float, float]:
+        """(kp, ki, kd) of the intention PID for ``signal: x_ref``: the given ones, else ``pid``'s defaults."""
+        d = PidOperator.model_fields
+        return tuple(float(getattr(self, k) if getattr(self, k) is not None else d[k].default)
+                     for k in ("kp", "ki", "kd"))
+
+
+#: Default hand holding a stylus (docs/algorithms.md §8.2, with the published ranges and their sources):
+#: mass [kg], damping [N s/m], stiffness [N/m].
+ARM_DEFAULTS = {"mass": 0.2, "damping": 5.0, "stiffness": 300.0}
+
+
+class ArmOperator(Strict):
+    """A passive human arm holding the master's handle, driven by an intention (docs/algorithms.md §8.2).
+
+    The arm is a mass ``mass`` [kg] rigidly grasping the handle (added to the master's body in MuJoCo), a
+    damper ``damping`` [N s/m] (added to the master's joint damping: MuJoCo integrates it implicitly) and a
+    spring ``stiffness`` [N/m] toward the intention point x_0(t) = ``reference`` [m], held over the sample,
+    plus an open-loop intention force f_0(t) = ``profile`` [N]::
+
+        f_h(k) = K (x_0(t_k) - x_m(k)) + f_0(t_k)         (the damper and the mass act inside MuJoCo)
+
+    Passive for a constant intention when ``damping >= stiffness * sim.dt / 2`` (Colgate & Schenkel 1997),
+    which is checked; the premise (MuJoCo's implicit damping, semi-implicit position, one substep) is
+    checked too.
+    """
+
+    type: Literal["arm"]
+    mass: NonNegative = ARM_DEFAULTS["mass"]
+    damping: NonNegative = ARM_DEFAULTS["damping"]
+    stiffness: NonNegative = ARM_DEFAULTS["stiffness"]
+    reference: Profile = Profile(type="constant", value=0.0)
+    profile: Profile = Profile(type="constant", value=0.0)
+
+
 class JitterConfig(Strict):
     """Time-varying delay, added to ``channel.delay`` per packet.
 
@@ -383,7 +449,8 @@ class Experiment(Strict):
     master: MasterConfig = MasterConfig()
     slave: SlaveConfig = SlaveConfig()
     environment: EnvironmentConfig = EnvironmentConfig()
-    operator: Annotated[Union[PidOperator, ForceOperator], Field(discriminator="type")] = PidOperator(type="pid")
+    operator: Annotated[Union[PidOperator, ForceOperator, ReplayOperator, ArmOperator],
+                        Field(discriminator="type")] = PidOperator(type="pid")
     channel: ChannelConfig = ChannelConfig()
     sensors: SensorsConfig = SensorsConfig()
     architecture: Any
@@ -407,7 +474,25 @@ class Experiment(Strict):
                 )
         if self.sim.steps < 2:
             raise ValueError(f"sim.duration: shorter than two samples of sim.dt (got {self.sim.duration})")
+        if self.operator.type == "arm":
+            _check_arm(self)
         check = getattr(arch, "check_experiment", None)  # an architecture's own checks across sections
         if check is not None:
             check(self)
         return self
+
+
+def _check_arm(e: "Experiment") -> None:
+    """The premise of the arm's passivity (docs/algorithms.md §8.2): one MuJoCo step per sample of an
+    integrator with implicit joint damping and semi-implicit position, and the sampled spring's bound."""
+    op, sim = e.operator, e.sim
+    if sim.integrator == "rk4":
+        raise ValueError("sim.integrator: the arm operator needs euler, implicitfast or implicit "
+                         "(implicit damping; got rk4)")
+    if sim.substeps != 1:
+        raise ValueError(f"sim.substeps: the arm operator's energy is exact with one MuJoCo step per sample "
+                         f"(got {sim.substeps})")
+    bound = op.stiffness * sim.dt / 2.0
+    if op.damping < bound:
+        raise ValueError(f"operator.damping: the arm's sampled spring is passive only with damping >= "
+                         f"stiffness * sim.dt / 2 = {bound:g} N s/m (got {op.damping:g})")

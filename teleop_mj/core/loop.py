@@ -260,6 +260,8 @@ class Batch:
             signals[name] = base[w, j, :n]
         if p.operator.x_ref is not None:
             signals["x_ref"] = p.operator.x_ref[:n]
+        if p.operator.derive is not None:
+            signals.update(p.operator.derive(signals))
         if not self.ideal[w]:
             for j, name in enumerate(MEASURED_SIGNALS):
                 signals[name] = self.measured[w, j, :n]

@@ -90,7 +90,12 @@ def _input_profiles(experiment) -> list[tuple[Any, float | None]]:
     they are judged through the floor.
     """
     op = experiment.operator
-    profiles = [op.reference if op.type == "pid" else op.profile]
+    if op.type == "replay":  # a recording: a rest-or-not input, judged by its samples (_replay_input)
+        profiles = []
+    elif op.type == "arm":
+        profiles = [op.reference, op.profile]
+    else:
+        profiles = [op.reference if op.type == "pid" else op.profile]
     env = experiment.environment
     if env.type in ("force", "spring") and env.profile is not None:
         profiles.append(env.profile)
@@ -103,6 +108,13 @@ def _input_profiles(experiment) -> list[tuple[Any, float | None]]:
             period = p.period / math.gcd(*p.harmonics)
         out.append((p, period))
     return out
+
+
+def _replay_input(experiment, start: int, n: int) -> np.ndarray:
+    """A replay operator's recorded input at samples start .. n-1 (read again: the metrics see the config)."""
+    from teleop_mj.core.operator import replayed
+
+    return replayed(experiment.operator, dt=experiment.sim.dt, steps=experiment.sim.steps)[start:n]
 
 
 def _shifted(x: np.ndarray, lag: float, k0: int, k1: int) -> np.ndarray:
@@ -169,6 +181,8 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
     start = max(0, n - 2 * w - int(math.ceil(reach)) - 2)
     t = np.arange(start, n) * dt
     inputs = [(evaluate(prof, t), p) for prof, p in profiles]  # sample k is row k - start
+    if experiment.operator.type == "replay":
+        inputs.append((_replay_input(experiment, start, n), None))  # never periodic: constant, or not assessed
     changing = [(u, p) for u, p in inputs if np.ptp(u[n - 2 * w - start:]) != 0.0]
     lag = 0.0
     if changing:

@@ -1,4 +1,5 @@
-"""The human operator: the seed's human-intention PID, or an open-loop force.
+"""The human operator: the seed's human-intention PID, an open-loop force, a replayed recording, or a
+passive arm driven by an intention.
 
 The operator acts on the master with f_h [N] along +x (the ``f_h`` actuator of the scene). Profiles and
 references are evaluated for the whole run before the loop (vectorised) into float64 arrays (8 bytes per
@@ -8,14 +9,17 @@ signature that indexes them (:class:`Operator` holds the law and its data).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-from teleop_mj.config import ForceOperator, PidOperator, Profile
+from teleop_mj.config import ArmOperator, ForceOperator, PidOperator, Profile, ReplayOperator
+from teleop_mj.config.recorded import read_recording, resample
 from teleop_mj.jit import njit
 from teleop_mj.core.signatures import OPERATOR
 
-__all__ = ["evaluate", "Operator", "pid_force", "profile_force", "create"]
+__all__ = ["evaluate", "Operator", "pid_force", "profile_force", "arm_force", "arm_spring", "arm_signals",
+           "replayed", "create"]
 
 
 def evaluate(profile: Profile, t: np.ndarray) -> np.ndarray:
@@ -66,6 +70,53 @@ def profile_force(k, w, p, s, ref, x_m, v_m):
     return ref[w, k]
 
 
+@njit
+def arm_spring(stiffness, drive, x_m):
+    """The arm's held force [N]: K (x_0 - x_m) + f_0 = drive - K x_m, drive = K x_0(t_k) + f_0(t_k) [N]."""
+    return drive - stiffness * x_m
+
+
+@njit(OPERATOR)
+def arm_force(k, w, p, s, ref, x_m, v_m):
+    """f_h = K (x_0(t_k) - x_m(k)) + f_0(t_k), held over the sample (docs/algorithms.md §8.2).
+
+    p = (K [N/m],); ref = K x_0 + f_0 (steps,) [N]. The arm's mass and damper are not here: MuJoCo carries
+    them (the master's body mass and joint damping), so the damper is integrated implicitly.
+    """
+    return arm_spring(p[w, 0], ref[w, k], x_m)
+
+
+def arm_signals(cfg: ArmOperator, signals: dict[str, np.ndarray], *, dt: float) -> dict[str, np.ndarray]:
+    """The arm's signals from a finished trace (docs/algorithms.md §8.2), each (n,):
+
+    * ``f_arm`` [N]: the arm's force on the handle over sample k, f_h(k) - B v_m(k+1) (the implicit damper
+      acts with the end-of-step velocity; the last sample uses v_m(n-1)).
+    * ``E_arm`` [J]: the energy in the arm's spring, K/2 (x_m - x_eq)^2 with x_eq = x_0 + f_0 / K (the
+      intention's rest point; 0 when K = 0).
+    * ``E_arm_out`` [J]: the energy the arm delivered to the master up to t_k, exactly:
+      sum_{j<k} (f_h(j) - B v_m(j+1)) (x_m(j+1) - x_m(j)).
+    * ``f_int`` [N]: the intention force f_0(t_k).
+    """
+    n = len(signals["x_m"])
+    t = np.arange(n) * dt
+    x0, f0 = evaluate(cfg.reference, t), evaluate(cfg.profile, t)
+    x, v, f_h = signals["x_m"], signals["v_m"], signals["f_h"]
+    v_end = np.empty(n)
+    v_end[:-1], v_end[-1:] = v[1:], v[-1:]
+    f_arm = f_h - cfg.damping * v_end
+    x_eq = x0 + (f0 / cfg.stiffness if cfg.stiffness > 0 else 0.0)
+    e_arm = 0.5 * cfg.stiffness * (x - x_eq) ** 2
+    out = np.zeros(n)
+    np.cumsum(f_arm[:-1] * np.diff(x), out=out[1:])
+    return {"f_arm": f_arm, "E_arm": e_arm, "E_arm_out": out, "f_int": f0}
+
+
+def replayed(cfg: ReplayOperator, *, dt: float, steps: int) -> np.ndarray:
+    """The replay's recorded signal at the run's samples (steps,) (:func:`teleop_mj.config.recorded.resample`)."""
+    t, x = read_recording(cfg.file, cfg.signal)
+    return resample(t, x, dt=dt, steps=steps)
+
+
 @dataclass(frozen=True)
 class Operator:
     """An operator law and its data for one run.
@@ -74,7 +125,10 @@ class Operator:
         law: the compiled :data:`~teleop_mj.core.signatures.OPERATOR` kernel.
         params: (n_p,) float64, the law's parameters; state_size: entries of its state (zero at the start).
         ref: (steps,) float64, the law's precomputed input.
-        x_ref: the recorded reference position (steps,) [m], or None when the operator tracks none.
+        x_ref: the recorded reference position (steps,) [m], or None when the operator tracks none (the
+            arm's intention point).
+        derive: the operator's own signals from the finished trace, ``derive(signals) -> {name: (n,)}``,
+            or None.
     """
 
     law: object
@@ -82,12 +136,24 @@ class Operator:
     state_size: int
     ref: np.ndarray
     x_ref: np.ndarray | None
+    derive: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]] | None = None
 
 
-def create(cfg: PidOperator | ForceOperator, *, dt: float, steps: int) -> Operator:
-    """The operator of ``operator.type`` (pid: :func:`pid_force`; force: :func:`profile_force`)."""
+def create(cfg: PidOperator | ForceOperator | ReplayOperator | ArmOperator, *, dt: float, steps: int) -> Operator:
+    """The operator of ``operator.type`` (pid: :func:`pid_force`; force and a replayed f_h:
+    :func:`profile_force`; a replayed x_ref: :func:`pid_force` on it; arm: :func:`arm_force`)."""
     t = np.arange(steps) * dt
     if cfg.type == "pid":
         x_ref = evaluate(cfg.reference, t)
         return Operator(pid_force, np.array([cfg.kp, cfg.ki, cfg.kd, dt], dtype=float), 1, x_ref, x_ref)
+    if cfg.type == "replay":
+        rec = replayed(cfg, dt=dt, steps=steps)
+        if cfg.signal == "x_ref":
+            return Operator(pid_force, np.array([*cfg.gains(), dt], dtype=float), 1, rec, rec)
+        return Operator(profile_force, np.zeros(1), 1, rec, None)
+    if cfg.type == "arm":
+        x0 = evaluate(cfg.reference, t)
+        drive = np.ascontiguousarray(cfg.stiffness * x0 + evaluate(cfg.profile, t), dtype=float)
+        return Operator(arm_force, np.array([cfg.stiffness], dtype=float), 1, drive, x0,
+                        lambda signals: arm_signals(cfg, signals, dt=dt))
     return Operator(profile_force, np.zeros(1), 1, np.ascontiguousarray(evaluate(cfg.profile, t), dtype=float), None)

@@ -69,6 +69,12 @@ def scene_spec(experiment: Experiment, *, scene: Path | str = SCENE) -> mujoco.M
         body.explicitinertial = True
         body.mass = dev.mass
         spec.joint(f"x_{name[0]}").damping = [dev.damping, 0.0, 0.0]
+    op = experiment.operator
+    if op.type == "arm":
+        # the arm's hand grasps the handle rigidly: its mass moves with the master's body, its damper is
+        # the joint's (integrated implicitly by MuJoCo: exactly dissipative, docs/algorithms.md §8.2)
+        spec.body("master").mass = experiment.master.mass + op.mass
+        spec.joint("x_m").damping = [experiment.master.damping + op.damping, 0.0, 0.0]
     env = experiment.environment
     joint = spec.joint("x_s")
     wall = spec.body("wall")

@@ -174,13 +174,21 @@ def _line_delays(experiment) -> list[tuple[str, int, bool]]:
     return [(keys[0], d_ms, False), (keys[1], d_sm, False)]
 
 
+def _operator_signals(op) -> int:
+    """The operator's recorded signals: ``x_ref`` (pid, a replayed x_ref, the arm's intention point) and the
+    arm's ``f_arm``, ``E_arm``, ``E_arm_out``, ``f_int``."""
+    if op.type == "arm":
+        return 5
+    return int(op.type == "pid" or (op.type == "replay" and op.signal == "x_ref"))
+
+
 def _signal_count(experiment, coupling) -> int:
     """Recorded (steps,) signals: ``t``, the 8 base signals, ``x_ref`` (pid operator), the 8 measured ones
     (non-ideal sensors), the coupling's own and derived signals, and each non-ideal line's ``age``."""
     e = experiment
     ideal_sensors = e.sensors.master.ideal and e.sensors.slave.ideal
     network = 0 if e.channel.ideal else 2
-    return (1 + _TABLE_SIGNALS + int(e.operator.type == "pid") + (0 if ideal_sensors else _TABLE_SIGNALS)
+    return (1 + _TABLE_SIGNALS + _operator_signals(e.operator) + (0 if ideal_sensors else _TABLE_SIGNALS)
             + len(coupling.signal_names) + len(coupling.derived_signals) + network)
 
 
@@ -203,7 +211,7 @@ def estimate(experiment, *, coupling=None) -> Estimate:
     signals = _signal_count(e, coupling)
     own = len(coupling.signal_names)
     env = e.environment
-    profiles = (int(e.operator.type != "pid")  # pid: x_ref is a signal
+    profiles = (int(_operator_signals(e.operator) == 0)  # pid: x_ref is a signal (the arm's drive: its x_0 is)
                 + int(env.type == "spring" or (env.type == "force" and env.profile is not None)))
     noisy = sum(bool(s.position_noise or s.force_noise) for s in (e.sensors.master, e.sensors.slave))
     per_sample = (TRACE_BYTES_PER_VALUE * signals + PROFILE_BYTES_PER_VALUE * profiles

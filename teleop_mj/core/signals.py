@@ -51,7 +51,12 @@ def _rows() -> tuple[Signal, ...]:
     S = Signal
     return (
         S("t", "s", "other", "", "sample time", "always"),
-        S("x_ref", "m", "position", "", "operator's reference position", "a pid operator"),
+        S("x_ref", "m", "position", "", "operator's reference position (the arm's intention point)",
+          "a pid, arm or x_ref replay operator"),
+        S("f_arm", "N", "force", "m", "the arm's force on the handle (spring, damper, intention force)", "arm"),
+        S("f_int", "N", "force", "m", "the arm's intention force", "arm"),
+        S("E_arm", "J", "energy", "m", "energy stored in the arm's spring", "arm"),
+        S("E_arm_out", "J", "energy", "m", "energy the arm delivered to the master so far", "arm"),
         S("x_m", "m", "position", "m", "master position", "always"),
         S("x_s", "m", "position", "s", "slave position", "always"),
         S("v_m", "m/s", "velocity", "m", "master velocity", "always"),
