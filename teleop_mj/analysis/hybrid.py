@@ -746,8 +746,10 @@ def contact_loop_poles(experiment: Any) -> np.ndarray:
     the slave's force sensor one sample late on the f_e the controllers read, accelerations by backward
     difference, the plants as the simulator's MuJoCo integrator) closed on both ports: the wall linearised
     in contact, ``f_e = Z_e v_s`` with ``Z_e = B_e + K_e Q_s(z)`` (penetration = position), and the
-    operator ``f_h = -Z_h v_m + exogenous`` with ``Z_h = 0`` for ``operator.type: force`` and
-    ``Z_h = kd + (kp + ki dt/(z - 1)) Q_m(z)`` for the PID (forward-Euler integral). The homogeneous loop
+    operator ``f_h = -Z_h v_m + exogenous`` with ``Z_h = 0`` for ``operator.type: force``,
+    ``Z_h = kd + (kp + ki dt/(z - 1)) Q_m(z)`` for the PID (forward-Euler integral), and for the arm
+    (docs/algorithms.md §8.2) ``Z_h = K Q_m(z)`` with the arm's mass and damping added to the master's
+    plant (MuJoCo carries them). The homogeneous loop
     equations::
 
         (Z_m + C_m + (1 + C_mf) Z_h) V_m + (C_4 + C_2 Z_e) V_s = 0
@@ -776,10 +778,11 @@ def contact_loop_poles(experiment: Any) -> np.ndarray:
     if env.type != "wall":
         raise ValueError(f"environment.type: the contact loop needs a wall (got {env.type!r})")
     g, dt, n = gains_of(experiment), sim.dt, experiment.channel.delay
-    pm, ps = (
-        PlantDiscretization.mujoco(z.mass, z.damping, dt, substeps=sim.substeps, integrator=sim.integrator)
-        for z in (g.z_m, g.z_s)
-    )
+    arm = op.type == "arm"  # the hand's mass and damper ride on the master's body and joint in MuJoCo
+    hand_mass, hand_damping = (op.mass, op.damping) if arm else (0.0, 0.0)
+    pm = PlantDiscretization.mujoco(g.z_m.mass + hand_mass, g.z_m.damping + hand_damping, dt,
+                                    substeps=sim.substeps, integrator=sim.integrator)
+    ps = PlantDiscretization.mujoco(g.z_s.mass, g.z_s.damping, dt, substeps=sim.substeps, integrator=sim.integrator)
 
     def position(p: PlantDiscretization) -> _ZFrac:  # Q(z) = (alpha + beta (z - e)/b)/(z - 1)
         return _ZFrac([p.beta / p.b, p.alpha - p.beta * p.e / p.b], 0, 1)
@@ -793,6 +796,8 @@ def contact_loop_poles(experiment: Any) -> np.ndarray:
     z_h = None
     if op.type == "pid":
         z_h = _ZFrac([op.kd]) + q_m * op.kp + (q_m * _ZFrac([op.ki * dt], 0, 1) if op.ki else _ZFrac([0.0]))
+    elif arm and op.stiffness:
+        z_h = q_m * op.stiffness  # the held spring, f_h(k) = -K x_m(k) + exogenous
 
     def total(*terms: _ZFrac | None) -> _ZFrac:
         kept = [t for t in terms if t is not None and not t.zero()]
