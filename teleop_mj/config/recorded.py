@@ -29,22 +29,23 @@ def _csv(path: Path) -> tuple[list[str], np.ndarray]:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise ConfigError(f"{_KEY}: {path.name}: not UTF-8 text (a CSV with a header t,<signal>,...)") from None
-    lines = [ln.strip() for ln in text.splitlines()]
-    lines = [ln for ln in lines if ln and not ln.startswith("#")]
+    # (file line number, text) of the lines that are neither blank nor comments
+    lines = [(n, ln.strip()) for n, ln in enumerate(text.splitlines(), start=1)]
+    lines = [(n, ln) for n, ln in lines if ln and not ln.startswith("#")]
     if not lines:
         raise ConfigError(f"{_KEY}: {path.name}: empty (a CSV with a header t,<signal>,...)")
-    header = [h.strip() for h in lines[0].split(",")]
+    header = [h.strip() for h in lines[0][1].split(",")]
     if len(set(header)) != len(header) or not all(header):
-        raise ConfigError(f"{_KEY}: {path.name}: the header has empty or repeated column names ({lines[0]!r})")
+        raise ConfigError(f"{_KEY}: {path.name}: the header has empty or repeated column names ({lines[0][1]!r})")
     rows = []
-    for number, line in enumerate(lines[1:], start=2):
+    for number, line in lines[1:]:
         cells = line.split(",")
         if len(cells) != len(header):
-            raise ConfigError(f"{_KEY}: {path.name} row {number}: {len(cells)} cells, the header has {len(header)}")
+            raise ConfigError(f"{_KEY}: {path.name} line {number}: {len(cells)} cells, the header has {len(header)}")
         try:
             rows.append([float(c) for c in cells])
         except ValueError:
-            raise ConfigError(f"{_KEY}: {path.name} row {number}: not a number ({line!r})") from None
+            raise ConfigError(f"{_KEY}: {path.name} line {number}: not a number ({line!r})") from None
     return header, np.array(rows, dtype=float).reshape(len(rows), len(header))
 
 
