@@ -1,0 +1,101 @@
+"""The Z-width study (docs/algorithms.md §8.3): the simulated map's classes against the analytic bound of the
+sampled delayed loop (poles of arm + master + delayed coupling + slave + wall), and the command."""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from teleop_mj import config
+from teleop_mj.analysis.hybrid import contact_loop_poles
+from teleop_mj.apps.zwidth import run_zwidth, zwidth_ranges
+from teleop_mj.core.loop import simulate
+from conftest import CONFIGS, ROOT, experiment
+
+BASE = CONFIGS / "zwidth_arm.yaml"
+
+
+def _on_wall(arch: str, delay: int, ke: float, be: float) -> config.Experiment:
+    return config.load(BASE, [f"architecture.type={arch}", f"channel.delay={delay}",
+                              f"environment.stiffness={ke!r}", f"environment.damping={be!r}"])
+
+
+def _radius(arch: str, delay: int, ke: float, be: float) -> float:
+    return float(np.max(np.abs(contact_loop_poles(_on_wall(arch, delay, ke, be)))))
+
+
+def _boundary(delay: int, be: float) -> float:
+    """Ke [N/m] where PF's largest pole crosses the unit circle, by bisection in log Ke (to 1e-6)."""
+    lo, hi = 50.0, 2.0e4
+    assert _radius("pf", delay, lo, be) < 1.0 < _radius("pf", delay, hi, be)
+    while hi / lo > 1 + 1e-6:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if _radius("pf", delay, mid, be) > 1.0 else (mid, hi)
+    return math.sqrt(lo * hi)
+
+
+def test_the_arm_in_the_loop_is_a_proportional_hand_on_a_heavier_more_damped_master():
+    """Two forms of one loop: the arm (m, B, K) against a PID hand kp = K (no ki, no kd) on a master with the
+    arm's mass and damping added; the poles agree, and so do the simulated traces (to rounding: K (x0 - x)
+    against K x0 - K x)."""
+    arm = {"type": "arm", "mass": 0.2, "damping": 5.0, "stiffness": 300.0, "reference": {"type": "constant", "value": 0.3}}
+    pid = {"type": "pid", "kp": 300.0, "ki": 0.0, "kd": 0.0, "reference": {"type": "constant", "value": 0.3}}
+    env = {"type": "wall", "position": 0.1, "stiffness": 800.0, "damping": 10.0}
+    for arch, delay in (("pf", 7), ("pp", 12), ("pf", 0)):  # (four_channel: its gains follow master.mass)
+        a = experiment(architecture={"type": arch}, channel={"delay": delay}, operator=arm, environment=env,
+                       sim={"duration": 3.0})
+        b = experiment(architecture={"type": arch}, channel={"delay": delay}, operator=pid, environment=env,
+                       sim={"duration": 3.0}, master={"mass": 0.7, "damping": 10.0})
+        pa, pb = contact_loop_poles(a), contact_loop_poles(b)
+        np.testing.assert_allclose(np.sort(np.abs(pa)), np.sort(np.abs(pb)), rtol=0, atol=1e-9)
+        ra, rb = simulate(a), simulate(b)
+        for name in ("x_m", "x_s", "f_h", "f_e", "tau_m"):
+            np.testing.assert_allclose(ra.signals[name], rb.signals[name], rtol=1e-9, atol=1e-9, err_msg=name)
+
+
+@pytest.mark.parametrize("delay,be,expected", [(5, 10.0, 950.8), (10, 0.0, 385.7), (10, 30.0, 1029.7)])
+def test_the_map_agrees_with_the_analytic_bound_away_from_it(tmp_path, delay, be, expected):
+    """PF with the arm: the points 10 % inside the analytic Ke bound settle, 10 % outside they do not (a limit
+    cycle: the unilateral wall lets go); PP's poles stay inside the circle at both and its points settle.
+    The map is the zwidth command's sweep (lockstep engine)."""
+    kb = _boundary(delay, be)
+    assert kb == pytest.approx(expected, rel=2e-3)
+    inside, outside = 0.9 * kb, 1.1 * kb
+    assert _radius("pp", delay, inside, be) < 1.0 and _radius("pp", delay, outside, be) < 1.0
+    z = run_zwidth(BASE, out=tmp_path / "zw", delays=[delay], stiffness=f"{inside!r},{outside!r}",
+                   damping=f"{be!r}", architectures=["pf", "pp"], workers=1, progress=False, draw=False)
+    assert z.summary.total == 4 and z.summary.errors == 0 and z.summary.engine == "lockstep"
+    with open(tmp_path / "zw" / "results.csv") as fh:
+        rows = {(r["architecture.type"], float(r["environment.stiffness"])): r["stability"] for r in csv.DictReader(fh)}
+    assert rows[("pf", inside)] == "settled"
+    assert rows[("pf", outside)] == "oscillating"
+    assert rows[("pp", inside)] == rows[("pp", outside)] == "settled"
+    assert zwidth_ranges(tmp_path / "zw")[("pf", delay, be)] == (inside, inside)
+
+
+def test_the_command_writes_the_table_and_a_map_per_delay(tmp_path):
+    out = tmp_path / "zw"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "teleop_mj.cli", "zwidth", str(BASE), "--delay", "5", "10", "--stiffness",
+           "200:1400:3", "--damping", "0:20:2", "--architectures", "pf,pp", "--workers", "1", "--out", str(out)]
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr
+    with open(out / "results.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 * 2 * 2 * 3
+    for d in (5, 10):
+        assert (out / f"zwidth_delay{d}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "pf, delay 10, Be 0 N s/m: settled Ke 200 .. 200 N/m" in p.stdout  # 385.7 N/m is the bound there
+    again = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
+    assert again.returncode == 0 and "0 run now, 24 already done" in again.stdout  # a sweep: resumable
+    bad = subprocess.run([sys.executable, "-m", "teleop_mj.cli", "zwidth", str(CONFIGS / "pf_contact_sine.yaml"),
+                          "--out", str(tmp_path / "bad")], capture_output=True, text=True, cwd=ROOT, timeout=120,
+                         env=env)
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
+        "teleop-mj: error: operator.type: the Z-width study needs the arm operator (got pid)"]
+    assert not (tmp_path / "bad").exists()
