@@ -155,3 +155,25 @@ def test_defaults_and_the_shipped_arm_configs():
     k0 = int(np.searchsorted(r.signals["t"], 0.5))  # the intention steps at 0.5 s, then holds
     assert r.signals["E_arm"][k0] == pytest.approx(150.0)  # K/2 (1 m)^2, the master still at 0
     assert np.all(r.signals["E_arm_out"] <= r.signals["E_arm"][k0] * (1 + REL))
+
+
+def test_the_run_command_records_the_arm_and_the_replay(tmp_path):
+    """Real outputs: the shipped arm and replay configs through ``teleop-mj run``, each a recording that
+    ``rerun rrd verify`` accepts and a trace with the operator's signals."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ROOT, rrd_verify
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for name, extra in (("arm_pf_wall_delay10", {"f_arm", "E_arm", "E_arm_out", "f_int", "x_ref"}),
+                        ("replay_pf_contact", set())):
+        out = tmp_path / name
+        p = subprocess.run([sys.executable, "-m", "teleop_mj.cli", "run", str(CONFIGS / f"{name}.yaml"), "--out",
+                            str(out), "--quiet"], capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
+        assert p.returncode == 0, p.stderr
+        v = rrd_verify(out / "recording.rrd")
+        assert v.returncode == 0, v.stderr
+        with np.load(out / "trace.npz") as z:
+            assert extra <= set(z.files) and ("x_ref" in z.files) == ("x_ref" in extra)
