@@ -233,6 +233,7 @@ def termination_impedances(experiment) -> tuple[_Rational, dict[str, _Rational]]
 
     * device: 1/P(z) = (z - alpha)/beta; position x = I(z) v with I(z) = dt z/(z - 1);
     * operator (``pid``): Z_h = kd + (kp + ki dt/(z - 1)) I(z) (its integral is forward Euler); ``force``: 0;
+      ``arm``: K I(z), the hand's mass and damping added to the master device;
     * PF master: Z_m = 1/P_m + Z_h + b_m;  PP master: the PD C_m = B_m + K_m I(z) in series with 1/P_m + Z_h;
     * slave: the PD C_s = B_s + K_s I(z) in series with 1/P_s (+ the wall B_e + K_e I(z) in contact).
     """
@@ -240,14 +241,18 @@ def termination_impedances(experiment) -> tuple[_Rational, dict[str, _Rational]]
     a, dt = e.architecture, e.sim.dt
     integ = _Rational([0.0, dt], [-1.0, 1.0])  # I(z) = dt z / (z - 1)
 
-    def device(dev) -> _Rational:
-        alpha, beta = device_step(dev.mass, dev.damping, dt, integrator=e.sim.integrator, substeps=e.sim.substeps)
+    def device(dev, mass: float = 0.0, damping: float = 0.0) -> _Rational:
+        alpha, beta = device_step(dev.mass + mass, dev.damping + damping, dt, integrator=e.sim.integrator,
+                                  substeps=e.sim.substeps)
         return _Rational([-alpha / beta, 1.0 / beta])
 
-    y_m = device(e.master)
     op = e.operator
+    arm = op.type == "arm"  # the hand's mass and damper ride on the master (docs/algorithms.md §8.2)
+    y_m = device(e.master, op.mass, op.damping) if arm else device(e.master)
     if op.type == "pid":
         y_m = y_m + (_Rational([op.kd]) + (_Rational([op.kp]) + _Rational([op.ki * dt], [-1.0, 1.0])) * integ)
+    elif arm and op.stiffness:
+        y_m = y_m + integ * op.stiffness  # the held spring on the sampled position
     if a.type == "scattering_pf":
         z_m = y_m + a.master_damping()
     else:
@@ -343,12 +348,16 @@ class _WaveConfig(Strict):
         d, terms = self.master_held_damping(sim.dt)
         if op.type == "pid" and op.kd:
             d, terms = d + op.kd, f"{terms} + operator.kd"
-        bound = master_loop_bound(dev.mass, dev.damping, sim.dt, integrator=sim.integrator, substeps=sim.substeps)
+        mass, damping, hand = dev.mass, dev.damping, ""
+        if op.type == "arm":  # the hand's mass and damper are the master's too in MuJoCo (§8.2)
+            mass, damping = mass + op.mass, damping + op.damping
+            hand = f", plus the arm's {op.mass:g} kg and {op.damping:g} N s/m"
+        bound = master_loop_bound(mass, damping, sim.dt, integrator=sim.integrator, substeps=sim.substeps)
         if d >= bound:
             raise ValueError(
                 f"architecture.b: {terms} = {d:.6g} N s/m must be below {bound:.6g} N s/m, the stability bound "
                 f"of a force held over sim.dt = {sim.dt:g} s on the master (master.mass = {dev.mass:g} kg, "
-                f"master.damping = {dev.damping:g} N s/m; about 2 M/dt + D); got b = {self.b:g}"
+                f"master.damping = {dev.damping:g} N s/m{hand}; about 2 M/dt + D); got b = {self.b:g}"
             )
 
     def master_damping(self) -> float:
