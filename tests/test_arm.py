@@ -185,3 +185,12 @@ def test_the_run_command_records_the_arm_and_the_replay(tmp_path):
         assert v.returncode == 0, v.stderr
         with np.load(out / "trace.npz") as z:
             assert extra <= set(z.files) and ("x_ref" in z.files) == ("x_ref" in extra)
+
+
+def test_the_wave_b_bound_counts_the_hand_on_the_master():
+    """scattering_pf's bound on b (2 M/dt + D for a held damping) is the master's with the hand on it:
+    b = 1200 N s/m lies between the bare master's 1005 and the master-with-hand's 1410 N s/m."""
+    arch = {"type": "scattering_pf", "b": 1200.0}
+    experiment(architecture=arch, channel={"delay": 10}, operator=_arm())  # 0.5 + 0.2 kg, 5 + 5 N s/m
+    with pytest.raises(ConfigError, match=r"^architecture.b: b = 1200 N s/m must be below 1005 N s/m"):
+        experiment(architecture=arch, channel={"delay": 10}, operator={"type": "force"})
