@@ -13,7 +13,7 @@ import pytest
 
 from teleop_mj import config
 from teleop_mj.analysis.hybrid import contact_loop_poles
-from teleop_mj.apps.zwidth import run_zwidth, zwidth_ranges
+from teleop_mj.apps.zwidth import analytic_radius, run_zwidth, zwidth_ranges
 from teleop_mj.core.loop import simulate
 from conftest import CONFIGS, ROOT, experiment
 
@@ -99,3 +99,13 @@ def test_the_command_writes_the_table_and_a_map_per_delay(tmp_path):
     assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
         "teleop-mj: error: operator.type: the Z-width study needs the arm operator (got pid)"]
     assert not (tmp_path / "bad").exists()
+
+
+def test_the_maps_bound_line_is_the_bisected_bound():
+    """The radius grid the map contours crosses 1 where the bisection finds the bound (to the grid's step)."""
+    ke, be, radius = analytic_radius(BASE, "pf", 10, np.array([200.0, 2000.0]), np.array([0.0, 30.0]), points=80)
+    assert radius.shape == (2, 80) and np.all(np.diff(np.log(ke)) > 0)
+    step = ke[1] / ke[0]
+    for row, expected in zip(radius, (385.7, 1029.7)):
+        j = int(np.flatnonzero(row > 1.0)[0])  # the first unstable Ke of the row
+        assert np.all(row[:j] < 1.0) and ke[j - 1] < expected <= ke[j] * (1 + 1e-9) and ke[j] / ke[j - 1] == pytest.approx(step)

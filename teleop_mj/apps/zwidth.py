@@ -5,7 +5,8 @@ A preset of the sweep engine (:mod:`teleop_mj.apps.sweep`, lockstep by default):
 ``architecture.type`` x ``channel.delay`` x ``environment.damping`` x ``environment.stiffness`` over a base
 config whose operator is the arm (``operator.type: arm``) pushing into a wall, written to
 ``OUT/results.csv`` like any sweep (resumable), and one stability map per delay,
-``OUT/zwidth_delay<N>.png`` (x: Ke, y: Be, one panel per architecture, the three stability classes).
+``OUT/zwidth_delay<N>.png`` (x: Ke, y: Be, one panel per architecture, the three stability classes; for
+pf, pp and four_channel the analytic bound of the sampled loop dashed, :func:`analytic_radius`).
 The Z-width of an architecture at a delay and a damping is the range of Ke whose points are ``settled``.
 """
 from __future__ import annotations
@@ -13,7 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from teleop_mj import config
+from teleop_mj.analysis.hybrid import contact_loop_poles
 from teleop_mj.errors import ConfigError
 from teleop_mj.apps.sweep import run_sweep
 from teleop_mj.apps.sweep.grid import format_value
@@ -21,7 +25,8 @@ from teleop_mj.apps.sweep.lockstep import BATCH_WORLDS
 from teleop_mj.apps.sweep.runner import SweepSummary
 from teleop_mj.apps.sweep.stability_map import draw_map, map_data, read_results
 
-__all__ = ["ZWidth", "run_zwidth", "zwidth_ranges", "DEFAULT_STIFFNESS", "DEFAULT_DAMPING"]
+__all__ = ["ZWidth", "run_zwidth", "zwidth_ranges", "analytic_radius", "BOUNDED", "DEFAULT_STIFFNESS",
+           "DEFAULT_DAMPING"]
 
 #: Default axes (``START:STOP:N``, inclusive): Ke [N/m], Be [N s/m].
 DEFAULT_STIFFNESS = "100:3000:15"
@@ -83,9 +88,37 @@ def run_zwidth(config_path: str | Path, *, out: Path, delays: list[int] | None =
         for d in delays:
             png = Path(out) / f"zwidth_delay{d}.png"
             panels = map_data(Path(out), x=KE, y=BE, metric="stable", by=ARCH, where={DELAY: d})
-            draw_map(panels, png, x=KE, y=BE, metric="stable")
+            bounds = {}
+            for p in panels:
+                if p.title in BOUNDED:
+                    bounds[p.title] = analytic_radius(config_path, p.title, d, p.x, p.y, overrides=overrides)
+            draw_map(panels, png, x=KE, y=BE, metric="stable", bounds=bounds)
             maps[d] = png
     return ZWidth(summary=summary, out=Path(out), maps=maps)
+
+
+#: The architectures whose contact loop is linear and has poles (:func:`contact_loop_poles`).
+BOUNDED = ("pf", "pp", "four_channel")
+
+
+def analytic_radius(config_path: str | Path, arch: str, delay: int, ke: np.ndarray, be: np.ndarray, *,
+                    overrides: list[str] = (), points: int = 60) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The largest pole modulus of the sampled loop in contact (arm + master + delayed coupling + slave +
+    wall, :func:`teleop_mj.analysis.hybrid.contact_loop_poles`) over the map's span: ``points`` values of
+    Ke [N/m] (geometric, so that the boundary's knee at soft walls is resolved) and the grid's Be [N s/m].
+
+    Returns:
+        ke (points,), be (nb,), radius (nb, points) [-]: the loop is stable in contact where radius < 1.
+    """
+    base = config.load(config_path, [*overrides, f"{ARCH}={arch}", f"{DELAY}={delay}"])
+    kes = np.geomspace(max(float(np.min(ke)), 1e-3), float(np.max(ke)), points)
+    bes = np.asarray(be, dtype=float)
+    radius = np.empty((len(bes), len(kes)))
+    for i, b in enumerate(bes):
+        for j, k in enumerate(kes):
+            env = base.environment.model_copy(update={"stiffness": float(k), "damping": float(b)})
+            radius[i, j] = float(np.max(np.abs(contact_loop_poles(base.model_copy(update={"environment": env})))))
+    return kes, bes, radius
 
 
 def zwidth_ranges(sweep_dir: Path) -> dict[tuple[str, int, float], tuple[float, float] | None]:

@@ -186,8 +186,13 @@ def _edges(c: np.ndarray) -> np.ndarray:
     return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
 
 
-def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, dpi: int = 110) -> Path:
-    """Draw the panels side by side into a PNG at ``path`` (one shared colour scale)."""
+def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, dpi: int = 110,
+             bounds: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None) -> Path:
+    """Draw the panels side by side into a PNG at ``path`` (one shared colour scale).
+
+    ``bounds``: optional analytic boundaries by panel title, ``(xs (nx,), ys (ny,), radius (ny, nx))``: the
+    largest pole modulus of a linear model over (x, y), drawn as a dashed black line where it is 1.
+    """
     try:
         import matplotlib
 
@@ -224,6 +229,10 @@ def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, 
         settled = (p.state == "settled").astype(float)
         if 0 < settled.sum() < settled.size and min(settled.shape) > 1:
             ax.contour(p.x, p.y, settled, levels=[0.5], colors="white", linewidths=1.2)
+        bound = (bounds or {}).get(p.title)
+        if bound is not None and np.nanmin(bound[2]) < 1.0 < np.nanmax(bound[2]):
+            ax.contour(bound[0], bound[1], bound[2], levels=[1.0], colors="black", linewidths=1.2,
+                       linestyles="--")
         counts = {c: int((p.state == c).sum()) for c in ("settled", "oscillating", "diverged")}
         ax.set_title(f"{p.title}: {counts['settled']}/{p.state.size} settled, {counts['oscillating']} "
                      f"oscillating, {counts['diverged']} diverged", fontsize=9)
@@ -236,6 +245,10 @@ def draw_map(panels: list[MapData], path: Path, *, x: str, y: str, metric: str, 
                Patch(facecolor="white", edgecolor="#c03030", hatch="///", label="error")]
     if mesh is None:
         handles.insert(0, Patch(color=SETTLED_COLOUR, label="settled"))
+    if bounds:
+        from matplotlib.lines import Line2D
+
+        handles.append(Line2D([], [], color="black", linestyle="--", label="analytic bound (largest pole |z| = 1)"))
     fig.legend(handles=handles, loc="outside lower center", fontsize=8, frameon=False,
                ncol=len(handles) if n > 1 else 2)
     path = Path(path)
