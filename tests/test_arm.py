@@ -194,3 +194,17 @@ def test_the_wave_b_bound_counts_the_hand_on_the_master():
     experiment(architecture=arch, channel={"delay": 10}, operator=_arm())  # 0.5 + 0.2 kg, 5 + 5 N s/m
     with pytest.raises(ConfigError, match=r"^architecture.b: b = 1200 N s/m must be below 1005 N s/m"):
         experiment(architecture=arch, channel={"delay": 10}, operator={"type": "force"})
+
+
+def test_without_the_implicit_damper_the_held_spring_generates_energy():
+    """The bound can fail: the same arm with B = 0 (below K dt / 2, which the config refuses; built here
+    past the check) delivers more than it stored, by the held spring's K dx^2 / 2 per sample (the balance
+    with D(k) < 0 still closes)."""
+    e = experiment(architecture={"type": "pf"}, environment={"type": "none"}, operator=_arm(x0=0.3, stiffness=1000.0),
+                   sim={"duration": 1.0}, master={"damping": 0.0})
+    e = e.model_copy(update={"operator": e.operator.model_copy(update={"damping": 0.0})})
+    r = simulate(e)
+    e0, out = r.signals["E_arm"][0], r.signals["E_arm_out"]
+    assert np.max(out) > e0 * (1 + 1e-3)  # generated energy, far above the tolerance of the passive test
+    residual, _ = _energy_identity(r, {"stiffness": 1000.0, "damping": 0.0, "reference": {"value": 0.3}})
+    np.testing.assert_allclose(residual, 0.0, rtol=0, atol=REL * (e0 + np.max(np.abs(out))))
