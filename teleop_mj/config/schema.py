@@ -30,6 +30,7 @@ __all__ = [
     "Profile",
     "PidOperator",
     "ForceOperator",
+    "UdpOperator",
     "ChannelConfig",
     "JitterConfig",
     "BurstLossConfig",
@@ -78,6 +79,8 @@ class SimConfig(Strict):
             forces follow from the positions, which ``bound`` covers).
         max_memory_mb: the most memory a run may need [MB], estimated from the config before anything is
             allocated (:mod:`teleop_mj.config.shipped`); a config over it is refused with one line.
+        realtime: pace the run to wall-clock time, one sample per ``dt`` (:mod:`teleop_mj.core.realtime`,
+            docs/live.md); needed by ``operator.type: udp``, allowed with any operator.
     """
 
     dt: Positive = 0.001
@@ -88,6 +91,7 @@ class SimConfig(Strict):
     bound: Positive = 10.0
     force_bound: Positive = 1.0e5
     max_memory_mb: Positive = 2048.0
+    realtime: bool = False
 
     @property
     def steps(self) -> int:
@@ -231,6 +235,60 @@ class ForceOperator(Strict):
 
     type: Literal["force"]
     profile: Profile = Profile(type="constant", value=0.0)
+
+
+def _host_port(value: str, *, what: str, port_zero: bool) -> str:
+    """Check ``HOST:PORT`` (an IPv4 address or a host name, a port 0..65535; 0 only if ``port_zero``)."""
+    host, sep, port = value.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"must be HOST:PORT, e.g. 127.0.0.1:47100 (got {value!r})")
+    if int(port) == 0 and not port_zero:
+        raise ValueError(f"the {what} port must be 1..65535 (got {value!r})")
+    return value
+
+
+class UdpOperator(Strict):
+    """A live device over UDP: an external process sends, every sample, the operator force (``mode:
+    force``: f_h(k) is the newest force received) or the device's measured state (``mode: state``: the
+    simulated master follows the device through a virtual coupling, f_h = stiffness (x_dev - x_m) +
+    damping (v_dev - v_m)), and receives the force to render. Packet format, hold and safe stop:
+    docs/live.md. Needs ``sim.realtime: true``.
+
+    Attributes:
+        mode: ``force`` or ``state``.
+        bind: ``HOST:PORT`` the simulator listens on (port 0: any free port, printed on stderr).
+        peer: ``HOST:PORT`` the replies go to; None: the sender of the first valid packet (learned).
+        timeout: [ms] without a valid packet after which the run makes its safe stop.
+        start_timeout: [s] the simulator waits for the first packet before giving up (exit 1).
+        stiffness: virtual coupling stiffness [N/m] (``mode: state`` only).
+        damping: virtual coupling damping [N s/m] (``mode: state`` only).
+    """
+
+    type: Literal["udp"]
+    mode: Literal["force", "state"] = "force"
+    bind: str = "127.0.0.1:47100"
+    peer: str | None = None
+    timeout: Positive = 100.0
+    start_timeout: Positive = 10.0
+    stiffness: Positive = 5000.0
+    damping: NonNegative = 50.0
+
+    @field_validator("bind")
+    @classmethod
+    def _bind(cls, value: str) -> str:
+        return _host_port(value, what="bind", port_zero=True)
+
+    @field_validator("peer")
+    @classmethod
+    def _peer(cls, value: str | None) -> str | None:
+        return None if value is None else _host_port(value, what="peer", port_zero=False)
+
+    @model_validator(mode="after")
+    def _coupling_only_for_state(self) -> "UdpOperator":
+        for key in ("stiffness", "damping"):
+            if self.mode == "force" and key in self.model_fields_set:
+                raise ValueError(f"{key}: only with mode: state (the virtual coupling to a real device)")
+        return self
 
 
 class JitterConfig(Strict):
@@ -383,7 +441,8 @@ class Experiment(Strict):
     master: MasterConfig = MasterConfig()
     slave: SlaveConfig = SlaveConfig()
     environment: EnvironmentConfig = EnvironmentConfig()
-    operator: Annotated[Union[PidOperator, ForceOperator], Field(discriminator="type")] = PidOperator(type="pid")
+    operator: Annotated[Union[PidOperator, ForceOperator, UdpOperator],
+                        Field(discriminator="type")] = PidOperator(type="pid")
     channel: ChannelConfig = ChannelConfig()
     sensors: SensorsConfig = SensorsConfig()
     architecture: Any
@@ -405,6 +464,8 @@ class Experiment(Strict):
                 raise ValueError(
                     f"{key}: {arch.type} needs a delay of at least {min_delay} sample(s) (got {value})"
                 )
+        if self.operator.type == "udp" and not self.sim.realtime:
+            raise ValueError("operator.type: udp needs sim.realtime: true (a live device runs in wall-clock time)")
         if self.sim.steps < 2:
             raise ValueError(f"sim.duration: shorter than two samples of sim.dt (got {self.sim.duration})")
         check = getattr(arch, "check_experiment", None)  # an architecture's own checks across sections

@@ -241,15 +241,22 @@ class Batch:
         """(W,) samples recorded per world: where it stopped, or the whole run."""
         return np.where(self.done >= 0, self.done, self.steps)
 
-    def result(self, w: int, *, loop_s: float, us_per_step: float, bad_qacc: bool, hook_s: float = 0.0) -> Result:
+    def result(self, w: int, *, loop_s: float, us_per_step: float, bad_qacc: bool, hook_s: float = 0.0,
+               stopped: str | None = None) -> Result:
         """World ``w``'s :class:`Result`: views of the tables (no copy: a diverged run's views keep the whole
-        allocation, whose unwritten pages the OS never had to provide), its metrics and stop reason."""
+        allocation, whose unwritten pages the OS never had to provide), its metrics and stop reason.
+
+        ``stopped``: the caller stopped the run itself after ``done[w]`` samples (the live session's safe
+        stop, :mod:`teleop_mj.core.realtime`): it is the reason; the samples run are classified as a
+        completed run's, and ``stability_reason`` starts with the stop."""
         p, spec, dt = self.parts[w], self.spec, self.dt
         e = p.experiment
         n = int(self.samples()[w])
         base = self.base
         reason = "completed"
-        if self.done[w] >= 0:
+        if stopped is not None:
+            reason = stopped
+        elif self.done[w] >= 0:
             r = base[w, :, n - 1]
             reason = f"diverged at t = {(n - 1) * dt:.4f} s (sample {n - 1}): " + _what_left(e, r[0], r[1], r[6], r[7])
         elif bad_qacc:
@@ -272,7 +279,9 @@ class Batch:
         for tag, line in (("ms", p.ch_ms), ("sm", p.ch_sm)):
             if line.age is not None:
                 signals[f"channel_{tag}_age"] = line.age[:n]
-        metrics = compute_metrics(e, signals, stop_reason=reason)
+        metrics = compute_metrics(e, signals, stop_reason="completed" if stopped is not None else reason)
+        if stopped is not None:
+            metrics["stability_reason"] = f"{stopped}; over the samples run: {metrics['stability_reason']}"
         stable = metrics["stable"]
         if spec.metrics is not None:
             metrics.update(spec.metrics(e, signals))
@@ -317,6 +326,19 @@ class Simulation:
         (:attr:`estimate`'s ``trace_bytes``, :mod:`teleop_mj.core.resources`)."""
         return self.estimate.trace_bytes
 
+    def batch(self) -> Batch:
+        """The engine's arrays of this run (a batch of one world), from the parts as they stand now (a caller
+        may have replaced a line, the operator or a sensor, as the spec allows). :meth:`run` steps it; the
+        real-time loop (:mod:`teleop_mj.core.realtime`) steps it one sample per period."""
+        plant = self.plant
+        ix = plant.index
+        index = np.array([[ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s, ix.f_h, ix.f_e]],
+                         dtype=np.int64)
+        parts = dataclasses.replace(self.parts, operator=self.operator, sensor_m=self.sensor_m, sensor_s=self.sensor_s,
+                                    ch_ms=self.ch_ms, ch_sm=self.ch_sm)
+        return Batch([parts], self.spec, model=plant.model, data=plant.data, index=index, nstep=plant.nstep,
+                     stop_on_first=1)
+
     def run(self, *, on_block: Callable[[int, int, np.ndarray], None] | None = None, block_steps: int = 0,
             progress: Progress | None = None) -> Result:
         """Simulate to the end (or to divergence).
@@ -339,14 +361,7 @@ class Simulation:
             raise RuntimeError("a Simulation runs once; build a new one")
         self._ran = True
         steps, plant = self.steps, self.plant
-        ix = plant.index
-        index = np.array([[ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s, ix.f_h, ix.f_e]],
-                         dtype=np.int64)
-        # the parts as they stand now (a caller may have replaced a line, the operator or a sensor, as the spec)
-        parts = dataclasses.replace(self.parts, operator=self.operator, sensor_m=self.sensor_m, sensor_s=self.sensor_s,
-                                    ch_ms=self.ch_ms, ch_sm=self.ch_sm)
-        batch = Batch([parts], self.spec, model=plant.model, data=plant.data, index=index, nstep=plant.nstep,
-                      stop_on_first=1)
+        batch = self.batch()
         done = batch.done
         rows = batch.base[0].T  # what on_block sees: (steps, 8), row k = sample k
         every = block_steps if on_block is not None else 0

@@ -152,6 +152,9 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
     """
     if stop_reason != "completed":
         return Stability("diverged", stop_reason)
+    if experiment.operator.type == "udp":
+        return Stability("settled", "bounded; oscillation not assessed (the operator is a live device: its "
+                                    "input is not known in advance)")
     v_m, v_s = np.asarray(signals["v_m"], dtype=float), np.asarray(signals["v_s"], dtype=float)
     n = len(v_m)
     dt = experiment.sim.dt

@@ -1,4 +1,4 @@
-"""The human operator: the seed's human-intention PID, or an open-loop force.
+"""The human operator: the seed's human-intention PID, an open-loop force, or a live device.
 
 The operator acts on the master with f_h [N] along +x (the ``f_h`` actuator of the scene). Profiles and
 references are evaluated for the whole run before the loop (vectorised) into float64 arrays (8 bytes per
@@ -11,11 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from teleop_mj.config import ForceOperator, PidOperator, Profile
+from teleop_mj.config import ForceOperator, PidOperator, Profile, UdpOperator
 from teleop_mj.jit import njit
 from teleop_mj.core.signatures import OPERATOR
 
-__all__ = ["evaluate", "Operator", "pid_force", "profile_force", "create"]
+__all__ = ["evaluate", "Operator", "pid_force", "profile_force", "device_coupling", "create"]
 
 
 def evaluate(profile: Profile, t: np.ndarray) -> np.ndarray:
@@ -66,6 +66,21 @@ def profile_force(k, w, p, s, ref, x_m, v_m):
     return ref[w, k]
 
 
+@njit(OPERATOR)
+def device_coupling(k, w, p, s, ref, x_m, v_m):
+    """f_h = K_c (x_dev - x_m) + B_c (v_dev - v_m): a real device's measured state drives the simulated master
+    through a virtual coupling (a spring-damper between the two; Colgate, Stanley & Brown, "Issues in the
+    haptic display of tool use", IROS 1995; Adams & Hannaford, IEEE T-RA 15(3), 1999), docs/live.md.
+
+    p = (K_c [N/m], B_c [N s/m]); ref = (x_dev [m] (steps,), then v_dev [m/s] (steps,)) concatenated:
+    ``ref[w, k]`` and ``ref[w, steps + k]``, written sample by sample by the live link before sample k runs.
+    The coupling is passive for any K_c, B_c >= 0 in continuous time; sampled, it is stable on the master's
+    mass M_m while K_c dt^2 / M_m and B_c dt / M_m are well below 4 and 2 (defaults: 0.01 and 0.1).
+    """
+    n = ref.shape[1] // 2
+    return p[w, 0] * (ref[w, k] - x_m) + p[w, 1] * (ref[w, n + k] - v_m)
+
+
 @dataclass(frozen=True)
 class Operator:
     """An operator law and its data for one run.
@@ -84,8 +99,15 @@ class Operator:
     x_ref: np.ndarray | None
 
 
-def create(cfg: PidOperator | ForceOperator, *, dt: float, steps: int) -> Operator:
-    """The operator of ``operator.type`` (pid: :func:`pid_force`; force: :func:`profile_force`)."""
+def create(cfg: PidOperator | ForceOperator | UdpOperator, *, dt: float, steps: int) -> Operator:
+    """The operator of ``operator.type`` (pid: :func:`pid_force`; force: :func:`profile_force`; udp: force
+    mode :func:`profile_force` over the received forces, state mode :func:`device_coupling`; their ``ref``
+    is zero until the live link writes it, sample by sample)."""
+    if cfg.type == "udp":
+        if cfg.mode == "force":
+            return Operator(profile_force, np.zeros(1), 1, np.zeros(steps), None)
+        return Operator(device_coupling, np.array([cfg.stiffness, cfg.damping], dtype=float), 1,
+                        np.zeros(2 * steps), None)
     t = np.arange(steps) * dt
     if cfg.type == "pid":
         x_ref = evaluate(cfg.reference, t)
