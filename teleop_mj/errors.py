@@ -3,11 +3,12 @@
 ``ConfigError`` and ``InputError`` are user errors: the CLI prints their one-line message and exits 2.
 ``OutputError`` is an output that could not be written (disk full, directory in use by another run): one
 line, exit 1. ``PlottingUnavailable``: a figure was asked for and matplotlib cannot be imported (checked
-before any work): one line, exit 1.
+before any work): one line, exit 1. ``LiveError``: a live device could not be reached (nothing came
+within ``operator.start_timeout``, ``operator.bind`` cannot be bound): one line, exit 1.
 """
 from __future__ import annotations
 
-__all__ = ["ConfigError", "InputError", "OutputError", "PlottingUnavailable", "DivergenceError"]
+__all__ = ["ConfigError", "InputError", "OutputError", "PlottingUnavailable", "DivergenceError", "LiveError"]
 
 
 class ConfigError(ValueError):
@@ -28,3 +29,8 @@ class PlottingUnavailable(ImportError):
 
 class DivergenceError(RuntimeError):
     """A simulation left its bounds. The simulator records it as ``stable = False`` instead of raising."""
+
+
+class LiveError(RuntimeError):
+    """A live device (``operator.type: udp``) could not be reached: its address cannot be bound, or no packet
+    came before ``operator.start_timeout``. The config is valid, so not exit 2: exit 1, one line."""

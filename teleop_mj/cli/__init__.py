@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 
-from teleop_mj.errors import ConfigError, InputError, OutputError, PlottingUnavailable
+from teleop_mj.errors import ConfigError, InputError, LiveError, OutputError, PlottingUnavailable
 
 __all__ = ["main", "COMMANDS", "HELP", "build_parser", "summary_parser"]
 
@@ -34,6 +34,7 @@ COMMANDS = (
     "bench_sweep",
     "plot",
     "gallery",
+    "device",
 )
 
 
@@ -54,6 +55,7 @@ HELP = {
     "bench_sweep": "sweep points/s and us per world-step of both engines, and each engine's full-map time",
     "plot": "PNG figures of a run directory (positions, velocities, forces, ...)",
     "gallery": "render every configs/figNN_*.yaml as the seed's figure NN, with an index",
+    "device": "an example live device: replay a trajectory to a udp operator",
 }
 
 
@@ -139,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, InputError) as exc:
         print(f"teleop-mj: error: {exc}", file=sys.stderr)
         return 2
-    except (OutputError, PlottingUnavailable) as exc:
+    except (OutputError, PlottingUnavailable, LiveError) as exc:
         print(f"teleop-mj: error: {exc}", file=sys.stderr)
         return 1
     except OSError as exc:

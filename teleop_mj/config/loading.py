@@ -355,7 +355,7 @@ def apply_overrides(data: dict, overrides: list[tuple[str, Any]]) -> dict:
     return data
 
 
-_TAGS = {"pid", "force"}  # discriminator tags pydantic puts in error locations
+_TAGS = {"pid", "force", "udp"}  # discriminator tags pydantic puts in error locations
 _FIELD_FIRST = re.compile(r"^([A-Za-z_][\w.]*): (.*)$")
 
 

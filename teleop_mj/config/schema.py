@@ -241,9 +241,9 @@ def _host_port(value: str, *, what: str, port_zero: bool) -> str:
     """Check ``HOST:PORT`` (an IPv4 address or a host name, a port 0..65535; 0 only if ``port_zero``)."""
     host, sep, port = value.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError(f"must be HOST:PORT, e.g. 127.0.0.1:47100 (got {value!r})")
+        raise ValueError("must be HOST:PORT with a port 0..65535, e.g. 127.0.0.1:47100")
     if int(port) == 0 and not port_zero:
-        raise ValueError(f"the {what} port must be 1..65535 (got {value!r})")
+        raise ValueError(f"the {what} port must be 1..65535")
     return value
 
 
@@ -260,8 +260,8 @@ class UdpOperator(Strict):
         peer: ``HOST:PORT`` the replies go to; None: the sender of the first valid packet (learned).
         timeout: [ms] without a valid packet after which the run makes its safe stop.
         start_timeout: [s] the simulator waits for the first packet before giving up (exit 1).
-        stiffness: virtual coupling stiffness [N/m] (``mode: state`` only).
-        damping: virtual coupling damping [N s/m] (``mode: state`` only).
+        stiffness: virtual coupling stiffness [N/m] (``mode: state`` only; default :data:`COUPLING_DEFAULTS`).
+        damping: virtual coupling damping [N s/m] (``mode: state`` only; likewise).
     """
 
     type: Literal["udp"]
@@ -270,8 +270,21 @@ class UdpOperator(Strict):
     peer: str | None = None
     timeout: Positive = 100.0
     start_timeout: Positive = 10.0
-    stiffness: Positive = 5000.0
-    damping: NonNegative = 50.0
+    stiffness: Positive | None = None
+    damping: NonNegative | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _coupling_only_for_state(cls, data: Any) -> Any:
+        # state mode: the coupling's defaults made explicit (config.yaml shows them); force mode: none
+        if isinstance(data, dict):
+            if data.get("mode", "force") == "state":
+                data = {**COUPLING_DEFAULTS, **{k: v for k, v in data.items() if v is not None}}
+            else:
+                for key in COUPLING_DEFAULTS:
+                    if data.get(key) is not None:
+                        raise ValueError(f"{key}: only with mode: state (the virtual coupling to a real device)")
+        return data
 
     @field_validator("bind")
     @classmethod
@@ -283,12 +296,10 @@ class UdpOperator(Strict):
     def _peer(cls, value: str | None) -> str | None:
         return None if value is None else _host_port(value, what="peer", port_zero=False)
 
-    @model_validator(mode="after")
-    def _coupling_only_for_state(self) -> "UdpOperator":
-        for key in ("stiffness", "damping"):
-            if self.mode == "force" and key in self.model_fields_set:
-                raise ValueError(f"{key}: only with mode: state (the virtual coupling to a real device)")
-        return self
+
+#: The virtual coupling's defaults in ``mode: state``: K_c [N/m], B_c [N s/m] (K_c dt^2 / M_m = 0.01 and
+#: B_c dt / M_m = 0.1 on the seed's 0.5 kg master at 1 ms; damping ratio 0.5 on that mass).
+COUPLING_DEFAULTS = {"stiffness": 5000.0, "damping": 50.0}
 
 
 class JitterConfig(Strict):

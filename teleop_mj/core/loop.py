@@ -38,8 +38,10 @@ from teleop_mj.core.plant import Plant
 from teleop_mj.core.progress import Progress
 from teleop_mj.core.sensors import SideSensor, measure
 from teleop_mj.core.signals import BASE_SIGNALS, MEASURED_SIGNALS
+from teleop_mj.errors import ConfigError
 
-__all__ = ["Result", "Simulation", "simulate", "Batch", "WorldParts", "world_parts", "BASE_SIGNALS", "CHUNK"]
+__all__ = ["Result", "Simulation", "simulate", "Batch", "WorldParts", "world_parts", "BASE_SIGNALS", "CHUNK",
+           "paced_only"]
 
 #: Samples per engine call (the progress report's granularity).
 CHUNK = 4096
@@ -359,6 +361,7 @@ class Simulation:
             raise ValueError(f"block_steps: must be >= 1 with on_block (got {block_steps})")
         if self._ran:
             raise RuntimeError("a Simulation runs once; build a new one")
+        paced_only(self.experiment)
         self._ran = True
         steps, plant = self.steps, self.plant
         batch = self.batch()
@@ -390,6 +393,18 @@ class Simulation:
             progress.close()
         return batch.result(0, loop_s=loop_time, us_per_step=loop_time / max(n, 1) * 1e6,
                             bad_qacc=plant.bad_qacc(), hook_s=hook_s)
+
+
+def paced_only(e: Experiment) -> None:
+    """ConfigError unless ``e`` may run unpaced: a live device (``operator.type: udp``) and ``sim.realtime``
+    run only through :func:`teleop_mj.core.realtime.run_realtime` (``teleop-mj run``), never silently as
+    fast as the machine goes (a sweep, ``compare``, worlds)."""
+    if e.operator.type == "udp":
+        raise ConfigError("operator.type: udp is a live device: it runs paced and alone (teleop-mj run), "
+                          "not in a sweep, compare or worlds")
+    if e.sim.realtime:
+        raise ConfigError("sim.realtime: a paced run goes through teleop-mj run (core.realtime.run_realtime); "
+                          "set it false here")
 
 
 def _position_bounds(e: Experiment) -> tuple[tuple[float, float], tuple[float, float]]:

@@ -195,4 +195,5 @@ def run_realtime(sim, *, exchange: Exchange | None = None):
     if exchange is not None:
         result.signals.update(exchange.signals(n))
         result.metrics.update(exchange.metrics(n))
+        result.metrics["safe_stop"] = session.stop_reason is not None
     return result

@@ -37,7 +37,7 @@ import numpy as np
 from teleop_mj.config import Experiment
 from teleop_mj.core import resources
 from teleop_mj.core.couplings import spec_of
-from teleop_mj.core.loop import CHUNK, Batch, world_parts
+from teleop_mj.core.loop import CHUNK, Batch, paced_only, world_parts
 from teleop_mj.core.plant import SCENE, _INTEGRATORS, can_collide, scene_spec, set_wall
 from teleop_mj.errors import ConfigError
 
@@ -72,6 +72,8 @@ def check_shared(experiments: Sequence[Experiment]) -> None:
     if not experiments:
         raise ConfigError("worlds: at least one experiment is needed")
     first = experiments[0]
+    for e in experiments:
+        paced_only(e)
     for key in SHARED:
         ref = _get(first, key)
         for i, e in enumerate(experiments[1:], start=1):

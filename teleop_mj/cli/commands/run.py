@@ -13,9 +13,11 @@ The files are written by :func:`teleop_mj.io.run_dir.write_outputs` (re-exported
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from teleop_mj import config
+from teleop_mj.errors import ConfigError
 from teleop_mj.io.outputs import check_free_space, check_out_dir, claimed, default_out
 from teleop_mj.cli.arguments import out_dir_arg
 from teleop_mj.io.run_dir import RUN_FILES, write_outputs  # noqa: F401  (re-exported: the names run has always had)
@@ -59,9 +61,18 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
     out = out if out is not None else default_out(exp.name)
     check_out_dir(out)
     address = connect or exp.recording.connect
+    if exp.sim.realtime and (address or spawn):
+        raise ConfigError("sim.realtime: a paced run cannot also stream to a viewer (--connect, --spawn, "
+                          "recording.connect); its recording is written when it ends")
     sim = Simulation(exp)  # refuses a run over sim.max_memory_mb or the available memory before allocating
     check_free_space(out, sim.estimate.output_bytes(rrd=rrd and exp.recording.rerun))
     with claimed(out):
+        if exp.sim.realtime:
+            result = _run_paced(sim, quiet=not progress)
+            timing = write_outputs(out, result, rrd=rrd)
+            if after is not None:
+                after(out)
+            return result, out, timing
         live = None
         if address or spawn:
             from teleop_mj.output.recording import LiveStream
@@ -85,6 +96,31 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
         if after is not None:
             after(out)
     return result, out, timing
+
+
+def _run_paced(sim, *, quiet: bool):
+    """``sim.realtime: true``: the run paced to wall-clock time, with the live device of ``operator.type:
+    udp`` if there is one (its address on stderr, then the safe stop's message if it makes one)."""
+    from teleop_mj.core.realtime import run_realtime
+
+    exp = sim.experiment
+    link = None
+    if exp.operator.type == "udp":
+        from teleop_mj.io.device_link import DeviceLink
+
+        link = DeviceLink(exp.operator, steps=sim.steps, dt=sim.dt)
+        if not quiet:
+            host, port = link.address
+            print(f"teleop-mj: live device ({exp.operator.mode} mode) on udp {host}:{port}: waiting up to "
+                  f"{exp.operator.start_timeout:g} s for its first packet", file=sys.stderr, flush=True)
+    try:
+        result = run_realtime(sim, exchange=link)
+    finally:
+        if link is not None:
+            link.close()
+    if result.metrics.get("safe_stop"):
+        print(f"teleop-mj: {result.reason}", file=sys.stderr, flush=True)
+    return result
 
 
 def _fmt(v) -> str:

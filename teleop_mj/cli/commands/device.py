@@ -1,0 +1,56 @@
+"""``teleop-mj device FILE --to HOST:PORT [--mode force|state] ...``: an example live device.
+
+Replays a trajectory (a run's ``trace.npz``, or a CSV ``t,f`` / ``t,x[,v]``) to a simulator running a
+config with ``operator.type: udp``, one packet per ``--dt`` (:mod:`teleop_mj.apps.device_client`,
+docs/live.md), until the simulator's last packet; ``--log`` keeps what was sent and received (npz).
+A bad file or option: exit 2; no simulator answered: exit 1.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from teleop_mj.errors import ConfigError, LiveError
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("device", help="an example live device: replay a trajectory to a udp operator")
+    p.add_argument("file", help="trace.npz of a run, or a CSV with a header t,f (force) or t,x[,v] (state)")
+    p.add_argument("--to", required=True, metavar="HOST:PORT", help="the simulator's operator.bind address")
+    p.add_argument("--mode", choices=("force", "state"), default="force", help="operator.mode of the simulator")
+    p.add_argument("--signal", dest="signals", action="append", default=None, metavar="NAME",
+                   help="the trace.npz signal(s) to send (default f_h; state: x_m then v_m)")
+    p.add_argument("--dt", type=float, default=0.001, help="send period [s] (default 0.001)")
+    p.add_argument("--duration", type=float, default=None, help="send for at most this long [s]")
+    p.add_argument("--pause-at", type=float, default=None, metavar="S", help="pause sending at this time [s]")
+    p.add_argument("--pause-for", type=float, default=0.0, metavar="S", help="... for this long [s]")
+    p.add_argument("--stop-at", type=float, default=None, metavar="S", help="stop sending at this time [s]")
+    p.add_argument("--log", default=None, metavar="FILE.npz", help="write what was sent and received")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    from teleop_mj.apps.device_client import load_trajectory, run_client
+    from teleop_mj.io.device_link import parse_address
+
+    if not args.dt > 0:
+        raise ConfigError(f"--dt: must be > 0 (got {args.dt})")
+    host, sep, port = args.to.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ConfigError(f"--to: must be HOST:PORT (got {args.to!r})")
+    target = parse_address(args.to, key="--to")
+    traj = load_trajectory(args.file, mode=args.mode, signals=tuple(args.signals) if args.signals else None)
+    log = run_client(target, traj, mode=args.mode, dt=args.dt, duration=args.duration, pause_at=args.pause_at,
+                     pause_for=args.pause_for, stop_at=args.stop_at)
+    if args.log:
+        log.save(args.log)
+    if not len(log.recv["k"]):
+        raise LiveError(f"--to: no reply from a simulator at {args.to} ({len(log.sent_seq)} packets sent)")
+    if not args.quiet:
+        print(f"device: sent {len(log.sent_seq)} packets, received {len(log.recv['k'])} replies "
+              f"(samples {log.recv['k'][0]}..{log.recv['k'][-1]}), {'ended by the simulator' if log.ended else 'no END'}",
+              file=sys.stdout)
+    return 0

@@ -1,0 +1,104 @@
+"""sim.realtime: the run paced to wall-clock time, its deadline metrics, and the keys of a live device.
+
+Timing assertions are one-sided or tolerant of a loaded machine: a paced loop can only be late, never early,
+and how late depends on the load; the metrics must agree with the per-sample lateness they summarise.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from teleop_mj import config
+from teleop_mj.core.loop import Simulation
+from teleop_mj.core.realtime import Pacer, pacing_metrics, run_realtime
+from teleop_mj.core.worlds import check_shared
+from teleop_mj.errors import ConfigError
+from conftest import experiment
+
+
+def test_a_paced_run_is_the_unpaced_run_bit_for_bit_and_takes_its_wall_time():
+    paced = experiment(sim={"duration": 0.4, "realtime": True})
+    plain = experiment(sim={"duration": 0.4})
+    t0 = time.perf_counter()
+    r = run_realtime(Simulation(paced))
+    wall = time.perf_counter() - t0
+    ref = Simulation(plain).run()
+    assert set(ref.signals) | {"rt_lateness"} == set(r.signals)
+    for name, values in ref.signals.items():
+        assert np.array_equal(values, r.signals[name]), name
+    steps, dt = paced.sim.steps, paced.sim.dt
+    lateness = r.signals["rt_lateness"]
+    assert lateness.shape == (steps,) and np.all(lateness >= 0.0)  # never early
+    # the last sample starts at its release (steps - 1) dt plus its lateness: the loop cannot be faster
+    assert r.timing["loop_s"] >= (steps - 1) * dt + lateness[-1]
+    assert wall >= (steps - 1) * dt
+    assert r.metrics["us_per_step"] >= (steps - 1) / steps * dt * 1e6
+
+
+def test_the_deadline_metrics_agree_with_the_lateness_of_each_sample():
+    r = run_realtime(Simulation(experiment(sim={"duration": 0.3, "realtime": True})))
+    lat, dt = r.signals["rt_lateness"], 1e-3
+    m = r.metrics
+    assert m["deadline_misses"] == int(np.count_nonzero(lat > dt))
+    assert m["max_lateness_ms"] == pytest.approx(lat.max() * 1e3, rel=0, abs=0)
+    assert m["jitter_p50_ms"] <= m["jitter_p90_ms"] <= m["jitter_p99_ms"] <= m["max_lateness_ms"]
+    assert (m["deadline_misses"] > 0) == (m["max_lateness_ms"] > dt * 1e3)
+
+
+def test_a_miss_is_a_start_after_the_next_release():
+    dt = 1e-3
+    lat = np.array([0.0, 0.5e-3, dt, np.nextafter(dt, 1.0), 3e-3])
+    m = pacing_metrics(lat, dt)
+    assert m["deadline_misses"] == 2  # exactly one period late is still within the sample's own period
+    assert m["max_lateness_ms"] == 3.0
+    assert m["jitter_p50_ms"] == pytest.approx(1.0)
+    assert pacing_metrics(np.zeros(0), dt)["deadline_misses"] == 0
+
+
+def test_the_pacer_never_wakes_early_and_catches_up_on_an_absolute_schedule():
+    dt = 2e-3
+    p = Pacer(12, dt)
+    p.t0 = time.perf_counter() - 5 * dt  # the loop starts five periods behind
+    starts = [p.wait(k) for k in range(12)]
+    for k, s in enumerate(starts):
+        assert s >= p.t0 + k * dt  # never before the release
+    # behind schedule: the first samples run back to back, each as late as it is behind
+    assert all(p.lateness[k] >= (5 - k) * dt for k in range(5))
+    # caught up: a later sample starts at its release, not a period after the previous start
+    assert starts[11] - p.t0 == pytest.approx(11 * dt, abs=0.05)
+
+
+def test_a_udp_operator_needs_realtime_and_names_the_key():
+    with pytest.raises(ConfigError, match=r"^operator\.type: udp needs sim\.realtime: true"):
+        experiment(operator={"type": "udp"})
+    exp = experiment(operator={"type": "udp"}, sim={"realtime": True})
+    assert exp.operator.mode == "force" and exp.operator.peer is None
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("bind", "localhost", r"^operator\.bind: must be HOST:PORT"),
+    ("bind", "127.0.0.1:70000", r"^operator\.bind: must be HOST:PORT"),
+    ("peer", "127.0.0.1:0", r"^operator\.peer: the peer port must be 1\.\.65535"),
+    ("timeout", 0, r"^operator\.timeout: "),
+    ("mode", "position", r"^operator\.mode: "),
+    ("stiffness", 100.0, r"^operator\.stiffness: only with mode: state"),
+])
+def test_bad_udp_keys_are_one_line_naming_the_key(key, value, message):
+    with pytest.raises(ConfigError, match=message) as info:
+        experiment(operator={"type": "udp", key: value}, sim={"realtime": True})
+    assert "\n" not in str(info.value)
+
+
+def test_paced_configs_never_run_unpaced():
+    live = experiment(operator={"type": "udp"}, sim={"realtime": True})
+    with pytest.raises(ConfigError, match=r"^operator\.type: udp is a live device"):
+        Simulation(live).run()
+    with pytest.raises(ConfigError, match=r"^sim\.realtime: "):
+        Simulation(experiment(sim={"realtime": True})).run()
+    with pytest.raises(ConfigError, match=r"^operator\.type: udp"):
+        check_shared([live])
+    # the resolved yaml keeps the keys (config.yaml of a live run loads again)
+    again = config.load_dict(config.loading.yaml.safe_load(config.to_yaml(live)), name="again")
+    assert again.operator == live.operator and again.sim.realtime
