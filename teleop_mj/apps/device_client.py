@@ -9,7 +9,8 @@ The trajectory: a ``trace.npz`` of a run (force mode: ``f_h``; state mode: ``x_m
 signals named) or a CSV with a header row, ``t,f`` or ``t,x[,v]`` (v by central differences if absent),
 linearly interpolated at t = i dt and held at its last value after its end. The client sends until the
 simulator's last packet (``END``) arrives, or for ``duration`` s; ``pause_at``/``pause_for`` and ``stop_at``
-emulate a late and a silent device (docs/live.md: hold and safe stop).
+emulate a late and a silent device (docs/live.md: hold and safe stop), in the simulator's time (the ``t``
+of its latest reply), so that they fall where they are meant to whenever the simulator started.
 """
 from __future__ import annotations
 
@@ -116,8 +117,9 @@ def run_client(target: tuple[str, int], traj: Trajectory, *, mode: str, dt: floa
 
     Args:
         duration: send for at most this long [s] (None: until the simulator's ``END``).
-        pause_at, pause_for: send nothing over [pause_at, pause_at + pause_for) [s] (a late device).
-        stop_at: send nothing from this time on [s] (a silent device), and wait for ``END``.
+        pause_at, pause_for: send nothing while the simulator's time is in [pause_at, pause_at + pause_for)
+            [s] (a late device).
+        stop_at: send nothing once the simulator's time reaches it [s] (a silent device); wait for ``END``.
         linger: give up this long [s] after the last send without any reply (the simulator is gone).
     """
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -132,6 +134,8 @@ def run_client(target: tuple[str, int], traj: Trajectory, *, mode: str, dt: floa
     ended = False
     t0 = time.perf_counter()
     last_reply = t0
+    sim_t = -np.inf  # the simulator's time, from its latest reply
+    stopped_at = None
     i = 0
     try:
         while not ended:
@@ -154,6 +158,7 @@ def run_client(target: tuple[str, int], traj: Trajectory, *, mode: str, dt: floa
                     refused += 1
                     continue
                 last_reply = time.perf_counter()
+                sim_t = max(sim_t, d.t)
                 recv.append((d.k, d.ack, d.flags, d.t, d.tau_m, d.f_h, d.x_m, d.v_m))
                 if d.flags & END:
                     ended = True
@@ -162,13 +167,15 @@ def run_client(target: tuple[str, int], traj: Trajectory, *, mode: str, dt: floa
             now = time.perf_counter()
             if now < release:
                 continue  # woken by a reply: read, then wait again
-            silent = (stop_at is not None and t >= stop_at) or (n_max is not None and i >= n_max)
-            paused = pause_at is not None and pause_at <= t < pause_at + pause_for
+            silent = (stop_at is not None and sim_t >= stop_at) or (n_max is not None and i >= n_max)
+            paused = pause_at is not None and pause_at <= sim_t < pause_at + pause_for
+            if silent and stopped_at is None:
+                stopped_at = now
             if not (silent or paused):
                 a, b = traj.at(np.array([t]))
                 sock.sendto(encode_uplink(len(sent), t, float(a[0]), float(b[0]), mode=mode), target)
                 sent.append((len(sent), t, float(a[0]), float(b[0])))
-            if silent and now - max(last_reply, t0 + (stop_at or 0.0)) > linger:
+            if silent and now - max(last_reply, stopped_at) > linger:
                 break  # nothing more will come
             if not recv and now - t0 > linger + 60.0:
                 break  # the simulator never answered

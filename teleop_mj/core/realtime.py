@@ -2,8 +2,8 @@
 
 Sample k is *released* at t0 + k dt (t0: the start of the paced loop, after the first packet of a live
 device). The compiled driver :func:`drive` runs the engine one sample per call of
-:func:`teleop_mj.core.engine.run_block` from inside a compiled loop, and leaves nopython mode once per
-sample (a numba ``objmode`` block, ~1 us) for the Python between two samples:
+:func:`teleop_mj.core.engine.run_block` from inside a compiled loop, and calls back into Python once per
+sample (a ctypes callback, a few us) for what happens between two samples:
 
 1. the reply of sample k-1 to a live device (its ``send``), if there is one;
 2. the wait for the release of sample k: ``time.sleep`` until :data:`SPIN_S` before it, then a busy-wait
@@ -14,7 +14,10 @@ sample (a numba ``objmode`` block, ~1 us) for the Python between two samples:
 
 Calling the engine from Python once per sample would cost ~0.4 ms here (the dispatcher checks and unboxes
 its ~75 arguments at every call); from the compiled driver the call is native and the arguments are
-unboxed once per run. No array is allocated per sample: the lateness table is allocated before the loop.
+unboxed once per run. The callback is a C function pointer passed as an argument (not a numba ``objmode``
+block, whose cached form is recompiled on every load: ~10 s), so the driver is compiled once, for every
+architecture, and loaded from the disk cache. No array is allocated per sample: the lateness table is
+allocated before the loop.
 
 The schedule is absolute (release k = t0 + k dt, never re-anchored): a late sample is followed by samples
 run back to back until the loop is on time again, so simulated time keeps up with wall-clock time. A
@@ -22,18 +25,19 @@ sample's lateness is its start (the wake-up) minus its release; it *misses its d
 after the release of the next sample (lateness > dt: a whole period went by without it). The run's
 metrics: ``deadline_misses``, ``max_lateness_ms``, the lateness percentiles ``jitter_p50_ms``,
 ``jitter_p90_ms``, ``jitter_p99_ms``; the trace gets ``rt_lateness`` [s] per sample.
-
-One paced run per process at a time (the objmode block reaches the session through a module global).
 """
 from __future__ import annotations
 
+import ctypes
 import time
 from typing import Any, Protocol
 
 import numpy as np
-from numba import objmode
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
-from teleop_mj.jit import njit
+from teleop_mj.jit import njit, ready
 from teleop_mj.core.engine import run_block
 
 __all__ = ["SPIN_S", "Exchange", "Pacer", "drive", "run_realtime", "pacing_metrics"]
@@ -41,23 +45,38 @@ __all__ = ["SPIN_S", "Exchange", "Pacer", "drive", "run_realtime", "pacing_metri
 #: The last part of the wait for a release that is busy-waited [s] (measured: docs/live.md).
 SPIN_S = 0.2e-3
 
-#: The session being paced (the objmode block's way back to Python); empty between runs.
-_ACTIVE: list = []
+#: The C signature of the Python callback the compiled driver calls between two samples.
+_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_int64)
 
 
-def _between(k: int) -> int:
-    return _ACTIVE[0].between(k)
+@intrinsic
+def _call_back(typingctx, fn, k):
+    """Call the C function at address ``fn`` as ``int64 fn(int64 k)`` (a ctypes callback into Python)."""
+    sig = types.int64(types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        i64 = ir.IntType(64)
+        fnty = ir.FunctionType(i64, [i64])
+        return builder.call(builder.inttoptr(args[0], fnty.as_pointer()), [args[1]])
+
+    return sig, codegen
 
 
-@njit
-def drive(k0, k1, *args):
+# The engine's arguments after k0, k1 as one star-argument tuple of its own signature's types: the laws are
+# then first-class functions (as for the engine), so one compiled driver serves every architecture and is
+# kept in the disk cache (typed from the call, each law would be its own dispatcher type, compiled afresh).
+_DRIVE_SIG = types.int64(types.int64, types.int64, types.int64,
+                         types.StarArgTuple(tuple(run_block.signature.args[2:])))
+
+
+@njit(_DRIVE_SIG)
+def drive(k0, k1, between, *args):
     """Run samples k0 .. k1-1 of :func:`~teleop_mj.core.engine.run_block` (``args``: its arguments after
-    k0, k1) one at a time, calling the active session's ``between(k)`` in object mode before each; a
+    k0, k1) one at a time, calling ``between(k)`` before each (the address of an ``int64(int64)`` C
+    function: the session's ctypes callback, which takes the interpreter lock the caller already holds); a
     non-zero answer stops the run before sample k. Returns the first sample not run."""
     for k in range(k0, k1):
-        with objmode(code="int64"):
-            code = _between(k)
-        if code != 0:
+        if _call_back(between, k) != 0:
             return k
         run_block(k, k + 1, *args)
     return k1
@@ -160,24 +179,21 @@ def run_realtime(sim, *, exchange: Exchange | None = None):
     is ``Result.reason``); the engine's own bounds stop it as in any run."""
     if sim._ran:
         raise RuntimeError("a Simulation runs once; build a new one")
-    if _ACTIVE:
-        raise RuntimeError("one real-time run per process at a time")
     sim._ran = True
     steps, dt = sim.steps, sim.dt
     batch = sim.batch()
     args = batch._args
-    drive(0, 0, *args)  # compiled (or loaded from the cache) before the clock starts
+    ready(drive)  # compiled (or loaded from the cache) before the clock starts
     pacer = Pacer(steps, dt)
     session = _Session(batch, pacer, exchange)
     if exchange is not None:
         exchange.prepare(sim.operator.ref, batch.base[0])
         exchange.start()
-    _ACTIVE.append(session)
+    callback = _CALLBACK(session.between)  # referenced here until the driver returns
+    address = ctypes.cast(callback, ctypes.c_void_p).value
     pacer.t0 = t0 = time.perf_counter()
-    try:
-        k = drive(0, steps, *args)
-    finally:
-        _ACTIVE.clear()
+    k = drive(0, steps, address, *args)
+    del callback
     loop_s = time.perf_counter() - t0
     n = int(batch.samples()[0]) if session.stop_reason is None else k
     if session.stop_reason is not None:
