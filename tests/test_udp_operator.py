@@ -98,15 +98,17 @@ def _client(port: int, trajectory: Path, log: Path, *args: str) -> subprocess.Po
 
 def _force_csv(path: Path, seconds: float) -> Path:
     t = np.arange(0.0, seconds, 1e-3)
-    f = 15.0 * np.sin(2 * np.pi * 0.7 * t) + 5.0 * np.sin(2 * np.pi * 3.1 * t)
+    f = 3.0 * np.sin(2 * np.pi * 1.0 * t) + 1.0 * np.sin(2 * np.pi * 3.1 * t)  # zero mean: the master stays near 0
     np.savetxt(path, np.c_[t, f], delimiter=",", header="t,f", comments="", fmt="%.17g")
     return path
 
 
 def _live(tmp_path: Path, duration: float, *client_args: str, mode: str = "force", timeout: float = 2000.0,
-          trajectory: Path | None = None):
-    """A paced run of ``duration`` s driven by the example client; (result, link, client log, client)."""
-    exp = experiment(sim={"duration": duration, "realtime": True},
+          trajectory: Path | None = None, architecture: str = "pp"):
+    """A paced run of ``duration`` s driven by the example client; (result, link, client log, experiment).
+    Position-position by default: it is stable with an open-loop force operator (the four-channel
+    architecture relies on the hand's damping, which a force source does not have, and diverges)."""
+    exp = experiment(sim={"duration": duration, "realtime": True}, architecture={"type": architecture},
                      operator={"type": "udp", "mode": mode, "bind": "127.0.0.1:0", "timeout": timeout,
                                "start_timeout": 60.0})
     sim = Simulation(exp)
@@ -144,7 +146,8 @@ def test_a_live_force_session_is_the_offline_run_of_the_forces_the_client_sent(t
     assert np.array_equal(r.signals["f_h"], f_client)
     assert np.all(np.diff(ack) >= 0)  # never an older packet after a newer one
     # replayed offline through the plain force operator: the same run, bit for bit
-    offline = Simulation(experiment(sim={"duration": duration}, operator={"type": "force"}))
+    offline = Simulation(experiment(sim={"duration": duration}, operator={"type": "force"},
+                                    architecture={"type": "pp"}))
     offline.operator = operator.Operator(operator.profile_force, np.zeros(1), 1, f_client.copy(), None)
     ref = offline.run()
     for name in ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s"):
@@ -173,7 +176,8 @@ def test_a_live_state_session_drives_the_master_through_the_virtual_coupling(tmp
     x = 0.05 * np.sin(2 * np.pi * 1.0 * t)
     trajectory = tmp_path / "x.csv"
     np.savetxt(trajectory, np.c_[t, x], delimiter=",", header="t,x", comments="", fmt="%.17g")
-    r, link, log, exp = _live(tmp_path, 0.6, "--mode", "state", mode="state", trajectory=trajectory)
+    r, link, log, exp = _live(tmp_path, 0.6, "--mode", "state", mode="state", trajectory=trajectory,
+                              architecture="four_channel")
     s = r.signals
     K, B = exp.operator.stiffness, exp.operator.damping
     # f_h is the coupling's force on the master, from the device state the sample held (closed form)
@@ -208,7 +212,7 @@ def test_a_silent_device_makes_the_safe_stop_and_the_outputs_are_written(tmp_pat
     out = tmp_path / "run"
     try:
         code = main(["run", str(ROOT / "configs" / "base" / "seed.yaml"), "--out", str(out), "--no-rrd",
-                     "--set", "architecture.type=four_channel", "--set", "sim.duration=3",
+                     "--set", "architecture.type=pp", "--set", "sim.duration=3",
                      "--set", "sim.realtime=true", "--set", "operator.type=udp",
                      "--set", f"operator.bind=127.0.0.1:{port}", "--set", "operator.timeout=150",
                      "--set", "operator.start_timeout=60"])
