@@ -176,12 +176,14 @@ def _line_delays(experiment) -> list[tuple[str, int, bool]]:
 
 def _signal_count(experiment, coupling) -> int:
     """Recorded (steps,) signals: ``t``, the 8 base signals, ``x_ref`` (pid operator), the 8 measured ones
-    (non-ideal sensors), the coupling's own and derived signals, and each non-ideal line's ``age``."""
+    (non-ideal sensors), the coupling's own and derived signals, each non-ideal line's ``age``, and a paced
+    run's ``rt_lateness`` with a live device's ``device_held`` (and ``x_dev``, ``v_dev`` in state mode)."""
     e = experiment
     ideal_sensors = e.sensors.master.ideal and e.sensors.slave.ideal
     network = 0 if e.channel.ideal else 2
+    live = int(e.sim.realtime) + (0 if e.operator.type != "udp" else 1 + 2 * (e.operator.mode == "state"))
     return (1 + _TABLE_SIGNALS + int(e.operator.type == "pid") + (0 if ideal_sensors else _TABLE_SIGNALS)
-            + len(coupling.signal_names) + len(coupling.derived_signals) + network)
+            + len(coupling.signal_names) + len(coupling.derived_signals) + network + live)
 
 
 def estimate(experiment, *, coupling=None) -> Estimate:
@@ -203,7 +205,8 @@ def estimate(experiment, *, coupling=None) -> Estimate:
     signals = _signal_count(e, coupling)
     own = len(coupling.signal_names)
     env = e.environment
-    profiles = (int(e.operator.type != "pid")  # pid: x_ref is a signal
+    profiles = (int(e.operator.type != "pid")  # pid: x_ref is a signal; udp: the received input (x_dev, v_dev
+                # in state mode are counted as signals, views of it)
                 + int(env.type == "spring" or (env.type == "force" and env.profile is not None)))
     noisy = sum(bool(s.position_noise or s.force_noise) for s in (e.sensors.master, e.sensors.slave))
     per_sample = (TRACE_BYTES_PER_VALUE * signals + PROFILE_BYTES_PER_VALUE * profiles
