@@ -347,7 +347,7 @@ def test_special_files_are_refused_before_reading(tmp_path: Path, special):
 
 @pytest.mark.parametrize("args,needle", [
     (["--set", "architecture.type=[a]"], "architecture.type: must be the name of a registered architecture (got [a])"),
-    (["--set", "operator.type=[a]"], "operator.type: must be one of 'pid', 'force' (got [a])"),
+    (["--set", "operator.type=[a]"], "operator.type: must be one of 'pid', 'force', 'udp' (got [a])"),
     (["--set", "architecture=[a]"], "architecture: must be a mapping with a type, or a type (got [a])"),
     (["--set", "sim={[a]: 1}"], "sim: cannot parse value '{[a]: 1}' ([a]: a key must be a name, not a list"),
     (["--set", f"sim.dt={_nested('list', 20_000)}"], "sim.dt: cannot parse value '[[[["),
