@@ -172,9 +172,9 @@ def run_client(target: tuple[str, int], traj: Trajectory, *, mode: str, dt: floa
             if silent and stopped_at is None:
                 stopped_at = now
             if not (silent or paused):
-                a, b = traj.at(np.array([t]))
-                sock.sendto(encode_uplink(len(sent), t, float(a[0]), float(b[0]), mode=mode), target)
-                sent.append((len(sent), t, float(a[0]), float(b[0])))
+                a, b = float(np.interp(t, traj.t, traj.a)), float(np.interp(t, traj.t, traj.b))
+                sock.sendto(encode_uplink(len(sent), t, a, b, mode=mode), target)
+                sent.append((len(sent), t, a, b))
             if silent and now - max(last_reply, stopped_at) > linger:
                 break  # nothing more will come
             if not recv and now - t0 > linger + 60.0:

@@ -224,7 +224,7 @@ def estimate(experiment, *, coupling=None) -> Estimate:
         delay_line_bytes=delay_bytes,
         total_bytes=int(SAFETY * variable) + FIXED_BYTES,
         limit_bytes=int(e.sim.max_memory_mb * MB),
-        seconds=steps * US_PER_STEP * 1e-6,
+        seconds=steps * e.sim.dt if e.sim.realtime else steps * US_PER_STEP * 1e-6,  # paced: its duration
         largest_delay=(key, longest),
     )
 

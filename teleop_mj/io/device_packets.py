@@ -31,6 +31,7 @@ VERSION = 1
 MAGIC_UP, MAGIC_DOWN = b"TMJU", b"TMJS"
 #: ``operator.mode`` -> the uplink's mode code.
 MODES = {"force": 1, "state": 2}
+_MODE_NAMES = {v: k for k, v in MODES.items()}
 UPLINK = struct.Struct("<4sHHQddd")
 DOWNLINK = struct.Struct("<4sHHQqddddd")
 #: Downlink flags: sample k used a held input (no fresh packet); the simulator made its safe stop (render
@@ -93,7 +94,7 @@ def decode_uplink(data, *, mode: str | None = None, after: int = -1) -> Uplink:
     """Decode a device packet; ``mode``: the one expected (None: either); ``after``: the last ``seq``
     accepted (the packet must be newer). Raises :class:`PacketError`."""
     _, _, code, seq, t_dev, a, b = _check(data, UPLINK.size, MAGIC_UP)
-    names = {v: k for k, v in MODES.items()}
+    names = _MODE_NAMES
     if code not in names or (mode is not None and names[code] != mode):
         raise PacketError("mode", f"mode {code} (expected {MODES[mode] if mode else '1 or 2'})")
     if not (math.isfinite(t_dev) and math.isfinite(a) and math.isfinite(b)):

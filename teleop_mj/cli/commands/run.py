@@ -9,6 +9,10 @@ A run whose loop takes longer than :data:`~teleop_mj.core.progress.RUN_PROGRESS_
 progress on stderr (:mod:`teleop_mj.core.progress`: a bar on a terminal, a line every 10 % otherwise), unless
 ``--quiet``.
 The files are written by :func:`teleop_mj.io.run_dir.write_outputs` (re-exported here).
+With ``sim.realtime: true`` the run is paced to wall-clock time (:mod:`teleop_mj.core.realtime`), with the
+live device of ``operator.type: udp`` if there is one (:mod:`teleop_mj.io.device_link`: its address on
+stderr before the wait for its first packet, the safe stop's message on stderr if it makes one;
+docs/live.md); it cannot also stream to a viewer.
 """
 from __future__ import annotations
 
