@@ -265,3 +265,78 @@ def test_packets_refused_before_the_first_are_counted_and_named(tmp_path):
                 link.start()
     finally:
         link.close()
+
+
+# -- the link, sample by sample (no pacing: the times are given) ----------------------------------------
+
+def test_the_link_takes_the_newest_packet_holds_refuses_stale_and_foreign_and_stops_on_silence():
+    exp = experiment(sim={"duration": 0.01, "realtime": True},
+                     operator={"type": "udp", "bind": "127.0.0.1:0", "timeout": 100.0, "start_timeout": 5.0})
+    link = DeviceLink(exp.operator, steps=10, dt=1e-3)
+    ref, base = np.zeros(10), np.arange(80.0).reshape(8, 10)
+    link.prepare(ref, base)
+    device = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    device.bind(("127.0.0.1", 0))
+    device.settimeout(5.0)
+
+    def settle():  # loopback delivers at once; a short wait makes it certain on a loaded machine
+        time.sleep(0.05)
+
+    try:
+        device.sendto(dp.encode_uplink(5, 0.0, 1.5), link.address)
+        link.start()
+        assert link.peer == device.getsockname()  # learned from the first packet
+        t = 100.0
+        assert link.receive(0, t) is None and ref[0] == 1.5 and link.held[0] == 0
+        for seq, f in ((3, 9.0), (7, 2.5), (6, 3.5)):  # 3: older; 6 after 7: overtaken
+            device.sendto(dp.encode_uplink(seq, 0.0, f), link.address)
+        other.sendto(dp.encode_uplink(8, 0.0, 4.0), link.address)  # not the device
+        settle()
+        assert link.receive(1, t + 0.001) is None and ref[1] == 2.5 and link.held[1] == 0
+        assert link.rejected["stale"] == 2 and link.rejected["peer"] == 1
+        assert link.receive(2, t + 0.002) is None and ref[2] == 2.5 and link.held[2] == 1  # held
+        # silent for 100 ms after the last packet: still held; just over it: the safe stop
+        assert link.receive(3, t + 0.001 + 0.100) is None and link.held[3] == 1
+        reason = link.receive(4, t + 0.001 + 0.1001)
+        assert reason.startswith("safe stop at t = 0.004 s (sample 4): no packet from the device for 100 ms")
+        assert link.metrics(4) == {"held_samples": 2, "packets_received": 2, "packets_rejected": 3,
+                                   "max_silence_ms": pytest.approx(100.1)}
+        # the replies: sample 1's results, then the last packet (STOP | END, zero forces)
+        link.send(1)
+        d = dp.decode_downlink(device.recv(2048))
+        assert (d.k, d.ack, d.flags, d.t) == (1, 7, 0, 0.001)
+        assert (d.tau_m, d.f_h, d.x_m, d.v_m) == (base[6, 1], base[4, 1], base[0, 1], base[2, 1])
+        link.send(2)
+        assert dp.decode_downlink(device.recv(2048)).flags == dp.HELD
+        link.finish(4, stopped=True)
+        d = dp.decode_downlink(device.recv(2048))
+        assert d.flags == dp.STOP | dp.END and d.k == 3 and d.tau_m == 0.0 and d.f_h == 0.0
+    finally:
+        link.close()
+        device.close()
+        other.close()
+
+
+def test_the_client_reads_a_trace_or_a_csv_and_refuses_a_bad_file(tmp_path):
+    from teleop_mj.apps.device_client import load_trajectory
+    from teleop_mj.errors import InputError
+
+    t = np.arange(5) * 1e-3
+    np.savez(tmp_path / "trace.npz", t=t, f_h=t * 2, x_m=t * 3, v_m=t * 4)
+    force = load_trajectory(tmp_path / "trace.npz", mode="force")
+    assert np.array_equal(force.a, t * 2) and np.array_equal(force.b, np.zeros(5))
+    state = load_trajectory(tmp_path / "trace.npz", mode="state")
+    assert np.array_equal(state.a, t * 3) and np.array_equal(state.b, t * 4)
+    (tmp_path / "x.csv").write_text("t,x\n0,0\n0.5,1\n1,4\n")
+    csv = load_trajectory(tmp_path / "x.csv", mode="state")
+    assert np.allclose(csv.b, np.gradient([0.0, 1.0, 4.0], [0.0, 0.5, 1.0]))  # v by central differences
+    assert csv.at(np.array([0.25, 2.0]))[0].tolist() == [0.5, 4.0]  # interpolated, the end held
+    for text, match in (("t,f\n0,1\n", "at least two rows"), ("time,f\n0,1\n1,2\n", "header must start with t,f"),
+                        ("t,f\n0,1\n0,2\n", "increasing"), ("t,f\n0,1\n1,nan\n", "non-finite")):
+        (tmp_path / "bad.csv").write_text(text)
+        with pytest.raises(InputError, match=match):
+            load_trajectory(tmp_path / "bad.csv", mode="force")
+    with pytest.raises(InputError, match="no signal f_h"):
+        np.savez(tmp_path / "no.npz", t=t)
+        load_trajectory(tmp_path / "no.npz", mode="force")

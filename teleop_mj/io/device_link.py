@@ -58,7 +58,10 @@ class DeviceLink:
         self.mode = cfg.mode
         bind = parse_address(cfg.bind, key="operator.bind")
         self.peer = parse_address(cfg.peer, key="operator.peer") if cfg.peer else None
+        # configured peer: packets from its host (a device may send from another port than it listens on);
+        # learned peer: from its address only
         self._peer_host = self.peer[0] if self.peer else None
+        self._peer_addr: tuple[str, int] | None = None
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind(bind)
@@ -105,14 +108,15 @@ class DeviceLink:
             except OSError:  # an ICMP error of an earlier send (some systems report it here): not a packet
                 continue
             try:
-                if self._peer_host is not None and addr[0] != self._peer_host:
+                if (addr != self._peer_addr) if self._peer_addr is not None else (
+                        self._peer_host is not None and addr[0] != self._peer_host):
                     raise PacketError("peer", f"a packet from {addr[0]}:{addr[1]}, not the device")
                 p = decode_uplink(self._rxv[:n], mode=self.mode, after=self.last_seq)
             except PacketError as exc:
                 self.rejected[exc.reason] += 1
                 continue
             if self.peer is None:
-                self.peer, self._peer_host = addr, addr[0]
+                self.peer = self._peer_addr = addr
             self.last_seq, self._a, self._b = p.seq, p.a, p.b
             self.accepted += 1
             self._fresh = True
