@@ -102,3 +102,42 @@ def test_paced_configs_never_run_unpaced():
     # the resolved yaml keeps the keys (config.yaml of a live run loads again)
     again = config.load_dict(config.loading.yaml.safe_load(config.to_yaml(live)), name="again")
     assert again.operator == live.operator and again.sim.realtime
+
+
+class _Interrupting:
+    """An exchange that feeds a constant force and is interrupted (Ctrl-C) before sample ``at``."""
+
+    def __init__(self, at: int) -> None:
+        self.at, self.sent, self.finished = at, [], None
+
+    def prepare(self, ref, base):
+        self.ref = ref
+
+    def start(self):
+        pass
+
+    def receive(self, k, now):
+        if k == self.at:
+            raise KeyboardInterrupt
+        self.ref[k] = 1.0
+        return None
+
+    def send(self, k):
+        self.sent.append(k)
+
+    def finish(self, n, *, stopped):
+        self.finished = (n, stopped)
+
+    def signals(self, n):
+        return {}
+
+    def metrics(self, n):
+        return {}
+
+
+def test_an_interrupt_between_samples_ends_the_session_then_propagates():
+    ex = _Interrupting(at=30)
+    sim = Simulation(experiment(sim={"duration": 0.2, "realtime": True}, operator={"type": "force"}))
+    with pytest.raises(KeyboardInterrupt):
+        run_realtime(sim, exchange=ex)
+    assert ex.sent == list(range(30)) and ex.finished == (30, False)

@@ -340,3 +340,17 @@ def test_the_client_reads_a_trace_or_a_csv_and_refuses_a_bad_file(tmp_path):
     with pytest.raises(InputError, match="no signal f_h"):
         np.savez(tmp_path / "no.npz", t=t)
         load_trajectory(tmp_path / "no.npz", mode="force")
+
+
+def test_a_live_run_that_diverges_ends_the_session_without_a_safe_stop(tmp_path):
+    t = np.arange(0.0, 3.0, 1e-3)
+    trajectory = tmp_path / "push.csv"
+    np.savetxt(trajectory, np.c_[t, np.full_like(t, 400.0)], delimiter=",", header="t,f", comments="")
+    r, link, log, exp = _live(tmp_path, 2.0, trajectory=trajectory)  # 400 N: out of the workspace in < 1 s
+    n = r.metrics["steps"]
+    assert r.reason.startswith("diverged at t = ") and "master.workspace" in r.reason and n < exp.sim.steps
+    assert r.metrics["stability"] == "diverged" and not r.metrics["safe_stop"]
+    flags, k = log["recv_flags"], log["recv_k"]
+    assert flags[-1] == dp.END and k[-1] == n - 1  # the last packet: END, not STOP, zero forces
+    assert log["recv_tau_m"][-1] == 0.0
+    assert np.array_equal(k[:-1], np.arange(n - 1))  # every sample before the one that left was answered

@@ -195,7 +195,8 @@ def run_realtime(sim, *, exchange: Exchange | None = None):
     k = drive(0, steps, address, *args)
     del callback
     loop_s = time.perf_counter() - t0
-    n = int(batch.samples()[0]) if session.stop_reason is None else k
+    # the samples run: up to a world's bounds (the engine's done), or to a stop or an error between samples
+    n = int(batch.samples()[0]) if session.stop_reason is None and session.error is None else k
     if session.stop_reason is not None:
         batch.done[0] = n
     if exchange is not None:
