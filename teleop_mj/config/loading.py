@@ -358,7 +358,7 @@ def apply_overrides(data: dict, overrides: list[tuple[str, Any]]) -> dict:
     return data
 
 
-_TAGS = {"pid", "force", "replay", "arm"}  # discriminator tags pydantic puts in error locations
+_TAGS = {"pid", "force", "replay", "arm", "udp"}  # discriminator tags pydantic puts in error locations
 _FIELD_FIRST = re.compile(r"^([A-Za-z_][\w.]*): (.*)$")
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "ReplayOperator",
     "ArmOperator",
     "ARM_DEFAULTS",
+    "UdpOperator",
     "ChannelConfig",
     "JitterConfig",
     "BurstLossConfig",
@@ -83,6 +84,8 @@ class SimConfig(Strict):
             forces follow from the positions, which ``bound`` covers).
         max_memory_mb: the most memory a run may need [MB], estimated from the config before anything is
             allocated (:mod:`teleop_mj.config.shipped`); a config over it is refused with one line.
+        realtime: pace the run to wall-clock time, one sample per ``dt`` (:mod:`teleop_mj.core.realtime`,
+            docs/live.md); needed by ``operator.type: udp``, allowed with any operator.
     """
 
     dt: Positive = 0.001
@@ -93,6 +96,7 @@ class SimConfig(Strict):
     bound: Positive = 10.0
     force_bound: Positive = 1.0e5
     max_memory_mb: Positive = 2048.0
+    realtime: bool = False
 
     @property
     def steps(self) -> int:
@@ -391,6 +395,71 @@ class ArmOperator(Strict):
     profile: Profile = Profile(type="constant", value=0.0)
 
 
+def _host_port(value: str, *, what: str, port_zero: bool) -> str:
+    """Check ``HOST:PORT`` (an IPv4 address or a host name, a port 0..65535; 0 only if ``port_zero``)."""
+    host, sep, port = value.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError("must be HOST:PORT with a port 0..65535, e.g. 127.0.0.1:47100")
+    if int(port) == 0 and not port_zero:
+        raise ValueError(f"the {what} port must be 1..65535")
+    return value
+
+
+class UdpOperator(Strict):
+    """A live device over UDP: an external process sends, every sample, the operator force (``mode:
+    force``: f_h(k) is the newest force received) or the device's measured state (``mode: state``: the
+    simulated master follows the device through a virtual coupling, f_h = stiffness (x_dev - x_m) +
+    damping (v_dev - v_m)), and receives the force to render. Packet format, hold and safe stop:
+    docs/live.md. Needs ``sim.realtime: true``.
+
+    Attributes:
+        mode: ``force`` or ``state``.
+        bind: ``HOST:PORT`` the simulator listens on (port 0: any free port, printed on stderr).
+        peer: ``HOST:PORT`` the replies go to; None: the sender of the first valid packet (learned).
+        timeout: [ms] without a valid packet after which the run makes its safe stop.
+        start_timeout: [s] the simulator waits for the first packet before giving up (exit 1).
+        stiffness: virtual coupling stiffness [N/m] (``mode: state`` only; default :data:`COUPLING_DEFAULTS`).
+        damping: virtual coupling damping [N s/m] (``mode: state`` only; likewise).
+    """
+
+    type: Literal["udp"]
+    mode: Literal["force", "state"] = "force"
+    bind: str = "127.0.0.1:47100"
+    peer: str | None = None
+    timeout: Positive = 100.0
+    start_timeout: Positive = 10.0
+    stiffness: Positive | None = None
+    damping: NonNegative | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _coupling_only_for_state(cls, data: Any) -> Any:
+        # state mode: the coupling's defaults made explicit (config.yaml shows them); force mode: none
+        if isinstance(data, dict):
+            if data.get("mode", "force") == "state":
+                data = {**COUPLING_DEFAULTS, **{k: v for k, v in data.items() if v is not None}}
+            else:
+                for key in COUPLING_DEFAULTS:
+                    if data.get(key) is not None:
+                        raise ValueError(f"{key}: only with mode: state (the virtual coupling to a real device)")
+        return data
+
+    @field_validator("bind")
+    @classmethod
+    def _bind(cls, value: str) -> str:
+        return _host_port(value, what="bind", port_zero=True)
+
+    @field_validator("peer")
+    @classmethod
+    def _peer(cls, value: str | None) -> str | None:
+        return None if value is None else _host_port(value, what="peer", port_zero=False)
+
+
+#: The virtual coupling's defaults in ``mode: state``: K_c [N/m], B_c [N s/m] (K_c dt^2 / M_m = 0.01 and
+#: B_c dt / M_m = 0.1 on the seed's 0.5 kg master at 1 ms; damping ratio 0.5 on that mass).
+COUPLING_DEFAULTS = {"stiffness": 5000.0, "damping": 50.0}
+
+
 class JitterConfig(Strict):
     """Time-varying delay, added to ``channel.delay`` per packet.
 
@@ -541,7 +610,7 @@ class Experiment(Strict):
     master: MasterConfig = MasterConfig()
     slave: SlaveConfig = SlaveConfig()
     environment: EnvironmentConfig = EnvironmentConfig()
-    operator: Annotated[Union[PidOperator, ForceOperator, ReplayOperator, ArmOperator],
+    operator: Annotated[Union[PidOperator, ForceOperator, ReplayOperator, ArmOperator, UdpOperator],
                         Field(discriminator="type")] = PidOperator(type="pid")
     channel: ChannelConfig = ChannelConfig()
     sensors: SensorsConfig = SensorsConfig()
@@ -569,6 +638,8 @@ class Experiment(Strict):
                 raise ValueError(
                     f"{key}: {arch.type} needs a delay of at least {min_delay} sample(s) (got {value})"
                 )
+        if self.operator.type == "udp" and not self.sim.realtime:
+            raise ValueError("operator.type: udp needs sim.realtime: true (a live device runs in wall-clock time)")
         if self.sim.steps < 2:
             raise ValueError(f"sim.duration: shorter than two samples of sim.dt (got {self.sim.duration})")
         if self.operator.type == "arm":

@@ -184,12 +184,14 @@ def _operator_signals(op) -> int:
 
 def _signal_count(experiment, coupling) -> int:
     """Recorded (steps,) signals: ``t``, the 8 base signals, ``x_ref`` (pid operator), the 8 measured ones
-    (non-ideal sensors), the coupling's own and derived signals, and each non-ideal line's ``age``."""
+    (non-ideal sensors), the coupling's own and derived signals, each non-ideal line's ``age``, and a paced
+    run's ``rt_lateness`` with a live device's ``device_held`` (and ``x_dev``, ``v_dev`` in state mode)."""
     e = experiment
     ideal_sensors = e.sensors.master.ideal and e.sensors.slave.ideal
     network = 0 if e.channel.ideal else 2
+    live = int(e.sim.realtime) + (0 if e.operator.type != "udp" else 1 + 2 * (e.operator.mode == "state"))
     return (1 + _TABLE_SIGNALS + _operator_signals(e.operator) + (0 if ideal_sensors else _TABLE_SIGNALS)
-            + len(coupling.signal_names) + len(coupling.derived_signals) + network)
+            + len(coupling.signal_names) + len(coupling.derived_signals) + network + live)
 
 
 def estimate(experiment, *, coupling=None) -> Estimate:
@@ -211,7 +213,8 @@ def estimate(experiment, *, coupling=None) -> Estimate:
     signals = _signal_count(e, coupling)
     own = len(coupling.signal_names)
     env = e.environment
-    profiles = (int(_operator_signals(e.operator) == 0)  # pid: x_ref is a signal (the arm's drive: its x_0 is)
+    profiles = (int(_operator_signals(e.operator) == 0)  # pid: x_ref is a signal (the arm's drive: its x_0 is);
+                # udp: the received input (x_dev, v_dev in state mode are counted as signals, views of it)
                 + int(env.type == "spring" or (env.type == "force" and env.profile is not None)))
     noisy = sum(bool(s.position_noise or s.force_noise) for s in (e.sensors.master, e.sensors.slave))
     per_sample = (TRACE_BYTES_PER_VALUE * signals + PROFILE_BYTES_PER_VALUE * profiles
@@ -229,7 +232,7 @@ def estimate(experiment, *, coupling=None) -> Estimate:
         delay_line_bytes=delay_bytes,
         total_bytes=int(SAFETY * variable) + FIXED_BYTES,
         limit_bytes=int(e.sim.max_memory_mb * MB),
-        seconds=steps * US_PER_STEP * 1e-6,
+        seconds=steps * e.sim.dt if e.sim.realtime else steps * US_PER_STEP * 1e-6,  # paced: its duration
         largest_delay=(key, longest),
     )
 
