@@ -91,7 +91,7 @@ class Slave:
         c = -g.damping * v + g.stiffness * (self.x_sd - x)
         f, xd, v_s = slave_port(u, c, g.damping + g.stiffness * g.dt, g.b)
         self.x_sd += g.dt * xd
-        return {"tau_s": f, "wave_u_s": u, "wave_v_s": v_s, "v_sd": xd, "P_s": f * xd}
+        return {"tau_s": f, "wave_u_s": u, "wave_v_s": v_s, "v_sd": xd, "P_s": f * xd, "P_port_s": f * xd}
 
 
 class MasterPF:

@@ -582,7 +582,7 @@ def test_a_run_replays_through_the_reference(name, overrides):
         return j, fresh
 
     out = {key: np.empty(n) for key in ("tau_m", "wave_u_m", "wave_v_m", "P_port_m", "tau_s", "wave_u_s",
-                                        "wave_v_s", "v_sd", "P_s")}
+                                        "wave_v_s", "v_sd", "P_s", "P_port_s")}
     for k in range(n):
         j, fresh = received("sm", k)  # the slave's wave computed at j reaches the master
         w = s["wave_v_s"][j] if j >= 0 else 0.0
@@ -593,7 +593,7 @@ def test_a_run_replays_through_the_reference(name, overrides):
         u, xr = (s["wave_u_m"][j], s["x_m"][j]) if j >= 0 else (0.0, 0.0)
         for key, value in slave.step(s["x_s"][k], s["v_s"][k], u, xr, fresh).items():
             out[key][k] = value
-    for key in ("tau_m", "wave_u_m", "wave_v_m", "P_port_m", "tau_s", "wave_u_s", "wave_v_s", "v_sd"):
+    for key in ("tau_m", "wave_u_m", "wave_v_m", "P_port_m", "tau_s", "wave_u_s", "wave_v_s", "v_sd", "P_port_s"):
         np.testing.assert_allclose(s[key], out[key], rtol=1e-9, atol=1e-9, err_msg=key)
     np.testing.assert_allclose(s["E_channel"], TS * np.cumsum(out["P_port_m"] - out["P_s"]), rtol=0, atol=1e-9)
 

@@ -95,13 +95,14 @@ so neither side can form it: :func:`derive`), ``E_port_m``, ``E_port_s`` [J]. Me
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Literal
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
 from numba import types
-from pydantic import model_validator
+from pydantic import Field, model_validator
 
 from teleop_mj.config import NonNegative, Positive, Strict
+from teleop_mj.errors import ConfigError
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side
 from teleop_mj.jit import njit
@@ -129,6 +130,9 @@ __all__ = [
     "master_loop_bound",
     "termination_impedances",
     "nyquist_gain",
+    "axis_count",
+    "axis_configs",
+    "check_axes",
 ]
 
 
@@ -140,21 +144,49 @@ def filter_coefficient(cutoff_hz: float | None, dt: float) -> float:
     return 0.0 if cutoff_hz is None else math.exp(-2.0 * math.pi * cutoff_hz * dt)
 
 
+def _work_steps(tau: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(n-1,) work of the held forces over each sample, tau(k) . (x(k+1) - x(k)) [J]: tau, x (n,) or (n, d)
+    (summed over the axes, in axis order; for (n,) the one product)."""
+    step = tau[:-1] * np.diff(x, axis=0)
+    return step if step.ndim == 1 else _sum_axes(step)
+
+
+def _sum_axes(a: np.ndarray) -> np.ndarray:
+    """Row sums of (n, d), accumulated left to right from 0.0 as the kernels do (an exact copy for d = 1)."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[1]):
+        out = out + a[:, i]
+    return out
+
+
 def port_energies(tau_m: np.ndarray, x_m: np.ndarray, tau_s: np.ndarray, x_s: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Exact port energies (E_port_m, E_port_s) [J], each (n,), from actuator forces [N] and positions [m] (n,).
+    """Exact port energies (E_port_m, E_port_s) [J], each (n,), from actuator forces [N] and positions [m],
+    each (n,) or (n, d) (d task axes: the power is summed over the axes).
 
     The actuator force tau(k) is held over [k, k+1), so its work over that sample is exactly
-    tau(k) (x(k+1) - x(k)) (docs/algorithms.md §0)::
+    tau(k) . (x(k+1) - x(k)) (docs/algorithms.md §0)::
 
-        E_port_m(k) = -sum_{j<k} tau_m(j) (x_m(j+1) - x_m(j))   energy the master put into the coupling
-        E_port_s(k) =  sum_{j<k} tau_s(j) (x_s(j+1) - x_s(j))   energy the coupling gave the slave
+        E_port_m(k) = -sum_{j<k} tau_m(j) . (x_m(j+1) - x_m(j))   energy the master put into the coupling
+        E_port_s(k) =  sum_{j<k} tau_s(j) . (x_s(j+1) - x_s(j))   energy the coupling gave the slave
 
     (0 at k = 0; the last sample's work is not included: its end position is not recorded).
     """
-    e_m = np.concatenate([[0.0], np.cumsum(-tau_m[:-1] * np.diff(x_m))])
-    e_s = np.concatenate([[0.0], np.cumsum(tau_s[:-1] * np.diff(x_s))])
+    if np.ndim(tau_m) == 1:
+        e_m = np.concatenate([[0.0], np.cumsum(-tau_m[:-1] * np.diff(x_m))])
+    else:
+        e_m = np.concatenate([[0.0], np.cumsum(-_work_steps(tau_m, x_m))])
+    e_s = np.concatenate([[0.0], np.cumsum(_work_steps(tau_s, x_s))])
     return e_m, e_s
+
+
+def _positions(signals: dict, side: str) -> np.ndarray:
+    """The coordinates ``tau_<side>`` acts along: the task positions ``x_<side>`` when the shapes agree, else
+    the joint positions ``q_<side>`` (articulated devices record joint torques)."""
+    tau, x = signals[f"tau_{side}"], signals[f"x_{side}"]
+    if np.shape(tau) == np.shape(x) or f"q_{side}" not in signals:
+        return x
+    return signals[f"q_{side}"]
 
 
 def device_step(mass: float, damping: float, dt: float, *, integrator: str = "implicitfast",
@@ -273,6 +305,9 @@ def nyquist_gain(experiment) -> float:
     PF with Z_s(-1) < b crosses |L(-1)| = 1 at b = sqrt(b_bar Z_s(-1)). |L(-1)| < 1 is necessary for a
     stable loop, not sufficient. docs/scattering.md, "Sampled-loop bounds on b".
     """
+    if axis_count(experiment.architecture) is not None:  # per-axis gains: the largest axis's gain
+        return max(nyquist_gain(experiment.model_copy(update={"architecture": cfg}))
+                   for cfg in axis_configs(experiment.architecture))
     a, dt, b = experiment.architecture, experiment.sim.dt, experiment.architecture.b
     z_m, z_s = termination_impedances(experiment)
     pole = filter_coefficient(a.wave_filter_hz, dt)
@@ -290,12 +325,50 @@ def nyquist_gain(experiment) -> float:
 # Configuration
 
 
+#: A gain given once for every task axis, or as a list of one value per axis.
+PerAxisPositive = Positive | Annotated[list[Positive], Field(min_length=1)]
+PerAxisNonNegative = NonNegative | Annotated[list[NonNegative], Field(min_length=1)]
+#: The keys that may be per-axis lists.
+_PER_AXIS_KEYS = ("b", "b_s", "k_s", "b_m", "k_m")
+
+
+def axis_count(cfg) -> int | None:
+    """The length of the config's per-axis lists (all equal: the config checks it), or None when every gain
+    is one number for all axes."""
+    for key in _PER_AXIS_KEYS:
+        value = getattr(cfg, key, None)
+        if isinstance(value, list):
+            return len(value)
+    return None
+
+
+def axis_configs(cfg) -> list:
+    """One config per axis with that axis's gains as numbers (``[cfg]`` when no gain is a list): what the
+    per-axis parameter entries and the per-axis sampled-loop checks are computed from."""
+    n = axis_count(cfg)
+    if n is None:
+        return [cfg]
+    return [cfg.model_copy(update={key: getattr(cfg, key)[i] for key in _PER_AXIS_KEYS
+                                   if isinstance(getattr(cfg, key, None), list)}) for i in range(n)]
+
+
+def check_axes(experiment, d: int) -> None:
+    """ConfigError unless the per-axis lists of ``architecture`` (if any) have the task's d entries (for the
+    engine to call once it knows d, before any work)."""
+    n = axis_count(experiment.architecture)
+    if n is not None and n != d:
+        keys = [k for k in _PER_AXIS_KEYS if isinstance(getattr(experiment.architecture, k, None), list)]
+        raise ConfigError(f"architecture.{keys[0]}: {n} per-axis values for a task of {d} axes")
+
+
 class _WaveConfig(Strict):
     """Common keys of ``scattering_pf`` / ``scattering_pp`` (``architecture.``).
 
     Attributes:
-        b: characteristic wave impedance [N s/m] (docs/algorithms.md §0: 25).
-        b_s, k_s: slave PD on the desired position, i.e. velocity PI [N s/m], [N/m].
+        b: characteristic wave impedance [N s/m] (docs/algorithms.md §0: 25); with d task axes one b for
+            every axis (b I), or a list of d values, one per axis (docs/algorithms.md §2.6).
+        b_s, k_s: slave PD on the desired position, i.e. velocity PI [N s/m], [N/m] (each a number for every
+            axis or a per-axis list, as b; the PP master's b_m, k_m and PF's b_m likewise).
         wave_filter_hz: cutoff [Hz] of the first-order low-pass on received waves; absent: no filter.
         wave_filter_at: which received waves it filters: ``both``, ``slave`` (u_s) or ``master`` (v_m).
         impedance_matching: ``none``, ``slave`` (B_s = b) or ``both`` (also the master; see the module doc).
@@ -305,9 +378,9 @@ class _WaveConfig(Strict):
     """
 
 
-    b: Positive = 25.0
-    b_s: NonNegative = 64.0
-    k_s: NonNegative = 40.0
+    b: PerAxisPositive = 25.0
+    b_s: PerAxisNonNegative = 64.0
+    k_s: PerAxisNonNegative = 40.0
     wave_filter_hz: Positive | None = None
     wave_filter_at: Literal["both", "slave", "master"] = "both"
     impedance_matching: Literal["none", "slave", "both"] = "none"
@@ -323,6 +396,11 @@ class _WaveConfig(Strict):
                 raise ValueError(f"{key}: set to b by impedance_matching: {self.impedance_matching}; remove it")
         if self.wave_filter_at != "both" and self.wave_filter_hz is None:
             raise ValueError("wave_filter_at: needs wave_filter_hz")
+        lengths = {key: len(getattr(self, key)) for key in _PER_AXIS_KEYS
+                   if isinstance(getattr(self, key, None), list)}
+        if len(set(lengths.values())) > 1:
+            raise ValueError("per-axis lists must have one length (one value per task axis): "
+                             + ", ".join(f"{key} has {n}" for key, n in lengths.items()))
         return self
 
     def slave_damping(self) -> float:
@@ -340,6 +418,10 @@ class _WaveConfig(Strict):
         master's velocity grows by |alpha - beta d| >= 1 per sample before any wave returns.
         """
         sim, dev, op = experiment.sim, experiment.master, experiment.operator
+        if axis_count(self) is not None:  # each axis is one such loop: check every one
+            for cfg in axis_configs(self):
+                cfg.check_experiment(experiment)
+            return
         d, terms = self.master_held_damping(sim.dt)
         if op.type == "pid" and op.kd:
             d, terms = d + op.kd, f"{terms} + operator.kd"
@@ -362,7 +444,7 @@ class ScatteringPFConfig(_WaveConfig):
     """
 
     type: Literal["scattering_pf"]
-    b_m: NonNegative = 0.0
+    b_m: PerAxisNonNegative = 0.0
 
     def master_held_damping(self, dt: float) -> tuple[float, str]:
         # tau_m = -(b + b_m) v_m - sqrt(2b) v_m(wave): b and the local damping act on v_m(k).
@@ -378,8 +460,8 @@ class ScatteringPPConfig(_WaveConfig):
     """
 
     type: Literal["scattering_pp"]
-    b_m: NonNegative = 16.0
-    k_m: NonNegative = 10.0
+    b_m: PerAxisNonNegative = 16.0
+    k_m: PerAxisNonNegative = 10.0
 
     def master_held_damping(self, dt: float) -> tuple[float, str]:
         # F_m = (b c_m + G_m sqrt(2b) v_m)/(b + G_m), c_m = B_m v_m + ...: d F_m / d v_m = b B_m/(b + G_m) < B_m.
@@ -413,132 +495,170 @@ def limit_correction(u, delta):
     return m if w > m else (-m if w < -m else w)
 
 
-# Parameter vectors (params), by index. Master: b, sqrt(2b), sqrt(2/b), Ts, filter pole a_m and 1 - a_m,
-# B_m (PF: the local damping b_m), K_m (PF: 0), G_m sqrt(2b), b + G_m, naive_hold (0/1).
-_B, _R, _IR, _DT, _A, _CA = 0, 1, 2, 3, 4, 5
-_BM, _KM, _GM_R, _B_GM, _NAIVE_M = 6, 7, 8, 9, 10
-# Slave: b, sqrt(2b), sqrt(2/b), Ts, a_s, 1 - a_s, -B_s, K_s, G_s sqrt(2b), b + G_s, sqrt(b/2) lambda_d,
-# naive_hold.
-_NBS, _KS, _GS_R, _B_GS, _DRIFT, _NAIVE_S = 6, 7, 8, 9, 10, 11
-# State vectors (Side.state), by index.
-_VF, _XMD, _UM, _XM = 0, 1, 2, 3
-_UF, _XSD, _VS = 0, 1, 2
+# Parameter vectors (params). A name marked [a] has one entry per axis when the config gives a per-axis list
+# (nb = d entries) and one entry shared by every axis otherwise (nb = 1); nb is read from the row's width.
+# Master (7 nb + 4): b [a], sqrt(2b) [a], sqrt(2/b) [a], Ts, filter pole a_m, 1 - a_m, B_m [a] (PF: the
+# local damping b_m), K_m [a] (PF: 0), G_m sqrt(2b) [a], b + G_m [a], naive_hold (0/1).
+# Slave (8 nb + 4): b, sqrt(2b), sqrt(2/b) [a], Ts, a_s, 1 - a_s, -B_s, K_s, G_s sqrt(2b), b + G_s,
+# sqrt(b/2) lambda_d [a], naive_hold.
+_M_VEC, _M_SCALAR = 7, 4
+_S_VEC, _S_SCALAR = 8, 4
+# State rows (Side.state; every entry one per axis): master (v_f, x_md, u_m, x_m), slave (u_f, x_sd, v_s),
+# each name d consecutive entries.
 
 
 @njit(EMIT)
 def emit_master(k, w, p, s, meas, tx):
-    """The packet (u_m, x_m, 1) built by the master's last ``act`` (latency 1)."""
-    tx[w, 0] = s[w, _UM]
-    tx[w, 1] = s[w, _XM]
-    tx[w, 2] = 1.0
+    """The packet (u_m[d], x_m[d], 1) built by the master's last ``act`` (latency 1)."""
+    d = meas.shape[1] // 4
+    for i in range(d):
+        tx[w, i] = s[w, 2 * d + i]
+        tx[w, d + i] = s[w, 3 * d + i]
+    tx[w, 2 * d] = 1.0
 
 
 @njit(EMIT)
 def emit_slave(k, w, p, s, meas, tx):
-    """The packet (v_s, 1) built by the slave's last ``act`` (latency 1)."""
-    tx[w, 0] = s[w, _VS]
-    tx[w, 1] = 1.0
+    """The packet (v_s[d], 1) built by the slave's last ``act`` (latency 1)."""
+    d = meas.shape[1] // 4
+    for i in range(d):
+        tx[w, i] = s[w, 2 * d + i]
+    tx[w, d] = 1.0
 
 
 @njit(ACT)
 def act_master_pf(k, w, p, s, meas, rx, tau, sig):
-    """PF master (velocity in): F_m = b xdot_m + sqrt(2b) v_m, u_m = sqrt(2b) xdot_m + v_m,
-    tau_m = -F_m - b_m xdot_m [N] (docs/algorithms.md §2.1).
+    """PF master (velocity in), per axis i: F_i = b_i xdot_i + sqrt(2 b_i) v_i, u_i = sqrt(2 b_i) xdot_i + v_i,
+    tau_i = -F_i - b_m,i xdot_i [N] (docs/algorithms.md §2.1, §2.6).
 
-    meas = (x_m, v_m, a_m, f_h); rx = (v_s, fresh) sent N samples ago (a re-delivered one, fresh = 0, is a
-    zero wave unless naive_hold); sig = (wave_u_m, wave_v_m, P_port_m = F_m xdot_m [W]).
+    meas = (x_m, v_m, a_m, f_h), each d axes; rx = (v_s[d], fresh) sent N samples ago (a re-delivered one,
+    fresh = 0, is a zero wave unless naive_hold); sig = (wave_u_m[d], wave_v_m[d], P_port_m = sum_i F_i xdot_i
+    [W]).
     """
-    x = meas[w, 0]
-    v = meas[w, 1]
-    w_in = rx[w, 0] if (rx[w, 1] != 0.0 or p[w, _NAIVE_M] != 0.0) else 0.0
-    wf = low_pass(p[w, _A], p[w, _CA], s[w, _VF], w_in)
-    s[w, _VF] = wf
-    b = p[w, _B]
-    r = p[w, _R]
-    f = b * v + r * wf
-    u = r * v + wf
-    s[w, _UM] = u
-    s[w, _XM] = x
-    tau[w, 0] = -f - p[w, _BM] * v
-    sig[w, 0] = u
-    sig[w, 1] = wf
-    sig[w, 2] = f * v
+    d = meas.shape[1] // 4
+    nb = (p.shape[1] - _M_SCALAR) // _M_VEC
+    st = 1 if nb > 1 else 0  # per-axis parameters, or one value for every axis
+    o = 3 * nb  # Ts, a, 1 - a, then B_m
+    a = p[w, o + 1]
+    ca = p[w, o + 2]
+    use = rx[w, d] != 0.0 or p[w, 7 * nb + 3] != 0.0
+    power = 0.0  # an accumulator from 0.0: with d = 1 it is the one product, exactly
+    for i in range(d):
+        j = st * i
+        x = meas[w, i]
+        v = meas[w, d + i]
+        w_in = rx[w, i] if use else 0.0
+        wf = low_pass(a, ca, s[w, i], w_in)
+        s[w, i] = wf
+        b = p[w, j]
+        r = p[w, nb + j]
+        f = b * v + r * wf
+        u = r * v + wf
+        s[w, 2 * d + i] = u
+        s[w, 3 * d + i] = x
+        tau[w, i] = -f - p[w, o + 3 + j] * v
+        sig[w, i] = u
+        sig[w, d + i] = wf
+        power += f * v
+    sig[w, 2 * d] = power
 
 
 @njit(ACT)
 def act_master_pp(k, w, p, s, meas, rx, tau, sig):
-    """PP master (force in): its PD on x_md closed with the decoder (docs/algorithms.md §2.1),
+    """PP master (force in), per axis: its PD on x_md closed with the decoder (docs/algorithms.md §2.1),
 
         c_m = B_m xdot_m + K_m (x_m - x_md(k-1)),  F_m = (b c_m + G_m sqrt(2b) v_m) / (b + G_m),
         xdot_md = (F_m - sqrt(2b) v_m)/b,  x_md(k) = x_md(k-1) + Ts xdot_md,  u_m = sqrt(2/b) F_m - v_m,
 
-    tau_m = -F_m [N]. sig = (wave_u_m, wave_v_m, P_port_m = F_m xdot_md [W], v_md = xdot_md [m/s]).
+    tau_m = -F_m [N]. sig = (wave_u_m[d], wave_v_m[d], P_port_m = sum_i F_i xdot_md,i [W], v_md[d] [m/s]).
     """
-    x = meas[w, 0]
-    v = meas[w, 1]
-    w_in = rx[w, 0] if (rx[w, 1] != 0.0 or p[w, _NAIVE_M] != 0.0) else 0.0
-    wf = low_pass(p[w, _A], p[w, _CA], s[w, _VF], w_in)
-    s[w, _VF] = wf
-    b = p[w, _B]
-    xm = s[w, _XMD]
-    c = p[w, _BM] * v + p[w, _KM] * (x - xm)
-    f = (b * c + p[w, _GM_R] * wf) / p[w, _B_GM]
-    xd = (f - p[w, _R] * wf) / b
-    s[w, _XMD] = xm + p[w, _DT] * xd
-    u = p[w, _IR] * f - wf
-    s[w, _UM] = u
-    s[w, _XM] = x
-    tau[w, 0] = -f
-    sig[w, 0] = u
-    sig[w, 1] = wf
-    sig[w, 2] = f * xd
-    sig[w, 3] = xd
+    d = meas.shape[1] // 4
+    nb = (p.shape[1] - _M_SCALAR) // _M_VEC
+    st = 1 if nb > 1 else 0
+    o = 3 * nb
+    dt = p[w, o]
+    a = p[w, o + 1]
+    ca = p[w, o + 2]
+    use = rx[w, d] != 0.0 or p[w, 7 * nb + 3] != 0.0
+    power = 0.0
+    for i in range(d):
+        j = st * i
+        x = meas[w, i]
+        v = meas[w, d + i]
+        w_in = rx[w, i] if use else 0.0
+        wf = low_pass(a, ca, s[w, i], w_in)
+        s[w, i] = wf
+        b = p[w, j]
+        xm = s[w, d + i]
+        c = p[w, o + 3 + j] * v + p[w, o + 3 + nb + j] * (x - xm)
+        f = (b * c + p[w, o + 3 + 2 * nb + j] * wf) / p[w, o + 3 + 3 * nb + j]
+        xd = (f - p[w, nb + j] * wf) / b
+        s[w, d + i] = xm + dt * xd
+        u = p[w, 2 * nb + j] * f - wf
+        s[w, 2 * d + i] = u
+        s[w, 3 * d + i] = x
+        tau[w, i] = -f
+        sig[w, i] = u
+        sig[w, d + i] = wf
+        power += f * xd
+        sig[w, 2 * d + 1 + i] = xd
+    sig[w, 2 * d] = power
 
 
 @njit(ACT)
 def act_slave(k, w, p, s, meas, rx, tau, sig):
-    """Slave (force in), PF and PP: the filtered, drift-corrected wave u_s into its PD loop closed with
-    the decoder (docs/algorithms.md §2.1, §2.4),
+    """Slave (force in), PF and PP, per axis: the filtered, drift-corrected wave u_s into its PD loop closed
+    with the decoder (docs/algorithms.md §2.1, §2.4),
 
         u_s' = limit_correction(u_s, sqrt(b/2) lambda_d (x_m(k-N) - x_sd(k-1)))   (lambda_d > 0 only)
         c_s = -B_s xdot_s + K_s (x_sd(k-1) - x_s),  F_s = (G_s sqrt(2b) u_s + b c_s) / (b + G_s),
         xdot_sd = (sqrt(2b) u_s - F_s)/b,  x_sd(k) = x_sd(k-1) + Ts xdot_sd,  v_s = sqrt(2/b) F_s - u_s,
 
-    tau_s = F_s [N]. meas = (x_s, v_s, a_s, f_e); rx = (u_m, x_m, fresh); sig = (wave_u_s, wave_v_s, v_sd).
+    tau_s = F_s [N]. meas = (x_s, v_s, a_s, f_e), each d axes; rx = (u_m[d], x_m[d], fresh);
+    sig = (wave_u_s[d], wave_v_s[d], v_sd[d], P_port_s = sum_i F_s,i xdot_sd,i [W]).
     """
-    x = meas[w, 0]
-    v = meas[w, 1]
-    u_in = rx[w, 0] if (rx[w, 2] != 0.0 or p[w, _NAIVE_S] != 0.0) else 0.0
-    u = low_pass(p[w, _A], p[w, _CA], s[w, _UF], u_in)
-    s[w, _UF] = u
-    xs = s[w, _XSD]
-    drift = p[w, _DRIFT]
-    if drift != 0.0:
-        # x_m(k - N); before the first packet u = 0, so the clip keeps the correction at 0.
-        u = limit_correction(u, drift * (rx[w, 1] - xs))
-    b = p[w, _B]
-    c = p[w, _NBS] * v + p[w, _KS] * (xs - x)
-    f = (p[w, _GS_R] * u + b * c) / p[w, _B_GS]
-    xd = (p[w, _R] * u - f) / b
-    s[w, _XSD] = xs + p[w, _DT] * xd
-    v_out = p[w, _IR] * f - u
-    s[w, _VS] = v_out
-    tau[w, 0] = f
-    sig[w, 0] = u
-    sig[w, 1] = v_out
-    sig[w, 2] = xd
+    d = meas.shape[1] // 4
+    nb = (p.shape[1] - _S_SCALAR) // _S_VEC
+    st = 1 if nb > 1 else 0
+    o = 3 * nb
+    dt = p[w, o]
+    a = p[w, o + 1]
+    ca = p[w, o + 2]
+    use = rx[w, 2 * d] != 0.0 or p[w, 8 * nb + 3] != 0.0
+    power = 0.0
+    for i in range(d):
+        j = st * i
+        x = meas[w, i]
+        v = meas[w, d + i]
+        u_in = rx[w, i] if use else 0.0
+        u = low_pass(a, ca, s[w, i], u_in)
+        s[w, i] = u
+        xs = s[w, d + i]
+        drift = p[w, o + 3 + 4 * nb + j]
+        if drift != 0.0:
+            # x_m(k - N); before the first packet u = 0, so the clip keeps the correction at 0.
+            u = limit_correction(u, drift * (rx[w, d + i] - xs))
+        b = p[w, j]
+        c = p[w, o + 3 + j] * v + p[w, o + 3 + nb + j] * (xs - x)
+        f = (p[w, o + 3 + 2 * nb + j] * u + b * c) / p[w, o + 3 + 3 * nb + j]
+        xd = (p[w, nb + j] * u - f) / b
+        s[w, d + i] = xs + dt * xd
+        v_out = p[w, 2 * nb + j] * f - u
+        s[w, 2 * d + i] = v_out
+        tau[w, i] = f
+        sig[w, i] = u
+        sig[w, d + i] = v_out
+        sig[w, 2 * d + i] = xd
+        power += f * xd
+    sig[w, 3 * d] = power
 
 
 # --------------------------------------------------------------------------------------------------------
 # Once per run (Python): parameters, initial state, derived signals, metrics
 
 
-def params(experiment) -> tuple[np.ndarray, np.ndarray]:
-    """(p_m, p_s) of the kernels (layouts above) from ``experiment.architecture`` and ``sim.dt``.
-
-    The products G sqrt(2b) and b + G are formed here once, as the laws' closed forms group them.
-    """
-    cfg, dt = experiment.architecture, experiment.sim.dt
+def _side_params(cfg, dt: float) -> tuple[list[float], list[float]]:
+    """One axis's (p_m, p_s) entries in the 1-DoF layout (``cfg`` with scalar gains: :func:`axis_configs`)."""
     b = cfg.b
     r = math.sqrt(2.0 * b)  # sqrt(2b)
     ir = math.sqrt(2.0 / b)  # sqrt(2/b)
@@ -553,37 +673,72 @@ def params(experiment) -> tuple[np.ndarray, np.ndarray]:
     gs = bs + ks * dt  # G_s = B_s + K_s Ts
     p_m = [b, r, ir, dt, a_m, 1.0 - a_m, bm, km, gm * r, b + gm, naive]
     p_s = [b, r, ir, dt, a_s, 1.0 - a_s, -bs, ks, gs * r, b + gs, math.sqrt(b / 2.0) * cfg.drift_gain, naive]
-    return np.array(p_m, dtype=float), np.array(p_s, dtype=float)
+    return p_m, p_s
+
+
+#: Which entries of the 1-DoF parameter rows are per axis ([a] in the layout above).
+_M_AXIS = (True, True, True, False, False, False, True, True, True, True, False)
+_S_AXIS = (True, True, True, False, False, False, True, True, True, True, True, False)
+
+
+def _assemble(rows: list[list[float]], axis: tuple[bool, ...]) -> np.ndarray:
+    """The kernel's row from one 1-DoF row per axis: a per-axis entry takes every axis's value in turn (nb
+    consecutive entries), a shared one the first axis's (they are equal)."""
+    out: list[float] = []
+    for i, per_axis in enumerate(axis):
+        out.extend([row[i] for row in rows] if per_axis else [rows[0][i]])
+    return np.array(out, dtype=float)
+
+
+def params(experiment) -> tuple[np.ndarray, np.ndarray]:
+    """(p_m, p_s) of the kernels (layouts above) from ``experiment.architecture`` and ``sim.dt``.
+
+    One set of entries per axis when the config gives a per-axis list (:func:`axis_configs`; the engine
+    checks that its length is the task's d: :func:`check_axes`), else one shared by every axis (the 1-DoF
+    row, whatever d). The products G sqrt(2b) and b + G are formed here once, as the laws' closed forms
+    group them.
+    """
+    dt = experiment.sim.dt
+    rows = [_side_params(cfg, dt) for cfg in axis_configs(experiment.architecture)]
+    return _assemble([m for m, _ in rows], _M_AXIS), _assemble([s for _, s in rows], _S_AXIS)
 
 
 def reset(experiment, p_m, p_s, s_m, s_s, meas_m, meas_s) -> None:
     """The desired positions start at the devices (no initial drift); filters at rest; the first packets
-    carry zero waves (and the master's position)."""
+    carry zero waves (and the master's position). Rows laid out for d axes (d from the state's length)."""
+    d = len(s_s) // 3
     s_m[:] = 0.0
     s_s[:] = 0.0
-    s_m[_XMD] = meas_m[0]
-    s_m[_XM] = meas_m[0]
-    s_s[_XSD] = meas_s[0]
+    s_m[d:2 * d] = meas_m[0:d]
+    s_m[3 * d:4 * d] = meas_m[0:d]
+    s_s[d:2 * d] = meas_s[0:d]
 
 
 def derive(signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """``E_channel``, ``E_port_m``, ``E_port_s`` [J] (n,), from the finished trace.
 
-    E_channel(k) = Ts sum_{j<=k} (F_m xdot_ml - F_s xdot_sd)(j) (docs/algorithms.md §2.3), summed in
-    sample order from ``P_port_m`` and F_s xdot_sd = ``tau_s`` ``v_sd`` (the slave applies tau_s = F_s),
-    with Ts = t[1] (a one-sample trace has no Ts: its E_channel is NaN unless both powers are 0).
+    E_channel(k) = Ts sum_{j<=k} (P_port_m - P_port_s)(j) (docs/algorithms.md §2.3, §2.6), summed in
+    sample order from the port powers the laws recorded (each summed over the axes); a trace without
+    ``P_port_s`` uses F_s . xdot_sd = ``tau_s`` . ``v_sd`` (the slave applies tau_s = F_s; the same product
+    for d = 1). Ts = t[1] (a one-sample trace has no Ts: its E_channel is NaN unless both powers are 0).
     ``E_port_m``, ``E_port_s``: :func:`port_energies` from the true positions, the energy the devices
-    really exchanged with the coupling, whatever its sensors measured.
+    really exchanged with the coupling, whatever its sensors measured (the joint positions ``q_*`` when
+    the trace's ``tau_*`` are joint torques).
     """
     t, p_m = signals["t"], signals["P_port_m"]
-    p_net = p_m - signals["tau_s"] * signals["v_sd"]
+    if "P_port_s" in signals:
+        p_s = signals["P_port_s"]
+    else:
+        p_s = signals["tau_s"] * signals["v_sd"]
+        p_s = p_s if p_s.ndim == 1 else _sum_axes(p_s)
+    p_net = p_m - p_s
     if len(t) > 1:
         dt = t[1]
     else:
         dt = 0.0 if not np.any(p_net) else float("nan")
     # add.accumulate runs left to right: the same sums as E(k) = E(k-1) + Ts (P_m - P_s)(k), E(-1) = 0.
     energy = np.cumsum(np.concatenate([[0.0], dt * p_net]))[1:]
-    e_m, e_s = port_energies(signals["tau_m"], signals["x_m"], signals["tau_s"], signals["x_s"])
+    e_m, e_s = port_energies(signals["tau_m"], _positions(signals, "m"), signals["tau_s"], _positions(signals, "s"))
     return {"E_channel": energy, "E_port_m": e_m, "E_port_s": e_s}
 
 
@@ -610,10 +765,12 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
 
 
 _MASTER_STATE = ("v_f", "x_md", "u_m", "x_m")
-_SLAVE = Side(emit=emit_slave, act=act_slave, state=("u_f", "x_sd", "v_s"),
-              signals=("wave_u_s", "wave_v_s", "v_sd"))
-_PACKET_MS = Packet(("u", "x", "fresh"), summed=("fresh",))
-_PACKET_SM = Packet(("v", "fresh"), summed=("fresh",))
+_SLAVE_STATE = ("u_f", "x_sd", "v_s")
+_SLAVE = Side(emit=emit_slave, act=act_slave, state=_SLAVE_STATE,
+              signals=("wave_u_s", "wave_v_s", "v_sd", "P_port_s"), vector_state=_SLAVE_STATE,
+              vector_signals=("wave_u_s", "wave_v_s", "v_sd"))
+_PACKET_MS = Packet(("u", "x", "fresh"), summed=("fresh",), vector=("u", "x"))
+_PACKET_SM = Packet(("v", "fresh"), summed=("fresh",), vector=("v",))
 _EXAMPLE = {"channel": {"delay": 10}}
 
 
@@ -626,8 +783,10 @@ def _spec(name: str, config: type, summary: str, master: Side) -> CouplingSpec:
 
 SCATTERING_PF = register(_spec(
     "scattering_pf", ScatteringPFConfig, "Niemeyer-Slotine wave variables, position-force",
-    Side(emit=emit_master, act=act_master_pf, state=_MASTER_STATE, signals=("wave_u_m", "wave_v_m", "P_port_m"))))
+    Side(emit=emit_master, act=act_master_pf, state=_MASTER_STATE, signals=("wave_u_m", "wave_v_m", "P_port_m"),
+         vector_state=_MASTER_STATE, vector_signals=("wave_u_m", "wave_v_m"))))
 SCATTERING_PP = register(_spec(
     "scattering_pp", ScatteringPPConfig, "Niemeyer-Slotine wave variables, position-position",
     Side(emit=emit_master, act=act_master_pp, state=_MASTER_STATE,
-         signals=("wave_u_m", "wave_v_m", "P_port_m", "v_md"))))
+         signals=("wave_u_m", "wave_v_m", "P_port_m", "v_md"), vector_state=_MASTER_STATE,
+         vector_signals=("wave_u_m", "wave_v_m", "v_md"))))
