@@ -85,7 +85,8 @@ class KernelSide:
         self.rx[0], self.rx[1] = seq, energy
         p, s, meas, rx, tau, sig = self._args
         h_in = tl.receive(0, s, rx)
-        tl.passivity_layer(self.k, 0, p, s, meas, h_in, tau_tl, tau, sig)
+        tau[0, 0] = tau_tl  # the demand goes in through tau (d axes: one per axis)
+        tl.passivity_layer(self.k, 0, p, s, meas, h_in, tau, sig)
         self.k += 1
         return float(self.tau[0]), float(self.s[tl.S_OUT + 1])
 
@@ -573,7 +574,8 @@ def test_combine_sums_the_energy_of_packets_arriving_together():
 def _act_constant(k, w, p, s, meas, rx, tau, sig):
     """Another transparency layer: a constant demand p[w, gain_x], over the same passivity layer."""
     h_in = tl.receive(w, s, rx)
-    tl.passivity_layer(k, w, p, s, meas, h_in, p[w, tl.P_GAIN_X], tau, sig)
+    tau[w, 0] = p[w, tl.P_GAIN_X]
+    tl.passivity_layer(k, w, p, s, meas, h_in, tau, sig)
 
 
 def test_transparency_layer_is_swappable_without_touching_the_passivity_layer():

@@ -76,11 +76,11 @@ from __future__ import annotations
 from typing import Annotated, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from teleop_mj.config import NonNegative, Positive, Strict
 from teleop_mj.core.couplings.registry import register
-from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side
+from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side, layout
 from teleop_mj.jit import njit
 from teleop_mj.core.metrics import rms_ratio
 from teleop_mj.core.signatures import ACT, EMIT
@@ -114,6 +114,13 @@ __all__ = [
     "metrics",
     "TWO_LAYER_PF",
     "TWO_LAYER_PP",
+    "predictive_vector",
+    "strict_vector",
+    "idle_packet",
+    "state_axes",
+    "task_axes",
+    "PARAMS_VECTOR",
+    "STATE_VECTOR",
 ]
 
 
@@ -146,6 +153,19 @@ class PassivityConfig(Strict):
     tau_max: Positive = 100.0
 
 
+#: A transparency gain given once for every task axis, or as a list of one value per axis.
+PerAxisNonNegative = NonNegative | Annotated[list[NonNegative], Field(min_length=1)]
+
+
+def _one_length(cfg, keys: tuple[str, ...]):
+    """The config's per-axis lists (one value per task axis) must agree in length."""
+    lengths = {key: len(getattr(cfg, key)) for key in keys if isinstance(getattr(cfg, key), list)}
+    if len(set(lengths.values())) > 1:
+        raise ValueError("per-axis lists must have one length (one value per task axis): "
+                         + ", ".join(f"{key} has {n}" for key, n in lengths.items()))
+    return cfg
+
+
 class TwoLayerPFConfig(PassivityConfig):
     """``architecture.type: two_layer_pf``: PF transparency layer (§3.6).
 
@@ -154,9 +174,13 @@ class TwoLayerPFConfig(PassivityConfig):
     """
 
     type: Literal["two_layer_pf"]
-    b_s: NonNegative = 64.0
-    k_s: NonNegative = 40.0
-    force_gain: float = 1.0
+    b_s: PerAxisNonNegative = 64.0
+    k_s: PerAxisNonNegative = 40.0
+    force_gain: float | Annotated[list[float], Field(min_length=1)] = 1.0
+
+    @model_validator(mode="after")
+    def _lists_agree(self):
+        return _one_length(self, ("b_s", "k_s", "force_gain"))
 
 
 class TwoLayerPPConfig(PassivityConfig):
@@ -167,24 +191,36 @@ class TwoLayerPPConfig(PassivityConfig):
     """
 
     type: Literal["two_layer_pp"]
-    b_m: NonNegative = 16.0
-    k_m: NonNegative = 10.0
-    b_s: NonNegative = 64.0
-    k_s: NonNegative = 40.0
+    b_m: PerAxisNonNegative = 16.0
+    k_m: PerAxisNonNegative = 10.0
+    b_s: PerAxisNonNegative = 64.0
+    k_s: PerAxisNonNegative = 40.0
+
+    @model_validator(mode="after")
+    def _lists_agree(self):
+        return _one_length(self, ("b_m", "k_m", "b_s", "k_s"))
 
 
 # --------------------------------------------------------------------------------------------------------
 # Layouts (data): packet, parameters, state, signals
 
 #: Packet layout; ``energy`` [J] is an increment (summed when packets merge, zeroed when held).
-PACKET = Packet(("seq", "energy", "x", "v", "f"), summed=("energy",))
-#: Sequence -1 is "nothing received yet": no energy, zero data (as the plain couplings' idle packet).
+PACKET = Packet(("seq", "energy", "x", "v", "f"), summed=("energy",), vector=("x", "v", "f"))
+#: Sequence -1 is "nothing received yet": no energy, zero data (as the plain couplings' idle packet); d = 1.
 IDLE_PACKET = (-1.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def idle_packet(d: int = 1) -> tuple[float, ...]:
+    """:data:`IDLE_PACKET` laid out for d axes: sequence -1, no energy, zero (x, v, f)."""
+    return (-1.0,) + (0.0,) * (PACKET.size(d) - 1)
 
 #: Entries of a side's parameter vector ``p`` (:func:`side_params`): beta [-], alpha [N s/(m J)], h_d [J],
 #: tlc (1: this side runs the TLC), strict (1: strict saturation), v_max [m/s], tau_max [N], dt [s],
 #: vdt = v_max dt [m], the demand's gains gain_x, gain_v (:func:`act_force`: tau_TL = gain_x f_remote;
 #: :func:`act_pd`: tau_TL = gain_x (x_remote - x) + gain_v (v_remote - v)), and h0 [J], the initial level.
+#: gain_x and gain_v take nb entries each (:data:`PARAMS_VECTOR`): nb = 1, one gain for every task axis,
+#: or nb = d, one per axis (a per-axis list in the config); the laws read nb from the row's width
+#: (10 + 2 nb). The indices below are the d = 1 ones (h0 is the last entry for any nb).
 PARAMS = ("beta", "alpha", "h_d", "tlc", "strict", "v_max", "tau_max", "dt", "vdt", "gain_x", "gain_v", "h0")
 (P_BETA, P_ALPHA, P_H_D, P_TLC, P_STRICT, P_V_MAX, P_TAU_MAX, P_DT, P_VDT, P_GAIN_X, P_GAIN_V,
  P_H0) = range(len(PARAMS))
@@ -193,7 +229,9 @@ PARAMS = ("beta", "alpha", "h_d", "tlc", "strict", "v_max", "tau_max", "dt", "vd
 #: and (strict) the dissipative share of it [N]; the measured position of the previous sample [m]; the
 #: newest sequence number accepted; the running sums delivered, sent, received and TLC energy [J]; the
 #: strict counters (samples whose premise failed, their overdraw [J]); the newest remote data accepted
-#: (x [m], v [m/s], f [N]); and the packet to emit at the next sample (:data:`PACKET`'s fields).
+#: (x [m], v [m/s], f [N]); and the packet to emit at the next sample (:data:`PACKET`'s fields). With d
+#: task axes the names of :data:`STATE_VECTOR` take d entries each (the tank and the counters stay
+#: scalars); the S_* indices are the d = 1 ones.
 STATE = ("h", "tau_prev", "tlc_prev", "diss_prev", "x_prev", "last_seq", "delivered", "sent", "received",
          "tlc_energy", "violations", "violation_work", "r_x", "r_v", "r_f",
          "out_seq", "out_energy", "out_x", "out_v", "out_f")
@@ -202,6 +240,9 @@ STATE = ("h", "tau_prev", "tlc_prev", "diss_prev", "x_prev", "last_seq", "delive
 
 #: Per-sample signals ``act`` writes, in order, with the side's suffix; the master's list has E_tlc last.
 SIDE_SIGNALS = ("H", "tau_tl", "E_delivered", "E_sent", "E_received", "strict_violations", "strict_deficit")
+#: The entries with one value per task axis (spec.layout): params, state, signals.
+PARAMS_VECTOR = ("gain_x", "gain_v")
+STATE_VECTOR = ("tau_prev", "tlc_prev", "diss_prev", "x_prev", "r_x", "r_v", "r_f", "out_x", "out_v", "out_f")
 _MASTER_SIGNALS = ("H_m", "tau_m_tl", "E_delivered_m", "E_sent_m", "E_received_m", "strict_violations_m",
                    "strict_deficit_m", "E_tlc")
 _SLAVE_SIGNALS = ("H_s", "tau_s_tl", "E_delivered_s", "E_sent_s", "E_received_s", "strict_violations_s",
@@ -284,172 +325,298 @@ def strict_premise_fails(dq, dissipative, vdt):
 
 
 @njit
+def predictive_vector(w, tau, meas, h, dt):
+    """:func:`predictive_saturation` for d axes, in place on the demand ``tau[w, :d]`` [N] (docs/algorithms.md
+    §3.8): the predicted draw is P = sum_i tau_i v_i dt [J]. Nothing passes if h <= 0; everything passes if
+    P <= h; otherwise the components that draw energy (tau_i v_i > 0) share what the tank can pay, h plus
+    the predicted inflow of the others, by one common factor, and the others pass whole (they refill the
+    tank). Written per axis so that d = 1 is :func:`predictive_saturation`'s arithmetic exactly."""
+    d = meas.shape[1] // 4
+    if h <= 0.0:
+        for i in range(d):
+            tau[w, i] = 0.0
+        return
+    p_act = 0.0  # predicted draw of the drawing components [J]
+    p_diss = 0.0  # predicted draw of the others (<= 0)
+    for i in range(d):
+        wi = tau[w, i] * meas[w, d + i] * dt
+        if wi > 0.0:
+            p_act += wi
+        else:
+            p_diss += wi
+    if p_act + p_diss <= h:
+        return
+    h_act = h - p_diss  # > 0; and p_act > h_act, so every drawing component shrinks
+    for i in range(d):
+        v = meas[w, d + i]
+        wi = tau[w, i] * v * dt
+        if wi > 0.0:
+            tau[w, i] = h_act * (wi / p_act) / (v * dt)
+
+
+@njit
+def strict_vector(w, tau, meas, h, v_max, dt, s, o_diss):
+    """:func:`strict_saturation` for d axes, in place on ``tau[w, :d]`` [N]; the dissipative part of each axis
+    goes to ``s[w, o_diss + i]`` (docs/algorithms.md §3.8). A component opposing its velocity passes whole;
+    the others share the tank: axis i's limit is :func:`strict_limit` of the share h a_i / sum_j a_j,
+    a_i = |tau_i| max(v_max, |v_i|), which is one common factor on them. With |dq_i| <= v_max dt on every
+    axis (the premise, per axis) their work is at most h. d = 1: :func:`strict_saturation` exactly."""
+    d = meas.shape[1] // 4
+    total = 0.0
+    for i in range(d):
+        t = tau[w, i]
+        v = meas[w, d + i]
+        if not t * v < 0.0:
+            speed = abs(v)
+            if speed < v_max:
+                speed = v_max
+            total += abs(t) * speed
+    for i in range(d):
+        t = tau[w, i]
+        v = meas[w, d + i]
+        if t * v < 0.0:
+            s[w, o_diss + i] = t
+            continue
+        s[w, o_diss + i] = 0.0
+        speed = abs(v)
+        if speed < v_max:
+            speed = v_max
+        # total = 0: every limited component is 0 and stays 0 whatever the limit.
+        share = h * (abs(t) * speed / total) if total > 0.0 else h
+        lim = strict_limit(share, speed, dt)
+        tau[w, i] = lim if t > lim else (-lim if t < -lim else t)
+
+
+@njit
 def receive(w, s, rx):
-    """Accept world w's received packet ``rx[w]`` (:data:`PACKET`; rx, s shaped (worlds, n)) if its sequence
-    number is newer than every one accepted before: store its data (x, v, f) in ``s[w]`` and return its
-    energy [J]; else return 0 (an older or repeated packet carries no energy, nor newer data: dropping it
-    can only lose energy)."""
+    """Accept world w's received packet ``rx[w]`` (:data:`PACKET`; rx, s shaped (worlds, n), laid out for d
+    axes) if its sequence number is newer than every one accepted before: store its data (x, v, f, each d
+    axes) in ``s[w]`` and return its energy [J]; else return 0 (an older or repeated packet carries no
+    energy, nor newer data: dropping it can only lose energy)."""
+    d = (rx.shape[1] - 2) // 3
     seq = rx[w, 0]
-    if seq > s[w, S_LAST_SEQ]:
-        s[w, S_LAST_SEQ] = seq
-        s[w, S_R_X] = rx[w, 2]
-        s[w, S_R_V] = rx[w, 3]
-        s[w, S_R_F] = rx[w, 4]
+    if seq > s[w, 1 + 4 * d]:  # last_seq
+        s[w, 1 + 4 * d] = seq
+        r_x = 8 + 4 * d
+        for i in range(3 * d):  # r_x, r_v, r_f are consecutive, as x, v, f in the packet
+            s[w, r_x + i] = rx[w, 2 + i]
         return rx[w, 1]
     return 0.0
 
 
 @njit
-def passivity_layer(k, w, p, s, meas, h_in, tau_tl, tau, sig):
-    """§3.5 for one side at sample k: tank update, outgoing packet, TLC, saturation and force limit.
+def passivity_layer(k, w, p, s, meas, h_in, tau, sig):
+    """§3.5 for one side at sample k, d task axes: tank update, outgoing packet, TLC, saturation and force
+    limit (docs/algorithms.md §3.8 for the vector forms).
 
-    Every array is shaped (worlds, n); only row w is read and written.
+    Every array is shaped (worlds, n); only row w is read and written; d = meas.shape[1] // 4.
 
     Args:
-        k: sample; w: world; p: (worlds, len(PARAMS)) parameters; s: (worlds, len(STATE)) state, updated in
-            place.
-        meas: row w is (x, v, a, f) measured at k [m, m/s, m/s^2, N].
+        k: sample; w: world; p: (worlds, n_p) parameters (:data:`PARAMS`); s: (worlds, n_s) state
+            (:data:`STATE` for d axes), updated in place.
+        meas: row w is (x, v, a, f) measured at k [m, m/s, m/s^2, N], each d axes.
         h_in: energy [J] accepted from the received packet (:func:`receive`).
-        tau_tl: the transparency layer's demand [N].
-        tau: (worlds, 1) out: ``tau[w, 0]``, the force to apply over [k, k+1) [N].
-        sig: (worlds, n_sig) out: the side's signals (:data:`SIDE_SIGNALS`, then E_tlc if the row has room
-            for it).
+        tau: (worlds, d) in: the transparency layer's demand tau_TL [N]; out: the force to apply over
+            [k, k+1) [N].
+        sig: (worlds, n_sig) out: the side's signals (:data:`SIDE_SIGNALS` with tau_tl one per axis, then
+            E_tlc if the row has room for it).
     """
-    x = meas[w, 0]
-    v = meas[w, 1]
-    x_prev = x if k == 0 else s[w, S_X_PREV]  # before sample 0 no force was held: no work
-    dq = x - x_prev
-    d_hi = s[w, S_TAU_PREV] * dq  # exact work of the held force over [k-1, k] (ZOH)
-    delivered = s[w, S_DELIVERED] + d_hi
-    s[w, S_DELIVERED] = delivered
-    tlc_energy = s[w, S_TLC_ENERGY] - s[w, S_TLC_PREV] * dq
-    s[w, S_TLC_ENERGY] = tlc_energy
+    d = meas.shape[1] // 4
+    # State offsets for d axes (spec.layout of STATE; the d = 1 values are the S_* constants).
+    o_tau, o_tlc, o_diss, o_x = 1, 1 + d, 1 + 2 * d, 1 + 3 * d
+    o_del, o_sent, o_recv, o_tlce, o_viol, o_vw = 2 + 4 * d, 3 + 4 * d, 4 + 4 * d, 5 + 4 * d, 6 + 4 * d, 7 + 4 * d
+    o_out = 8 + 7 * d
     strict = p[w, P_STRICT] != 0.0
-    if strict and strict_premise_fails(dq, s[w, S_DISS_PREV], p[w, P_VDT]):
-        s[w, S_VIOLATIONS] += 1.0
+    vdt = p[w, P_VDT]
+    # The exact work of the held force over [k-1, k] (ZOH), summed over the axes from 0.0 (one product
+    # for d = 1, exactly), and the TLC's share; the strict premise holds only if it holds on every axis.
+    d_hi = 0.0
+    tlc_work = 0.0
+    fails = False
+    for i in range(d):
+        x = meas[w, i]
+        x_prev = x if k == 0 else s[w, o_x + i]  # before sample 0 no force was held: no work
+        dq = x - x_prev
+        d_hi += s[w, o_tau + i] * dq
+        tlc_work += s[w, o_tlc + i] * dq
+        if strict and strict_premise_fails(dq, s[w, o_diss + i], vdt):
+            fails = True
+    delivered = s[w, o_del] + d_hi
+    s[w, o_del] = delivered
+    tlc_energy = s[w, o_tlce] - tlc_work
+    s[w, o_tlce] = tlc_energy
+    if fails:
+        s[w, o_viol] += 1.0
         h_prev = s[w, S_H]
         # The outflow beyond what the sample started with (level, if positive, and the packet received).
         over = d_hi - h_in - (h_prev if h_prev > 0.0 else 0.0)
         if over > 0.0:
-            s[w, S_VIOLATION_WORK] += over
-    received = s[w, S_RECEIVED] + h_in
-    s[w, S_RECEIVED] = received
+            s[w, o_vw] += over
+    received = s[w, o_recv] + h_in
+    s[w, o_recv] = received
     h = s[w, S_H] + h_in - d_hi
     sent_now = p[w, P_BETA] * h if h > 0.0 else 0.0  # never send negative energy
     h -= sent_now
-    sent = s[w, S_SENT] + sent_now
-    s[w, S_SENT] = sent
+    sent = s[w, o_sent] + sent_now
+    s[w, o_sent] = sent
     s[w, S_H] = h
 
-    tau_tlc = -tlc_damping(h, p[w, P_ALPHA], p[w, P_H_D]) * v if p[w, P_TLC] != 0.0 else 0.0
+    # The demand is recorded as asked; tau[w] then becomes the saturated part, the TLC's and the
+    # dissipative shares go to their state slots (free until the end of this sample) as scratch.
+    damping = tlc_damping(h, p[w, P_ALPHA], p[w, P_H_D]) if p[w, P_TLC] != 0.0 else 0.0
+    for i in range(d):
+        sig[w, 1 + i] = tau[w, i]
+        s[w, o_tlc + i] = -damping * meas[w, d + i] if p[w, P_TLC] != 0.0 else 0.0
     if strict:
-        tau_pl = strict_saturation(tau_tl, h, v, p[w, P_V_MAX], p[w, P_DT])
-        diss = strict_dissipative(tau_tl, v)
-        diss += tau_tlc  # the TLC's -d v opposes v: dissipative, never limited by the tank
+        strict_vector(w, tau, meas, h, p[w, P_V_MAX], p[w, P_DT], s, o_diss)
+        for i in range(d):
+            s[w, o_diss + i] += s[w, o_tlc + i]  # the TLC's -d v opposes v: dissipative, never limited
     else:
-        tau_pl = predictive_saturation(tau_tl, h, v, p[w, P_DT])
-        diss = 0.0
-    raw = tau_pl + tau_tlc
+        predictive_vector(w, tau, meas, h, p[w, P_DT])
+        for i in range(d):
+            s[w, o_diss + i] = 0.0
     bound = p[w, P_TAU_MAX]
-    out = bound if raw > bound else (-bound if raw < -bound else raw)
-    # The TLC's (and the dissipative) share of the applied force: the clip scales the sum, so scale each
-    # part alike.
-    if out == raw:
-        s[w, S_TLC_PREV] = tau_tlc
-        s[w, S_DISS_PREV] = diss
-    else:
-        scale = out / raw
-        s[w, S_TLC_PREV] = tau_tlc * scale
-        s[w, S_DISS_PREV] = diss * scale
-    s[w, S_TAU_PREV] = out
-    s[w, S_X_PREV] = x
-    tau[w, 0] = out
+    for i in range(d):
+        tau_tlc = s[w, o_tlc + i]
+        raw = tau[w, i] + tau_tlc
+        out = bound if raw > bound else (-bound if raw < -bound else raw)  # each actuator's limit
+        # The TLC's (and the dissipative) share of the applied force: the clip scales the sum, so scale
+        # each part alike.
+        if out != raw:
+            scale = out / raw
+            s[w, o_tlc + i] = tau_tlc * scale
+            s[w, o_diss + i] = s[w, o_diss + i] * scale
+        s[w, o_tau + i] = out
+        s[w, o_x + i] = meas[w, i]
+        tau[w, i] = out
 
     # The packet for k+1 (latency 1): this sample's number, the energy sent, the measurement.
-    s[w, S_OUT] = k
-    s[w, S_OUT + 1] = sent_now
-    s[w, S_OUT + 2] = x
-    s[w, S_OUT + 3] = v
-    s[w, S_OUT + 4] = meas[w, 3]
+    s[w, o_out] = k
+    s[w, o_out + 1] = sent_now
+    for i in range(d):
+        s[w, o_out + 2 + i] = meas[w, i]
+        s[w, o_out + 2 + d + i] = meas[w, d + i]
+        s[w, o_out + 2 + 2 * d + i] = meas[w, 3 * d + i]
 
     sig[w, 0] = h
-    sig[w, 1] = tau_tl
-    sig[w, 2] = delivered
-    sig[w, 3] = sent
-    sig[w, 4] = received
-    sig[w, 5] = s[w, S_VIOLATIONS]
-    sig[w, 6] = s[w, S_VIOLATION_WORK]
-    if sig.shape[1] > _SIG_TLC:
-        sig[w, _SIG_TLC] = tlc_energy
+    sig[w, d + 1] = delivered
+    sig[w, d + 2] = sent
+    sig[w, d + 3] = received
+    sig[w, d + 4] = s[w, o_viol]
+    sig[w, d + 5] = s[w, o_vw]
+    if sig.shape[1] > d + 6:
+        sig[w, d + 6] = tlc_energy
 
 
 @njit(EMIT)
 def emit_packet(k, w, p, s, meas, tx):
-    """World w's packet ``tx[w]``: the one built by ``act`` at k-1 (latency 1; :data:`IDLE_PACKET` at k = 0,
+    """World w's packet ``tx[w]``: the one built by ``act`` at k-1 (latency 1; the idle packet at k = 0,
     from :func:`reset`)."""
+    o_out = 8 + 7 * (meas.shape[1] // 4)
     for j in range(tx.shape[1]):
-        tx[w, j] = s[w, S_OUT + j]
+        tx[w, j] = s[w, o_out + j]
 
 
 @njit(ACT)
 def act_force(k, w, p, s, meas, rx, tau, sig):
-    """Force demand, tau_TL = gain_x f_remote (PF master: gain_x = -force_gain), then the passivity layer."""
+    """Force demand per axis, tau_TL,i = gain_x,i f_remote,i (PF master: gain_x = -force_gain), then the
+    passivity layer."""
+    d = meas.shape[1] // 4
+    nb = (p.shape[1] - 10) // 2
+    st = 1 if nb > 1 else 0  # per-axis gains, or one for every axis
     h_in = receive(w, s, rx)
-    tau_tl = p[w, P_GAIN_X] * s[w, S_R_F]
-    passivity_layer(k, w, p, s, meas, h_in, tau_tl, tau, sig)
+    r_f = 8 + 6 * d
+    for i in range(d):
+        tau[w, i] = p[w, P_GAIN_X + st * i] * s[w, r_f + i]
+    passivity_layer(k, w, p, s, meas, h_in, tau, sig)
 
 
 @njit(ACT)
 def act_pd(k, w, p, s, meas, rx, tau, sig):
-    """PD demand, tau_TL = gain_x (x_remote - x) + gain_v (v_remote - v), then the passivity layer."""
+    """PD demand per axis, tau_TL,i = gain_x,i (x_remote,i - x_i) + gain_v,i (v_remote,i - v_i), then the
+    passivity layer."""
+    d = meas.shape[1] // 4
+    nb = (p.shape[1] - 10) // 2
+    st = 1 if nb > 1 else 0
     h_in = receive(w, s, rx)
-    tau_tl = p[w, P_GAIN_X] * (s[w, S_R_X] - meas[w, 0]) + p[w, P_GAIN_V] * (s[w, S_R_V] - meas[w, 1])
-    passivity_layer(k, w, p, s, meas, h_in, tau_tl, tau, sig)
+    r_x, r_v = 8 + 4 * d, 8 + 5 * d
+    for i in range(d):
+        j = st * i
+        tau[w, i] = (p[w, P_GAIN_X + j] * (s[w, r_x + i] - meas[w, i])
+                     + p[w, P_GAIN_X + nb + j] * (s[w, r_v + i] - meas[w, d + i]))
+    passivity_layer(k, w, p, s, meas, h_in, tau, sig)
 
 
 # --------------------------------------------------------------------------------------------------------
 # Once per run (Python)
 
 
-def side_params(cfg: PassivityConfig, *, dt: float, master: bool, gain_x: float,
-                gain_v: float = 0.0) -> np.ndarray:
-    """One side's ``p`` (:data:`PARAMS`) from the passivity config; the TLC runs on the master if alpha > 0."""
-    p = np.zeros(len(PARAMS))
+def side_params(cfg: PassivityConfig, *, dt: float, master: bool, gain_x, gain_v=0.0) -> np.ndarray:
+    """One side's ``p`` (:data:`PARAMS`) from the passivity config; the TLC runs on the master if alpha > 0.
+
+    ``gain_x``, ``gain_v``: a number for every task axis, or per-axis sequences of one length nb (a number
+    with a sequence is repeated): the row is then 10 + 2 nb long (:data:`PARAMS_VECTOR`)."""
+    gx, gv = np.atleast_1d(np.asarray(gain_x, dtype=float)), np.atleast_1d(np.asarray(gain_v, dtype=float))
+    nb = max(len(gx), len(gv))
+    gx, gv = np.broadcast_to(gx, (nb,)), np.broadcast_to(gv, (nb,))
+    p = np.zeros(len(PARAMS) + 2 * (nb - 1))
     p[P_BETA], p[P_ALPHA], p[P_H_D] = cfg.beta, cfg.alpha, cfg.h_d
     p[P_TLC] = 1.0 if master and cfg.alpha > 0.0 else 0.0
     p[P_STRICT] = 1.0 if cfg.saturation == "strict" else 0.0
     p[P_V_MAX], p[P_TAU_MAX], p[P_DT] = cfg.v_max, cfg.tau_max, dt
     p[P_VDT] = float(cfg.v_max) * float(dt)
-    p[P_GAIN_X], p[P_GAIN_V] = gain_x, gain_v
-    p[P_H0] = cfg.h_m0 if master else cfg.h_s0
+    p[P_GAIN_X:P_GAIN_X + nb] = gx
+    p[P_GAIN_X + nb:P_GAIN_X + 2 * nb] = gv
+    p[-1] = cfg.h_m0 if master else cfg.h_s0
     return p
+
+
+def _gain(value, scale: float = 1.0):
+    """A config gain (a number or a per-axis list) times ``scale``, as side_params takes it."""
+    return [scale * float(g) for g in value] if isinstance(value, list) else scale * float(value)
 
 
 def params_pf(experiment) -> tuple[np.ndarray, np.ndarray]:
     """(p_m, p_s) of two_layer_pf: :func:`act_force` with -force_gain, :func:`act_pd` with (k_s, b_s)."""
     a, dt = experiment.architecture, experiment.sim.dt
-    return (side_params(a, dt=dt, master=True, gain_x=-float(a.force_gain)),
-            side_params(a, dt=dt, master=False, gain_x=a.k_s, gain_v=a.b_s))
+    return (side_params(a, dt=dt, master=True, gain_x=_gain(a.force_gain, -1.0)),
+            side_params(a, dt=dt, master=False, gain_x=_gain(a.k_s), gain_v=_gain(a.b_s)))
 
 
 def params_pp(experiment) -> tuple[np.ndarray, np.ndarray]:
     """(p_m, p_s) of two_layer_pp: :func:`act_pd` on both sides, (k_m, b_m) and (k_s, b_s)."""
     a, dt = experiment.architecture, experiment.sim.dt
-    return (side_params(a, dt=dt, master=True, gain_x=a.k_m, gain_v=a.b_m),
-            side_params(a, dt=dt, master=False, gain_x=a.k_s, gain_v=a.b_s))
+    return (side_params(a, dt=dt, master=True, gain_x=_gain(a.k_m), gain_v=_gain(a.b_m)),
+            side_params(a, dt=dt, master=False, gain_x=_gain(a.k_s), gain_v=_gain(a.b_s)))
+
+
+def state_axes(s: np.ndarray) -> int:
+    """d of a state row laid out for d axes (:data:`STATE`: 10 scalars and 10 per-axis entries)."""
+    return (len(s) - 10) // 10
 
 
 def reset(experiment, p_m, p_s, s_m, s_s, meas_m, meas_s) -> None:
-    """Initial state: each tank at its h0, nothing accepted yet, the idle packet waiting for sample 0."""
+    """Initial state: each tank at its h0, nothing accepted yet, the idle packet waiting for sample 0 (rows
+    laid out for d axes, d from the state's length)."""
     for p, s in ((p_m, s_m), (p_s, s_s)):
+        d = state_axes(s)
+        where = layout(STATE, STATE_VECTOR, d)
         s[:] = 0.0
-        s[S_H] = p[P_H0]
-        s[S_LAST_SEQ] = IDLE_PACKET[0]
-        s[S_OUT:S_OUT + PACKET.width] = IDLE_PACKET
+        s[S_H] = p[-1]
+        s[where["last_seq"]] = IDLE_PACKET[0]
+        s[where["out_seq"].start:] = idle_packet(d)
+
+
+def task_axes(experiment) -> int:
+    """The task's d as far as this module can tell from the config: the length of ``master.task`` when it
+    is a list (the multi-DoF config), else 1."""
+    task = getattr(getattr(experiment, "master", None), "task", None)
+    return len(task) if isinstance(task, (list, tuple)) else 1
 
 
 def _idle(experiment) -> tuple[np.ndarray, np.ndarray]:
-    return np.array(IDLE_PACKET), np.array(IDLE_PACKET)
+    packet = np.array(idle_packet(task_axes(experiment)))
+    return packet, packet.copy()
 
 
 def derive(signals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -479,7 +646,14 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
     residual = h_m + h_s + signals["E_flight"] + e_del - h0
 
     def work(tau, x):
-        return float(np.dot(tau[:-1], np.diff(x)))
+        if np.ndim(tau) == 1:
+            return float(np.dot(tau[:-1], np.diff(x)))
+        return float(np.sum(tau[:-1] * np.diff(x, axis=0)))  # d axes: the power summed over the axes
+
+    def coords(side):
+        # what tau_<side> acts along: the task positions, or the joints' when tau holds joint torques
+        tau, x = signals[f"tau_{side}"], signals[f"x_{side}"]
+        return x if np.shape(tau) == np.shape(x) or f"q_{side}" not in signals else signals[f"q_{side}"]
 
     return {
         "min_tank_m": float(h_m.min()),
@@ -490,8 +664,8 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
         "E_tlc": float(signals["E_tlc"][-1]),
         "E_initial": float(h0),
         "max_bookkeeping_error": float(np.max(np.abs(residual))),
-        "work_m": work(signals["tau_m"], signals["x_m"]),
-        "work_s": work(signals["tau_s"], signals["x_s"]),
+        "work_m": work(signals["tau_m"], coords("m")),
+        "work_s": work(signals["tau_s"], coords("s")),
         "tau_ratio_m": rms_ratio(signals["tau_m"], signals["tau_m_tl"]),
         "tau_ratio_s": rms_ratio(signals["tau_s"], signals["tau_s_tl"]),
         "strict_violations": int(signals["strict_violations_m"][-1] + signals["strict_violations_s"][-1]),
@@ -511,8 +685,10 @@ _EXAMPLE = {"channel": {"delay": 10}}
 def _spec(name: str, config: type, summary: str, params, act_master) -> CouplingSpec:
     return CouplingSpec(
         name=name, config=config, summary=summary,
-        master=Side(emit=emit_packet, act=act_master, state=STATE, signals=_MASTER_SIGNALS),
-        slave=Side(emit=emit_packet, act=act_pd, state=STATE, signals=_SLAVE_SIGNALS),
+        master=Side(emit=emit_packet, act=act_master, state=STATE, signals=_MASTER_SIGNALS,
+                    vector_state=STATE_VECTOR, vector_signals=("tau_m_tl",)),
+        slave=Side(emit=emit_packet, act=act_pd, state=STATE, signals=_SLAVE_SIGNALS,
+                   vector_state=STATE_VECTOR, vector_signals=("tau_s_tl",)),
         packet_ms=PACKET, packet_sm=PACKET, params=params, latency=1, loss_policy="hold", idle=_idle,
         reset=reset, derived_signals=("E_flight",), derive=derive, metrics=metrics,
         example={**_EXAMPLE, "architecture": {"type": name, "h_m0": 20.0, "h_s0": 20.0}})
