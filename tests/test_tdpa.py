@@ -206,8 +206,9 @@ def test_per_sample_kernels_allocate_nothing():
 
     f, i = types.float64, types.int64
     laws = [(kernels.emit_master, EMIT), (kernels.emit_slave, EMIT), (kernels.act_master, ACT), (kernels.act_slave, ACT),
-            (four_channel.act_master, ACT), (four_channel.act_slave, ACT), (kernels.observe, types.void(i, F2, f)),
-            (kernels._control, types.void(i, F2, F2, F2, F2, F2, F2)), (kernels.pc_force, f(f, f, f, f, f))]
+            (four_channel.act_master, ACT), (four_channel.act_slave, ACT), (kernels.observe, types.void(i, F2, F2)),
+            (kernels.control, types.void(i, F2, F2, F2, F2, F2, F2)), (kernels.pc_force, f(f, f, f, f, f)),
+            (kernels.pc_vector, types.void(i, F2, F2, f, f, f))]
 
     def allocates(fn, sig) -> bool:
         ir = "".join(_compiled_fresh(fn, sig).inspect_llvm().values())

@@ -124,7 +124,10 @@ __all__ = [
     "TdpaPFConfig",
     "TdpaPPConfig",
     "pc_force",
+    "pc_vector",
     "observe",
+    "control",
+    "STATE_VECTOR",
     "emit_master",
     "emit_slave",
     "act_master",
@@ -156,9 +159,9 @@ STATE = ("E_in", "E_out", "tau_prev", "x_prev")
 PARAMS = ("B", "K", "M_r", "B_r", "K_r", "C_f", "C_rf", "dt", "eps", "guard")
 
 # Indices into the layouts above (module constants: numba freezes them, which is what they are).
-_E_IN, _E_OUT, _TAU_PREV, _X_PREV = 0, 1, 2, 3
-_DT, _EPS, _GUARD = 7, 8, 9
-_RX_E_IN = 4
+_E_IN, _E_OUT, _TAU_PREV, _X_PREV = 0, 1, 2, 3  # d = 1; with d axes tau_prev and x_prev take d each
+#: The state entries with one value per task axis (spec.layout).
+STATE_VECTOR = ("tau_prev", "x_prev")
 
 #: The strict budget is shrunk by this factor so w <= b survives the rounding of the running sums.
 STRICT_GUARD = 1.0 - 1e-12
@@ -195,7 +198,7 @@ class TdpaPPConfig(TdpaMixin, PPConfig):
 
 @njit
 def pc_force(tau_tl, budget, v, dt, eps):
-    """The series PC: the force closest to ``tau_tl`` whose worst-case work fits the budget.
+    """The series PC: the force closest to ``tau_tl`` whose worst-case work fits the budget (one axis).
 
     Args:
         tau_tl: demand of the transparency law [N].
@@ -223,74 +226,131 @@ def pc_force(tau_tl, budget, v, dt, eps):
 
 
 @njit
-def observe(w, s, x):
-    """The observer's port bookkeeping at sample k: work = tau(k-1) (x(k) - x(k-1)) [J] into E_out
-    (work > 0) or E_in (work <= 0), then x_prev = x [m]. ``s``: (worlds, 4) states (:data:`STATE`), row
-    ``w`` updated in place; x: world w's measured position [m]."""
-    work = s[w, _TAU_PREV] * (x - s[w, _X_PREV])  # exact under the ZOH: tau(k-1) was held over [k-1, k)
+def pc_vector(w, tau, meas, budget, dt, eps):
+    """The series PC in d >= 2 axes, in place on the demand ``tau[w, :d]`` [N] (docs/algorithms.md §4.1).
+
+    1. A variable damper along the port velocity (Ryu–Hannaford's series PC with v^2 -> |v|^2): with the
+       predicted work P = dt tau_TL . v and b = max(budget, 0), if P > b then
+       tau = tau_TL - alpha v, alpha = (P - b) / (dt |v|^2) >= 0, so dt tau . v = b. This is the projection
+       of tau_TL onto {tau : dt tau . v <= b}: the smallest change, along v only.
+    2. ``strict`` (eps > 0): the worst-case work over |x(k+1) - x(k) - v dt| <= eps (Euclidean) is
+       W = dt tau . v + eps |tau|; if W > b the force is scaled by b / W (W is homogeneous in tau).
+
+    With d = 1 the two steps give :func:`pc_force`'s clip (the laws call that closed form at d = 1, so
+    1-DoF results are unchanged). A NaN demand or velocity stays NaN.
+    """
+    d = meas.shape[1] // 4
+    b = budget if budget > 0.0 else 0.0
+    power = 0.0
+    speed2 = 0.0
+    for i in range(d):
+        v = meas[w, d + i]
+        power += tau[w, i] * v
+        speed2 += v * v
+    power *= dt
+    if power > b and speed2 > 0.0:
+        alpha = (power - b) / (dt * speed2)
+        for i in range(d):
+            tau[w, i] = tau[w, i] - alpha * meas[w, d + i]
+    if eps > 0.0:
+        work = 0.0
+        norm2 = 0.0
+        for i in range(d):
+            t = tau[w, i]
+            work += t * meas[w, d + i]
+            norm2 += t * t
+        work = work * dt + eps * np.sqrt(norm2)
+        if work > b:
+            scale = b / work
+            for i in range(d):
+                tau[w, i] = tau[w, i] * scale
+
+
+@njit
+def observe(w, s, meas):
+    """The observer's port bookkeeping at sample k: work = tau(k-1) . (x(k) - x(k-1)) [J] (summed over the d
+    axes from 0.0: one product for d = 1) into E_out (work > 0) or E_in (work <= 0), then x_prev = x [m].
+    ``s``: (worlds, 2 + 2 d) states (:data:`STATE`), row ``w`` updated in place; ``meas``: (worlds, 4 d)
+    measurements, row w's positions are the first d entries."""
+    d = meas.shape[1] // 4
+    work = 0.0
+    for i in range(d):
+        x = meas[w, i]
+        work += s[w, _TAU_PREV + i] * (x - s[w, _TAU_PREV + d + i])  # exact under the ZOH
+        s[w, _TAU_PREV + d + i] = x
     if work > 0.0:
         s[w, _E_OUT] += work
     else:
         s[w, _E_IN] -= work
-    s[w, _X_PREV] = x
 
 
 @njit
-def _control(w, p, s, meas, rx, tau, sig):
-    """World w's PC on the demand already in ``tau[w, 0]``: W = rx E_in - E_out, tau = pc_force(tau_tl,
-    W guard, v); keeps tau for the next observer step and writes the side's signals (E_in, E_out, E_obs,
-    tau_tl). Arrays (worlds, n) as the ACT law's; only row ``w`` is read and written."""
-    tau_tl = tau[w, 0]
-    obs = rx[w, _RX_E_IN] - s[w, _E_OUT]  # W_j(k) = E_in,other(k-N) - E_out,j(k)
-    out = pc_force(tau_tl, obs * p[w, _GUARD], meas[w, 1], p[w, _DT], p[w, _EPS])
-    tau[w, 0] = out
-    s[w, _TAU_PREV] = out
+def control(w, p, s, meas, rx, tau, sig):
+    """World w's PC on the demand already in ``tau[w, :d]``: W = rx E_in - E_out, the budget W guard, then
+    :func:`pc_force` (d = 1) or :func:`pc_vector` (d >= 2); keeps tau for the next observer step and writes
+    the side's signals (E_in, E_out, E_obs, tau_tl[d]). Arrays (worlds, n) as the ACT law's; only row
+    ``w`` is read and written. The PC's parameters (dt, eps, guard) are the last three entries of ``p``,
+    whatever the length of the transparency law's own block in front of them."""
+    d = meas.shape[1] // 4
+    n = p.shape[1]
+    dt = p[w, n - 3]
+    eps = p[w, n - 2]
+    obs = rx[w, 4 * d] - s[w, _E_OUT]  # W_j(k) = E_in,other(k-N) - E_out,j(k)
+    for i in range(d):
+        sig[w, 3 + i] = tau[w, i]
+    if d == 1:
+        tau[w, 0] = pc_force(tau[w, 0], obs * p[w, n - 1], meas[w, 1], dt, eps)
+    else:
+        pc_vector(w, tau, meas, obs * p[w, n - 1], dt, eps)
+    for i in range(d):
+        s[w, _TAU_PREV + i] = tau[w, i]
     sig[w, 0] = s[w, _E_IN]
     sig[w, 1] = s[w, _E_OUT]
     sig[w, 2] = obs
-    sig[w, 3] = tau_tl
 
 
 @njit(EMIT)
 def emit_master(k, w, p, s, meas, tx):
     """Observer step on the measured x_m(k), then the packet (x_m, v_m, a_m, f_h, E_in,m(k)) into
-    ``tx[w]``."""
-    observe(w, s, meas[w, 0])
-    for i in range(4):
+    ``tx[w]`` (each measurement d axes)."""
+    observe(w, s, meas)
+    n = meas.shape[1]
+    for i in range(n):
         tx[w, i] = meas[w, i]
-    tx[w, 4] = s[w, _E_IN]
+    tx[w, n] = s[w, _E_IN]
 
 
 @njit(EMIT)
 def emit_slave(k, w, p, s, meas, tx):
     """Observer step on the measured x_s(k), then the packet (x_s, v_s, a_s, f_e, E_in,s(k)) into
-    ``tx[w]``."""
-    observe(w, s, meas[w, 0])
-    for i in range(4):
+    ``tx[w]`` (each measurement d axes)."""
+    observe(w, s, meas)
+    n = meas.shape[1]
+    for i in range(n):
         tx[w, i] = meas[w, i]
-    tx[w, 4] = s[w, _E_IN]
+    tx[w, n] = s[w, _E_IN]
 
 
 @njit(ACT)
 def act_master(k, w, p, s, meas, rx, tau, sig):
-    """tau_m = pc_force(tau_m,TL, W_m, v_m): the plain PF/PP master law (:mod:`.four_channel`) under the PC.
+    """tau_m = PC(tau_m,TL, W_m, v_m): the plain PF/PP master law (:mod:`.four_channel`) under the PC.
 
     Row w of: p = :data:`PARAMS`; meas = (x_m, v_m, a_m, f_h); rx = (x_s, v_s, a_s, f_e, E_in,s) delayed;
-    sig = (E_in_m, E_out_m, E_obs_m, tau_m_tl).
+    sig = (E_in_m, E_out_m, E_obs_m, tau_m_tl[d]).
     """
     plain_act_master(k, w, p, s, meas, rx, tau, sig)
-    _control(w, p, s, meas, rx, tau, sig)
+    control(w, p, s, meas, rx, tau, sig)
 
 
 @njit(ACT)
 def act_slave(k, w, p, s, meas, rx, tau, sig):
-    """tau_s = pc_force(tau_s,TL, W_s, v_s): the plain PF/PP slave law (:mod:`.four_channel`) under the PC.
+    """tau_s = PC(tau_s,TL, W_s, v_s): the plain PF/PP slave law (:mod:`.four_channel`) under the PC.
 
     Row w of: p = :data:`PARAMS`; meas = (x_s, v_s, a_s, f_e); rx = (x_m, v_m, a_m, f_h, E_in,m) delayed;
-    sig = (E_in_s, E_out_s, E_obs_s, tau_s_tl).
+    sig = (E_in_s, E_out_s, E_obs_s, tau_s_tl[d]).
     """
     plain_act_slave(k, w, p, s, meas, rx, tau, sig)
-    _control(w, p, s, meas, rx, tau, sig)
+    control(w, p, s, meas, rx, tau, sig)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -321,47 +381,71 @@ def params(experiment) -> tuple[np.ndarray, np.ndarray]:
 
 
 def reset(experiment, p_m, p_s, s_m, s_s, meas_m, meas_s) -> None:
-    """Both observers start at the initial pose with no energy and no force applied before sample 0."""
+    """Both observers start at the initial pose with no energy and no force applied before sample 0 (rows
+    laid out for d axes, d from the state's length 2 + 2 d)."""
     for s, meas in ((s_m, meas_m), (s_s, meas_s)):
+        d = (len(s) - 2) // 2
         s[:] = 0.0
-        s[_X_PREV] = meas[0]
+        s[_TAU_PREV + d:_TAU_PREV + 2 * d] = meas[0:d]
+
+
+def _dot_axes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a . b of (n, d) arrays, accumulated from 0.0 in axis order as the observer does."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[1]):
+        out = out + a[:, i] * b[:, i]
+    return out
 
 
 def port_energies(tau: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(E_in, E_out) [J] per sample k of a port, from applied forces tau (n,) [N] and positions x (n,) [m].
+    """(E_in, E_out) [J] per sample k of a port, from applied forces tau [N] and positions x [m], (n,) or
+    (n, d) (the work summed over the axes).
 
-    Sample k holds the energy up to x(k): w(k) = tau(k-1) (x(k) - x(k-1)), w(0) = 0 (as the observer).
+    Sample k holds the energy up to x(k): w(k) = tau(k-1) . (x(k) - x(k-1)), w(0) = 0 (as the observer).
     """
-    w = np.concatenate([[0.0], tau[:-1] * np.diff(x)])
+    if np.ndim(tau) == 1:
+        w = np.concatenate([[0.0], tau[:-1] * np.diff(x)])
+    else:
+        w = np.concatenate([[0.0], _dot_axes(tau[:-1], np.diff(x, axis=0))])
     return np.cumsum(np.maximum(-w, 0.0)), np.cumsum(np.maximum(w, 0.0))
 
 
 def prediction_excess(tau: np.ndarray, x: np.ndarray, v: np.ndarray, *, dt: float, eps: float) -> np.ndarray:
-    """B(k) = sum_{j<k} max(tau(j) e(j) - |tau(j)| eps, 0) [J], e(j) = x(j+1) - x(j) - v(j) dt [m].
+    """B(k) = sum_{j<k} max(tau(j) . e(j) - |tau(j)| eps, 0) [J], e(j) = x(j+1) - x(j) - v(j) dt [m].
 
-    The PC bounds tau(j) v(j) dt + |tau(j)| eps by the budget, so the real work exceeds the budget by at
-    most tau e - |tau| eps; summing, E_out(k) - E_in,other(k-N) <= B(k) for either variant (module
-    docstring). Arrays (n,) of the forces applied, positions and velocities the observer saw.
+    The PC bounds tau(j) . v(j) dt + |tau(j)| eps by the budget, so the real work exceeds the budget by at
+    most tau . e - |tau| eps; summing, E_out(k) - E_in,other(k-N) <= B(k) for either variant (module
+    docstring). Arrays (n,) or (n, d) (|tau| the Euclidean norm) of the forces applied, positions and
+    velocities the observer saw.
     """
-    e = np.diff(x) - v[:-1] * dt
-    step = np.maximum(tau[:-1] * e - np.abs(tau[:-1]) * eps, 0.0)
+    if np.ndim(tau) == 1:
+        e = np.diff(x) - v[:-1] * dt
+        step = np.maximum(tau[:-1] * e - np.abs(tau[:-1]) * eps, 0.0)
+    else:
+        e = np.diff(x, axis=0) - v[:-1] * dt
+        step = np.maximum(_dot_axes(tau[:-1], e) - np.linalg.norm(tau[:-1], axis=1) * eps, 0.0)
     return np.concatenate([[0.0], np.cumsum(step)])
 
 
-def strict_violations(x: np.ndarray, v: np.ndarray, x0: float, *, dt: float, eps: float) -> int:
-    """Samples k where the strict assumption failed: |x(k) - x(k-1) - v(k-1) dt| > eps.
+def strict_violations(x: np.ndarray, v: np.ndarray, x0, *, dt: float, eps: float) -> int:
+    """Samples k where the strict assumption failed: |x(k) - x(k-1) - v(k-1) dt| > eps (the Euclidean norm
+    over the axes for (n, d) arrays).
 
     Args:
-        x, v: (n,) positions [m] and velocities [m/s] the observer saw (the measured ones).
-        x0: the position the observer started from [m] (the initial pose, ``reset``); at k = 0 the
-            previous position is x0 and the predicted displacement 0.
+        x, v: (n,) or (n, d) positions [m] and velocities [m/s] the observer saw (the measured ones).
+        x0: the position the observer started from [m] (the initial pose, ``reset``; (d,) for d axes); at
+            k = 0 the previous position is x0 and the predicted displacement 0.
         dt: sample time [s]; eps: the bound [m] (a_max dt^2).
     """
     if not len(x):
         return 0
-    prev = np.concatenate([[x0], x[:-1]])
-    pred = np.concatenate([[0.0], v[:-1] * dt])
-    return int(np.count_nonzero(np.abs(x - prev - pred) > eps))
+    if np.ndim(x) == 1:
+        prev = np.concatenate([[float(x0)], x[:-1]])
+        pred = np.concatenate([[0.0], v[:-1] * dt])
+        return int(np.count_nonzero(np.abs(x - prev - pred) > eps))
+    prev = np.concatenate([np.reshape(x0, (1, -1)), x[:-1]])
+    pred = np.concatenate([np.zeros((1, x.shape[1])), v[:-1] * dt])
+    return int(np.count_nonzero(np.linalg.norm(x - prev - pred, axis=1) > eps))
 
 
 def metrics(experiment, signals: dict[str, np.ndarray]) -> dict:
@@ -381,8 +465,13 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict:
     if not len(obs_m):
         return {}
     dt, eps = experiment.sim.dt, epsilon(experiment)
-    true_m = port_energies(signals["tau_m"], signals["x_m"])
-    true_s = port_energies(signals["tau_s"], signals["x_s"])
+    def coords(side):
+        # what tau_<side> acts along: the task positions, or the joints' when tau holds joint torques
+        tau, x = signals[f"tau_{side}"], signals[f"x_{side}"]
+        return x if np.shape(tau) == np.shape(x) or f"q_{side}" not in signals else signals[f"q_{side}"]
+
+    true_m = port_energies(signals["tau_m"], coords("m"))
+    true_s = port_energies(signals["tau_s"], coords("s"))
 
     def violation(out, e_in_other, n):
         rx = np.concatenate([np.zeros(min(n, len(out))), e_in_other[: max(len(out) - n, 0)]])
@@ -407,7 +496,7 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict:
     count = 0
     if experiment.architecture.pc == "strict":
         # The observer starts from the true initial pose (reset), the trace's first true position.
-        count = sum(strict_violations(*seen(side), float(signals[f"x_{side}"][0]), dt=dt, eps=eps)
+        count = sum(strict_violations(*seen(side), signals[f"x_{side}"][0], dt=dt, eps=eps)
                     for side in "ms")
 
     return {
@@ -429,8 +518,10 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict:
 # --------------------------------------------------------------------------------------------------------
 # The declarations
 
-_MASTER = Side(emit=emit_master, act=act_master, state=STATE, signals=("E_in_m", "E_out_m", "E_obs_m", "tau_m_tl"))
-_SLAVE = Side(emit=emit_slave, act=act_slave, state=STATE, signals=("E_in_s", "E_out_s", "E_obs_s", "tau_s_tl"))
+_MASTER = Side(emit=emit_master, act=act_master, state=STATE, signals=("E_in_m", "E_out_m", "E_obs_m", "tau_m_tl"),
+               vector_state=STATE_VECTOR, vector_signals=("tau_m_tl",))
+_SLAVE = Side(emit=emit_slave, act=act_slave, state=STATE, signals=("E_in_s", "E_out_s", "E_obs_s", "tau_s_tl"),
+              vector_state=STATE_VECTOR, vector_signals=("tau_s_tl",))
 
 
 def _spec(name: str, config: type, summary: str, example: dict) -> CouplingSpec:

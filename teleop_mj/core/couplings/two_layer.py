@@ -248,7 +248,7 @@ _MASTER_SIGNALS = ("H_m", "tau_m_tl", "E_delivered_m", "E_sent_m", "E_received_m
 _SLAVE_SIGNALS = ("H_s", "tau_s_tl", "E_delivered_s", "E_sent_s", "E_received_s", "strict_violations_s",
                   "strict_deficit_s")
 #: Index of E_tlc in a signal row (written only by a side that declares it: the master).
-_SIG_TLC = len(SIDE_SIGNALS)
+_SIG_TLC = len(SIDE_SIGNALS)  # d = 1; with d axes d + 6
 #: Every extra signal of the two-layer couplings (master's, slave's, then the derived E_flight).
 SIGNALS = _MASTER_SIGNALS + _SLAVE_SIGNALS + ("E_flight",)
 
