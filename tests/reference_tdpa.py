@@ -98,3 +98,65 @@ def reference_sides(experiment, x_m0: float, x_s0: float) -> tuple[ReferenceSide
     guard = 1.0 - 1e-12 if strict else 1.0
     law_m, law_s = plain_laws(arch)
     return (ReferenceSide(law_m, dt, eps, guard, x_m0), ReferenceSide(law_s, dt, eps, guard, x_s0))
+
+
+# --------------------------------------------------------------------------------------------------------
+# d task axes (docs/algorithms.md §4.1), numpy vectors (d,)
+
+import numpy as np  # noqa: E402
+
+
+def pc_vector(tau_tl, budget: float, v, dt: float, eps: float) -> np.ndarray:
+    """The series PC along the port velocity: the projection of tau_tl onto {tau: dt tau . v <= b},
+    written as tau_perp + (component along v capped at b / (dt |v|)); then, for eps > 0, scaled so that
+    the worst-case work dt tau . v + eps |tau| is at most b = max(budget, 0)."""
+    tau_tl, v = np.asarray(tau_tl, dtype=float), np.asarray(v, dtype=float)
+    b = max(budget, 0.0)
+    tau = tau_tl.copy()
+    speed = float(np.linalg.norm(v))
+    if speed > 0.0:
+        unit = v / speed
+        along = float(np.dot(tau_tl, unit))
+        if along * speed * dt > b:
+            tau = tau_tl - along * unit + (b / (speed * dt)) * unit
+    if eps > 0.0:
+        work = dt * float(np.dot(tau, v)) + eps * float(np.linalg.norm(tau))
+        if work > b:
+            tau = tau * (b / work)
+    return tau
+
+
+@dataclass
+class ReferenceSideD:
+    """:class:`ReferenceSide` in d axes: observer with the vector work tau(k-1) . (x(k) - x(k-1)), PC
+    :func:`pc_vector` (d >= 2). ``law(meas, rx) -> tau_TL`` (d,); meas = (x, v, a, f) arrays (d,); rx = the
+    other side's (x, v, a, f, E_in)."""
+
+    law: Callable
+    dt: float
+    eps: float
+    guard: float
+    x_prev: np.ndarray
+    e_in: float = 0.0
+    e_out: float = 0.0
+    tau_prev: np.ndarray | None = None
+    signals: list = field(default_factory=list)
+
+    def emit(self, meas) -> tuple:
+        if self.tau_prev is None:
+            self.tau_prev = np.zeros(len(self.x_prev))
+        w = float(np.dot(self.tau_prev, np.asarray(meas[0]) - self.x_prev))
+        if w > 0.0:
+            self.e_out += w
+        else:
+            self.e_in += -w
+        self.x_prev = np.array(meas[0], dtype=float)
+        return (*meas[:4], self.e_in)
+
+    def act(self, meas, rx) -> np.ndarray:
+        tau_tl = np.asarray(self.law(meas, rx), dtype=float)
+        obs = rx[4] - self.e_out
+        tau = pc_vector(tau_tl, obs * self.guard, meas[1], self.dt, self.eps)
+        self.tau_prev = tau
+        self.signals.append((self.e_in, self.e_out, obs, tau_tl))
+        return tau

@@ -204,3 +204,96 @@ def replay(experiment, signals: dict, line_ms, line_sm) -> dict[str, np.ndarray]
     # The library's names for the per-side signals.
     renamed = {"H_m": "H_m", "H_s": "H_s", "tau_tl_m": "tau_m_tl", "tau_tl_s": "tau_s_tl"}
     return {renamed.get(key, key): value for key, value in rec.items()}
+
+
+# --------------------------------------------------------------------------------------------------------
+# d task axes (docs/algorithms.md §3.8), numpy vectors (d,): one scalar tank per side, the vector power
+# P = tau . dq, the TLC's -d v per axis, the saturations as common factors, the strict premise per axis.
+
+
+def predictive_vector(tau_tl: np.ndarray, h: float, v: np.ndarray, dt: float) -> np.ndarray:
+    """The drawing components (tau_i v_i > 0) scaled by one factor so the predicted draw tau . v dt is h;
+    the others pass; nothing if h <= 0; everything if the predicted draw fits."""
+    tau_tl = np.asarray(tau_tl, dtype=float)
+    if h <= 0.0:
+        return np.zeros_like(tau_tl)
+    draw = tau_tl * v * dt
+    drawing = draw > 0.0
+    if draw.sum() <= h:
+        return tau_tl.copy()
+    factor = (h - draw[~drawing].sum()) / draw[drawing].sum()
+    return np.where(drawing, tau_tl * factor, tau_tl)
+
+
+def strict_vector(tau_tl: np.ndarray, h: float, v: np.ndarray, v_max: float, dt: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(tau_PL, dissipative part): components opposing their velocity pass (and are the dissipative part);
+    the others are scaled by one factor so that sum_i |tau_i| max(v_max, |v_i|) dt <= guard h."""
+    tau_tl = np.asarray(tau_tl, dtype=float)
+    opposing = tau_tl * v < 0.0
+    speed = np.maximum(np.abs(v), v_max)
+    need = float(np.sum(np.where(opposing, 0.0, np.abs(tau_tl) * speed))) * dt
+    budget = _STRICT_GUARD * h if h > 0.0 else 0.0
+    factor = 1.0 if need <= budget else budget / need
+    return np.where(opposing, tau_tl, tau_tl * factor), np.where(opposing, tau_tl, 0.0)
+
+
+class TankSideD:
+    """One side's passivity layer in d axes (§3.5, §3.8); attributes as :class:`TankSide`, vectors (d,)."""
+
+    def __init__(self, d: int, *, h0: float, beta: float, saturation: str, v_max: float, tau_max: float,
+                 dt: float, tlc: bool, alpha: float = 0.0, h_d: float = 0.0) -> None:
+        self.h, self.beta, self.alpha, self.h_d = float(h0), float(beta), float(alpha), float(h_d)
+        self.strict = saturation == "strict"
+        self.v_max, self.tau_max, self.dt = float(v_max), float(tau_max), float(dt)
+        self.tlc = bool(tlc) and alpha > 0.0
+        self.tau_prev, self.tlc_prev, self.diss_prev = np.zeros(d), np.zeros(d), np.zeros(d)
+        self.x_prev: np.ndarray | None = None
+        self.last_seq = -1
+        self.delivered = self.sent = self.received = self.tlc_energy = 0.0
+        self.violations, self.violation_work = 0, 0.0
+
+    def step(self, x, v, seq: int, energy: float, tau_tl) -> tuple[np.ndarray, float]:
+        """Sample k: (tau (d,) [N] held over [k, k+1), energy put in the outgoing packet [J])."""
+        x, v, tau_tl = (np.asarray(a, dtype=float) for a in (x, v, tau_tl))
+        dq = x - (x if self.x_prev is None else self.x_prev)
+        d_hi = float(np.dot(self.tau_prev, dq))
+        self.delivered += d_hi
+        self.tlc_energy -= float(np.dot(self.tlc_prev, dq))
+        h_in = 0.0
+        if seq > self.last_seq:
+            self.last_seq, h_in = seq, energy
+        if self.strict and (np.any(np.abs(dq) > self.v_max * self.dt) or np.any(self.diss_prev * dq > 0.0)):
+            self.violations += 1
+            over = d_hi - h_in - max(self.h, 0.0)
+            if over > 0.0:
+                self.violation_work += over
+        self.received += h_in
+        h = self.h + h_in - d_hi
+        out = self.beta * h if h > 0.0 else 0.0
+        self.h = h - out
+        self.sent += out
+        damping = tlc_damping(self.h, self.alpha, self.h_d) if self.tlc else 0.0
+        tau_tlc = -damping * v
+        if self.strict:
+            tau_pl, diss = strict_vector(tau_tl, self.h, v, self.v_max, self.dt)
+            diss = diss + tau_tlc
+        else:
+            tau_pl, diss = predictive_vector(tau_tl, self.h, v, self.dt), np.zeros_like(v)
+        raw = tau_pl + tau_tlc
+        tau = np.clip(raw, -self.tau_max, self.tau_max)
+        scale = np.where(tau == raw, 1.0, tau / np.where(raw == 0.0, 1.0, raw))
+        self.tlc_prev, self.diss_prev = tau_tlc * scale, diss * scale
+        self.tau_prev, self.x_prev = tau, x.copy()
+        return tau, out
+
+
+def layers_d(arch) -> tuple:
+    """(master demand, slave demand) per axis, ``fn(x, v, f, remote) -> tau_TL`` (d,), remote = (x, v, f)."""
+    def pd(k, b):
+        return lambda x, v, f, r: np.asarray(k) * (r[0] - x) + np.asarray(b) * (r[1] - v)
+
+    if arch.type == "two_layer_pf":
+        g = np.asarray(arch.force_gain, dtype=float)
+        return (lambda x, v, f, r: -g * r[2]), pd(arch.k_s, arch.b_s)
+    return pd(arch.k_m, arch.b_m), pd(arch.k_s, arch.b_s)

@@ -126,3 +126,104 @@ class MasterPP:
         f, xd, u = pp_master_port(w, c, g.damping + g.stiffness * g.dt, g.b)
         self.x_md += g.dt * xd
         return {"tau_m": -f, "wave_u_m": u, "wave_v_m": w, "P_port_m": f * xd, "v_md": xd, "x_m": x}
+
+
+# --------------------------------------------------------------------------------------------------------
+# d task axes (docs/algorithms.md §2.6): every wave, filter and drift correction per axis, one b_i per axis
+# (b I when all equal), port powers summed over the axes. numpy vectors of shape (d,).
+
+import numpy as np  # noqa: E402
+
+
+def vector_power(force: np.ndarray, velocity: np.ndarray) -> float:
+    """F . xdot [W], summed in axis order from 0."""
+    total = 0.0
+    for f, v in zip(force.tolist(), velocity.tolist()):
+        total += f * v
+    return total
+
+
+@dataclass
+class GainsD:
+    """Per-axis gains (arrays (d,), or numbers for every axis) of one side, as :class:`Gains`."""
+
+    b: np.ndarray
+    dt: float
+    a: float = 0.0
+    damping: np.ndarray | float = 0.0
+    stiffness: np.ndarray | float = 0.0
+    drift_gain: float = 0.0
+    naive_hold: bool = False
+
+    def __post_init__(self) -> None:
+        self.b = np.asarray(self.b, dtype=float)
+        self.damping = np.asarray(self.damping, dtype=float)
+        self.stiffness = np.asarray(self.stiffness, dtype=float)
+
+
+class SlaveD:
+    """Reference slave in d axes: per-axis filter, per-axis energy-limited drift correction, per-axis PD loop
+    closed with the decoder. State: u_f (d,), x_sd (d,)."""
+
+    def __init__(self, g: GainsD, x0: np.ndarray) -> None:
+        self.g = g
+        self.u_f = np.zeros(len(x0))
+        self.x_sd = np.array(x0, dtype=float)
+
+    def step(self, x, v, u_in, x_m_remote, fresh: bool = True) -> dict:
+        g = self.g
+        x, v = np.asarray(x, dtype=float), np.asarray(v, dtype=float)
+        u_in = np.asarray(u_in, dtype=float) if (fresh or g.naive_hold) else np.zeros_like(x)
+        u = g.a * self.u_f + (1.0 - g.a) * u_in
+        self.u_f = u.copy()
+        if g.drift_gain:
+            delta = np.sqrt(g.b / 2.0) * g.drift_gain * (np.asarray(x_m_remote) - self.x_sd)
+            u = np.clip(u + delta, -np.abs(u), np.abs(u))
+        r = np.sqrt(2.0 * g.b)
+        c = -g.damping * v + g.stiffness * (self.x_sd - x)
+        gs = g.damping + g.stiffness * g.dt
+        f = (gs * r * u + g.b * c) / (g.b + gs)
+        xd = (r * u - f) / g.b
+        v_s = np.sqrt(2.0 / g.b) * f - u
+        self.x_sd = self.x_sd + g.dt * xd
+        return {"tau_s": f, "wave_u_s": u, "wave_v_s": v_s, "v_sd": xd, "P_port_s": vector_power(f, xd)}
+
+
+class MasterPFD:
+    """Reference PF master in d axes. State: v_f (d,)."""
+
+    def __init__(self, g: GainsD, d: int) -> None:
+        self.g, self.v_f = g, np.zeros(d)
+
+    def step(self, x, v, w_in, fresh: bool = True) -> dict:
+        g = self.g
+        v = np.asarray(v, dtype=float)
+        w_in = np.asarray(w_in, dtype=float) if (fresh or g.naive_hold) else np.zeros_like(v)
+        w = g.a * self.v_f + (1.0 - g.a) * w_in
+        self.v_f = w.copy()
+        r = np.sqrt(2.0 * g.b)
+        f, u = g.b * v + r * w, r * v + w
+        return {"tau_m": -f - g.damping * v, "wave_u_m": u, "wave_v_m": w, "P_port_m": vector_power(f, v),
+                "x_m": np.array(x, dtype=float)}
+
+
+class MasterPPD:
+    """Reference PP master in d axes. State: v_f (d,), x_md (d,)."""
+
+    def __init__(self, g: GainsD, x0: np.ndarray) -> None:
+        self.g, self.v_f, self.x_md = g, np.zeros(len(x0)), np.array(x0, dtype=float)
+
+    def step(self, x, v, w_in, fresh: bool = True) -> dict:
+        g = self.g
+        x, v = np.asarray(x, dtype=float), np.asarray(v, dtype=float)
+        w_in = np.asarray(w_in, dtype=float) if (fresh or g.naive_hold) else np.zeros_like(v)
+        w = g.a * self.v_f + (1.0 - g.a) * w_in
+        self.v_f = w.copy()
+        r = np.sqrt(2.0 * g.b)
+        c = g.damping * v + g.stiffness * (x - self.x_md)
+        gm = g.damping + g.stiffness * g.dt
+        f = (g.b * c + gm * r * w) / (g.b + gm)
+        xd = (f - r * w) / g.b
+        u = np.sqrt(2.0 / g.b) * f - w
+        self.x_md = self.x_md + g.dt * xd
+        return {"tau_m": -f, "wave_u_m": u, "wave_v_m": w, "P_port_m": vector_power(f, xd), "v_md": xd, "x_m": x}
