@@ -90,12 +90,21 @@ slave's own damping) so the operator pays for the slave's motion.
   k's receipt, so ``latency = 0`` and any delay >= 0 works. E_in is cumulative, so no field is
   ``summed``: over a lossy or jittery line the newest packet wins, and ``hold`` re-delivers the last one
   unchanged (a re-delivered cumulative energy counts nothing twice).
-* parameters ``p = (B, K, M_r, B_r, K_r, C_f, C_rf, dt, eps, guard)``: the plain law's 7 gains
-  (:func:`teleop_mj.core.couplings.four_channel.params`), the sample time [s], eps [m] and the budget
-  factor (:data:`STRICT_GUARD` or 1).
+* parameters ``p = (B, K, M_r, B_r, K_r, C_f, C_rf, dt, eps, guard)``: the plain law's gains
+  (:func:`teleop_mj.core.couplings.four_channel.params`, 7 entries in 1-D, however many its d-axis layout
+  has), then the sample time [s], eps [m] and the budget factor (:data:`STRICT_GUARD` or 1), which the
+  controller reads as the *last three* entries, so the plain block may grow with d.
 * state ``(E_in, E_out, tau_prev, x_prev)``: the port energies [J], the force applied over the previous
-  sample [N] and the position measured at the previous sample [m] (set from the initial pose by ``reset``).
-* signals ``E_in_j, E_out_j, E_obs_j`` [J] (E_obs = W_j(k)) and ``tau_j_tl`` [N], the pre-PC demand.
+  sample [N] and the position measured at the previous sample [m] (set from the initial pose by
+  ``reset``); with d task axes tau_prev and x_prev take d entries each (:data:`STATE_VECTOR`).
+* signals ``E_in_j, E_out_j, E_obs_j`` [J] (E_obs = W_j(k)) and ``tau_j_tl`` [N] (d entries), the pre-PC
+  demand.
+
+**d task axes** (docs/algorithms.md §4.1): the work is tau . dx, one observer per port; the controller is
+:func:`pc_vector` for d >= 2, a variable damper alpha >= 0 along the port velocity (tau = tau_TL - alpha v,
+alpha = (P - b)/(dt |v|^2), P = dt tau_TL . v), then for ``strict`` a scaling to the worst-case work
+dt tau . v + eps |tau|; :func:`pc_force` (the same rule's closed form) for d = 1. The plain laws' d-axis
+form is :mod:`.four_channel`'s (the multi-DoF engine's branch).
 
 Metrics (:func:`metrics`): ``min_observer_m``, ``min_observer_s``, ``max_port_violation``,
 ``max_true_port_violation``, ``port_violation_bound``, ``E_in_m``, ``E_out_m``, ``E_in_s``, ``E_out_s``,

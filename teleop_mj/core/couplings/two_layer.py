@@ -64,7 +64,13 @@ and energy share one packet per direction with the same end-to-end delay. ``ener
 packets arriving together deliver the sum of their energies with the newest data, and a held (re-delivered)
 packet carries no energy (it keeps its sequence number, so the tank would refuse it anyway).
 
-**Signals.** Each side records its tank ``H``, its demand ``tau_*_tl``, the energies it delivered
+**d task axes** (docs/algorithms.md §3.8; docs/design.md, "Axes"): one scalar tank per side; x, v, f,
+the demands and the forces are d-vectors (packets carry them, with the one energy increment), the power
+is tau . dq, the TLC acts on every axis, the saturations cut the energy-drawing components by one common
+factor and let the others pass, the strict premise is checked per axis and tau_max clips each axis.
+Per-axis gains: a number applies to every axis, a list gives one per axis (:data:`PARAMS`).
+
+**Signals.** Each side records its tank ``H``, its demand ``tau_*_tl`` (a vector of d), the energies it delivered
 (``E_delivered_*``), sent (``E_sent_*``) and accepted (``E_received_*``) so far, and the strict premise's
 running counters (``strict_violations_*``: samples that failed it; ``strict_deficit_*`` [J]: their summed
 overdraw); the master also ``E_tlc`` (energy the TLC took from the device). ``E_flight``, the energy sent

@@ -71,12 +71,17 @@ Compiled form (docs/contract.md; :mod:`teleop_mj.core.couplings.spec`). Each law
 filters and the drift correction), built from the plain ``@njit`` helpers :func:`low_pass` and
 :func:`limit_correction`; :func:`emit_master` / :func:`emit_slave` send the wave computed by the last ``act``
 (``latency = 1``). Each law reads and writes row ``w`` of the (worlds, n) arrays only
-(:mod:`teleop_mj.core.signatures`). Layouts of a row::
+(:mod:`teleop_mj.core.signatures`). Layouts of a row (docs/design.md, "Axes"; a name marked [d] takes one
+entry per task axis, d read from the arrays: ``d = meas.shape[1] // 4``)::
 
-    master state   (v_f, x_md, u_m, x_m)     filter state of v_m, PP desired position [m], packet to send
-    slave state    (u_f, x_sd, v_s)          filter state of u_s, desired position [m], packet to send
-    packet m -> s  (u, x, fresh)             wave [sqrt(W)], master position [m], 1 per packet (summed)
-    packet s -> m  (v, fresh)
+    master state   (v_f, x_md, u_m, x_m) [d]   filter state of v_m, PP desired position [m], packet to send
+    slave state    (u_f, x_sd, v_s) [d]        filter state of u_s, desired position [m], packet to send
+    packet m -> s  (u [d], x [d], fresh)       wave [sqrt(W)], master position [m], 1 per packet (summed)
+    packet s -> m  (v [d], fresh)
+
+**d task axes** (docs/algorithms.md §2.6): every wave, filter and drift correction is per axis, one b_i
+per axis (``b`` one number: b I; or a list), and the port powers are summed over the axes, so E_channel
+stays a scalar. The parameter rows (``params``) hold one entry per axis only where a gain is a list.
 
 ``fresh`` is the one summed field: a packet re-delivered by ``hold`` arrives with ``fresh = 0`` and its wave
 then reads as a zero wave (re-using it would deliver its energy twice; the position, which carries no
@@ -85,10 +90,11 @@ most once the sampled channel stays passive under loss, jitter and reordering: s
 sum_j<=k u_m(j)^2, and likewise for v, so E(k) >= 0 (docs/channel.md). ``naive_hold`` uses the re-delivered
 wave anyway, to show the failure. Before anything arrives the idle packets are zero.
 
-Signals: ``wave_u_m`` (sent by the master), ``wave_v_m`` (used by the master, after filter), ``P_port_m``
-(master port power F_m xdot_ml [W]) and, for PP, ``v_md`` (master port velocity [m/s]); ``wave_u_s`` (used
-by the slave, after filter and drift correction), ``wave_v_s`` (sent by the slave), ``v_sd`` (slave port
-velocity [m/s]); derived after the run: ``E_channel`` [J] (it needs both ports' powers of the same sample,
+Signals (vectors of d: the waves and port velocities): ``wave_u_m`` (sent by the master), ``wave_v_m``
+(used by the master, after filter), ``P_port_m`` (master port power F_m . xdot_ml [W]) and, for PP,
+``v_md`` (master port velocity [m/s]); ``wave_u_s`` (used by the slave, after filter and drift
+correction), ``wave_v_s`` (sent by the slave), ``v_sd`` (slave port velocity [m/s]), ``P_port_s`` (slave
+port power F_s . xdot_sd [W]); derived after the run: ``E_channel`` [J] (it needs both ports' powers of the same sample,
 so neither side can form it: :func:`derive`), ``E_port_m``, ``E_port_s`` [J]. Metrics:
 ``min_channel_energy``, ``min_port_energy``, ``E_port_m``, ``E_port_s`` [J], ``wave_nyquist_gain`` [-].
 """
