@@ -234,7 +234,7 @@ def pc_force(tau_tl, budget, v, dt, eps):
     return tau
 
 
-@njit
+@njit(inline="always")
 def pc_vector(w, tau, meas, budget, dt, eps):
     """The series PC in d >= 2 axes, in place on the demand ``tau[w, :d]`` [N] (docs/algorithms.md §4.1).
 
@@ -257,25 +257,23 @@ def pc_vector(w, tau, meas, budget, dt, eps):
         power += tau[w, i] * v
         speed2 += v * v
     power *= dt
-    if power > b and speed2 > 0.0:
-        alpha = (power - b) / (dt * speed2)
-        for i in range(d):
-            tau[w, i] = tau[w, i] - alpha * meas[w, d + i]
-    if eps > 0.0:
-        work = 0.0
-        norm2 = 0.0
-        for i in range(d):
-            t = tau[w, i]
-            work += t * meas[w, d + i]
-            norm2 += t * t
-        work = work * dt + eps * np.sqrt(norm2)
-        if work > b:
-            scale = b / work
-            for i in range(d):
-                tau[w, i] = tau[w, i] * scale
+    # Selects rather than branches around the array updates (numba's reference-count pruning): alpha = 0
+    # and scale = 1 leave the force unchanged, exactly (for finite velocities).
+    alpha = (power - b) / (dt * speed2) if (power > b and speed2 > 0.0) else 0.0
+    work = 0.0
+    norm2 = 0.0
+    for i in range(d):
+        t = tau[w, i] - alpha * meas[w, d + i]
+        tau[w, i] = t
+        work += t * meas[w, d + i]
+        norm2 += t * t
+    work = work * dt + eps * np.sqrt(norm2)
+    scale = b / work if (eps > 0.0 and work > b) else 1.0
+    for i in range(d):
+        tau[w, i] = tau[w, i] * scale
 
 
-@njit
+@njit(inline="always")
 def observe(w, s, meas):
     """The observer's port bookkeeping at sample k: work = tau(k-1) . (x(k) - x(k-1)) [J] (summed over the d
     axes from 0.0: one product for d = 1) into E_out (work > 0) or E_in (work <= 0), then x_prev = x [m].
@@ -287,13 +285,15 @@ def observe(w, s, meas):
         x = meas[w, i]
         work += s[w, _TAU_PREV + i] * (x - s[w, _TAU_PREV + d + i])  # exact under the ZOH
         s[w, _TAU_PREV + d + i] = x
-    if work > 0.0:
-        s[w, _E_OUT] += work
-    else:
-        s[w, _E_IN] -= work
+    # Both running sums take their part, the other part being exactly 0.0 (the same numbers as an if/else;
+    # written as selects, because array stores under branches after a loop defeat numba's reference-count
+    # pruning, ~0.1 us per call: measured).
+    out = work if work > 0.0 else 0.0
+    s[w, _E_OUT] += out
+    s[w, _E_IN] -= work - out
 
 
-@njit
+@njit(inline="always")
 def control(w, p, s, meas, rx, tau, sig):
     """World w's PC on the demand already in ``tau[w, :d]``: W = rx E_in - E_out, the budget W guard, then
     :func:`pc_force` (d = 1) or :func:`pc_vector` (d >= 2); keeps tau for the next observer step and writes
@@ -305,12 +305,13 @@ def control(w, p, s, meas, rx, tau, sig):
     dt = p[w, n - 3]
     eps = p[w, n - 2]
     obs = rx[w, 4 * d] - s[w, _E_OUT]  # W_j(k) = E_in,other(k-N) - E_out,j(k)
+    budget = obs * p[w, n - 1]
     for i in range(d):
         sig[w, 3 + i] = tau[w, i]
-    if d == 1:
-        tau[w, 0] = pc_force(tau[w, 0], obs * p[w, n - 1], meas[w, 1], dt, eps)
-    else:
-        pc_vector(w, tau, meas, obs * p[w, n - 1], dt, eps)
+    one = pc_force(tau[w, 0], budget, meas[w, d], dt, eps)  # the d = 1 closed form (used only for d = 1)
+    pc_vector(w, tau, meas, budget, dt, eps)  # d = 1: the same value but other rounding, replaced below
+    cur = tau[w, 0]
+    tau[w, 0] = one if d == 1 else cur
     for i in range(d):
         s[w, _TAU_PREV + i] = tau[w, i]
     sig[w, 0] = s[w, _E_IN]
@@ -318,15 +319,21 @@ def control(w, p, s, meas, rx, tau, sig):
     sig[w, 2] = obs
 
 
+@njit(inline="always")
+def _send(w, s, meas, tx):
+    """tx[w] = (meas[w], E_in): the measurement (4 d entries) and the side's cumulative E_in [J]."""
+    n = meas.shape[1]
+    for i in range(n):
+        tx[w, i] = meas[w, i]
+    tx[w, n] = s[w, _E_IN]
+
+
 @njit(EMIT)
 def emit_master(k, w, p, s, meas, tx):
     """Observer step on the measured x_m(k), then the packet (x_m, v_m, a_m, f_h, E_in,m(k)) into
     ``tx[w]`` (each measurement d axes)."""
     observe(w, s, meas)
-    n = meas.shape[1]
-    for i in range(n):
-        tx[w, i] = meas[w, i]
-    tx[w, n] = s[w, _E_IN]
+    _send(w, s, meas, tx)
 
 
 @njit(EMIT)
@@ -334,10 +341,7 @@ def emit_slave(k, w, p, s, meas, tx):
     """Observer step on the measured x_s(k), then the packet (x_s, v_s, a_s, f_e, E_in,s(k)) into
     ``tx[w]`` (each measurement d axes)."""
     observe(w, s, meas)
-    n = meas.shape[1]
-    for i in range(n):
-        tx[w, i] = meas[w, i]
-    tx[w, n] = s[w, _E_IN]
+    _send(w, s, meas, tx)
 
 
 @njit(ACT)
