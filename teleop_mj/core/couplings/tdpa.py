@@ -112,6 +112,7 @@ Metrics (:func:`metrics`): ``min_observer_m``, ``min_observer_s``, ``max_port_vi
 """
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 import numpy as np
@@ -205,7 +206,7 @@ class TdpaPPConfig(TdpaMixin, PPConfig):
 # The per-sample laws (helpers first: the ACT/EMIT kernels are compiled eagerly and must find them defined)
 
 
-@njit
+@njit(inline="always")
 def pc_force(tau_tl, budget, v, dt, eps):
     """The series PC: the force closest to ``tau_tl`` whose worst-case work fits the budget (one axis).
 
@@ -220,18 +221,17 @@ def pc_force(tau_tl, budget, v, dt, eps):
     """
     b = budget if budget > 0.0 else 0.0
     vdt = v * dt
-    # Written as "clip only when certainly over budget", so a NaN demand or velocity stays NaN (and the
-    # run's bounds catch it) instead of being turned into a finite force.
-    tau = tau_tl
-    if tau_tl > 0.0:
-        den = vdt + eps  # worst-case work per newton of a positive force
-        if den > 0.0 and tau_tl * den > b:
-            tau = b / den
-    elif tau_tl < 0.0:
-        den = eps - vdt  # ... of a negative force
-        if den > 0.0 and -tau_tl * den > b:
-            tau = -b / den
-    return tau
+    den_p = vdt + eps  # worst-case work per newton of a positive force
+    den_n = eps - vdt  # ... of a negative force
+    # "Clip only when certainly over budget", so a NaN demand or velocity stays NaN (and the run's bounds
+    # catch it) instead of being turned into a finite force. Written with selects and unconditional
+    # divisions (by 1 when unused): the laws inline it into array code, where a division under a branch
+    # keeps numba's reference counts on the arrays (~0.1 us per call, measured).
+    pos = (tau_tl > 0.0) & (den_p > 0.0) & (tau_tl * den_p > b)  # & of booleans: no branches
+    neg = (tau_tl < 0.0) & (den_n > 0.0) & (-tau_tl * den_n > b)
+    q_p = b / (den_p if pos else 1.0)
+    q_n = -b / (den_n if neg else 1.0)
+    return q_p if pos else (q_n if neg else tau_tl)
 
 
 @njit(inline="always")
@@ -257,9 +257,11 @@ def pc_vector(w, tau, meas, budget, dt, eps):
         power += tau[w, i] * v
         speed2 += v * v
     power *= dt
-    # Selects rather than branches around the array updates (numba's reference-count pruning): alpha = 0
-    # and scale = 1 leave the force unchanged, exactly (for finite velocities).
-    alpha = (power - b) / (dt * speed2) if (power > b and speed2 > 0.0) else 0.0
+    # Selects and unconditional divisions rather than branches or calls around the array updates: numba
+    # keeps reference counts on the arrays otherwise (~0.1 us per law call, measured). alpha = 0 and
+    # scale = 1 leave the force unchanged, exactly (for finite velocities).
+    acts = (power > b) & (speed2 > 0.0)
+    alpha = (power - b if acts else 0.0) / (dt * speed2 if acts else 1.0)  # 0 / 1 = 0 when idle
     work = 0.0
     norm2 = 0.0
     for i in range(d):
@@ -267,8 +269,9 @@ def pc_vector(w, tau, meas, budget, dt, eps):
         tau[w, i] = t
         work += t * meas[w, d + i]
         norm2 += t * t
-    work = work * dt + eps * np.sqrt(norm2)
-    scale = b / work if (eps > 0.0 and work > b) else 1.0
+    work = work * dt + eps * math.sqrt(norm2)
+    over = (eps > 0.0) & (work > b)
+    scale = (b if over else 1.0) / (work if over else 1.0)  # 1 / 1 = 1 when within the budget
     for i in range(d):
         tau[w, i] = tau[w, i] * scale
 
