@@ -330,7 +330,7 @@ def strict_premise_fails(dq, dissipative, vdt):
     return abs(dq) > vdt or dissipative * dq > 0.0
 
 
-@njit
+@njit(inline="always")
 def predictive_vector(w, tau, meas, h, dt):
     """:func:`predictive_saturation` for d axes, in place on the demand ``tau[w, :d]`` [N] (docs/algorithms.md
     §3.8): the predicted draw is P = sum_i tau_i v_i dt [J]. Nothing passes if h <= 0; everything passes if
@@ -360,7 +360,7 @@ def predictive_vector(w, tau, meas, h, dt):
             tau[w, i] = h_act * (wi / p_act) / (v * dt)
 
 
-@njit
+@njit(inline="always")
 def strict_vector(w, tau, meas, h, v_max, dt, s, o_diss):
     """:func:`strict_saturation` for d axes, in place on ``tau[w, :d]`` [N]; the dissipative part of each axis
     goes to ``s[w, o_diss + i]`` (docs/algorithms.md §3.8). A component opposing its velocity passes whole;
@@ -393,7 +393,7 @@ def strict_vector(w, tau, meas, h, v_max, dt, s, o_diss):
         tau[w, i] = lim if t > lim else (-lim if t < -lim else t)
 
 
-@njit
+@njit(inline="always")
 def receive(w, s, rx):
     """Accept world w's received packet ``rx[w]`` (:data:`PACKET`; rx, s shaped (worlds, n), laid out for d
     axes) if its sequence number is newer than every one accepted before: store its data (x, v, f, each d
@@ -401,16 +401,20 @@ def receive(w, s, rx):
     energy, nor newer data: dropping it can only lose energy)."""
     d = (rx.shape[1] - 2) // 3
     seq = rx[w, 0]
-    if seq > s[w, 1 + 4 * d]:  # last_seq
-        s[w, 1 + 4 * d] = seq
-        r_x = 8 + 4 * d
-        for i in range(3 * d):  # r_x, r_v, r_f are consecutive, as x, v, f in the packet
-            s[w, r_x + i] = rx[w, 2 + i]
-        return rx[w, 1]
-    return 0.0
+    last = s[w, 1 + 4 * d]
+    take = seq > last
+    # Selects, not a branch around the stores: numba keeps reference counts on the arrays otherwise.
+    s[w, 1 + 4 * d] = seq if take else last
+    r_x = 8 + 4 * d
+    for i in range(3 * d):  # r_x, r_v, r_f are consecutive, as x, v, f in the packet
+        new = rx[w, 2 + i]
+        old = s[w, r_x + i]
+        s[w, r_x + i] = new if take else old
+    energy = rx[w, 1]
+    return energy if take else 0.0
 
 
-@njit
+@njit(inline="always")
 def passivity_layer(k, w, p, s, meas, h_in, tau, sig):
     """§3.5 for one side at sample k, d task axes: tank update, outgoing packet, TLC, saturation and force
     limit (docs/algorithms.md §3.8 for the vector forms).
@@ -451,13 +455,12 @@ def passivity_layer(k, w, p, s, meas, h_in, tau, sig):
     s[w, o_del] = delivered
     tlc_energy = s[w, o_tlce] - tlc_work
     s[w, o_tlce] = tlc_energy
-    if fails:
-        s[w, o_viol] += 1.0
-        h_prev = s[w, S_H]
-        # The outflow beyond what the sample started with (level, if positive, and the packet received).
-        over = d_hi - h_in - (h_prev if h_prev > 0.0 else 0.0)
-        if over > 0.0:
-            s[w, o_vw] += over
+    h_prev = s[w, S_H]
+    # The outflow beyond what the sample started with (level, if positive, and the packet received), counted
+    # when the premise failed; as selects (adding 0.0 to these non-negative sums leaves them unchanged).
+    over = d_hi - h_in - (h_prev if h_prev > 0.0 else 0.0)
+    s[w, o_viol] += 1.0 if fails else 0.0
+    s[w, o_vw] += over if (fails and over > 0.0) else 0.0
     received = s[w, o_recv] + h_in
     s[w, o_recv] = received
     h = s[w, S_H] + h_in - d_hi
@@ -469,10 +472,12 @@ def passivity_layer(k, w, p, s, meas, h_in, tau, sig):
 
     # The demand is recorded as asked; tau[w] then becomes the saturated part, the TLC's and the
     # dissipative shares go to their state slots (free until the end of this sample) as scratch.
-    damping = tlc_damping(h, p[w, P_ALPHA], p[w, P_H_D]) if p[w, P_TLC] != 0.0 else 0.0
+    tlc = p[w, P_TLC] != 0.0
+    damping = tlc_damping(h, p[w, P_ALPHA], p[w, P_H_D])
     for i in range(d):
         sig[w, 1 + i] = tau[w, i]
-        s[w, o_tlc + i] = -damping * meas[w, d + i] if p[w, P_TLC] != 0.0 else 0.0
+        v = meas[w, d + i]
+        s[w, o_tlc + i] = -damping * v if tlc else 0.0
     if strict:
         strict_vector(w, tau, meas, h, p[w, P_V_MAX], p[w, P_DT], s, o_diss)
         for i in range(d):
