@@ -294,3 +294,17 @@ def test_per_axis_lists_must_agree_and_match_the_task():
     e_axis = experiment(architecture={"type": "scattering_pp", "b": 20.0}, channel={"delay": 4})
     row = wave.params(e_axis)[0]  # axis 1 of p_m: b, sqrt(2b), sqrt(2/b) at 1, 3 + 1, 6 + 1; Ts shared at 9
     assert (row[0], row[1], row[2], row[3]) == (p_m[1], p_m[4], p_m[7], p_m[9])
+
+
+def test_two_layer_per_axis_gains_are_checked_against_the_task():
+    from teleop_mj.errors import ConfigError
+
+    e = experiment(architecture={"type": "two_layer_pf", "k_s": [40.0, 50.0, 60.0], "force_gain": [1.0, 0.5, 0.8]},
+                   channel={"delay": 4})
+    two_layer.check_axes(e, 3)
+    with pytest.raises(ConfigError, match="architecture.k_s: 3 per-axis values for a task of 1 axes"):
+        two_layer.check_axes(e, 1)
+    p_m, p_s = two_layer.params_pf(e)
+    assert len(p_m) == len(p_s) == 10 + 2 * 3
+    assert list(p_m[9:12]) == [-1.0, -0.5, -0.8] and list(p_s[9:12]) == [40.0, 50.0, 60.0]
+    assert p_m[-1] == e.architecture.h_m0 and p_s[-1] == e.architecture.h_s0

@@ -85,6 +85,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from teleop_mj.config import NonNegative, Positive, Strict
+from teleop_mj.errors import ConfigError
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side, layout
 from teleop_mj.jit import njit
@@ -125,6 +126,7 @@ __all__ = [
     "idle_packet",
     "state_axes",
     "task_axes",
+    "check_axes",
     "PARAMS_VECTOR",
     "STATE_VECTOR",
 ]
@@ -616,6 +618,20 @@ def reset(experiment, p_m, p_s, s_m, s_s, meas_m, meas_s) -> None:
         s[S_H] = p[-1]
         s[where["last_seq"]] = IDLE_PACKET[0]
         s[where["out_seq"].start:] = idle_packet(d)
+
+
+#: The transparency gains that may be per-axis lists.
+_PER_AXIS_KEYS = ("b_s", "k_s", "b_m", "k_m", "force_gain")
+
+
+def check_axes(experiment, d: int) -> None:
+    """ConfigError unless the per-axis gain lists of ``architecture`` (if any) have the task's d entries (for
+    the engine to call once it knows d, before any work)."""
+    arch = experiment.architecture
+    for key in _PER_AXIS_KEYS:
+        value = getattr(arch, key, None)
+        if isinstance(value, list) and len(value) != d:
+            raise ConfigError(f"architecture.{key}: {len(value)} per-axis values for a task of {d} axes")
 
 
 def task_axes(experiment) -> int:
