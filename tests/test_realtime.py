@@ -141,3 +141,24 @@ def test_an_interrupt_between_samples_ends_the_session_then_propagates():
     with pytest.raises(KeyboardInterrupt):
         run_realtime(sim, exchange=ex)
     assert ex.sent == list(range(30)) and ex.finished == (30, False)
+
+
+@pytest.mark.parametrize("key, value", [("bind", "256.1.1.1:47100"), ("peer", "no-such-host.invalid:47101")])
+def test_an_unresolvable_address_is_refused_when_the_config_is_loaded(tmp_path, capsys, key, value):
+    """``validate`` and ``run`` refuse it alike, one line naming the key, before a socket or a Simulation
+    exists (the run directory is never made)."""
+    from teleop_mj.cli import main
+    from conftest import CONFIGS
+
+    sets = ["architecture.type=pp", "sim.realtime=true", "operator.type=udp", "operator.start_timeout=0.2",
+            f"operator.{key}={value}"]
+    with pytest.raises(ConfigError, match=rf"^operator\.{key}: cannot resolve ") as info:
+        config.load(CONFIGS / "base" / "seed.yaml", sets)
+    assert "\n" not in str(info.value)
+    args = [a for s in sets for a in ("--set", s)]
+    assert main(["validate", str(CONFIGS / "base" / "seed.yaml"), *args]) == 2
+    out = tmp_path / "run"
+    assert main(["run", str(CONFIGS / "base" / "seed.yaml"), "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith(f"teleop-mj: error: operator.{key}: cannot resolve") for line in err)
+    assert not out.exists()

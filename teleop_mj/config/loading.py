@@ -449,7 +449,20 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Exper
         read_delay_trace(experiment.channel.jitter.file)  # ConfigError naming the file and line
     if experiment.operator.type == "replay":
         check_replay(experiment)
+    if experiment.operator.type == "udp":
+        check_live(experiment)
     return experiment
+
+
+def check_live(experiment: Experiment) -> None:
+    """Resolve a live device's ``operator.bind`` and ``operator.peer`` (:mod:`teleop_mj.config.addresses`):
+    one line naming the key for an unknown host, before any socket is opened or anything runs."""
+    from teleop_mj.config.addresses import resolve_address
+
+    op = experiment.operator
+    resolve_address(op.bind, key="operator.bind")
+    if op.peer is not None:
+        resolve_address(op.peer, key="operator.peer")
 
 
 def check_replay(experiment: Experiment) -> None:

@@ -25,21 +25,16 @@ from typing import Any
 import numpy as np
 
 from teleop_mj.config import UdpOperator
-from teleop_mj.errors import ConfigError, LiveError
+from teleop_mj.config.addresses import resolve_address
+from teleop_mj.errors import LiveError
 from teleop_mj.io.device_packets import (DOWNLINK, END, HELD, MAGIC_DOWN, REASONS, STOP, VERSION, PacketError,
                                          decode_uplink)
 
 __all__ = ["DeviceLink", "parse_address"]
 
 
-def parse_address(text: str, *, key: str) -> tuple[str, int]:
-    """``HOST:PORT`` as a (IPv4 address, port) pair; ConfigError naming ``key`` if the host is unknown."""
-    host, _, port = text.rpartition(":")
-    try:
-        info = socket.getaddrinfo(host, int(port), socket.AF_INET, socket.SOCK_DGRAM)
-    except (socket.gaierror, UnicodeError) as exc:
-        raise ConfigError(f"{key}: cannot resolve {host!r} ({exc})") from None
-    return info[0][4][0], int(port)
+#: ``HOST:PORT`` -> (IPv4 address, port), ConfigError naming the key (:mod:`teleop_mj.config.addresses`).
+parse_address = resolve_address
 
 
 class DeviceLink:
