@@ -109,3 +109,20 @@ def test_the_maps_bound_line_is_the_bisected_bound():
     for row, expected in zip(radius, (385.7, 1029.7)):
         j = int(np.flatnonzero(row > 1.0)[0])  # the first unstable Ke of the row
         assert np.all(row[:j] < 1.0) and ke[j - 1] < expected <= ke[j] * (1 + 1e-9) and ke[j] / ke[j - 1] == pytest.approx(step)
+
+
+@pytest.mark.parametrize("archs, delays, message", [
+    (["pf", "no_such_arch"], [10], r"^architecture\.type: "),
+    (["pf", "scattering_pf"], [0], r"^channel\.delay: scattering_pf needs a delay of at least"),
+])
+def test_a_bad_architecture_or_delay_is_refused_before_anything_runs(tmp_path, archs, delays, message):
+    """Every (architecture, delay) of the study is a valid experiment, checked before the sweep starts:
+    one ConfigError line naming the key, no output directory (not one error row per point)."""
+    from teleop_mj.errors import ConfigError
+
+    out = tmp_path / "zw"
+    with pytest.raises(ConfigError, match=message) as info:
+        run_zwidth(BASE, out=out, delays=delays, stiffness="200,400", damping="0", architectures=archs,
+                   workers=1, progress=False, draw=False)
+    assert "\n" not in str(info.value)
+    assert not out.exists()

@@ -79,6 +79,9 @@ def run_zwidth(config_path: str | Path, *, out: Path, delays: list[int] | None =
     if any(d < 0 for d in delays):
         raise ConfigError(f"--delay: must be >= 0 samples (got {', '.join(map(str, delays))})")
     archs = list(architectures) if architectures else [base.architecture.type]
+    for arch in archs:  # every (architecture, delay) a valid experiment: one line now, not an error per point
+        for d in delays:
+            config.load(config_path, [*overrides, f"{ARCH}={arch}", f"{DELAY}={d}"])
     grid = [f"{ARCH}={','.join(archs)}", f"{DELAY}={','.join(str(d) for d in delays)}", f"{BE}={damping}",
             f"{KE}={stiffness}"]
     summary = run_sweep(config_path, grid=grid, overrides=list(overrides), out=out, workers=workers,
