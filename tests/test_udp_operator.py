@@ -354,3 +354,30 @@ def test_a_live_run_that_diverges_ends_the_session_without_a_safe_stop(tmp_path)
     assert flags[-1] == dp.END and k[-1] == n - 1  # the last packet: END, not STOP, zero forces
     assert log["recv_tau_m"][-1] == 0.0
     assert np.array_equal(k[:-1], np.arange(n - 1))  # every sample before the one that left was answered
+
+
+def test_the_client_reads_the_csv_the_replay_operator_reads(tmp_path):
+    """One CSV convention for a recorded trajectory: ``#`` comment lines and blank lines are skipped and the
+    column may carry the trace's name (``f_h``; ``x_m``, ``v_m``), so the shipped replay recording is also a
+    device trajectory, value for value."""
+    from teleop_mj.apps.device_client import load_trajectory
+    from teleop_mj.config.recorded import read_recording
+
+    shipped = ROOT / "configs" / "data" / "f_h_pf_contact_sine_100hz.csv"
+    traj = load_trajectory(shipped, mode="force")
+    t, f = read_recording(shipped, "f_h")
+    assert np.array_equal(traj.t, t) and np.array_equal(traj.a, f) and not traj.b.any()
+    (tmp_path / "x.csv").write_text("# a state trajectory\n\nt,x_m,v_m\n0,0,1\n# mid-file comment\n1,1,1\n")
+    state = load_trajectory(tmp_path / "x.csv", mode="state")
+    assert state.a.tolist() == [0.0, 1.0] and state.b.tolist() == [1.0, 1.0]
+
+
+@pytest.mark.parametrize("option, value", [("--duration", "-1"), ("--duration", "0"), ("--pause-for", "-0.1"),
+                                           ("--pause-at", "nan"), ("--stop-at", "-1"), ("--dt", "inf")])
+def test_the_clients_bad_options_are_exit_2_with_one_line_before_anything_is_sent(tmp_path, capsys, option, value):
+    traj = _force_csv(tmp_path / "f.csv", 0.1)
+    log = tmp_path / "log.npz"
+    assert main(["device", str(traj), "--to", "127.0.0.1:9", "--log", str(log), option, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"teleop-mj: error: {option}: must be a finite number"), err
+    assert not log.exists()

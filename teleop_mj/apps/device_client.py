@@ -6,7 +6,8 @@ t = i dt (force mode: f [N]; state mode: x [m], v [m/s]), and reads the simulato
 x_m, v_m, the sample index, the seq used). A real driver would render the reply's force; this one logs it.
 
 The trajectory: a ``trace.npz`` of a run (force mode: ``f_h``; state mode: ``x_m`` and ``v_m``, or the
-signals named) or a CSV with a header row, ``t,f`` or ``t,x[,v]`` (v by central differences if absent),
+signals named) or a CSV with a header row, ``t,f`` or ``t,x[,v]`` (or the trace's names ``t,f_h``,
+``t,x_m[,v_m]``; v by central differences if absent; blank and ``#`` lines skipped, as a replay's CSV),
 linearly interpolated at t = i dt and held at its last value after its end. The client sends until the
 simulator's last packet (``END``) arrives, or for ``duration`` s; ``pause_at``/``pause_for`` and ``stop_at``
 emulate a late and a silent device (docs/live.md: hold and safe stop), in the simulator's time (the ``t``
@@ -60,13 +61,15 @@ def load_trajectory(path: str | Path, *, mode: str, signals: tuple[str, ...] | N
                 cols = [np.asarray(z[n], dtype=float) for n in names]
         else:
             with path.open(newline="") as fh:
-                rows = list(csv.reader(fh))
+                # the replay operator's CSV convention (config/recorded.py): blank and ``#`` lines skipped
+                rows = [r for r in csv.reader(fh) if any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
             if not rows:
                 raise InputError(f"{path}: empty")
             head = [h.strip() for h in rows[0]]
-            want = ("t", "f") if mode == "force" else ("t", "x")
-            if tuple(head[:2]) != want:
-                raise InputError(f"{path}: the header must start with {','.join(want)} (got {','.join(head)})")
+            wants = (("t", "f"), ("t", "f_h")) if mode == "force" else (("t", "x"), ("t", "x_m"))
+            if tuple(head[:2]) not in wants:
+                raise InputError(f"{path}: the header must start with {' or '.join(','.join(w) for w in wants)} "
+                                 f"(got {','.join(head)})")
             data = np.array([[float(v) for v in r] for r in rows[1:] if r], dtype=float)
             if data.ndim != 2 or data.shape[0] < 2 or data.shape[1] != len(head):
                 raise InputError(f"{path}: needs at least two rows of {len(head)} numbers")

@@ -8,6 +8,7 @@ A bad file or option: exit 2; no simulator answered: exit 1.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from teleop_mj.errors import ConfigError, LiveError
@@ -17,7 +18,7 @@ __all__ = ["register"]
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("device", help="an example live device: replay a trajectory to a udp operator")
-    p.add_argument("file", help="trace.npz of a run, or a CSV with a header t,f (force) or t,x[,v] (state)")
+    p.add_argument("file", help="trace.npz of a run, or a CSV with a header t,f or t,f_h (force), t,x[,v] or t,x_m[,v_m] (state)")
     p.add_argument("--to", required=True, metavar="HOST:PORT", help="the simulator's operator.bind address")
     p.add_argument("--mode", choices=("force", "state"), default="force", help="operator.mode of the simulator")
     p.add_argument("--signal", dest="signals", action="append", default=None, metavar="NAME",
@@ -36,8 +37,12 @@ def _main(args: argparse.Namespace) -> int:
     from teleop_mj.apps.device_client import load_trajectory, run_client
     from teleop_mj.io.device_link import parse_address
 
-    if not args.dt > 0:
-        raise ConfigError(f"--dt: must be > 0 (got {args.dt})")
+    if not (args.dt > 0 and math.isfinite(args.dt)):
+        raise ConfigError(f"--dt: must be a finite number > 0 (got {args.dt})")
+    for option, value, low in (("--duration", args.duration, "> 0"), ("--pause-at", args.pause_at, ">= 0"),
+                               ("--pause-for", args.pause_for, ">= 0"), ("--stop-at", args.stop_at, ">= 0")):
+        if value is not None and not (math.isfinite(value) and (value > 0 if low == "> 0" else value >= 0)):
+            raise ConfigError(f"{option}: must be a finite number {low} [s] (got {value})")
     host, sep, port = args.to.rpartition(":")
     if not sep or not port.isdigit() or not 0 < int(port) < 65536:
         raise ConfigError(f"--to: must be HOST:PORT (got {args.to!r})")
