@@ -123,6 +123,7 @@ def _live(tmp_path: Path, duration: float, *client_args: str, mode: str = "force
         link.close()
         if proc.poll() is None:
             proc.kill()
+            proc.communicate(timeout=30)  # reaped, its pipes closed
     assert proc.returncode == 0, err
     return result, link, np.load(log), exp
 
@@ -220,6 +221,7 @@ def test_a_silent_device_makes_the_safe_stop_and_the_outputs_are_written(tmp_pat
     finally:
         if proc.poll() is None:
             proc.kill()
+            proc.communicate(timeout=30)  # reaped, its pipes closed
     assert code == 0 and proc.returncode == 0
     err = capsys.readouterr().err
     stops = [line for line in err.splitlines() if "safe stop" in line]
@@ -233,14 +235,19 @@ def test_a_silent_device_makes_the_safe_stop_and_the_outputs_are_written(tmp_pat
     z = np.load(log)
     assert bool(z["ended"]) and z["recv_flags"][-1] & dp.STOP and z["recv_flags"][-1] & dp.END
     assert z["recv_tau_m"][-1] == 0.0
-    # the client went silent once the simulator reached 0.4 s; the run held from there until the timeout
+    # the client went silent once it saw the simulator reach 0.4 s: the last fresh sample used the last
+    # packet it sent, and the run held from there until the timeout. (Where that sample lies depends on the
+    # client's scheduling: a client stalled at 0.3 s and woken after 0.4 s sends nothing more, so no fixed
+    # sample index is asserted: the test must pass on a loaded machine.)
     silent_from = int(np.flatnonzero(trace["device_held"] == 0)[-1]) + 1
-    assert silent_from >= 395 and np.all(trace["device_held"][silent_from:] == 1)
+    assert 0 < silent_from < n and np.all(trace["device_held"][silent_from:] == 1)
+    ack = z["recv_ack"][:-1]
+    assert len(ack) == n and ack[silent_from - 1] == z["sent_seq"][-1] and np.all(ack[silent_from:] == ack[silent_from - 1])
     assert metrics["max_silence_ms"] > 150.0 and metrics["held_samples"] >= n - silent_from
 
 
 def test_no_device_is_exit_1_with_one_line_and_nothing_written(tmp_path, capsys):
-    port = _free_port()
+    port = 0  # any free port: nothing is to reach it (a port picked and released could be taken meanwhile)
     out = tmp_path / "run"
     t0 = time.monotonic()
     code = main(["run", str(ROOT / "configs" / "base" / "seed.yaml"), "--out", str(out),
