@@ -135,17 +135,21 @@ def test_a_live_force_session_is_the_offline_run_of_the_forces_the_client_sent(t
     r, link, log, exp = _live(tmp_path, duration, "--pause-at", "0.5", "--pause-for", "0.06")
     steps, dt = exp.sim.steps, exp.sim.dt
     assert r.reason == "completed" and r.metrics["steps"] == steps and not r.metrics["safe_stop"]
-    # the client's view: one reply per sample, then END with zero forces
+    # the client's view: a reply per sample, then END with zero forces
     k, ack, flags = log["recv_k"], log["recv_ack"], log["recv_flags"]
     assert bool(log["ended"]) and flags[-1] & dp.END and not flags[-1] & dp.STOP
     assert log["recv_tau_m"][-1] == 0.0 and log["recv_f_h"][-1] == 0.0
     k, ack, flags = k[:-1], ack[:-1], flags[:-1]
-    assert np.array_equal(k, np.arange(steps))  # loopback loses nothing at this rate
-    # the forces the simulator used are the client's, sample by sample (the seq each reply acknowledged)
+    # loopback rarely drops a datagram, but a client stalled for longer than its receive buffer lasts (a
+    # loaded CI machine) may: the replies are compared where they came, and nearly all must come
+    assert np.all(np.diff(k) > 0) and k[-1] <= steps - 1 and len(k) >= 0.9 * steps
+    seq = link.seq[:steps]  # the seq each sample used, as the simulator recorded it
+    assert np.array_equal(ack, seq[k])  # and as its replies told the device
+    # the forces the simulator used are the client's, sample by sample
     sent = dict(zip(log["sent_seq"].tolist(), log["sent_a"].tolist()))
-    f_client = np.array([sent[s] for s in ack.tolist()])
+    f_client = np.array([sent[s] for s in seq.tolist()])
     assert np.array_equal(r.signals["f_h"], f_client)
-    assert np.all(np.diff(ack) >= 0)  # never an older packet after a newer one
+    assert np.all(np.diff(seq) >= 0)  # never an older packet after a newer one
     # replayed offline through the plain force operator: the same run, bit for bit
     offline = Simulation(experiment(sim={"duration": duration}, operator={"type": "force"},
                                     architecture={"type": "pp"}))
@@ -155,16 +159,16 @@ def test_a_live_force_session_is_the_offline_run_of_the_forces_the_client_sent(t
         assert np.array_equal(r.signals[name], ref.signals[name]), name
     # what the device was told to render is the trace's tau_m (and f_h, x_m, v_m), bit for bit
     for name in ("tau_m", "f_h", "x_m", "v_m"):
-        assert np.array_equal(log[f"recv_{name}"][:-1], r.signals[name]), name
+        assert np.array_equal(log[f"recv_{name}"][:-1], r.signals[name][k]), name
     # held samples: counted, flagged in the trace and in the replies, and exactly where no newer seq came
-    held = np.r_[False, ack[1:] == ack[:-1]]
+    held = np.r_[False, seq[1:] == seq[:-1]]
     assert np.array_equal(r.signals["device_held"].astype(bool), held)
-    assert np.array_equal((flags & dp.HELD).astype(bool), held)
+    assert np.array_equal((flags & dp.HELD).astype(bool), held[k])
     assert r.metrics["held_samples"] == int(held.sum())
     assert r.metrics["held_samples"] >= 50  # the 60 ms pause, whatever the jitter around it
     assert r.metrics["max_silence_ms"] >= 50.0
     assert r.metrics["packets_rejected"] == 0
-    assert r.metrics["packets_received"] >= len(np.unique(ack))
+    assert r.metrics["packets_received"] >= len(np.unique(seq))
     # the pacing metrics are present and agree with the per-sample lateness
     lat = r.signals["rt_lateness"]
     assert r.metrics["deadline_misses"] == int(np.count_nonzero(lat > dt))
