@@ -192,3 +192,20 @@ def test_the_cli_refuses_a_bad_recording_with_exit_2_and_writes_nothing(tmp_path
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "operator.file: the recording spans [0, 1] s" in lines[0]
     assert not out.exists()
+
+
+def test_an_arm_runs_f_h_replays_it_only_on_a_master_that_carries_the_hand(tmp_path):
+    """The premise of the bit-identical replay (docs/algorithms.md §8.1): the operator is only a force. The
+    arm's f_h is its spring alone (its mass and damper are on the master in MuJoCo): on the bare master the
+    replay is another run; on a master with the hand's mass and damping added it is the arm run, bit for bit."""
+    arm = {"type": "arm", "mass": 0.2, "damping": 5.0, "reference": {"type": "constant", "value": 0.3}}
+    sections = {"architecture": {"type": "pf"}, "sim": {"duration": 2.0},
+                "environment": {"type": "wall", "position": 0.1, "stiffness": 800.0, "damping": 10.0}}
+    run = simulate(experiment(operator=arm, **sections))
+    write_outputs(tmp_path / "arm", run, rrd=False)
+    bare = simulate(_replay(tmp_path / "arm" / "trace.npz", **sections))
+    assert np.max(np.abs(bare.signals["x_m"] - run.signals["x_m"])) > 1e-2  # the hand's inertia is missing
+    held = simulate(_replay(tmp_path / "arm" / "trace.npz", master={"mass": 0.5 + 0.2, "damping": 5.0 + 5.0},
+                            **sections))
+    for name in ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s"):
+        np.testing.assert_array_equal(held.signals[name], run.signals[name], err_msg=name)
