@@ -58,16 +58,20 @@ def test_a_miss_is_a_start_after_the_next_release():
 
 
 def test_the_pacer_never_wakes_early_and_catches_up_on_an_absolute_schedule():
-    dt = 2e-3
-    p = Pacer(12, dt)
-    p.t0 = time.perf_counter() - 5 * dt  # the loop starts five periods behind
-    starts = [p.wait(k) for k in range(12)]
+    """The loop starts ``behind`` periods late. On the absolute schedule (release k = t0 + k dt) the overdue
+    samples run back to back and the last one starts at its own release; a schedule re-anchored on each
+    start would start it ``behind`` periods later. The margin between the two (0.2 s) leaves half of it to
+    the load of the machine, so the test tells them apart without a timing race."""
+    dt, behind, n = 2e-3, 100, 106
+    p = Pacer(n, dt)
+    p.t0 = time.perf_counter() - behind * dt
+    starts = [p.wait(k) for k in range(n)]
     for k, s in enumerate(starts):
         assert s >= p.t0 + k * dt  # never before the release
     # behind schedule: the first samples run back to back, each as late as it is behind
-    assert all(p.lateness[k] >= (5 - k) * dt for k in range(5))
-    # caught up: a later sample starts at its release, not a period after the previous start
-    assert starts[11] - p.t0 == pytest.approx(11 * dt, abs=0.05)
+    assert all(p.lateness[k] >= (behind - k) * dt for k in range(behind))
+    # caught up: the last sample starts at its release (a re-anchored schedule: >= (n - 1 + behind) dt)
+    assert starts[-1] - p.t0 < (n - 1) * dt + 0.5 * behind * dt
 
 
 def test_a_udp_operator_needs_realtime_and_names_the_key():
