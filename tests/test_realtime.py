@@ -166,3 +166,33 @@ def test_an_unresolvable_address_is_refused_when_the_config_is_loaded(tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith(f"teleop-mj: error: operator.{key}: cannot resolve") for line in err)
     assert not out.exists()
+
+
+class _Stalling(_Interrupting):
+    """An exchange whose input of sample ``at`` takes ``stall`` s (a device driver that blocks)."""
+
+    def __init__(self, at: int, stall: float) -> None:
+        super().__init__(at=-1)
+        self.stall_at, self.stall = at, stall
+
+    def receive(self, k, now):
+        if k == self.stall_at:
+            time.sleep(self.stall)
+        return super().receive(k, now)
+
+
+def test_a_stall_between_samples_is_counted_as_deadline_misses_and_caught_up():
+    """A 10 ms stall inside sample 50's exchange: sample 51 starts at least 9 ms after its release, so it and
+    the samples run back to back after it miss their deadline (lateness > dt), whatever the load (a loaded
+    machine can only add misses, which the count then includes: it must equal the lateness table's)."""
+    dt, stall = 1e-3, 10e-3
+    ex = _Stalling(at=50, stall=stall)
+    sim = Simulation(experiment(sim={"duration": 0.3, "realtime": True}, operator={"type": "force"}))
+    r = run_realtime(sim, exchange=ex)
+    lat = r.signals["rt_lateness"]
+    assert lat[51] >= stall - dt  # released 1 ms after 50's start, started after the 10 ms stall
+    # each later release is dt later and starts never go back: lat[51 + j] >= lat[51] - j dt > dt for j < 8
+    assert np.all(lat[51:51 + 8] > dt)
+    assert r.metrics["deadline_misses"] >= 8 and r.metrics["deadline_misses"] == int(np.count_nonzero(lat > dt))
+    assert r.metrics["max_lateness_ms"] >= (stall - dt) * 1e3
+    assert r.metrics["steps"] == sim.steps and r.reason == "completed"
