@@ -261,7 +261,7 @@ def test_no_device_is_exit_1_with_one_line_and_nothing_written(tmp_path, capsys)
     assert code == 1 and time.monotonic() - t0 < 30
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("teleop-mj: error: operator.start_timeout: no packet from the device on 127.0.0.1:")
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists()
 
 
 def test_packets_refused_before_the_first_are_counted_and_named(tmp_path):
