@@ -106,7 +106,7 @@ def test_the_maps_bound_line_is_the_bisected_bound():
     ke, be, radius = analytic_radius(BASE, "pf", 10, np.array([200.0, 2000.0]), np.array([0.0, 30.0]), points=80)
     assert radius.shape == (2, 80) and np.all(np.diff(np.log(ke)) > 0)
     step = ke[1] / ke[0]
-    for row, expected in zip(radius, (385.7, 1029.7)):
+    for row, expected in zip(radius, (_boundary(10, 0.0), _boundary(10, 30.0))):  # the bisection itself
         j = int(np.flatnonzero(row > 1.0)[0])  # the first unstable Ke of the row
         assert np.all(row[:j] < 1.0) and ke[j - 1] < expected <= ke[j] * (1 + 1e-9) and ke[j] / ke[j - 1] == pytest.approx(step)
 
