@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import re
+
 import pytest
 
 from teleop_mj import config
@@ -421,3 +423,11 @@ def test_restating_the_type_in_a_child_edits_the_section(tmp_path: Path):
     est = make_estimator("difference", dt=0.001, cutoff_hz=fresh.sensors.slave.estimator.cutoff_hz)
     est.reset(0.0)
     assert est.update(1e-3) == (1e-3, 1.0, 1000.0)  # v = dy/dt, a = dv/dt: nothing filtered
+
+
+@pytest.mark.parametrize("text", ["1:30", "1:2", "-1:30.5"])
+def test_a_base_60_number_is_not_a_number(text):
+    """YAML 1.1 reads ``1:30`` as 90 (base 60); a config means no such thing: the schema refuses the text."""
+    with pytest.raises(ConfigError, match=rf"^environment\.stiffness: Input should be a valid number \(got '{re.escape(text)}'\)"):
+        config.load(CONFIGS / "pp_contact_sine.yaml", [f"environment.stiffness={text}"])
+    assert config.loading.parse_yaml("90") == 90 and config.loading.parse_yaml("1.5e3") == 1500.0

@@ -149,3 +149,20 @@ def test_the_simulated_ringing_in_contact_is_the_dominant_pole(delay, ke, be):
     assert decay == pytest.approx(abs(p), abs=2e-5)
     dt = e.sim.dt
     assert 1.0 / (np.mean(np.diff(peaks)) * dt) == pytest.approx(abs(np.angle(p)) / (2 * math.pi * dt), rel=1e-3)
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("stiffness", "1:2", r"^environment\.stiffness: Input should be a valid number \(got '1:2'\)"),  # not 62
+    ("stiffness", "-100,200", r"^environment\.stiffness: "),
+    ("damping", "0,abc", r"^environment\.damping: Input should be a valid number"),
+])
+def test_a_bad_wall_axis_is_refused_before_anything_runs(tmp_path, option, value, message):
+    """A wall value that is no number (YAML 1.1 would read ``1:2`` as the base-60 number 62) or out of its
+    range: one line naming the key, before the sweep runs (no results.csv with an error per point)."""
+    from teleop_mj.errors import ConfigError
+
+    out = tmp_path / "zw"
+    axes = {"stiffness": "200,400", "damping": "0", option: value}
+    with pytest.raises(ConfigError, match=message):
+        run_zwidth(BASE, out=out, delays=[10], architectures=["pf"], workers=1, progress=False, draw=False, **axes)
+    assert not out.exists()

@@ -20,7 +20,7 @@ from teleop_mj import config
 from teleop_mj.analysis.hybrid import contact_loop_poles
 from teleop_mj.errors import ConfigError
 from teleop_mj.apps.sweep import run_sweep
-from teleop_mj.apps.sweep.grid import format_value
+from teleop_mj.apps.sweep.grid import format_value, parse_axis
 from teleop_mj.apps.sweep.lockstep import BATCH_WORLDS
 from teleop_mj.apps.sweep.runner import SweepSummary
 from teleop_mj.apps.sweep.stability_map import draw_map, map_data, read_results
@@ -82,6 +82,9 @@ def run_zwidth(config_path: str | Path, *, out: Path, delays: list[int] | None =
     for arch in archs:  # every (architecture, delay) a valid experiment: one line now, not an error per point
         for d in delays:
             config.load(config_path, [*overrides, f"{ARCH}={arch}", f"{DELAY}={d}"])
+    for key, text in ((KE, stiffness), (BE, damping)):  # and every wall value (a number, in its range)
+        for v in parse_axis(f"{key}={text}", data={}).values:
+            config.load(config_path, [*overrides, f"{key}={format_value(v)}"])
     grid = [f"{ARCH}={','.join(archs)}", f"{DELAY}={','.join(str(d) for d in delays)}", f"{BE}={damping}",
             f"{KE}={stiffness}"]
     summary = run_sweep(config_path, grid=grid, overrides=list(overrides), out=out, workers=workers,

@@ -76,6 +76,21 @@ _SafeLoader.add_implicit_resolver(
 )
 
 
+
+def _no_base_60(construct):
+    """YAML 1.1 reads ``1:30`` as the base-60 number 90 (and ``1:2`` as 62): a config means no such thing
+    (a mistyped ``START:STOP:N`` of a grid, a time): such a scalar stays the text it is, which the schema
+    then refuses as a number, naming the key."""
+    def constructor(loader: yaml.SafeLoader, node: yaml.ScalarNode):
+        return node.value if ":" in node.value else construct(loader, node)
+    return constructor
+
+
+for _tag, _construct in (("tag:yaml.org,2002:int", yaml.constructor.SafeConstructor.construct_yaml_int),
+                         ("tag:yaml.org,2002:float", yaml.constructor.SafeConstructor.construct_yaml_float)):
+    _SafeLoader.add_constructor(_tag, _no_base_60(_construct))
+
+
 def _check_shape(text: str) -> None:
     """Refuse YAML nested deeper than MAX_DEPTH or expanding to more than MAX_NODES nodes.
 
