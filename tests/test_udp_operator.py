@@ -392,3 +392,12 @@ def test_the_clients_bad_options_are_exit_2_with_one_line_before_anything_is_sen
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"teleop-mj: error: {option}: must be a finite number"), err
     assert not log.exists()
+
+
+@pytest.mark.parametrize("to, words", [("127.0.0.1:0", "the simulator's port must be 1..65535"),
+                                       ("127.0.0.1", "must be HOST:PORT"), (":5000", "must be HOST:PORT")])
+def test_the_clients_address_is_checked_as_operator_peer_is(tmp_path, capsys, to, words):
+    traj = _force_csv(tmp_path / "f.csv", 0.1)
+    assert main(["device", str(traj), "--to", to]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"teleop-mj: error: --to: {words}"), err

@@ -10,7 +10,27 @@ import socket
 
 from teleop_mj.errors import ConfigError
 
-__all__ = ["resolve_address"]
+__all__ = ["check_host_port", "resolve_address"]
+
+
+def check_host_port(value: str, *, what: str, port_zero: bool) -> str:
+    """Check the form ``HOST:PORT`` (a host name or IPv4 address, a port 0..65535; 0 only if ``port_zero``).
+
+    Args:
+        value: the text; what: which address it is (``bind``, ``peer``), for the message.
+
+    Returns:
+        ``value`` unchanged.
+
+    Raises:
+        ValueError: the form is wrong (the caller names its key or option).
+    """
+    host, sep, port = value.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError("must be HOST:PORT with a port 0..65535, e.g. 127.0.0.1:47100")
+    if int(port) == 0 and not port_zero:
+        raise ValueError(f"the {what} port must be 1..65535")
+    return value
 
 
 def resolve_address(text: str, *, key: str) -> tuple[str, int]:

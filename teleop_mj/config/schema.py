@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
 from pydantic_core import PydanticCustomError
 
+from teleop_mj.config.addresses import check_host_port
 from teleop_mj.config.registry import min_delay as registered_min_delay
 
 
@@ -395,16 +396,6 @@ class ArmOperator(Strict):
     profile: Profile = Profile(type="constant", value=0.0)
 
 
-def _host_port(value: str, *, what: str, port_zero: bool) -> str:
-    """Check ``HOST:PORT`` (an IPv4 address or a host name, a port 0..65535; 0 only if ``port_zero``)."""
-    host, sep, port = value.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError("must be HOST:PORT with a port 0..65535, e.g. 127.0.0.1:47100")
-    if int(port) == 0 and not port_zero:
-        raise ValueError(f"the {what} port must be 1..65535")
-    return value
-
-
 class UdpOperator(Strict):
     """A live device over UDP: an external process sends, every sample, the operator force (``mode:
     force``: f_h(k) is the newest force received) or the device's measured state (``mode: state``: the
@@ -447,12 +438,12 @@ class UdpOperator(Strict):
     @field_validator("bind")
     @classmethod
     def _bind(cls, value: str) -> str:
-        return _host_port(value, what="bind", port_zero=True)
+        return check_host_port(value, what="bind", port_zero=True)
 
     @field_validator("peer")
     @classmethod
     def _peer(cls, value: str | None) -> str | None:
-        return None if value is None else _host_port(value, what="peer", port_zero=False)
+        return None if value is None else check_host_port(value, what="peer", port_zero=False)
 
 
 #: The virtual coupling's defaults in ``mode: state``: K_c [N/m], B_c [N s/m] (K_c dt^2 / M_m = 0.01 and

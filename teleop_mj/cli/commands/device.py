@@ -35,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _main(args: argparse.Namespace) -> int:
     from teleop_mj.apps.device_client import load_trajectory, run_client
+    from teleop_mj.config.addresses import check_host_port
     from teleop_mj.io.device_link import parse_address
 
     if not (args.dt > 0 and math.isfinite(args.dt)):
@@ -43,9 +44,10 @@ def _main(args: argparse.Namespace) -> int:
                                ("--pause-for", args.pause_for, ">= 0"), ("--stop-at", args.stop_at, ">= 0")):
         if value is not None and not (math.isfinite(value) and (value > 0 if low == "> 0" else value >= 0)):
             raise ConfigError(f"{option}: must be a finite number {low} [s] (got {value})")
-    host, sep, port = args.to.rpartition(":")
-    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ConfigError(f"--to: must be HOST:PORT (got {args.to!r})")
+    try:
+        check_host_port(args.to, what="simulator's", port_zero=False)
+    except ValueError as exc:
+        raise ConfigError(f"--to: {exc} (got {args.to!r})") from None
     target = parse_address(args.to, key="--to")
     traj = load_trajectory(args.file, mode=args.mode, signals=tuple(args.signals) if args.signals else None)
     log = run_client(target, traj, mode=args.mode, dt=args.dt, duration=args.duration, pause_at=args.pause_at,
