@@ -209,3 +209,20 @@ def test_an_arm_runs_f_h_replays_it_only_on_a_master_that_carries_the_hand(tmp_p
                             **sections))
     for name in ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s"):
         np.testing.assert_array_equal(held.signals[name], run.signals[name], err_msg=name)
+
+
+@pytest.mark.parametrize("signal", ["f_h", "x_ref"])
+def test_the_stability_class_judges_the_input_the_run_used_not_the_file_read_again(tmp_path, signal):
+    """The file is read once, when the run is built: the class at the end is judged on the recorded input as
+    the run used it (its own f_h, or x_ref), so a file moved or rewritten meanwhile changes nothing (it was
+    read a second time, up to MAX_RECORDING_BYTES, and a missing file failed the finished run)."""
+    from teleop_mj.core.loop import Simulation
+
+    run, trace = _recorded(tmp_path, sim=SHORT, architecture={"type": "pf"})
+    op = {"type": "replay", "file": str(trace), "signal": signal}
+    e = experiment(operator=op, sim=SHORT, architecture={"type": "pf"})
+    present = simulate(e)
+    sim = Simulation(e)
+    trace.unlink()
+    again = sim.run()
+    assert again.metrics == {**present.metrics, "us_per_step": again.metrics["us_per_step"]}

@@ -110,11 +110,12 @@ def _input_profiles(experiment) -> list[tuple[Any, float | None]]:
     return out
 
 
-def _replay_input(experiment, start: int, n: int) -> np.ndarray:
-    """A replay operator's recorded input at samples start .. n-1 (read again: the metrics see the config)."""
-    from teleop_mj.core.operator import replayed
-
-    return replayed(experiment.operator, dt=experiment.sim.dt, steps=experiment.sim.steps)[start:n]
+def _replay_input(experiment, signals: dict[str, np.ndarray], start: int, n: int) -> np.ndarray:
+    """A replay operator's recorded input at samples start .. n-1, as the run used it: ``x_ref`` (the
+    PID's reference), or ``f_h`` (applied open loop: the trace's f_h is the recording's value at each
+    sample, docs/algorithms.md §8.1). Never the file read again: it may have changed since the run began."""
+    name = "x_ref" if experiment.operator.signal == "x_ref" else "f_h"
+    return np.asarray(signals[name][start:n], dtype=float)
 
 
 def _shifted(x: np.ndarray, lag: float, k0: int, k1: int) -> np.ndarray:
@@ -185,7 +186,7 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
     t = np.arange(start, n) * dt
     inputs = [(evaluate(prof, t), p) for prof, p in profiles]  # sample k is row k - start
     if experiment.operator.type == "replay":
-        inputs.append((_replay_input(experiment, start, n), None))  # never periodic: constant, or not assessed
+        inputs.append((_replay_input(experiment, signals, start, n), None))  # never periodic: constant, or not assessed
     changing = [(u, p) for u, p in inputs if np.ptp(u[n - 2 * w - start:]) != 0.0]
     lag = 0.0
     if changing:
