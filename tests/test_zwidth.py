@@ -166,3 +166,31 @@ def test_a_bad_wall_axis_is_refused_before_anything_runs(tmp_path, option, value
     with pytest.raises(ConfigError, match=message):
         run_zwidth(BASE, out=out, delays=[10], architectures=["pf"], workers=1, progress=False, draw=False, **axes)
     assert not out.exists()
+
+
+def test_the_contact_loop_of_the_other_new_operators_is_their_pid_form(tmp_path):
+    """Two forms of one loop: a replayed x_ref is tracked by the intention PID, and a live device in state
+    mode pulls the master through K_c (x_dev - x_m) + B_c (v_dev - v_m), a PID with kp = K_c, kd = B_c,
+    ki = 0 on an exogenous reference; their contact-loop poles are those of that PID (they were computed as
+    for an open-loop force, Z_h = 0), while a replayed f_h and a live force are the open-loop force's."""
+    env = {"type": "wall", "position": 0.1, "stiffness": 800.0, "damping": 10.0}
+    common = {"architecture": {"type": "pf"}, "channel": {"delay": 7}, "environment": env}
+    np.savez(tmp_path / "rec.npz", t=np.arange(30001) * 1e-3, x_ref=np.zeros(30001), f_h=np.zeros(30001))
+
+    def poles(**sections):
+        return np.sort_complex(contact_loop_poles(experiment(**common, **sections)))
+
+    gains = {"kp": 300.0, "ki": 20.0, "kd": 4.0}
+    pid = poles(operator={"type": "pid", **gains})
+    replay = poles(operator={"type": "replay", "file": str(tmp_path / "rec.npz"), "signal": "x_ref", **gains})
+    np.testing.assert_allclose(replay, pid, rtol=0, atol=1e-12)
+    live = {"type": "udp", "mode": "state", "stiffness": 900.0, "damping": 6.0, "bind": "127.0.0.1:0"}
+    coupled = poles(operator=live, sim={"realtime": True})
+    np.testing.assert_allclose(coupled, poles(operator={"type": "pid", "kp": 900.0, "ki": 0.0, "kd": 6.0}),
+                               rtol=0, atol=1e-12)
+    force = poles(operator={"type": "force"})
+    np.testing.assert_allclose(poles(operator={"type": "replay", "file": str(tmp_path / "rec.npz")}), force,
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(poles(operator={"type": "udp", "bind": "127.0.0.1:0"}, sim={"realtime": True}),
+                               force, rtol=0, atol=1e-12)
+    assert len(pid) != len(force) or not np.allclose(pid, force)  # the two forms are not one by accident

@@ -746,8 +746,10 @@ def contact_loop_poles(experiment: Any) -> np.ndarray:
     the slave's force sensor one sample late on the f_e the controllers read, accelerations by backward
     difference, the plants as the simulator's MuJoCo integrator) closed on both ports: the wall linearised
     in contact, ``f_e = Z_e v_s`` with ``Z_e = B_e + K_e Q_s(z)`` (penetration = position), and the
-    operator ``f_h = -Z_h v_m + exogenous`` with ``Z_h = 0`` for ``operator.type: force``,
-    ``Z_h = kd + (kp + ki dt/(z - 1)) Q_m(z)`` for the PID (forward-Euler integral), and for the arm
+    operator ``f_h = -Z_h v_m + exogenous`` with ``Z_h = 0`` for ``operator.type: force`` (and a replayed
+    ``f_h``, a live device's force), ``Z_h = kd + (kp + ki dt/(z - 1)) Q_m(z)`` for the PID (forward-Euler
+    integral; also a replayed ``x_ref``, and a live device in state mode with kp = K_c, kd = B_c, ki = 0:
+    docs/live.md), and for the arm
     (docs/algorithms.md §8.2) ``Z_h = K Q_m(z)`` with the arm's mass and damping added to the master's
     plant (MuJoCo carries them). The homogeneous loop
     equations::
@@ -794,8 +796,18 @@ def contact_loop_poles(experiment: Any) -> np.ndarray:
     delay, late = _ZFrac([1.0], n, 0), _ZFrac([1.0], n + 1, 0)
     z_e = _ZFrac([env.damping]) + q_s * env.stiffness
     z_h = None
+    # the intention PID's gains: a pid, a replayed x_ref (the same PID on a recorded reference), a live
+    # device in state mode (K_c (x_dev - x_m) + B_c (v_dev - v_m): kp = K_c, kd = B_c, the device exogenous)
     if op.type == "pid":
-        z_h = _ZFrac([op.kd]) + q_m * op.kp + (q_m * _ZFrac([op.ki * dt], 0, 1) if op.ki else _ZFrac([0.0]))
+        kp, ki, kd = op.kp, op.ki, op.kd
+    elif op.type == "replay" and op.signal == "x_ref":
+        kp, ki, kd = op.gains()
+    elif op.type == "udp" and op.mode == "state":
+        kp, ki, kd = op.stiffness, 0.0, op.damping
+    else:
+        kp = None
+    if kp is not None:
+        z_h = _ZFrac([kd]) + q_m * kp + (q_m * _ZFrac([ki * dt], 0, 1) if ki else _ZFrac([0.0]))
     elif arm and op.stiffness:
         z_h = q_m * op.stiffness  # the held spring, f_h(k) = -K x_m(k) + exogenous
 
