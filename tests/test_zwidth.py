@@ -194,3 +194,16 @@ def test_the_contact_loop_of_the_other_new_operators_is_their_pid_form(tmp_path)
     np.testing.assert_allclose(poles(operator={"type": "udp", "bind": "127.0.0.1:0"}, sim={"realtime": True}),
                                force, rtol=0, atol=1e-12)
     assert len(pid) != len(force) or not np.allclose(pid, force)  # the two forms are not one by accident
+
+
+def test_the_wave_master_bound_counts_a_live_couplings_damping():
+    """scattering_pf's bound on the master's held damping (about 2 M/dt + D) counts every force held on the
+    sampled v_m: the live coupling's B_c too, as it counts a PID's kd. b = 900 N s/m is under the bare
+    master's 1005 N s/m but not with the coupling's 200 N s/m added."""
+    arch = {"type": "scattering_pf", "b": 900.0}
+    live = {"type": "udp", "mode": "state", "bind": "127.0.0.1:0"}
+    experiment(architecture=arch, channel={"delay": 10}, operator={**live, "damping": 50.0}, sim={"realtime": True})
+    from teleop_mj.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^architecture\.b: b \+ operator\.damping = 1100 N s/m must be below 1005"):
+        experiment(architecture=arch, channel={"delay": 10}, operator={**live, "damping": 200.0}, sim={"realtime": True})

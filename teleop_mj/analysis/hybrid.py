@@ -67,6 +67,7 @@ import numpy as np
 from teleop_mj.analysis.discrete import PlantDiscretization
 from teleop_mj.analysis.rational import _Rational
 from teleop_mj.core.couplings.four_channel import FourChannelGains, Impedance, gains_of
+from teleop_mj.config.schema import pid_gains
 from teleop_mj.errors import ConfigError
 
 __all__ = [
@@ -796,17 +797,9 @@ def contact_loop_poles(experiment: Any) -> np.ndarray:
     delay, late = _ZFrac([1.0], n, 0), _ZFrac([1.0], n + 1, 0)
     z_e = _ZFrac([env.damping]) + q_s * env.stiffness
     z_h = None
-    # the intention PID's gains: a pid, a replayed x_ref (the same PID on a recorded reference), a live
-    # device in state mode (K_c (x_dev - x_m) + B_c (v_dev - v_m): kp = K_c, kd = B_c, the device exogenous)
-    if op.type == "pid":
-        kp, ki, kd = op.kp, op.ki, op.kd
-    elif op.type == "replay" and op.signal == "x_ref":
-        kp, ki, kd = op.gains()
-    elif op.type == "udp" and op.mode == "state":
-        kp, ki, kd = op.stiffness, 0.0, op.damping
-    else:
-        kp = None
-    if kp is not None:
+    pid = pid_gains(op)  # a pid, a replayed x_ref, a live device in state mode
+    if pid is not None:
+        kp, ki, kd = pid
         z_h = _ZFrac([kd]) + q_m * kp + (q_m * _ZFrac([ki * dt], 0, 1) if ki else _ZFrac([0.0]))
     elif arm and op.stiffness:
         z_h = q_m * op.stiffness  # the held spring, f_h(k) = -K x_m(k) + exogenous

@@ -37,6 +37,7 @@ __all__ = [
     "ArmOperator",
     "ARM_DEFAULTS",
     "UdpOperator",
+    "pid_gains",
     "ChannelConfig",
     "JitterConfig",
     "BurstLossConfig",
@@ -444,6 +445,25 @@ class UdpOperator(Strict):
     @classmethod
     def _peer(cls, value: str | None) -> str | None:
         return None if value is None else check_host_port(value, what="peer", port_zero=False)
+
+
+def pid_gains(op: Any) -> tuple[float, float, float] | None:
+    """(kp [N/m], ki [N/(m s)], kd [N s/m]) of the PID through which an operator closes the loop on the
+    master's sampled state, f_h = kp (r - x_m) + ki sum (r - x_m) dt + kd (dr/dt - v_m), r exogenous; None
+    for an operator that is an open-loop force (``force``, a replayed ``f_h``, a live device's force) or
+    the arm (its spring alone is sampled: :class:`ArmOperator`).
+
+    * ``pid``: its gains; a replayed ``x_ref``: the same PID on a recorded reference (docs/algorithms.md §8.1);
+    * ``udp`` in state mode: the virtual coupling K_c (x_dev - x_m) + B_c (v_dev - v_m), kp = K_c, ki = 0,
+      kd = B_c, the device's state exogenous (docs/live.md).
+    """
+    if op.type == "pid":
+        return float(op.kp), float(op.ki), float(op.kd)
+    if op.type == "replay" and op.signal == "x_ref":
+        return op.gains()
+    if op.type == "udp" and op.mode == "state":
+        return float(op.stiffness), 0.0, float(op.damping)
+    return None
 
 
 #: The virtual coupling's defaults in ``mode: state``: K_c [N/m], B_c [N s/m] (K_c dt^2 / M_m = 0.01 and

@@ -101,7 +101,7 @@ import numpy as np
 from numba import types
 from pydantic import model_validator
 
-from teleop_mj.config import NonNegative, Positive, Strict
+from teleop_mj.config import NonNegative, Positive, Strict, pid_gains
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side
 from teleop_mj.jit import njit
@@ -249,8 +249,10 @@ def termination_impedances(experiment) -> tuple[_Rational, dict[str, _Rational]]
     op = e.operator
     arm = op.type == "arm"  # the hand's mass and damper ride on the master (docs/algorithms.md §8.2)
     y_m = device(e.master, op.mass, op.damping) if arm else device(e.master)
-    if op.type == "pid":
-        y_m = y_m + (_Rational([op.kd]) + (_Rational([op.kp]) + _Rational([op.ki * dt], [-1.0, 1.0])) * integ)
+    pid = pid_gains(op)  # a pid, a replayed x_ref, a live device in state mode
+    if pid is not None:
+        kp, ki, kd = pid
+        y_m = y_m + (_Rational([kd]) + (_Rational([kp]) + _Rational([ki * dt], [-1.0, 1.0])) * integ)
     elif arm and op.stiffness:
         y_m = y_m + integ * op.stiffness  # the held spring on the sampled position
     if a.type == "scattering_pf":
@@ -346,8 +348,10 @@ class _WaveConfig(Strict):
         """
         sim, dev, op = experiment.sim, experiment.master, experiment.operator
         d, terms = self.master_held_damping(sim.dt)
-        if op.type == "pid" and op.kd:
-            d, terms = d + op.kd, f"{terms} + operator.kd"
+        pid = pid_gains(op)  # the operator's own held damping on v_m: a PID's kd, a live coupling's B_c
+        if pid is not None and pid[2]:
+            key = "operator.damping" if op.type == "udp" else "operator.kd"
+            d, terms = d + pid[2], f"{terms} + {key}"
         mass, damping, hand = dev.mass, dev.damping, ""
         if op.type == "arm":  # the hand's mass and damper are the master's too in MuJoCo (§8.2)
             mass, damping = mass + op.mass, damping + op.damping
