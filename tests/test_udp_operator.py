@@ -128,7 +128,7 @@ def _live(tmp_path: Path, duration: float, *client_args: str, mode: str = "force
     return result, link, np.load(log), exp
 
 
-@pytest.mark.parametrize("duration", [1.0, pytest.param(3.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("duration", [1.0, pytest.param(5.0, marks=pytest.mark.slow)])  # 5 s: with --full (CI)
 def test_a_live_force_session_is_the_offline_run_of_the_forces_the_client_sent(tmp_path, duration):
     # a 60 ms pause of the device at 0.5 s: held samples, within operator.timeout (2 s: a loaded machine's
     # stalls must not stop this run)
@@ -189,7 +189,9 @@ def test_a_live_state_session_drives_the_master_through_the_virtual_coupling(tmp
     assert np.array_equal(s["f_h"], K * (s["x_dev"] - s["x_m"]) + B * (s["v_dev"] - s["v_m"]))
     # the device state is what the client sent (x by interpolation of the file, v by central differences)
     sent = dict(zip(log["sent_seq"].tolist(), zip(log["sent_a"].tolist(), log["sent_b"].tolist())))
-    used = np.array([sent[a] for a in log["recv_ack"][:-1].tolist()])
+    used = np.array([sent[a] for a in link.seq[:exp.sim.steps].tolist()])  # the seq each sample used
+    k = log["recv_k"][:-1]
+    assert np.array_equal(log["recv_ack"][:-1], link.seq[k])  # as the replies that came told the device
     assert np.array_equal(s["x_dev"], used[:, 0]) and np.array_equal(s["v_dev"], used[:, 1])
     # the stiff coupling makes the simulated master follow the device: within a tenth of its 5 cm swing
     # (the offset is the coupling's deflection under the four-channel force, f/K_c)
