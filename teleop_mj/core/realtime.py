@@ -153,6 +153,9 @@ class _Session:
         self.error: BaseException | None = None
 
     def between(self, k: int) -> int:
+        """The ctypes callback before sample k: 0 to run it, 1 to stop before it (the world left its
+        bounds, the link asked for its safe stop, or an exception, kept in ``error`` and re-raised by
+        :func:`run_realtime` once the compiled driver has returned: it cannot cross the C frame)."""
         try:
             if k > 0:
                 if self.done[0] >= 0:

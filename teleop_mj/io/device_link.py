@@ -181,6 +181,7 @@ class DeviceLink:
         self.close()
 
     def close(self) -> None:
+        """Close the socket (idempotent: :meth:`finish` closes it, the caller's ``finally`` again)."""
         self.sock.close()
 
     # -- results --------------------------------------------------------------------------------------------
