@@ -58,16 +58,20 @@ def test_a_miss_is_a_start_after_the_next_release():
 
 
 def test_the_pacer_never_wakes_early_and_catches_up_on_an_absolute_schedule():
-    dt = 2e-3
-    p = Pacer(12, dt)
-    p.t0 = time.perf_counter() - 5 * dt  # the loop starts five periods behind
-    starts = [p.wait(k) for k in range(12)]
+    """The loop starts ``behind`` periods late. On the absolute schedule (release k = t0 + k dt) the overdue
+    samples run back to back and the last one starts at its own release; a schedule re-anchored on each
+    start would start it ``behind`` periods later. The margin between the two (0.2 s) leaves half of it to
+    the load of the machine, so the test tells them apart without a timing race."""
+    dt, behind, n = 2e-3, 100, 106
+    p = Pacer(n, dt)
+    p.t0 = time.perf_counter() - behind * dt
+    starts = [p.wait(k) for k in range(n)]
     for k, s in enumerate(starts):
         assert s >= p.t0 + k * dt  # never before the release
     # behind schedule: the first samples run back to back, each as late as it is behind
-    assert all(p.lateness[k] >= (5 - k) * dt for k in range(5))
-    # caught up: a later sample starts at its release, not a period after the previous start
-    assert starts[11] - p.t0 == pytest.approx(11 * dt, abs=0.05)
+    assert all(p.lateness[k] >= (behind - k) * dt for k in range(behind))
+    # caught up: the last sample starts at its release (a re-anchored schedule: >= (n - 1 + behind) dt)
+    assert starts[-1] - p.t0 < (n - 1) * dt + 0.5 * behind * dt
 
 
 def test_a_udp_operator_needs_realtime_and_names_the_key():
@@ -141,3 +145,54 @@ def test_an_interrupt_between_samples_ends_the_session_then_propagates():
     with pytest.raises(KeyboardInterrupt):
         run_realtime(sim, exchange=ex)
     assert ex.sent == list(range(30)) and ex.finished == (30, False)
+
+
+@pytest.mark.parametrize("key, value", [("bind", "256.1.1.1:47100"), ("peer", "no-such-host.invalid:47101")])
+def test_an_unresolvable_address_is_refused_when_the_config_is_loaded(tmp_path, capsys, key, value):
+    """``validate`` and ``run`` refuse it alike, one line naming the key, before a socket or a Simulation
+    exists (the run directory is never made)."""
+    from teleop_mj.cli import main
+    from conftest import CONFIGS
+
+    sets = ["architecture.type=pp", "sim.realtime=true", "operator.type=udp", "operator.start_timeout=0.2",
+            f"operator.{key}={value}"]
+    with pytest.raises(ConfigError, match=rf"^operator\.{key}: cannot resolve ") as info:
+        config.load(CONFIGS / "base" / "seed.yaml", sets)
+    assert "\n" not in str(info.value)
+    args = [a for s in sets for a in ("--set", s)]
+    assert main(["validate", str(CONFIGS / "base" / "seed.yaml"), *args]) == 2
+    out = tmp_path / "run"
+    assert main(["run", str(CONFIGS / "base" / "seed.yaml"), "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith(f"teleop-mj: error: operator.{key}: cannot resolve") for line in err)
+    assert not out.exists()
+
+
+class _Stalling(_Interrupting):
+    """An exchange whose input of sample ``at`` takes ``stall`` s (a device driver that blocks)."""
+
+    def __init__(self, at: int, stall: float) -> None:
+        super().__init__(at=-1)
+        self.stall_at, self.stall = at, stall
+
+    def receive(self, k, now):
+        if k == self.stall_at:
+            time.sleep(self.stall)
+        return super().receive(k, now)
+
+
+def test_a_stall_between_samples_is_counted_as_deadline_misses_and_caught_up():
+    """A 10 ms stall inside sample 50's exchange: sample 51 starts at least 9 ms after its release, so it and
+    the samples run back to back after it miss their deadline (lateness > dt), whatever the load (a loaded
+    machine can only add misses, which the count then includes: it must equal the lateness table's)."""
+    dt, stall = 1e-3, 10e-3
+    ex = _Stalling(at=50, stall=stall)
+    sim = Simulation(experiment(sim={"duration": 0.3, "realtime": True}, operator={"type": "force"}))
+    r = run_realtime(sim, exchange=ex)
+    lat = r.signals["rt_lateness"]
+    assert lat[51] >= stall - dt  # released 1 ms after 50's start, started after the 10 ms stall
+    # each later release is dt later and starts never go back: lat[51 + j] >= lat[51] - j dt > dt for j < 8
+    assert np.all(lat[51:51 + 8] > dt)
+    assert r.metrics["deadline_misses"] >= 8 and r.metrics["deadline_misses"] == int(np.count_nonzero(lat > dt))
+    assert r.metrics["max_lateness_ms"] >= (stall - dt) * 1e3
+    assert r.metrics["steps"] == sim.steps and r.reason == "completed"

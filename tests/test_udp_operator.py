@@ -123,28 +123,33 @@ def _live(tmp_path: Path, duration: float, *client_args: str, mode: str = "force
         link.close()
         if proc.poll() is None:
             proc.kill()
+            proc.communicate(timeout=30)  # reaped, its pipes closed
     assert proc.returncode == 0, err
     return result, link, np.load(log), exp
 
 
-@pytest.mark.parametrize("duration", [1.0, pytest.param(3.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("duration", [1.0, pytest.param(5.0, marks=pytest.mark.slow)])  # 5 s: with --full (CI)
 def test_a_live_force_session_is_the_offline_run_of_the_forces_the_client_sent(tmp_path, duration):
     # a 60 ms pause of the device at 0.5 s: held samples, within operator.timeout (2 s: a loaded machine's
     # stalls must not stop this run)
     r, link, log, exp = _live(tmp_path, duration, "--pause-at", "0.5", "--pause-for", "0.06")
     steps, dt = exp.sim.steps, exp.sim.dt
     assert r.reason == "completed" and r.metrics["steps"] == steps and not r.metrics["safe_stop"]
-    # the client's view: one reply per sample, then END with zero forces
+    # the client's view: a reply per sample, then END with zero forces
     k, ack, flags = log["recv_k"], log["recv_ack"], log["recv_flags"]
     assert bool(log["ended"]) and flags[-1] & dp.END and not flags[-1] & dp.STOP
     assert log["recv_tau_m"][-1] == 0.0 and log["recv_f_h"][-1] == 0.0
     k, ack, flags = k[:-1], ack[:-1], flags[:-1]
-    assert np.array_equal(k, np.arange(steps))  # loopback loses nothing at this rate
-    # the forces the simulator used are the client's, sample by sample (the seq each reply acknowledged)
+    # loopback rarely drops a datagram, but a client stalled for longer than its receive buffer lasts (a
+    # loaded CI machine) may: the replies are compared where they came, and nearly all must come
+    assert np.all(np.diff(k) > 0) and k[-1] <= steps - 1 and len(k) >= 0.9 * steps
+    seq = link.seq[:steps]  # the seq each sample used, as the simulator recorded it
+    assert np.array_equal(ack, seq[k])  # and as its replies told the device
+    # the forces the simulator used are the client's, sample by sample
     sent = dict(zip(log["sent_seq"].tolist(), log["sent_a"].tolist()))
-    f_client = np.array([sent[s] for s in ack.tolist()])
+    f_client = np.array([sent[s] for s in seq.tolist()])
     assert np.array_equal(r.signals["f_h"], f_client)
-    assert np.all(np.diff(ack) >= 0)  # never an older packet after a newer one
+    assert np.all(np.diff(seq) >= 0)  # never an older packet after a newer one
     # replayed offline through the plain force operator: the same run, bit for bit
     offline = Simulation(experiment(sim={"duration": duration}, operator={"type": "force"},
                                     architecture={"type": "pp"}))
@@ -154,16 +159,16 @@ def test_a_live_force_session_is_the_offline_run_of_the_forces_the_client_sent(t
         assert np.array_equal(r.signals[name], ref.signals[name]), name
     # what the device was told to render is the trace's tau_m (and f_h, x_m, v_m), bit for bit
     for name in ("tau_m", "f_h", "x_m", "v_m"):
-        assert np.array_equal(log[f"recv_{name}"][:-1], r.signals[name]), name
+        assert np.array_equal(log[f"recv_{name}"][:-1], r.signals[name][k]), name
     # held samples: counted, flagged in the trace and in the replies, and exactly where no newer seq came
-    held = np.r_[False, ack[1:] == ack[:-1]]
+    held = np.r_[False, seq[1:] == seq[:-1]]
     assert np.array_equal(r.signals["device_held"].astype(bool), held)
-    assert np.array_equal((flags & dp.HELD).astype(bool), held)
+    assert np.array_equal((flags & dp.HELD).astype(bool), held[k])
     assert r.metrics["held_samples"] == int(held.sum())
     assert r.metrics["held_samples"] >= 50  # the 60 ms pause, whatever the jitter around it
     assert r.metrics["max_silence_ms"] >= 50.0
     assert r.metrics["packets_rejected"] == 0
-    assert r.metrics["packets_received"] >= len(np.unique(ack))
+    assert r.metrics["packets_received"] >= len(np.unique(seq))
     # the pacing metrics are present and agree with the per-sample lateness
     lat = r.signals["rt_lateness"]
     assert r.metrics["deadline_misses"] == int(np.count_nonzero(lat > dt))
@@ -184,7 +189,9 @@ def test_a_live_state_session_drives_the_master_through_the_virtual_coupling(tmp
     assert np.array_equal(s["f_h"], K * (s["x_dev"] - s["x_m"]) + B * (s["v_dev"] - s["v_m"]))
     # the device state is what the client sent (x by interpolation of the file, v by central differences)
     sent = dict(zip(log["sent_seq"].tolist(), zip(log["sent_a"].tolist(), log["sent_b"].tolist())))
-    used = np.array([sent[a] for a in log["recv_ack"][:-1].tolist()])
+    used = np.array([sent[a] for a in link.seq[:exp.sim.steps].tolist()])  # the seq each sample used
+    k = log["recv_k"][:-1]
+    assert np.array_equal(log["recv_ack"][:-1], link.seq[k])  # as the replies that came told the device
     assert np.array_equal(s["x_dev"], used[:, 0]) and np.array_equal(s["v_dev"], used[:, 1])
     # the stiff coupling makes the simulated master follow the device: within a tenth of its 5 cm swing
     # (the offset is the coupling's deflection under the four-channel force, f/K_c)
@@ -220,6 +227,7 @@ def test_a_silent_device_makes_the_safe_stop_and_the_outputs_are_written(tmp_pat
     finally:
         if proc.poll() is None:
             proc.kill()
+            proc.communicate(timeout=30)  # reaped, its pipes closed
     assert code == 0 and proc.returncode == 0
     err = capsys.readouterr().err
     stops = [line for line in err.splitlines() if "safe stop" in line]
@@ -233,14 +241,19 @@ def test_a_silent_device_makes_the_safe_stop_and_the_outputs_are_written(tmp_pat
     z = np.load(log)
     assert bool(z["ended"]) and z["recv_flags"][-1] & dp.STOP and z["recv_flags"][-1] & dp.END
     assert z["recv_tau_m"][-1] == 0.0
-    # the client went silent once the simulator reached 0.4 s; the run held from there until the timeout
+    # the client went silent once it saw the simulator reach 0.4 s: the last fresh sample used the last
+    # packet it sent, and the run held from there until the timeout. (Where that sample lies depends on the
+    # client's scheduling: a client stalled at 0.3 s and woken after 0.4 s sends nothing more, so no fixed
+    # sample index is asserted: the test must pass on a loaded machine.)
     silent_from = int(np.flatnonzero(trace["device_held"] == 0)[-1]) + 1
-    assert silent_from >= 395 and np.all(trace["device_held"][silent_from:] == 1)
+    assert 0 < silent_from < n and np.all(trace["device_held"][silent_from:] == 1)
+    ack = z["recv_ack"][:-1]
+    assert len(ack) == n and ack[silent_from - 1] == z["sent_seq"][-1] and np.all(ack[silent_from:] == ack[silent_from - 1])
     assert metrics["max_silence_ms"] > 150.0 and metrics["held_samples"] >= n - silent_from
 
 
 def test_no_device_is_exit_1_with_one_line_and_nothing_written(tmp_path, capsys):
-    port = _free_port()
+    port = 0  # any free port: nothing is to reach it (a port picked and released could be taken meanwhile)
     out = tmp_path / "run"
     t0 = time.monotonic()
     code = main(["run", str(ROOT / "configs" / "base" / "seed.yaml"), "--out", str(out),
@@ -250,7 +263,7 @@ def test_no_device_is_exit_1_with_one_line_and_nothing_written(tmp_path, capsys)
     assert code == 1 and time.monotonic() - t0 < 30
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("teleop-mj: error: operator.start_timeout: no packet from the device on 127.0.0.1:")
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists()
 
 
 def test_packets_refused_before_the_first_are_counted_and_named(tmp_path):
@@ -354,3 +367,39 @@ def test_a_live_run_that_diverges_ends_the_session_without_a_safe_stop(tmp_path)
     assert flags[-1] == dp.END and k[-1] == n - 1  # the last packet: END, not STOP, zero forces
     assert log["recv_tau_m"][-1] == 0.0
     assert np.array_equal(k[:-1], np.arange(n - 1))  # every sample before the one that left was answered
+
+
+def test_the_client_reads_the_csv_the_replay_operator_reads(tmp_path):
+    """One CSV convention for a recorded trajectory: ``#`` comment lines and blank lines are skipped and the
+    column may carry the trace's name (``f_h``; ``x_m``, ``v_m``), so the shipped replay recording is also a
+    device trajectory, value for value."""
+    from teleop_mj.apps.device_client import load_trajectory
+    from teleop_mj.config.recorded import read_recording
+
+    shipped = ROOT / "configs" / "data" / "f_h_pf_contact_sine_100hz.csv"
+    traj = load_trajectory(shipped, mode="force")
+    t, f = read_recording(shipped, "f_h")
+    assert np.array_equal(traj.t, t) and np.array_equal(traj.a, f) and not traj.b.any()
+    (tmp_path / "x.csv").write_text("# a state trajectory\n\nt,x_m,v_m\n0,0,1\n# mid-file comment\n1,1,1\n")
+    state = load_trajectory(tmp_path / "x.csv", mode="state")
+    assert state.a.tolist() == [0.0, 1.0] and state.b.tolist() == [1.0, 1.0]
+
+
+@pytest.mark.parametrize("option, value", [("--duration", "-1"), ("--duration", "0"), ("--pause-for", "-0.1"),
+                                           ("--pause-at", "nan"), ("--stop-at", "-1"), ("--dt", "inf")])
+def test_the_clients_bad_options_are_exit_2_with_one_line_before_anything_is_sent(tmp_path, capsys, option, value):
+    traj = _force_csv(tmp_path / "f.csv", 0.1)
+    log = tmp_path / "log.npz"
+    assert main(["device", str(traj), "--to", "127.0.0.1:9", "--log", str(log), option, value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"teleop-mj: error: {option}: must be a finite number"), err
+    assert not log.exists()
+
+
+@pytest.mark.parametrize("to, words", [("127.0.0.1:0", "the simulator's port must be 1..65535"),
+                                       ("127.0.0.1", "must be HOST:PORT"), (":5000", "must be HOST:PORT")])
+def test_the_clients_address_is_checked_as_operator_peer_is(tmp_path, capsys, to, words):
+    traj = _force_csv(tmp_path / "f.csv", 0.1)
+    assert main(["device", str(traj), "--to", to]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"teleop-mj: error: --to: {words}"), err

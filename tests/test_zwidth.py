@@ -106,6 +106,104 @@ def test_the_maps_bound_line_is_the_bisected_bound():
     ke, be, radius = analytic_radius(BASE, "pf", 10, np.array([200.0, 2000.0]), np.array([0.0, 30.0]), points=80)
     assert radius.shape == (2, 80) and np.all(np.diff(np.log(ke)) > 0)
     step = ke[1] / ke[0]
-    for row, expected in zip(radius, (385.7, 1029.7)):
+    for row, expected in zip(radius, (_boundary(10, 0.0), _boundary(10, 30.0))):  # the bisection itself
         j = int(np.flatnonzero(row > 1.0)[0])  # the first unstable Ke of the row
         assert np.all(row[:j] < 1.0) and ke[j - 1] < expected <= ke[j] * (1 + 1e-9) and ke[j] / ke[j - 1] == pytest.approx(step)
+
+
+@pytest.mark.parametrize("archs, delays, message", [
+    (["pf", "no_such_arch"], [10], r"^architecture\.type: "),
+    (["pf", "scattering_pf"], [0], r"^channel\.delay: scattering_pf needs a delay of at least"),
+])
+def test_a_bad_architecture_or_delay_is_refused_before_anything_runs(tmp_path, archs, delays, message):
+    """Every (architecture, delay) of the study is a valid experiment, checked before the sweep starts:
+    one ConfigError line naming the key, no output directory (not one error row per point)."""
+    from teleop_mj.errors import ConfigError
+
+    out = tmp_path / "zw"
+    with pytest.raises(ConfigError, match=message) as info:
+        run_zwidth(BASE, out=out, delays=delays, stiffness="200,400", damping="0", architectures=archs,
+                   workers=1, progress=False, draw=False)
+    assert "\n" not in str(info.value)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("delay,ke,be", [(10, 300.0, 0.0), (10, 800.0, 20.0), (5, 600.0, 10.0)])
+def test_the_simulated_ringing_in_contact_is_the_dominant_pole(delay, ke, be):
+    """An independent check of the bound's model: inside the boundary, once the slave stays on the wall,
+    its velocity rings down as the loop's dominant pole p says, v_s(k) ~ |p|^k cos(arg(p) k). The decay per
+    sample (a line fitted to the log of the positive peaks) and the ringing frequency (the peaks' spacing)
+    of the MuJoCo run agree with contact_loop_poles to 2e-5 and 0.1 % (measured: 3e-6 and 0.02 %); the
+    map's classes then flip where |p| crosses 1."""
+    e = _on_wall("pf", delay, ke, be)
+    p = contact_loop_poles(e)
+    p = p[np.argmax(np.abs(p))]
+    r = simulate(e)
+    v, f = r.signals["v_s"], r.signals["f_e"]
+    k0 = int(np.flatnonzero(f <= 0.0)[-1]) + 1  # from the last sample off the wall: the loop is linear after it
+    assert k0 < 0.4 * len(v)
+    s = v[k0:]
+    peaks = np.array([j for j in range(1, len(s) - 1) if s[j] > s[j - 1] and s[j] >= s[j + 1] and s[j] > 0.0])
+    assert len(peaks) >= 15
+    decay = math.exp(np.polyfit(peaks, np.log(s[peaks]), 1)[0])
+    assert decay == pytest.approx(abs(p), abs=2e-5)
+    dt = e.sim.dt
+    assert 1.0 / (np.mean(np.diff(peaks)) * dt) == pytest.approx(abs(np.angle(p)) / (2 * math.pi * dt), rel=1e-3)
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("stiffness", "1:2", r"^environment\.stiffness: Input should be a valid number \(got '1:2'\)"),  # not 62
+    ("stiffness", "-100,200", r"^environment\.stiffness: "),
+    ("damping", "0,abc", r"^environment\.damping: Input should be a valid number"),
+])
+def test_a_bad_wall_axis_is_refused_before_anything_runs(tmp_path, option, value, message):
+    """A wall value that is no number (YAML 1.1 would read ``1:2`` as the base-60 number 62) or out of its
+    range: one line naming the key, before the sweep runs (no results.csv with an error per point)."""
+    from teleop_mj.errors import ConfigError
+
+    out = tmp_path / "zw"
+    axes = {"stiffness": "200,400", "damping": "0", option: value}
+    with pytest.raises(ConfigError, match=message):
+        run_zwidth(BASE, out=out, delays=[10], architectures=["pf"], workers=1, progress=False, draw=False, **axes)
+    assert not out.exists()
+
+
+def test_the_contact_loop_of_the_other_new_operators_is_their_pid_form(tmp_path):
+    """Two forms of one loop: a replayed x_ref is tracked by the intention PID, and a live device in state
+    mode pulls the master through K_c (x_dev - x_m) + B_c (v_dev - v_m), a PID with kp = K_c, kd = B_c,
+    ki = 0 on an exogenous reference; their contact-loop poles are those of that PID (they were computed as
+    for an open-loop force, Z_h = 0), while a replayed f_h and a live force are the open-loop force's."""
+    env = {"type": "wall", "position": 0.1, "stiffness": 800.0, "damping": 10.0}
+    common = {"architecture": {"type": "pf"}, "channel": {"delay": 7}, "environment": env}
+    np.savez(tmp_path / "rec.npz", t=np.arange(30001) * 1e-3, x_ref=np.zeros(30001), f_h=np.zeros(30001))
+
+    def poles(**sections):
+        return np.sort_complex(contact_loop_poles(experiment(**common, **sections)))
+
+    gains = {"kp": 300.0, "ki": 20.0, "kd": 4.0}
+    pid = poles(operator={"type": "pid", **gains})
+    replay = poles(operator={"type": "replay", "file": str(tmp_path / "rec.npz"), "signal": "x_ref", **gains})
+    np.testing.assert_allclose(replay, pid, rtol=0, atol=1e-12)
+    live = {"type": "udp", "mode": "state", "stiffness": 900.0, "damping": 6.0, "bind": "127.0.0.1:0"}
+    coupled = poles(operator=live, sim={"realtime": True})
+    np.testing.assert_allclose(coupled, poles(operator={"type": "pid", "kp": 900.0, "ki": 0.0, "kd": 6.0}),
+                               rtol=0, atol=1e-12)
+    force = poles(operator={"type": "force"})
+    np.testing.assert_allclose(poles(operator={"type": "replay", "file": str(tmp_path / "rec.npz")}), force,
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(poles(operator={"type": "udp", "bind": "127.0.0.1:0"}, sim={"realtime": True}),
+                               force, rtol=0, atol=1e-12)
+    assert len(pid) != len(force) or not np.allclose(pid, force)  # the two forms are not one by accident
+
+
+def test_the_wave_master_bound_counts_a_live_couplings_damping():
+    """scattering_pf's bound on the master's held damping (about 2 M/dt + D) counts every force held on the
+    sampled v_m: the live coupling's B_c too, as it counts a PID's kd. b = 900 N s/m is under the bare
+    master's 1005 N s/m but not with the coupling's 200 N s/m added."""
+    arch = {"type": "scattering_pf", "b": 900.0}
+    live = {"type": "udp", "mode": "state", "bind": "127.0.0.1:0"}
+    experiment(architecture=arch, channel={"delay": 10}, operator={**live, "damping": 50.0}, sim={"realtime": True})
+    from teleop_mj.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^architecture\.b: b \+ operator\.damping = 1100 N s/m must be below 1005"):
+        experiment(architecture=arch, channel={"delay": 10}, operator={**live, "damping": 200.0}, sim={"realtime": True})

@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_serializer, model_validator
 from pydantic_core import PydanticCustomError
 
+from teleop_mj.config.addresses import check_host_port
 from teleop_mj.config.registry import min_delay as registered_min_delay
 
 
@@ -36,6 +37,7 @@ __all__ = [
     "ArmOperator",
     "ARM_DEFAULTS",
     "UdpOperator",
+    "pid_gains",
     "ChannelConfig",
     "JitterConfig",
     "BurstLossConfig",
@@ -395,16 +397,6 @@ class ArmOperator(Strict):
     profile: Profile = Profile(type="constant", value=0.0)
 
 
-def _host_port(value: str, *, what: str, port_zero: bool) -> str:
-    """Check ``HOST:PORT`` (an IPv4 address or a host name, a port 0..65535; 0 only if ``port_zero``)."""
-    host, sep, port = value.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError("must be HOST:PORT with a port 0..65535, e.g. 127.0.0.1:47100")
-    if int(port) == 0 and not port_zero:
-        raise ValueError(f"the {what} port must be 1..65535")
-    return value
-
-
 class UdpOperator(Strict):
     """A live device over UDP: an external process sends, every sample, the operator force (``mode:
     force``: f_h(k) is the newest force received) or the device's measured state (``mode: state``: the
@@ -447,12 +439,31 @@ class UdpOperator(Strict):
     @field_validator("bind")
     @classmethod
     def _bind(cls, value: str) -> str:
-        return _host_port(value, what="bind", port_zero=True)
+        return check_host_port(value, what="bind", port_zero=True)
 
     @field_validator("peer")
     @classmethod
     def _peer(cls, value: str | None) -> str | None:
-        return None if value is None else _host_port(value, what="peer", port_zero=False)
+        return None if value is None else check_host_port(value, what="peer", port_zero=False)
+
+
+def pid_gains(op: Any) -> tuple[float, float, float] | None:
+    """(kp [N/m], ki [N/(m s)], kd [N s/m]) of the PID through which an operator closes the loop on the
+    master's sampled state, f_h = kp (r - x_m) + ki sum (r - x_m) dt + kd (dr/dt - v_m), r exogenous; None
+    for an operator that is an open-loop force (``force``, a replayed ``f_h``, a live device's force) or
+    the arm (its spring alone is sampled: :class:`ArmOperator`).
+
+    * ``pid``: its gains; a replayed ``x_ref``: the same PID on a recorded reference (docs/algorithms.md §8.1);
+    * ``udp`` in state mode: the virtual coupling K_c (x_dev - x_m) + B_c (v_dev - v_m), kp = K_c, ki = 0,
+      kd = B_c, the device's state exogenous (docs/live.md).
+    """
+    if op.type == "pid":
+        return float(op.kp), float(op.ki), float(op.kd)
+    if op.type == "replay" and op.signal == "x_ref":
+        return op.gains()
+    if op.type == "udp" and op.mode == "state":
+        return float(op.stiffness), 0.0, float(op.damping)
+    return None
 
 
 #: The virtual coupling's defaults in ``mode: state``: K_c [N/m], B_c [N s/m] (K_c dt^2 / M_m = 0.01 and
