@@ -268,6 +268,11 @@ def _resolve_extends(path: Path, seen: tuple[Path, ...] = (), *, what: str = "")
     jitter = data.get("channel", {}).get("jitter") if isinstance(data.get("channel"), dict) else None
     if isinstance(jitter, dict) and isinstance(jitter.get("file"), str) and not Path(jitter["file"]).is_absolute():
         jitter["file"] = str(path.parent / jitter["file"])  # a path in a config is relative to that file
+    for side in ("master", "slave"):  # an MJCF device: relative to this file if it is there (else models/)
+        dev = data.get(side)
+        model = dev.get("model") if isinstance(dev, dict) else None
+        if isinstance(model, str) and not Path(model).is_absolute() and (path.parent / model).is_file():
+            dev["model"] = str(path.parent / model)
     parents = data.pop("extends", None)
     if parents is None:
         return data

@@ -101,24 +101,58 @@ DEFAULT_WORKSPACE = (-2.5, 2.5)
 
 
 class DeviceConfig(Strict):
-    """A 1-DoF prismatic device: M dv/dt + D v = force.
+    """A device: the 1-DoF prismatic device M dv/dt + D v = force, or an articulated MJCF device (``model``).
 
     Attributes:
-        mass: [kg].
-        damping: [N s/m].
+        mass: [kg]. With a ``model``, only when given explicitly: every body's mass and inertia are scaled
+            by one factor so the device's total mass equals it (the model's own masses otherwise).
+        damping: [N s/m]. With a ``model``, only when given explicitly: the damping of every joint [N s/m
+            or N m s/rad] (the model's own otherwise).
         workspace: ``[min, max]`` travel of the joint [m], containing the start position 0. Leaving it is
             divergence: the run stops there and ``stability`` is ``diverged``. It is a bound, not an end
-            stop: the joint stays free, so the dynamics inside are unchanged.
+            stop: the joint stays free, so the dynamics inside are unchanged. With a ``model``, the bound
+            of every task coordinate.
+        model: an MJCF file (absolute, relative to the config file, or to the shipped ``models/`` folder:
+            :func:`teleop_mj.config.task.model_path`); None: the 1-DoF slide.
+        end_effector: the name of the site whose world position the task follows (position tasks).
+        task: the task axes, a subset of ``[x, y, z]`` of the site's position (default ``[x, y, z]``), or
+            ``joints`` (every joint of the model). Both devices need the same number of axes.
     """
 
     mass: Positive
     damping: NonNegative
     workspace: tuple[float, float] = DEFAULT_WORKSPACE
+    model: str | None = None
+    end_effector: str | None = None
+    task: tuple[Literal["x", "y", "z"], ...] | Literal["joints"] | None = None
 
-    @field_validator("workspace", mode="before")
+    @field_validator("workspace", "task", mode="before")
     @classmethod
     def _pair(cls, value: Any) -> Any:
         return tuple(value) if isinstance(value, list) else value
+
+    @field_validator("task")
+    @classmethod
+    def _axes(cls, value: Any) -> Any:
+        if isinstance(value, tuple):
+            if not value:
+                raise ValueError("must name at least one of x, y, z (or be joints)")
+            if len(set(value)) != len(value):
+                raise ValueError(f"an axis is named twice (got {list(value)})")
+        return value
+
+    @model_validator(mode="after")
+    def _articulated(self) -> "DeviceConfig":
+        if self.model is None:
+            for key in ("end_effector", "task"):
+                if getattr(self, key) is not None:
+                    raise ValueError(f"{key}: only with a model (an MJCF device)")
+            return self
+        if self.task is None:  # an articulated device's task: the end effector's position
+            object.__setattr__(self, "task", ("x", "y", "z"))
+        if self.task != "joints" and self.end_effector is None:
+            raise ValueError("end_effector: a position task needs the end-effector site's name")
+        return self
 
     @field_validator("workspace")
     @classmethod
@@ -184,10 +218,12 @@ class Profile(Strict):
     ramp: ``offset + amplitude * clip((t - start) / rise, 0, 1)``.
     multisine: sum of ``len(harmonics)`` cosines of amplitude ``amplitude`` at ``harmonics[i] / period``
     [Hz] with Schroeder phases (periodic excitation for identification).
+    ``phase`` [rad] is added to the sine's argument (a cosine is phase pi/2: a circle is two sines).
+    A constant's ``value`` may be a vector ``[fx, fy, fz]``, one component per task axis.
     """
 
     type: Literal["constant", "step", "sine", "chirp", "ramp", "multisine"] = "constant"
-    value: float = 0.0
+    value: float | tuple[float, ...] = 0.0
     amplitude: float = 1.0
     frequency: NonNegative = 0.1
     frequency_end: NonNegative = 10.0
@@ -196,6 +232,7 @@ class Profile(Strict):
     rise: Positive = 1.0
     period: Positive = 4.0
     harmonics: tuple[Annotated[int, Field(ge=1)], ...] = (1,)
+    phase: float = 0.0
 
     @model_validator(mode="before")
     @classmethod
@@ -203,10 +240,19 @@ class Profile(Strict):
         # ``reference: sine`` is shorthand for ``reference: {type: sine}``.
         return {"type": data} if isinstance(data, str) else data
 
-    @field_validator("harmonics", mode="before")
+    @field_validator("harmonics", "value", mode="before")
     @classmethod
     def _listify(cls, value: Any) -> Any:
         return tuple(value) if isinstance(value, list) else value
+
+    @model_validator(mode="after")
+    def _vector_constant(self) -> "Profile":
+        if isinstance(self.value, tuple):
+            if self.type != "constant":
+                raise ValueError(f"value: a vector value is a constant profile's (got type {self.type})")
+            if not self.value or not all(math.isfinite(v) for v in self.value):
+                raise ValueError(f"value: a vector needs finite components (got {list(self.value)})")
+        return self
 
 
 EnvironmentConfig.model_rebuild()  # resolve the forward reference to Profile
@@ -217,20 +263,34 @@ class PidOperator(Strict):
 
     f_h = kp (x_ref - x_m) + ki * integral(x_ref - x_m) dt - kd v_m   [N]
     (derivative on the measured velocity, so a step reference gives no derivative kick).
+    In a task space of d axes the law applies per axis with the same gains; ``reference`` is then a list of
+    d profiles (one per axis: a point is d constants, a line d ramps, a circle two sines a quarter period
+    apart) or one constant with a vector value.
     """
 
+    @field_validator("reference", mode="before")
+    @classmethod
+    def _listify(cls, value: Any) -> Any:
+        return tuple(value) if isinstance(value, list) else value
+
     type: Literal["pid"]
-    reference: Profile = Profile(type="sine", amplitude=1.0, frequency=0.1)
+    reference: Profile | tuple[Profile, ...] = Profile(type="sine", amplitude=1.0, frequency=0.1)
     kp: NonNegative = 400.0
     ki: NonNegative = 100.0
     kd: NonNegative = 40.0
 
 
 class ForceOperator(Strict):
-    """An open-loop operator: f_h(t) = profile(t) [N], whatever the master does."""
+    """An open-loop operator: f_h(t) = profile(t) [N], whatever the master does; in d task axes a list of d
+    profiles or a constant vector ``value: [fx, fy, fz]``."""
 
     type: Literal["force"]
-    profile: Profile = Profile(type="constant", value=0.0)
+    profile: Profile | tuple[Profile, ...] = Profile(type="constant", value=0.0)
+
+    @field_validator("profile", mode="before")
+    @classmethod
+    def _listify(cls, value: Any) -> Any:
+        return tuple(value) if isinstance(value, list) else value
 
 
 class JitterConfig(Strict):
@@ -374,6 +434,10 @@ class RecordingConfig(Strict):
     stream_block: Positive = 0.5
 
 
+#: ``environment.type`` values MJCF devices run with (the geometric contact adds ``plane`` and ``box``).
+_ARTICULATED_ENVIRONMENTS = ("none",)
+
+
 class Experiment(Strict):
     """A whole experiment. ``architecture`` is validated by the registered model of its ``type``."""
 
@@ -407,7 +471,29 @@ class Experiment(Strict):
                 )
         if self.sim.steps < 2:
             raise ValueError(f"sim.duration: shorter than two samples of sim.dt (got {self.sim.duration})")
+        self._check_devices()
         check = getattr(arch, "check_experiment", None)  # an architecture's own checks across sections
         if check is not None:
             check(self)
         return self
+
+    def _check_devices(self) -> None:
+        """Articulated devices (``master.model``/``slave.model``): both or neither, what they support, and
+        the MJCF checks of :func:`teleop_mj.config.task.check_devices`."""
+        m, s = self.master.model is not None, self.slave.model is not None
+        if m != s:
+            missing = "slave.model" if m else "master.model"
+            raise ValueError(f"{missing}: both devices are MJCF models or neither (the other one is)")
+        if not m:
+            return
+        if self.sim.integrator == "rk4":
+            raise ValueError("sim.integrator: rk4 cannot be split into mj_step1/mj_step2, which MJCF devices "
+                             "need (the task positions at the current state); use euler, implicit or implicitfast")
+        if self.environment.type not in _ARTICULATED_ENVIRONMENTS:
+            raise ValueError(f"environment.type: {self.environment.type} is the 1-DoF scene's; with MJCF devices "
+                             f"use one of {', '.join(_ARTICULATED_ENVIRONMENTS)}")
+        if (self.master.task == "joints") != (self.slave.task == "joints"):
+            raise ValueError("slave.task: both tasks are joints or both are position axes")
+        from teleop_mj.config.task import check_devices
+
+        check_devices(self)

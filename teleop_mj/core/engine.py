@@ -46,14 +46,15 @@ CHANNEL_CONSTANT, CHANNEL_SCHEDULE = 0, 1
 BOUND_OK, BOUND_POSITION_M, BOUND_POSITION_S, BOUND_FORCE_M, BOUND_FORCE_S = 0, 1, 2, 3, 4
 
 
-def mj_step_address() -> int:
-    """The C address of ``mj_step(const mjModel*, mjData*)`` in the MuJoCo library the bindings load."""
+def mj_step_address(name: str = "mj_step") -> int:
+    """The C address of ``mj_step`` (or ``mj_step1`` / ``mj_step2``: ``name``), each
+    ``void(const mjModel*, mjData*)``, in the MuJoCo library the bindings load."""
     here = os.path.dirname(mujoco.__file__)
     libs = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
                   + glob.glob(os.path.join(here, "mujoco.dll")))
     if not libs:
         raise RuntimeError(f"the MuJoCo shared library was not found beside {mujoco.__file__}")
-    return ctypes.cast(ctypes.CDLL(libs[0]).mj_step, ctypes.c_void_p).value
+    return ctypes.cast(getattr(ctypes.CDLL(libs[0]), name), ctypes.c_void_p).value
 
 
 @intrinsic
@@ -131,6 +132,8 @@ def _deliver(k, slot, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, 
 F2 = types.float64[:, ::1]
 F3 = types.float64[:, :, ::1]
 I2 = types.int64[:, ::1]
+I3 = types.int64[:, :, ::1]
+I4 = types.int32[::1]
 _EMIT_T = types.FunctionType(EMIT)
 _ACT_T = types.FunctionType(ACT)
 _OP_T = types.FunctionType(OPERATOR)
@@ -140,64 +143,84 @@ _U2 = types.uint8[:, ::1]
 
 _ENGINE_SIG = types.int64(
     types.int64, types.int64,                               # k0, k1
-    types.int64, types.int64, types.int64, types.int64,     # mj_step address, mjModel*, mjData*, nstep
-    F8, F8, F8, F8, F8,                                     # qpos, qvel, ctrl, sensordata, qfrc_applied
-    I2,                                                     # index (W, 8)
-    _OP_T, F2, F2, F2,                                      # operator law, p, s, ref (W, steps|0)
-    _SEN_T, F2, F2, F3,                                     # master sensor law, p, s, noise (W, 2, steps|0)
+    types.int64, types.int64, types.int64,                  # mj_step, mj_step1, mj_step2 addresses
+    types.int64, types.int64, types.int64, types.int64,     # mjModel*, mjData*, nstep, split (0/1)
+    F8, F8, F8, F8, F8, F8,                                 # x source, v source, ctrl, sensordata, qfrc_applied, qpos
+    I3, F2,                                                 # index (W, 8, d), f_e gain (W, d)
+    _OP_T, F2, F2, F3,                                      # operator law, p, s, ref (W, d, steps|0)
+    _SEN_T, F2, F2, F3,                                     # master sensor law, p, s, noise (W, 2d, steps|0)
     _SEN_T, F2, F2, F3,                                     # slave sensor
     _EMIT_T, _ACT_T, F2, F2, F2,                            # master: emit, act, p, s, sig scratch (W, n_sig)
     _EMIT_T, _ACT_T, F2, F2, F2,                            # slave
     I8, I8, I2, I2, F3, F2, I8, F2, F2, _U2,                # ms line: kind, delay, ptr, src, ring (R, W, P), last, have, rx, idle, lost
     I8, I8, I2, I2, F3, F2, I8, F2, F2, _U2,                # sm line
     F8, F8, types.int64,                                    # summed_ms, summed_sm, hold (0/1)
-    F2, F2, F2, F2,                                         # meas_m, meas_s (W, 4), tx_ms, tx_sm (W, P)
+    F2, F2, F2, F2,                                         # meas_m, meas_s (W, 4d), tx_ms, tx_sm (W, P)
     F2, F2,                                                 # tau_m, tau_s (W, d)
-    F8,                                                     # f_e (W,), the last wall reading
+    F2, F2, F2, F2, F2, F2,                                 # x_m, v_m, x_s, v_s, f_h, f_e (W, d); f_e the last reading
     I8, F2, F2,                                             # env kind (W,), env (W, 3: k, b, x0), env profile (W, steps|0)
     F2, types.float64,                                      # bounds (W, 4: lo_m, hi_m, lo_s, hi_s), force bound
-    F3, F3, types.int64,                                    # base table (W, 8, steps), measured (W, 8, steps|0), record measured
+    F3, F3, types.int64,                                    # base table (W, 8d, steps), measured (W, 8d, steps|0), record measured
     F3, F3,                                                 # master / slave signal tables (W, n_sig, steps)
+    I2, F3, F8, I4, I4, I4, I8,                             # joints: qpos addresses (W, nq), table (W, nq + nv, steps|0),
+                                                            #   actuator_moment, moment_rownnz, _rowadr, _colind, dof -> row
     I8, I8, types.int64,                                    # done (W,) samples recorded (-1 running), status (W,), stop on first
 )
 
 
 @njit(_ENGINE_SIG)
-def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sensordata, qfrc,
-              index, op_fn, op_p, op_s, op_ref,
+def run_block(k0, k1, step_fn, step1_fn, step2_fn, model_ptr, data_ptr, nstep, split,
+              xsrc, vsrc, ctrl, sensordata, qfrc, qpos, index, fe_gain,
+              op_fn, op_p, op_s, op_ref,
               sen_m, sen_mp, sen_ms, noise_m, sen_s, sen_sp, sen_ss, noise_s,
               emit_m, act_m, p_m, s_m, sig_m, emit_s, act_s, p_s, s_s, sig_s,
               kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, rx_s, idle_ms, lost_ms,
               kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, rx_m, idle_sm, lost_sm,
               summed_ms, summed_sm, hold,
-              meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, f_e,
+              meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, x_m, v_m, x_s, v_s, f_h, f_e,
               env_kind, env, env_prof, bounds, force_bound,
-              base, measured, record_measured, tab_m, tab_s, done, status, stop_on_first):
+              base, measured, record_measured, tab_m, tab_s,
+              qadr, tab_q, moment, mom_nnz, mom_adr, mom_col, dof_row,
+              done, status, stop_on_first):
     """Advance samples k0 .. k1-1 of every running world; returns the next sample to run (k1, or the
-    sample after the one where a world stopped when ``stop_on_first``). See the module docstring."""
+    sample after the one where a world stopped when ``stop_on_first``). See the module docstring.
+
+    Per world and axis i < d, ``index[w, f, i]`` is the address of field f (:data:`INDEX_FIELDS`): x from
+    ``xsrc`` and v from ``vsrc`` (qpos / qvel of the 1-DoF scene's slide joints, or the task actuators'
+    ``actuator_length`` / ``actuator_velocity``), the ctrl of tau_m, tau_s, f_h, and the sensordata of f_e
+    (f_e_i = ``fe_gain[w, i]`` * sensordata, 0 where the address is -1). ``split`` 1 calls ``mj_step1``
+    before the laws (the task positions at the current state) and ``mj_step2`` after, then ``nstep - 1``
+    ``mj_step``; 0 calls ``mj_step`` nstep times after the laws (the 1-DoF scene reads qpos directly).
+    """
     W = index.shape[0]
+    d = index.shape[2]
     n_sig_m = sig_m.shape[1]
     n_sig_s = sig_s.shape[1]
+    n_q = qadr.shape[1]
+    rec_q = tab_q.shape[2] > 0
     f_env = np.zeros(W)
     R_ms = ring_ms.shape[0]
     R_sm = ring_sm.shape[0]
     for k in range(k0, k1):
         slot_ms = k % R_ms
         slot_sm = k % R_sm
+        if split:
+            _call_mj_step(step1_fn, model_ptr, data_ptr)
         for w in range(W):
             if done[w] >= 0:
                 continue
-            x_m = qpos[index[w, 0]]
-            x_s = qpos[index[w, 1]]
-            v_m = qvel[index[w, 2]]
-            v_s = qvel[index[w, 3]]
-            f_h = op_fn(k, w, op_p, op_s, op_ref, x_m, v_m)
+            for i in range(d):
+                x_m[w, i] = xsrc[index[w, 0, i]]
+                x_s[w, i] = xsrc[index[w, 1, i]]
+                v_m[w, i] = vsrc[index[w, 2, i]]
+                v_s[w, i] = vsrc[index[w, 3, i]]
+            op_fn(k, w, op_p, op_s, op_ref, x_m, v_m, f_h)
             sen_m(k, w, sen_mp, sen_ms, noise_m, x_m, v_m, f_h, meas_m)
-            sen_s(k, w, sen_sp, sen_ss, noise_s, x_s, v_s, f_e[w], meas_s)
+            sen_s(k, w, sen_sp, sen_ss, noise_s, x_s, v_s, f_e, meas_s)
             if record_measured:
-                for j in range(4):
+                for j in range(4 * d):
                     measured[w, j, k] = meas_m[w, j]
-                    measured[w, 4 + j, k] = meas_s[w, j]
+                    measured[w, 4 * d + j, k] = meas_s[w, j]
             emit_m(k, w, p_m, s_m, meas_m, tx_ms)
             emit_s(k, w, p_s, s_s, meas_s, tx_sm)
             _deliver(k, slot_ms, w, kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, tx_ms, rx_s, idle_ms,
@@ -206,44 +229,71 @@ def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sen
                      summed_sm, lost_sm, hold)
             act_m(k, w, p_m, s_m, meas_m, rx_m, tau_m, sig_m)
             act_s(k, w, p_s, s_s, meas_s, rx_s, tau_s, sig_s)
-            ctrl[index[w, 4]] = tau_m[w, 0]
-            ctrl[index[w, 5]] = tau_s[w, 0]
-            ctrl[index[w, 6]] = f_h
+            for i in range(d):
+                ctrl[index[w, 4, i]] = tau_m[w, i]
+                ctrl[index[w, 5, i]] = tau_s[w, i]
+                ctrl[index[w, 6, i]] = f_h[w, i]
             if env_kind[w] != 0:
-                # exogenous (and, for a spring, state-feedback) environment force, held over the sample
-                f_env[w] = env_prof[w, k] + env[w, 0] * (x_s - env[w, 2]) + env[w, 1] * v_s
-                qfrc[index[w, 3]] = -f_env[w]
-            base[w, 0, k] = x_m
-            base[w, 1, k] = x_s
-            base[w, 2, k] = v_m
-            base[w, 3, k] = v_s
-            base[w, 4, k] = f_h
-            base[w, 6, k] = tau_m[w, 0]
-            base[w, 7, k] = tau_s[w, 0]
+                # exogenous (and, for a spring, state-feedback) environment force, held over the sample (1-DoF)
+                f_env[w] = env_prof[w, k] + env[w, 0] * (x_s[w, 0] - env[w, 2]) + env[w, 1] * v_s[w, 0]
+                qfrc[index[w, 3, 0]] = -f_env[w]
+            for i in range(d):
+                base[w, i, k] = x_m[w, i]
+                base[w, d + i, k] = x_s[w, i]
+                base[w, 2 * d + i, k] = v_m[w, i]
+                base[w, 3 * d + i, k] = v_s[w, i]
+                base[w, 4 * d + i, k] = f_h[w, i]
+                base[w, 6 * d + i, k] = tau_m[w, i]
+                base[w, 7 * d + i, k] = tau_s[w, i]
             for j in range(n_sig_m):
                 tab_m[w, j, k] = sig_m[w, j]
             for j in range(n_sig_s):
                 tab_s[w, j, k] = sig_s[w, j]
-        for _ in range(nstep):
-            _call_mj_step(step_fn, model_ptr, data_ptr)
+            if rec_q:
+                for j in range(n_q):
+                    tab_q[w, j, k] = qpos[qadr[w, j]]
+                for j in range(n_q, tab_q.shape[1]):
+                    tab_q[w, j, k] = 0.0
+                # joint torques of the task actuators, J^T tau: MuJoCo's own moments (mj_step1's transmission)
+                for side in range(2):
+                    tau = tau_m if side == 0 else tau_s
+                    for i in range(d):
+                        a = index[w, 4 + side, i]
+                        r0 = mom_adr[a]
+                        for j in range(mom_nnz[a]):
+                            row = dof_row[mom_col[r0 + j]]
+                            if row >= 0:
+                                tab_q[w, row, k] += moment[r0 + j] * tau[w, i]
+        if split:
+            _call_mj_step(step2_fn, model_ptr, data_ptr)
+            for _ in range(nstep - 1):
+                _call_mj_step(step_fn, model_ptr, data_ptr)
+        else:
+            for _ in range(nstep):
+                _call_mj_step(step_fn, model_ptr, data_ptr)
         stop = False
         for w in range(W):
             if done[w] >= 0:
                 continue
-            fe = sensordata[index[w, 7]]
-            if env_kind[w] != 0:
-                fe = fe + f_env[w]
-            f_e[w] = fe
-            base[w, 5, k] = fe
+            for i in range(d):
+                a = index[w, 7, i]
+                fe = fe_gain[w, i] * sensordata[a] if a >= 0 else 0.0
+                if env_kind[w] != 0:
+                    fe = fe + f_env[w]
+                f_e[w, i] = fe
+                base[w, 5 * d + i, k] = fe
             # NaN fails every comparison, so this also catches non-finite values.
-            if not (bounds[w, 0] < base[w, 0, k] < bounds[w, 1]):
-                status[w] = BOUND_POSITION_M
-            elif not (bounds[w, 2] < base[w, 1, k] < bounds[w, 3]):
-                status[w] = BOUND_POSITION_S
-            elif not (-force_bound < base[w, 6, k] < force_bound):
-                status[w] = BOUND_FORCE_M
-            elif not (-force_bound < base[w, 7, k] < force_bound):
-                status[w] = BOUND_FORCE_S
+            for i in range(d):
+                if not (bounds[w, 0] < base[w, i, k] < bounds[w, 1]):
+                    status[w] = BOUND_POSITION_M
+                elif not (bounds[w, 2] < base[w, d + i, k] < bounds[w, 3]):
+                    status[w] = BOUND_POSITION_S
+                elif not (-force_bound < base[w, 6 * d + i, k] < force_bound):
+                    status[w] = BOUND_FORCE_M
+                elif not (-force_bound < base[w, 7 * d + i, k] < force_bound):
+                    status[w] = BOUND_FORCE_S
+                if status[w] != BOUND_OK:
+                    break
             if status[w] != BOUND_OK:
                 done[w] = k + 1
                 stop = True

@@ -32,12 +32,16 @@ import numpy as np
 
 from teleop_mj.config import Experiment
 from teleop_mj.core import channel, engine, operator, resources
+from teleop_mj.config.task import articulated, task_axes
 from teleop_mj.core.couplings import CouplingSpec, spec_of
+from teleop_mj.core.couplings.spec import layout_size
 from teleop_mj.core.metrics import compute_metrics
 from teleop_mj.core.plant import Plant
 from teleop_mj.core.progress import Progress
 from teleop_mj.core.sensors import SideSensor, measure
 from teleop_mj.core.signals import BASE_SIGNALS, MEASURED_SIGNALS
+from teleop_mj.core.task_space import TaskPlant, Wiring
+from teleop_mj.errors import ConfigError
 
 __all__ = ["Result", "Simulation", "simulate", "Batch", "WorldParts", "world_parts", "BASE_SIGNALS", "CHUNK"]
 
@@ -108,18 +112,47 @@ def world_parts(e: Experiment) -> WorldParts:
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(e.sim.seed).spawn(6)]
     rng_master, rng_slave, _, _, rng_ms, rng_sm = rngs
     spec = spec_of(e.architecture.type)
+    d = task_axes(e)
+    if spec.max_axes is not None and d > spec.max_axes:
+        raise ConfigError(f"architecture.type: {spec.name} supports at most {spec.max_axes} task axis(es); the "
+                          f"devices' task has {d}")
     both_ideal = e.sensors.master.ideal and e.sensors.slave.ideal
-    sm = SideSensor(e.sensors.master, dt=dt, steps=steps, rng=rng_master, both_ideal=both_ideal)
-    ss = SideSensor(e.sensors.slave, dt=dt, steps=steps, rng=rng_slave, both_ideal=both_ideal)
+    sm = SideSensor(e.sensors.master, dt=dt, steps=steps, rng=rng_master, both_ideal=both_ideal, d=d,
+                    key="sensors.master")
+    ss = SideSensor(e.sensors.slave, dt=dt, steps=steps, rng=rng_slave, both_ideal=both_ideal, d=d,
+                    key="sensors.slave")
     p_m, p_s = (np.ascontiguousarray(p, dtype=float) for p in spec.params(e))
-    idle_ms, idle_sm = spec.idle_packets(e)
+    if spec.idle is None:
+        idle_ms, idle_sm = np.zeros(spec.packet_ms.size(d)), np.zeros(spec.packet_sm.size(d))
+    else:
+        idle_ms, idle_sm = spec.idle_packets(e)
     d_ms, d_sm = e.channel.delays
     ch_ms = channel.create(e.channel, direction="ms", delay=d_ms, latency=spec.latency, steps=steps, rng=rng_ms,
                            policy=spec.loss_policy)
     ch_sm = channel.create(e.channel, direction="sm", delay=d_sm, latency=spec.latency, steps=steps, rng=rng_sm,
                            policy=spec.loss_policy)
-    return WorldParts(e, spec, operator.create(e.operator, dt=dt, steps=steps), sm, ss, p_m, p_s, idle_ms, idle_sm,
-                      ch_ms, ch_sm)
+    return WorldParts(e, spec, operator.create(e.operator, dt=dt, steps=steps, d=d), sm, ss, p_m, p_s, idle_ms,
+                      idle_sm, ch_ms, ch_sm)
+
+
+def _stack3(rows: Sequence[np.ndarray]) -> np.ndarray:
+    """(W, d, width) C-contiguous from (d, n) rows, zero-padded to the widest (a view for one world)."""
+    if len(rows) == 1 and rows[0].flags.c_contiguous:
+        return rows[0][None]
+    width = max(r.shape[1] for r in rows)
+    out = np.zeros((len(rows), rows[0].shape[0], width))
+    for i, r in enumerate(rows):
+        out[i, :, :r.shape[1]] = r
+    return out
+
+
+def scene_wiring(model, data, index: np.ndarray) -> Wiring:
+    """The engine's wiring of the 1-DoF scene (one slide joint per device, read from qpos/qvel, mj_step
+    after the laws): ``index`` (W, 8) of :data:`teleop_mj.core.engine.INDEX_FIELDS`, d = 1."""
+    W = index.shape[0]
+    return Wiring(index=np.ascontiguousarray(index, dtype=np.int64).reshape(W, 8, 1), fe_gain=np.ones((W, 1)),
+                  xsrc=data.qpos, vsrc=data.qvel, split=0, vector=False, qadr=np.zeros((W, 0), dtype=np.int64),
+                  dof_row=np.full(model.nv, -1, dtype=np.int64))
 
 
 def _stack(rows: Sequence[np.ndarray], *, dtype=float, width: int | None = None) -> np.ndarray:
@@ -152,31 +185,42 @@ class Batch:
             the others go on (worlds).
     """
 
-    def __init__(self, parts: list[WorldParts], spec, *, model, data, index: np.ndarray, nstep: int,
-                 stop_on_first: int) -> None:
+    def __init__(self, parts: list[WorldParts], spec, *, model, data, index: np.ndarray | None = None, nstep: int,
+                 stop_on_first: int, wiring: Wiring | None = None) -> None:
         self.parts, self.spec = parts, spec
         e0 = parts[0].experiment
         self.W = W = len(parts)
         self.steps = steps = e0.sim.steps
         self.dt = e0.sim.dt
-        qpos, qvel, sens = data.qpos, data.qvel, data.sensordata
-        ix = index
-        x_m, x_s = qpos[ix[:, 0]].copy(), qpos[ix[:, 1]].copy()
-        v_m, v_s = qvel[ix[:, 2]].copy(), qvel[ix[:, 3]].copy()
-        f_e = sens[ix[:, 7]].copy()
-        n_sm, n_ss = max(len(spec.master.state), 1), max(len(spec.slave.state), 1)
+        if wiring is None:
+            wiring = scene_wiring(model, data, index)
+        self.wiring = wr = wiring
+        ix = wr.index
+        self.d = d = ix.shape[2]
+        sens = data.sensordata
+        x_m, x_s = wr.xsrc[ix[:, 0]], wr.xsrc[ix[:, 1]]  # (W, d) copies (fancy indexing)
+        v_m, v_s = wr.vsrc[ix[:, 2]], wr.vsrc[ix[:, 3]]
+        f_e = np.where(ix[:, 7] >= 0, wr.fe_gain * sens[np.maximum(ix[:, 7], 0)] if sens.size else 0.0, 0.0)
+        f_e = np.ascontiguousarray(f_e, dtype=float)
+        n_sm = max(layout_size(spec.master.state, spec.master.vector_state, d), 1)
+        n_ss = max(layout_size(spec.slave.state, spec.slave.vector_state, d), 1)
         p_m, p_s = _stack([p.p_m for p in parts]), _stack([p.p_s for p in parts])
         s_m, s_s = np.zeros((W, n_sm)), np.zeros((W, n_ss))
+        zeros = np.zeros(d)
         if spec.reset is not None:
             for w, p in enumerate(parts):
-                spec.reset(p.experiment, p_m[w], p_s[w], s_m[w], s_s[w], np.array([x_m[w], v_m[w], 0.0, 0.0]),
-                           np.array([x_s[w], v_s[w], 0.0, f_e[w]]))
-        n_m, n_s = len(spec.master.signals), len(spec.slave.signals)
+                spec.reset(p.experiment, p_m[w], p_s[w], s_m[w], s_s[w],
+                           np.concatenate([x_m[w], v_m[w], zeros, zeros]),
+                           np.concatenate([x_s[w], v_s[w], zeros, f_e[w]]))
+        n_m = layout_size(spec.master.signals, spec.master.vector_signals, d)
+        n_s = layout_size(spec.slave.signals, spec.slave.vector_signals, d)
         self.tab_m, self.tab_s = np.empty((W, n_m, steps)), np.empty((W, n_s, steps))
-        self.base = np.empty((W, 8, steps))
+        self.base = np.empty((W, 8 * d, steps))
         self.ideal = [p.sensor_m.ideal and p.sensor_s.ideal for p in parts]
         # one flag for all worlds: a world with ideal sensors records them too, and its Result leaves them out
-        self.measured = np.empty((W, 8, 0 if all(self.ideal) else steps))
+        self.measured = np.empty((W, 8 * d, 0 if all(self.ideal) else steps))
+        n_q = wr.qadr.shape[1]
+        self.tab_q = np.empty((W, n_q + (len(wr.joints_m) + len(wr.joints_s) if n_q else 0), steps if n_q else 0))
         env_kind = np.zeros(W, dtype=np.int64)
         env_par = np.zeros((W, 3))
         profiles: list[np.ndarray] = []
@@ -198,7 +242,7 @@ class Batch:
         env_prof = _stack(profiles) if env_kind.any() else np.zeros((W, 0))
         # Per line: kind, delay, ptr, src, ring (R, W, P), last, have, rx (rx_s for ms, rx_m for sm), idle, lost.
         line_args = []
-        for tag, width in (("ms", spec.packet_ms.width), ("sm", spec.packet_sm.width)):
+        for tag, width in (("ms", spec.packet_ms.size(d)), ("sm", spec.packet_sm.size(d))):
             lines = [getattr(p, f"ch_{tag}") for p in parts]
             idle = _stack([getattr(p, f"idle_{tag}") for p in parts], width=width)
             lost = (_stack([ln.lost for ln in lines], dtype=np.uint8) if any(len(ln.lost) for ln in lines)
@@ -216,19 +260,25 @@ class Batch:
         self.done = np.full(W, -1, dtype=np.int64)
         self.status = np.zeros(W, dtype=np.int64)
         hold = 1 if parts[0].ch_ms.hold else 0
-        head = (engine.mj_step_address(), model._address, data._address, nstep,
-                data.qpos, data.qvel, data.ctrl, data.sensordata, data.qfrc_applied, ix,
-                ops[0].law, _stack([o.params for o in ops]), op_s, _stack([o.ref for o in ops]),
+        head = (engine.mj_step_address(), engine.mj_step_address("mj_step1"), engine.mj_step_address("mj_step2"),
+                model._address, data._address, nstep, wr.split,
+                wr.xsrc, wr.vsrc, data.ctrl, data.sensordata, data.qfrc_applied, data.qpos, ix,
+                np.ascontiguousarray(wr.fe_gain, dtype=float),
+                ops[0].law, _stack([o.params for o in ops]), op_s, _stack3([o.ref for o in ops]),
                 measure, _stack([p.sensor_m.params for p in parts]), sen_ms, _noise([p.sensor_m for p in parts]),
                 measure, _stack([p.sensor_s.params for p in parts]), sen_ss, _noise([p.sensor_s for p in parts]),
                 spec.master.emit, spec.master.act, p_m, s_m, np.zeros((W, n_m)),
                 spec.slave.emit, spec.slave.act, p_s, s_s, np.zeros((W, n_s)))
-        tail = (spec.packet_ms.summed_mask(), spec.packet_sm.summed_mask(), hold,
-                np.zeros((W, 4)), np.zeros((W, 4)), np.zeros((W, spec.packet_ms.width)),
-                np.zeros((W, spec.packet_sm.width)), np.zeros((W, 1)), np.zeros((W, 1)), f_e,
+        moment = data.actuator_moment if n_q else np.zeros(0)
+        i4 = (data.moment_rownnz, data.moment_rowadr, data.moment_colind) if n_q else (np.zeros(0, np.int32),) * 3
+        tail = (spec.packet_ms.summed_mask(d), spec.packet_sm.summed_mask(d), hold,
+                np.zeros((W, 4 * d)), np.zeros((W, 4 * d)), np.zeros((W, spec.packet_ms.size(d))),
+                np.zeros((W, spec.packet_sm.size(d))), np.zeros((W, d)), np.zeros((W, d)),
+                np.zeros((W, d)), np.zeros((W, d)), np.zeros((W, d)), np.zeros((W, d)), np.zeros((W, d)), f_e,
                 env_kind, env_par, env_prof, bounds, float(e0.sim.force_bound),
-                self.base, self.measured, 0 if all(self.ideal) else 1, self.tab_m, self.tab_s, self.done,
-                self.status, stop_on_first)
+                self.base, self.measured, 0 if all(self.ideal) else 1, self.tab_m, self.tab_s,
+                wr.qadr, self.tab_q, moment, *i4, wr.dof_row,
+                self.done, self.status, stop_on_first)
         self._args = (*head, *line_args, *tail)
         # compiled on first use (or loaded from the cache), before any loop is timed
         engine.prepare(ops[0].law, measure, spec.master.emit, spec.master.act, spec.slave.emit, spec.slave.act)
@@ -250,23 +300,36 @@ class Batch:
         base = self.base
         reason = "completed"
         if self.done[w] >= 0:
-            r = base[w, :, n - 1]
+            r = base[w, :, n - 1].reshape(8, self.d)
             reason = f"diverged at t = {(n - 1) * dt:.4f} s (sample {n - 1}): " + _what_left(e, r[0], r[1], r[6], r[7])
         elif bad_qacc:
             reason = "diverged: MuJoCo reported a bad acceleration (mjWARN_BADQACC)"
         t1 = time.perf_counter()
+        d, wr = self.d, self.wiring
         signals: dict[str, np.ndarray] = {"t": np.arange(n) * dt}
+
+        def rows(table: np.ndarray, where: slice, vector: bool) -> np.ndarray:
+            # (n,) for a 1-DoF scalar row; (n, d) (a transposed view) for a task-space vector
+            return table[w, where, :n].T if vector else table[w, where.start, :n]
+
         for j, name in enumerate(BASE_SIGNALS):
-            signals[name] = base[w, j, :n]
+            signals[name] = rows(base, slice(j * d, (j + 1) * d), wr.vector)
         if p.operator.x_ref is not None:
-            signals["x_ref"] = p.operator.x_ref[:n]
+            signals["x_ref"] = p.operator.x_ref[..., :n].T if wr.vector else p.operator.x_ref[:n]
         if not self.ideal[w]:
             for j, name in enumerate(MEASURED_SIGNALS):
-                signals[name] = self.measured[w, j, :n]
-        for j, name in enumerate(spec.master.signals):
-            signals[name] = self.tab_m[w, j, :n]
-        for j, name in enumerate(spec.slave.signals):
-            signals[name] = self.tab_s[w, j, :n]
+                signals[name] = rows(self.measured, slice(j * d, (j + 1) * d), wr.vector)
+        for tab, side in ((self.tab_m, spec.master), (self.tab_s, spec.slave)):
+            for name, where in side.signal_layout(d).items():
+                signals[name] = rows(tab, where, wr.vector and name in side.vector_signals)
+        if self.tab_q.shape[2]:
+            # articulated devices: tau_m/tau_s are the joint torques of the task actuators (J^T tau), the
+            # task-space actuator forces are tau_m_task/tau_s_task; q_m/q_s the joint positions
+            nm, ns = len(wr.joints_m), len(wr.joints_s)
+            q = self.tab_q[w, :, :n]
+            signals["tau_m_task"], signals["tau_s_task"] = signals["tau_m"], signals["tau_s"]
+            signals["q_m"], signals["q_s"] = q[:nm].T, q[nm:nm + ns].T
+            signals["tau_m"], signals["tau_s"] = q[nm + ns:2 * nm + ns].T, q[2 * nm + ns:].T
         if spec.derive is not None:
             signals.update(spec.derive(signals))
         for tag, line in (("ms", p.ch_ms), ("sm", p.ch_sm)):
@@ -283,11 +346,11 @@ class Batch:
 
 
 def _noise(sensors: list[SideSensor]) -> np.ndarray:
-    """(W, 2, steps|0): the sides' noise draws; a world without noise gets zeros (its law never reads them)."""
+    """(W, 2 d, steps|0): the sides' noise draws; a world without noise gets zeros (its law never reads them)."""
     width = max(s.noise.shape[1] for s in sensors)
     if len(sensors) == 1 and sensors[0].noise.flags.c_contiguous:
         return sensors[0].noise[None]  # one world: a view of its draws
-    out = np.zeros((len(sensors), 2, width))
+    out = np.zeros((len(sensors), sensors[0].noise.shape[0], width))
     for w, s in enumerate(sensors):
         out[w, :, :s.noise.shape[1]] = s.noise
     return out
@@ -306,8 +369,8 @@ class Simulation:
         # fit in the memory available now, is bad input (exit 2, one line), not a MemoryError (or the OOM
         # killer) minutes into the run.
         self.estimate = resources.check(e, coupling=spec, physical=True)
-        self.plant = Plant(e)
-        self.parts = parts = world_parts(e)
+        self.parts = parts = world_parts(e)  # the config's checks (axes, operator, sensors) before the model
+        self.plant = TaskPlant(e) if articulated(e) else Plant(e)
         self.operator, self.sensor_m, self.sensor_s = parts.operator, parts.sensor_m, parts.sensor_s
         self.ch_ms, self.ch_sm = parts.ch_ms, parts.ch_sm
         self._ran = False
@@ -339,14 +402,17 @@ class Simulation:
             raise RuntimeError("a Simulation runs once; build a new one")
         self._ran = True
         steps, plant = self.steps, self.plant
-        ix = plant.index
-        index = np.array([[ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s, ix.f_h, ix.f_e]],
-                         dtype=np.int64)
+        wiring = getattr(plant, "wiring", None)
+        index = None
+        if wiring is None:
+            ix = plant.index
+            index = np.array([[ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s, ix.f_h, ix.f_e]],
+                             dtype=np.int64)
         # the parts as they stand now (a caller may have replaced a line, the operator or a sensor, as the spec)
         parts = dataclasses.replace(self.parts, operator=self.operator, sensor_m=self.sensor_m, sensor_s=self.sensor_s,
                                     ch_ms=self.ch_ms, ch_sm=self.ch_sm)
         batch = Batch([parts], self.spec, model=plant.model, data=plant.data, index=index, nstep=plant.nstep,
-                      stop_on_first=1)
+                      stop_on_first=1, wiring=wiring)
         done = batch.done
         rows = batch.base[0].T  # what on_block sees: (steps, 8), row k = sample k
         every = block_steps if on_block is not None else 0
@@ -383,17 +449,22 @@ def _position_bounds(e: Experiment) -> tuple[tuple[float, float], tuple[float, f
     return tuple((max(lo, -b), min(hi, b)) for lo, hi in (e.master.workspace, e.slave.workspace))
 
 
-def _what_left(e: Experiment, x_m: float, x_s: float, tau_m: float, tau_s: float) -> str:
-    """Which bound the last sample crossed, for the stop reason (called once, after the loop broke)."""
-    for side, x, (lo, hi), ws in (("master", x_m, _position_bounds(e)[0], e.master.workspace),
-                                  ("slave", x_s, _position_bounds(e)[1], e.slave.workspace)):
-        if not lo < x < hi:
-            below = not x > lo  # NaN counts as below ("lo" names a key as well as "hi" would)
-            key = f"{side}.workspace" if (lo == ws[0] if below else hi == ws[1]) else "sim.bound"
-            return f"x_{side[0]} = {x:.4g} m left the {side}'s range ({lo:g}, {hi:g}) m ({key})"
-    for side, tau in (("m", tau_m), ("s", tau_s)):
-        if not -e.sim.force_bound < tau < e.sim.force_bound:
-            return f"tau_{side} = {tau:.4g} N left sim.force_bound ({e.sim.force_bound:g} N)"
+def _what_left(e: Experiment, x_m, x_s, tau_m, tau_s) -> str:
+    """Which bound the last sample crossed, for the stop reason (called once, after the loop broke); each
+    argument is the last sample's (d,) task values (``[i]`` names the axis when d > 1)."""
+    x_m, x_s, tau_m, tau_s = (np.atleast_1d(a) for a in (x_m, x_s, tau_m, tau_s))
+    d = len(x_m)
+    for i in range(d):
+        ax = f"[{i}]" if d > 1 else ""
+        for side, x, (lo, hi), ws in (("master", x_m[i], _position_bounds(e)[0], e.master.workspace),
+                                      ("slave", x_s[i], _position_bounds(e)[1], e.slave.workspace)):
+            if not lo < x < hi:
+                below = not x > lo  # NaN counts as below ("lo" names a key as well as "hi" would)
+                key = f"{side}.workspace" if (lo == ws[0] if below else hi == ws[1]) else "sim.bound"
+                return f"x_{side[0]}{ax} = {x:.4g} m left the {side}'s range ({lo:g}, {hi:g}) m ({key})"
+        for side, tau in (("m", tau_m[i]), ("s", tau_s[i])):
+            if not -e.sim.force_bound < tau < e.sim.force_bound:
+                return f"tau_{side}{ax} = {tau:.4g} N left sim.force_bound ({e.sim.force_bound:g} N)"
     return "left its bounds"  # unreachable: the loop broke on one of the above
 
 

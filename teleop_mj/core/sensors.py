@@ -27,6 +27,7 @@ from teleop_mj.jit import njit
 from teleop_mj.core.signatures import SENSOR
 from teleop_mj.estimation import online
 from teleop_mj.estimation.online import difference_step, kalman_step, steady_state_step
+from teleop_mj.errors import ConfigError
 
 __all__ = ["SideSensor", "measure", "MODES", "STATE_SIZE"]
 
@@ -40,36 +41,43 @@ _EST = 6
 
 @njit(SENSOR)
 def measure(k, w, p, s, noise, x, v, f, meas):
-    """meas = (x_hat [m], v_hat [m/s], a_hat [m/s^2], f_hat [N]) of sample k (see the module docstring).
+    """meas = (x_hat [m], v_hat [m/s], a_hat [m/s^2], f_hat [N]) of sample k, each axis by axis (d = x.shape[1];
+    meas[w] = x[0:d], v[d:2d], a[2d:3d], f[3d:4d]; see the module docstring).
 
     p = (mode, dt, 1/dt, has position noise, resolution [m], has force noise, estimator parameters ...);
     the estimator's parameters ``p[6:]`` and state ``s`` are those of its kernel in
-    :mod:`teleop_mj.estimation.online` (ideal/true: s = (v(k-1),)).
+    :mod:`teleop_mj.estimation.online` (d = 1 only); ideal/true: s = (v_i(k-1) for each axis i).
+    noise[w] = (position noise of axes 0..d-1, force noise of axes 0..d-1) (2 d, steps).
     """
     mode = int(p[w, 0])
-    if p[w, 3] != 0.0:
-        x = x + noise[w, 0, k]
-    if p[w, 4] != 0.0:
-        x = math.floor(x / p[w, 4] + 0.5) * p[w, 4]
-    if p[w, 5] != 0.0:
-        f = f + noise[w, 1, k]
-    meas[w, 3] = f
-    if mode == 0:  # ideal sensors on both sides: the loop's original form, a = dv * (1/dt)
-        meas[w, 0] = x
-        meas[w, 1] = v
-        meas[w, 2] = (v - s[w, 0]) * p[w, 2]
-        s[w, 0] = v
-    elif mode == 1:  # true velocity beside a measured position
-        meas[w, 0] = x
-        meas[w, 1] = v
-        meas[w, 2] = (v - s[w, 0]) / p[w, 1]
-        s[w, 0] = v
-    elif mode == 2:  # the estimators' kernels take the world's rows (views: estimators are the slow path)
-        meas[w, 0], meas[w, 1], meas[w, 2] = difference_step(p[w, _EST:], s[w], x, 0)
-    elif mode == 3 or mode == 4:
-        meas[w, 0], meas[w, 1], meas[w, 2] = kalman_step(p[w, _EST:], s[w], x, mode - 3)
-    else:
-        meas[w, 0], meas[w, 1], meas[w, 2] = steady_state_step(p[w, _EST:], s[w], x, mode - 5)
+    d = x.shape[1]
+    for i in range(d):
+        xi = x[w, i]
+        vi = v[w, i]
+        fi = f[w, i]
+        if p[w, 3] != 0.0:
+            xi = xi + noise[w, i, k]
+        if p[w, 4] != 0.0:
+            xi = math.floor(xi / p[w, 4] + 0.5) * p[w, 4]
+        if p[w, 5] != 0.0:
+            fi = fi + noise[w, d + i, k]
+        meas[w, 3 * d + i] = fi
+        if mode == 0:  # ideal sensors on both sides: the loop's original form, a = dv * (1/dt)
+            meas[w, i] = xi
+            meas[w, d + i] = vi
+            meas[w, 2 * d + i] = (vi - s[w, i]) * p[w, 2]
+            s[w, i] = vi
+        elif mode == 1:  # true velocity beside a measured position
+            meas[w, i] = xi
+            meas[w, d + i] = vi
+            meas[w, 2 * d + i] = (vi - s[w, i]) / p[w, 1]
+            s[w, i] = vi
+        elif mode == 2:  # estimators (d = 1 only, SideSensor refuses more): the world's rows as views
+            meas[w, 0], meas[w, 1], meas[w, 2] = difference_step(p[w, _EST:], s[w], xi, 0)
+        elif mode == 3 or mode == 4:
+            meas[w, 0], meas[w, 1], meas[w, 2] = kalman_step(p[w, _EST:], s[w], xi, mode - 3)
+        else:
+            meas[w, 0], meas[w, 1], meas[w, 2] = steady_state_step(p[w, _EST:], s[w], xi, mode - 5)
 
 
 class SideSensor:
@@ -80,26 +88,35 @@ class SideSensor:
         dt: sample time [s]; steps: samples of the run; rng: the side's own generator.
         both_ideal: True when both sides are ideal (the acceleration is then dv * (1/dt), as the loop
             always computed it; a side beside a non-ideal one divides by dt).
+        d: task axes (1: the 1-DoF scene); key: the config section, for the message refusing an estimator
+            with d > 1.
 
     Attributes:
-        params: (6 + n,) float64; noise: (2, steps) float64 (position [m], force [N]; (2, 0) if none).
+        params: (6 + n,) float64; noise: (2 d, steps) float64 (position [m] of each axis, then force [N]
+            of each axis; (2 d, 0) if none).
     """
 
     def __init__(self, cfg: SideSensors, *, dt: float, steps: int, rng: np.random.Generator,
-                 both_ideal: bool = False) -> None:
+                 both_ideal: bool = False, d: int = 1, key: str = "sensors") -> None:
         self.cfg = cfg
         self.dt = dt = float(dt)
         self.ideal = cfg.ideal
-        pos = rng.normal(0.0, cfg.position_noise, steps) if cfg.position_noise else None
-        frc = rng.normal(0.0, cfg.force_noise, steps) if cfg.force_noise else None
-        width = steps if (pos is not None or frc is not None) else 0
-        self.noise = np.zeros((2, width))
-        if pos is not None:
-            self.noise[0] = pos
-        if frc is not None:
-            self.noise[1] = frc
+        self.d = d
         est = cfg.estimator
         kind = est.type
+        if d > 1 and kind != "ideal":
+            raise ConfigError(f"{key}.estimator.type: {kind} estimates one axis; a task space of {d} axes "
+                              f"needs ideal (noise and quantisation apply per axis)")
+        # d = 1 draws exactly as before (one (steps,) stream each); d > 1 one row per axis
+        shape = steps if d == 1 else (d, steps)
+        pos = rng.normal(0.0, cfg.position_noise, shape) if cfg.position_noise else None
+        frc = rng.normal(0.0, cfg.force_noise, shape) if cfg.force_noise else None
+        width = steps if (pos is not None or frc is not None) else 0
+        self.noise = np.zeros((2 * d, width))
+        if pos is not None:
+            self.noise[:d] = pos
+        if frc is not None:
+            self.noise[d:] = frc
         self.kind = kind
         if kind == "ideal":
             mode = MODES["ideal"] if both_ideal else MODES["true"]
@@ -111,21 +128,23 @@ class SideSensor:
         self.params = np.array([mode, dt, 1.0 / dt, 1.0 if pos is not None else 0.0,
                                 cfg.position_resolution or 0.0, 1.0 if frc is not None else 0.0, *extra])
 
-    def position(self, k: int, x: float) -> float:
-        """Measured position [m] at sample k (noise, then quantisation), as :func:`measure` forms it."""
+    def position(self, k: int, x: float, axis: int = 0) -> float:
+        """Measured position [m] of ``axis`` at sample k (noise, then quantisation), as :func:`measure` forms it."""
         if self.params[3]:
-            x += self.noise[0, k]
+            x += self.noise[axis, k]
         q = self.params[4]
         if q:
             x = math.floor(x / q + 0.5) * q
         return x
 
-    def initial_state(self, x0: float, v0: float = 0.0) -> np.ndarray:
-        """The estimator state before sample 0 (STATE_SIZE,), from the initial position x0 and velocity v0."""
-        s = np.zeros(STATE_SIZE)
+    def initial_state(self, x0, v0=0.0) -> np.ndarray:
+        """The estimator state before sample 0 (max(STATE_SIZE, d),), from the initial position x0 and
+        velocity v0 (scalars, or (d,) per axis)."""
+        s = np.zeros(max(STATE_SIZE, self.d))
         if self.mode <= MODES["true"]:
-            s[0] = v0
+            s[:self.d] = v0
         else:
+            x0 = float(np.asarray(x0).reshape(-1)[0])
             # y(-1) = y0, or the prior [y0, 0, 0] (and P0): the estimator's own initial state
             own = s[:online.STATE_SIZE[self.kind]]
             online.initial_state(self.kind, self.params[_EST:], self.position(0, x0), own)

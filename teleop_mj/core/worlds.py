@@ -164,6 +164,10 @@ class Worlds:
     def __init__(self, experiments: Sequence[Experiment]) -> None:
         self.experiments = list(experiments)
         check_shared(self.experiments)
+        if any(e.master.model is not None for e in self.experiments):
+            # lockstep sweeps run such points one by one (the process engine) when this refuses
+            raise ConfigError("master.model: MJCF devices run one by one, not as worlds of one model (the "
+                              "worlds hold the 1-DoF scene)")
         first = self.experiments[0]
         self.steps, self.dt, self.W = first.sim.steps, first.sim.dt, len(self.experiments)
         self.spec = spec = spec_of(first.architecture.type)

@@ -28,15 +28,18 @@ from dataclasses import dataclass
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from teleop_mj.config import NonNegative, Strict
+from teleop_mj.config.task import task_axes
+from teleop_mj.errors import ConfigError
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import MEASUREMENT, CouplingSpec, Packet, Side, send_measurement
 from teleop_mj.jit import njit
 from teleop_mj.core.signatures import ACT
 
-__all__ = ["Impedance", "FourChannelGains", "FourChannelConfig", "PPConfig", "PFConfig", "gains_of",
+__all__ = ["Impedance", "FourChannelGains", "FourChannelConfig", "PPConfig", "PFConfig", "gains_of", "axis_gains",
+           "PER_AXIS",
            "act_master", "act_slave", "params", "FOUR_CHANNEL", "PP", "PF"]
 
 
@@ -79,13 +82,28 @@ class FourChannelGains:
     c_sf: float = 0.0
 
 
-class _Local(Strict):
-    """Local controllers C_m = b_m + k_m/s and C_s = b_s + k_s/s (defaults: docs/algorithms.md §0)."""
+#: A gain of a diagonal matrix: one value for every task axis, or a list of one per axis.
+Gain = NonNegative | tuple[NonNegative, ...]
+#: The config keys that may be given per axis.
+PER_AXIS = ("b_m", "k_m", "b_s", "k_s", "force_gain")
 
-    b_m: NonNegative = 16.0
-    k_m: NonNegative = 10.0
-    b_s: NonNegative = 64.0
-    k_s: NonNegative = 40.0
+
+class _Local(Strict):
+    """Local controllers C_m = b_m + k_m/s and C_s = b_s + k_s/s (defaults: docs/algorithms.md §0).
+
+    In a task space of d axes each gain is a diagonal matrix: a scalar applies to every axis, a list gives
+    one value per axis (:data:`PER_AXIS`).
+    """
+
+    b_m: Gain = 16.0
+    k_m: Gain = 10.0
+    b_s: Gain = 64.0
+    k_s: Gain = 40.0
+
+    @field_validator(*[k for k in PER_AXIS if k != "force_gain"], mode="before")
+    @classmethod
+    def _per_axis(cls, value):
+        return tuple(value) if isinstance(value, list) else value
 
 
 class ImpedanceConfig(Strict):
@@ -135,14 +153,28 @@ class PFConfig(_Local):
     """
 
     type: Literal["pf"]
-    b_m: NonNegative = 0.0
-    k_m: NonNegative = 0.0
-    force_gain: float = 1.0
+    b_m: Gain = 0.0
+    k_m: Gain = 0.0
+    force_gain: float | tuple[float, ...] = 1.0
+
+    @field_validator("force_gain", mode="before")
+    @classmethod
+    def _per_axis_force(cls, value):
+        return tuple(value) if isinstance(value, list) else value
 
 
 def gains_of(experiment) -> FourChannelGains:
-    """Resolve the two-port transfer functions of a four_channel / pp / pf experiment."""
+    """Resolve the two-port transfer functions of a four_channel / pp / pf experiment (one axis: per-axis
+    gains are resolved by :func:`axis_gains`). Z_m = master.mass s + master.damping (likewise the slave):
+    for MJCF devices these are the nominal task-space mass and damping the model-based channels use.
+
+    Raises:
+        ConfigError: a gain is given per axis (a list): the two-port of one axis is :func:`axis_gains`'s.
+    """
     arch = experiment.architecture
+    for key in PER_AXIS:
+        if isinstance(getattr(arch, key, None), tuple):
+            raise ConfigError(f"architecture.{key}: per-axis gains have one two-port per axis; this needs one")
     m, s = experiment.master, experiment.slave
     z_m, z_s = Impedance(m.mass, m.damping), Impedance(s.mass, s.damping)
     c_m, c_s = Impedance(0.0, arch.b_m, arch.k_m), Impedance(0.0, arch.b_s, arch.k_s)
@@ -170,32 +202,61 @@ def gains_of(experiment) -> FourChannelGains:
 
 @njit(ACT)
 def act_master(k, w, p, s, meas, rx, tau, sig):
-    """tau_m = -(B_m v_m + K_m x_m) - (M_4 a_s + B_4 v_s + K_4 x_s) + C_mf f_h - C_2 f_e.
+    """Per axis i: tau_m,i = -(B_m v_m + K_m x_m) - (M_4 a_s + B_4 v_s + K_4 x_s) + C_mf f_h - C_2 f_e.
 
-    p = (B_m, K_m, M_4, B_4, K_4, C_mf, C_2); meas = (x_m, v_m, a_m, f_h); rx = (x_s, v_s, a_s, f_e) delayed.
+    d = meas.shape[1] // 4 axes; p = (B_m, K_m, M_4, B_4, K_4, C_mf, C_2), each d entries (one per axis:
+    diagonal gain matrices); meas = (x_m, v_m, a_m, f_h); rx = (x_s, v_s, a_s, f_e) delayed, each d entries.
     """
-    tau[w, 0] = (-(p[w, 0] * meas[w, 1] + p[w, 1] * meas[w, 0])
-                 - (p[w, 2] * rx[w, 2] + p[w, 3] * rx[w, 1] + p[w, 4] * rx[w, 0])
-                 + p[w, 5] * meas[w, 3] - p[w, 6] * rx[w, 3])
+    d = meas.shape[1] // 4
+    for i in range(d):
+        tau[w, i] = (-(p[w, i] * meas[w, d + i] + p[w, d + i] * meas[w, i])
+                     - (p[w, 2 * d + i] * rx[w, 2 * d + i] + p[w, 3 * d + i] * rx[w, d + i] + p[w, 4 * d + i] * rx[w, i])
+                     + p[w, 5 * d + i] * meas[w, 3 * d + i] - p[w, 6 * d + i] * rx[w, 3 * d + i])
 
 
 @njit(ACT)
 def act_slave(k, w, p, s, meas, rx, tau, sig):
-    """tau_s = -(B_s v_s + K_s x_s) + (M_1 a_m + B_1 v_m + K_1 x_m) + C_3 f_h - C_sf f_e.
+    """Per axis i: tau_s,i = -(B_s v_s + K_s x_s) + (M_1 a_m + B_1 v_m + K_1 x_m) + C_3 f_h - C_sf f_e.
 
-    p = (B_s, K_s, M_1, B_1, K_1, C_3, C_sf); meas = (x_s, v_s, a_s, f_e); rx = (x_m, v_m, a_m, f_h) delayed.
+    p = (B_s, K_s, M_1, B_1, K_1, C_3, C_sf), each d entries; meas = (x_s, v_s, a_s, f_e);
+    rx = (x_m, v_m, a_m, f_h) delayed, each d entries.
     """
-    tau[w, 0] = (-(p[w, 0] * meas[w, 1] + p[w, 1] * meas[w, 0])
-                 + (p[w, 2] * rx[w, 2] + p[w, 3] * rx[w, 1] + p[w, 4] * rx[w, 0])
-                 + p[w, 5] * rx[w, 3] - p[w, 6] * meas[w, 3])
+    d = meas.shape[1] // 4
+    for i in range(d):
+        tau[w, i] = (-(p[w, i] * meas[w, d + i] + p[w, d + i] * meas[w, i])
+                     + (p[w, 2 * d + i] * rx[w, 2 * d + i] + p[w, 3 * d + i] * rx[w, d + i] + p[w, 4 * d + i] * rx[w, i])
+                     + p[w, 5 * d + i] * rx[w, 3 * d + i] - p[w, 6 * d + i] * meas[w, 3 * d + i])
+
+
+def axis_gains(experiment, d: int) -> list[FourChannelGains]:
+    """The two-port gains of each of the d task axes: a per-axis gain (a list) takes its axis's value, a
+    scalar applies to every axis.
+
+    Raises:
+        ConfigError: a list whose length is not d (naming the key).
+    """
+    arch = experiment.architecture
+    lists = {key: getattr(arch, key) for key in PER_AXIS if isinstance(getattr(arch, key, None), tuple)}
+    for key, values in lists.items():
+        if len(values) != d:
+            raise ConfigError(f"architecture.{key}: {len(values)} values for a task space of {d} axes")
+    if not lists:
+        return [gains_of(experiment)] * d
+    out = []
+    for i in range(d):
+        axis = arch.model_copy(update={key: values[i] for key, values in lists.items()})
+        out.append(gains_of(experiment.model_copy(update={"architecture": axis})))
+    return out
 
 
 def params(experiment) -> tuple[np.ndarray, np.ndarray]:
-    """(p_m, p_s) of :func:`act_master` / :func:`act_slave` from the resolved two-port gains."""
-    g = gains_of(experiment)
-    p_m = [g.c_m.damping, g.c_m.stiffness, g.c4.mass, g.c4.damping, g.c4.stiffness, g.c_mf, g.c2]
-    p_s = [g.c_s.damping, g.c_s.stiffness, g.c1.mass, g.c1.damping, g.c1.stiffness, g.c3, g.c_sf]
-    return np.array(p_m, dtype=float), np.array(p_s, dtype=float)
+    """(p_m, p_s) of :func:`act_master` / :func:`act_slave` from the resolved two-port gains of each axis:
+    parameter j of axis i at ``p[j * d + i]`` (d = 1: the 1-DoF vectors)."""
+    gs = axis_gains(experiment, task_axes(experiment))
+    p_m = [[g.c_m.damping, g.c_m.stiffness, g.c4.mass, g.c4.damping, g.c4.stiffness, g.c_mf, g.c2] for g in gs]
+    p_s = [[g.c_s.damping, g.c_s.stiffness, g.c1.mass, g.c1.damping, g.c1.stiffness, g.c3, g.c_sf] for g in gs]
+    # (d, 7) -> parameter-major: each parameter's d axis values consecutive
+    return np.array(p_m, dtype=float).T.ravel(), np.array(p_s, dtype=float).T.ravel()
 
 
 _MASTER = Side(emit=send_measurement, act=act_master)
