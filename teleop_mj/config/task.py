@@ -20,7 +20,8 @@ from pathlib import Path
 
 from teleop_mj.errors import ConfigError
 
-__all__ = ["AXES", "DeviceInfo", "model_path", "device_info", "task_axes", "articulated"]
+__all__ = ["AXES", "DeviceInfo", "model_path", "device_info", "task_axes", "axis_labels", "articulated",
+           "check_devices"]
 
 #: The position axes a task may name, and their index in the world frame.
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -105,6 +106,17 @@ def task_axes(experiment) -> int:
     if dev.task == "joints":
         return len(device_info(dev.model, key="master.model").joints)
     return len(dev.task)
+
+
+def axis_labels(experiment) -> tuple[str, ...]:
+    """The names of the task axes (metrics' and recordings' suffixes): the master's ``task`` axes
+    (``x``, ``y``, ``z``), or ``q0``, ``q1``, ... for ``task: joints``; ``()`` for the 1-DoF scene."""
+    dev = experiment.master
+    if dev.model is None:
+        return ()
+    if dev.task == "joints":
+        return tuple(f"q{i}" for i in range(task_axes(experiment)))
+    return tuple(dev.task)
 
 
 def check_devices(experiment) -> None:

@@ -32,7 +32,7 @@ import numpy as np
 
 from teleop_mj.config import Experiment
 from teleop_mj.core import channel, engine, operator, resources
-from teleop_mj.config.task import articulated, task_axes
+from teleop_mj.config.task import articulated, axis_labels, task_axes
 from teleop_mj.core.couplings import CouplingSpec, spec_of
 from teleop_mj.core.couplings.spec import layout_size
 from teleop_mj.core.metrics import compute_metrics
@@ -335,7 +335,7 @@ class Batch:
         for tag, line in (("ms", p.ch_ms), ("sm", p.ch_sm)):
             if line.age is not None:
                 signals[f"channel_{tag}_age"] = line.age[:n]
-        metrics = compute_metrics(e, signals, stop_reason=reason)
+        metrics = compute_metrics(e, signals, stop_reason=reason, axes=axis_labels(e) if wr.vector else ())
         stable = metrics["stable"]
         if spec.metrics is not None:
             metrics.update(spec.metrics(e, signals))

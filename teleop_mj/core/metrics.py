@@ -91,6 +91,8 @@ def _input_profiles(experiment) -> list[tuple[Any, float | None]]:
     """
     op = experiment.operator
     profiles = [op.reference if op.type == "pid" else op.profile]
+    if isinstance(profiles[0], tuple):  # one profile per task axis
+        profiles = list(profiles[0])
     env = experiment.environment
     if env.type in ("force", "spring") and env.profile is not None:
         profiles.append(env.profile)
@@ -192,7 +194,8 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
         total = 0.0
         for v in (v_m, v_s):
             d = v[k0:k1] - _shifted(v, lag, k0, k1) if lag else v[k0:k1]
-            total += float(np.mean(np.square(d - np.mean(d))))
+            # each task axis's mean removed ((n, d) signals; a (n,) signal is the one-axis case)
+            total += float(np.sum(np.mean(np.square(d - np.mean(d, axis=0)), axis=0)))
         return math.sqrt(total)
 
     late, early = fluctuation(n - w, n), fluctuation(n - 2 * w, n - w)
@@ -217,8 +220,22 @@ def classify_stability(experiment, signals: dict[str, np.ndarray], *, stop_reaso
     return Stability("settled", f"decaying: {head}, {figures} (< {DECAY_RATIO:g} and < {PEAK_FRACTION:g})", **base)
 
 
-def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: str) -> dict[str, Any]:
-    """The contract metrics of a trace (see the module docstring); ``stop_reason`` is ``Result.reason``."""
+def _norm(a: np.ndarray) -> np.ndarray:
+    """|a| over the task axes of an (n, d) signal."""
+    return np.sqrt(np.sum(np.square(a), axis=1))
+
+
+def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: str,
+                    axes: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The contract metrics of a trace (see the module docstring); ``stop_reason`` is ``Result.reason``.
+
+    Task-space signals ((n, d) arrays of MJCF devices, ``axes`` their d labels): the same names over the
+    norms of the axes (``position_rmse`` = RMS of |x_m - x_s|, ``contact_force_rmse`` = RMS of
+    |f_h - f_e| over the samples with f_e != 0), plus per axis ``position_rmse_<axis>`` and
+    ``contact_force_rmse_<axis>``.
+    """
+    if np.ndim(signals["x_m"]) == 2:
+        return _vector_metrics(experiment, signals, stop_reason=stop_reason, axes=axes)
     f_h, f_e, x_m, x_s = signals["f_h"], signals["f_e"], signals["x_m"], signals["x_s"]
     contact = f_e > 0.0
     n_contact = int(np.count_nonzero(contact))
@@ -237,3 +254,27 @@ def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: 
         "stability": cls.label,
         "stability_reason": cls.reason,
     }
+
+
+def _vector_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: str,
+                    axes: tuple[str, ...]) -> dict[str, Any]:
+    """:func:`compute_metrics` of (n, d) task-space signals."""
+    f_h, f_e, x_m, x_s = signals["f_h"], signals["f_e"], signals["x_m"], signals["x_s"]
+    n, d = x_m.shape
+    axes = axes or tuple(str(i) for i in range(d))
+    contact = _norm(f_e) > 0.0
+    n_contact = int(np.count_nonzero(contact))
+    cls = classify_stability(experiment, signals, stop_reason=stop_reason)
+    out: dict[str, Any] = {
+        "contact_force_rmse": rms(_norm(f_h[contact] - f_e[contact])) if n_contact else None,
+        "position_rmse": rms(_norm(x_m - x_s)) if n else None,
+        "max_penetration": 0.0,  # the geometric contact's (environment.type plane/box) once it lands
+        "contact_samples": n_contact,
+        "stable": cls.label == "settled",
+        "stability": cls.label,
+        "stability_reason": cls.reason,
+    }
+    for i, name in enumerate(axes):
+        out[f"position_rmse_{name}"] = rms(x_m[:, i] - x_s[:, i]) if n else None
+        out[f"contact_force_rmse_{name}"] = (rms(f_h[contact, i] - f_e[contact, i]) if n_contact else None)
+    return out

@@ -7,7 +7,9 @@ world origin: task coordinates are each device's own). Per device:
 
 * **Task actuators** (docs/design.md, "Axes"): one motor actuator per task axis. For a position task
   (``task: [x, y, z]`` or a subset) a *site transmission* on the end-effector site with ``refsite`` the
-  device's base site ``origin`` (world-fixed) and ``gear`` the unit world axis: MuJoCo then gives the task
+  world-fixed site ``origin`` at the end effector's initial position (so x = 0 at t = 0, as the 1-DoF
+  devices start at 0, and ``workspace`` bounds the displacement) and ``gear`` the unit world axis: MuJoCo
+  then gives the task
   coordinate x_i = e_i . (p_site - p_origin) as ``actuator_length`` and its rate as
   ``actuator_velocity``, and maps the task force f_i to the joints by the site Jacobian,
   tau = J_i^T f_i (MuJoCo's ``actuator_moment``), exactly. ``task: joints``: one joint actuator per
@@ -134,7 +136,13 @@ def _device_spec(e: Experiment, side: str) -> tuple[mujoco.MjSpec, list[str]]:
         for g in spec.geoms:
             g.contype = 0
             g.conaffinity = 0
-    spec.worldbody.add_site(name=ORIGIN, pos=[0.0, 0.0, 0.0])
+    origin = [0.0, 0.0, 0.0]
+    if dev.task != "joints":  # task coordinates from the end effector's initial position (x = 0 at t = 0)
+        model = spec.compile()
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        origin = data.site(dev.end_effector).xpos.tolist()
+    spec.worldbody.add_site(name=ORIGIN, pos=origin)
     return spec, _task_actuators(spec, dev, side, info)
 
 
@@ -151,6 +159,7 @@ def build_spec(e: Experiment) -> mujoco.MjSpec:
     spec_m, _ = _device_spec(e, "master")
     spec_s, _ = _device_spec(e, "slave")
     parent = mujoco.MjSpec()
+    parent.option.timestep = e.sim.dt / e.sim.substeps  # equal before attaching: no option conflict
     for name in ("gravity", "wind", "magnetic", "density", "viscosity", "impratio", "tolerance", "ls_tolerance",
                  "iterations", "ls_iterations", "cone", "jacobian", "solver", "disableflags", "enableflags"):
         value = getattr(spec_s.option, name)
