@@ -98,6 +98,8 @@ def _input_profiles(experiment) -> list[tuple[Any, float | None]]:
         profiles.append(env.profile)
     out = []
     for p in profiles:
+        if isinstance(p.value, tuple):  # a constant vector: constant on every axis
+            p = p.model_copy(update={"value": 0.0})
         period = None
         if p.type == "sine" and p.frequency > 0:
             period = 1.0 / p.frequency
