@@ -60,9 +60,15 @@ def _pid(kp: float, ki: float, kd: float, ref: float, dt: float, steps: int) -> 
 
 
 def _forces(human: operator.Operator, x, v, state: np.ndarray) -> list[float]:
-    """The compiled law called sample by sample, as the engine calls it."""
-    p, s, ref = human.params[None, :], state.reshape(1, -1), human.ref[None, :]  # world 0 of one
-    return [human.law(k, 0, p, s, ref, float(x[k]), float(v[k])) for k in range(len(x))]
+    """The compiled law called sample by sample, as the engine calls it (world 0 of one, one axis)."""
+    p, s, ref = human.params[None, :], state.reshape(1, -1), human.ref[None, :, :]
+    xs, vs, f = np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1))
+    out = []
+    for k in range(len(x)):
+        xs[0, 0], vs[0, 0] = x[k], v[k]
+        human.law(k, 0, p, s, ref, xs, vs, f)
+        out.append(float(f[0, 0]))
+    return out
 
 
 def test_pid_uses_the_integral_of_the_errors_before_k() -> None:

@@ -361,6 +361,15 @@ def apply_overrides(data: dict, overrides: list[tuple[str, Any]]) -> dict:
 
 
 _TAGS = {"pid", "force"}  # discriminator tags pydantic puts in error locations
+#: What a union branch says when the input is of another kind (a mapping given to a list branch ...).
+_KIND_ERRORS = {"tuple_type", "model_type", "model_attributes_type", "dict_type", "float_type", "int_type",
+                "list_type", "string_type"}
+
+
+def _is_branch(part) -> bool:
+    """A union branch's tag in an error location (``tuple[...]``, ``function-after[...]``, ``float``)."""
+    return isinstance(part, str) and ("[" in part or part in ("float", "int", "str", "bool", "constrained-float",
+                                                              "constrained-int"))
 _FIELD_FIRST = re.compile(r"^([A-Za-z_][\w.]*): (.*)$")
 
 
@@ -376,8 +385,23 @@ def _flow(value: Any) -> str:
 def _format(exc: ValidationError, prefix: str = "") -> str:
     """One line naming every offending key path, e.g. ``master.mass: must be > 0 (got -1)``."""
     messages = []
-    for err in exc.errors(include_url=False):
-        loc = [str(p) for p in err["loc"] if str(p) not in _TAGS]
+    errors = exc.errors(include_url=False)
+    # A union of a section and a list of them (``operator.reference``, a scalar or per-axis gain): pydantic
+    # reports every branch; the branch that does not take the input's kind says only so. Keep the other's.
+    branch_of = [next((i for i, p in enumerate(e["loc"]) if _is_branch(p)), None) for e in errors]
+    deep, specific = set(), set()  # union locations with an error inside a branch / of more than a kind
+    for e, i in zip(errors, branch_of):
+        if i is not None:
+            if len(e["loc"]) > i + 1:
+                deep.add(tuple(e["loc"][:i]))
+            if e["type"] not in _KIND_ERRORS:
+                specific.add(tuple(e["loc"][:i]))
+    for err, i in zip(errors, branch_of):
+        if i is not None and len(err["loc"]) == i + 1:
+            at = tuple(err["loc"][:i])
+            if at in deep or (err["type"] in _KIND_ERRORS and at in specific):
+                continue  # the branch that does not take this kind of input
+        loc = [str(p) for p in err["loc"] if str(p) not in _TAGS and not _is_branch(p)]
         path = ".".join([prefix] * bool(prefix) + loc)
         msg = err["msg"].removeprefix("Value error, ")
         # Model-level validators name their field first ("c2: ..."): make it part of the key path.
