@@ -13,7 +13,7 @@ from teleop_mj.output import plotting, recording
 from teleop_mj.core.loop import BASE_SIGNALS, MEASURED_SIGNALS, simulate
 from conftest import ROOT
 
-UNITS = {"m", "m/s", "m/s^2", "N", "J", "sqrt(W)", "s", "samples", "W", "N/m", "N s/m"}
+UNITS = {"m", "m/s", "m/s^2", "N", "J", "sqrt(W)", "s", "samples", "W", "N/m", "N s/m", "rad"}
 
 
 def reference_panel(name: str) -> str:

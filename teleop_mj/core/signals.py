@@ -6,6 +6,11 @@ generated from :func:`markdown` and checked by ``tests/test_signals.py``) all re
 signal's metadata from its name. Sign conventions: docs/algorithms.md §0 (``f_h`` pushes the master along
 +x, ``f_e`` is positive when the slave pushes into the wall). The names are contract (docs/contract.md).
 
+MJCF devices (``master.model``) record the task signals ``x_m, x_s, v_m, v_s, f_h, f_e`` (and ``x_ref``,
+the measured ones, a coupling's vector signals) as (n, d) arrays, one column per task axis (also for d = 1),
+and the joint-space ``tau_m, tau_s, q_m, q_s`` as (n, n_joints); the units of a task signal are those of a
+position task (a ``joints`` task: rad and N m for hinges). The 1-DoF scene's signals stay (n,).
+
 A coupling that adds a signal adds its row here; a name missing from the table is drawn in the ``other``
 panel with no side (:func:`panel_of`, :func:`side_of`), and a test runs every shipped config to check
 that none is missing.
@@ -58,8 +63,14 @@ def _rows() -> tuple[Signal, ...]:
         S("v_s", "m/s", "velocity", "s", "slave velocity", "always"),
         S("f_h", "N", "force", "m", "operator force on the master, along +x", "always"),
         S("f_e", "N", "force", "s", "slave force on the environment, > 0 pushing into the wall", "always"),
-        S("tau_m", "N", "actuator", "m", "master actuator force", "always"),
-        S("tau_s", "N", "actuator", "s", "slave actuator force", "always"),
+        S("tau_m", "N", "actuator", "m", "master actuator force; MJCF devices: joint torques J^T tau [N m or N], "
+          "(n, n_joints)", "always"),
+        S("tau_s", "N", "actuator", "s", "slave actuator force; MJCF devices: joint torques J^T tau [N m or N], "
+          "(n, n_joints)", "always"),
+        S("tau_m_task", "N", "actuator", "m", "master actuator force in the task axes, (n, d)", "MJCF devices"),
+        S("tau_s_task", "N", "actuator", "s", "slave actuator force in the task axes, (n, d)", "MJCF devices"),
+        S("q_m", "rad", "other", "m", "master joint positions (m for a slide joint), (n, n_joints)", "MJCF devices"),
+        S("q_s", "rad", "other", "s", "slave joint positions (m for a slide joint), (n, n_joints)", "MJCF devices"),
         S("x_m_meas", "m", "position", "m", "master position the controller saw", "sensors"),
         S("v_m_est", "m/s", "velocity", "m", "master velocity estimate", "sensors"),
         S("a_m_est", "m/s^2", "acceleration", "m", "master acceleration estimate", "sensors"),

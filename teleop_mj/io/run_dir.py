@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_mj import config
+from teleop_mj.config.task import articulated, axis_labels
 from teleop_mj.io.outputs import staged
 
 __all__ = ["RUN_FILES", "write_outputs"]
@@ -69,8 +70,10 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
                 recording.write_rrd(
                     tmp / "recording.rrd", result.signals, config_yaml=resolved_yaml, metrics=metrics, name=exp.name,
                     connect=None if live is not None else connect or exp.recording.connect,
-                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 else None,
-                    scene_rate=rate or 50.0, properties=recording.experiment_properties(exp), meanwhile=write_files)
+                    # MJCF devices: their articulated 3D scene is output/articulated.py's; the 1-DoF scene is not theirs
+                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 and not articulated(exp) else None,
+                    scene_rate=rate or 50.0, properties=recording.experiment_properties(exp), meanwhile=write_files,
+                    axes=axis_labels(exp) or None)
                 timing["rrd_s"] = time.perf_counter() - t0 - timing.get("files_s", 0.0)
             else:
                 write_files()

@@ -39,7 +39,7 @@ import sys
 import urllib.parse
 import uuid
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -269,8 +269,8 @@ def _series_style(sig: str):
     return rr.SeriesLines(names=sig, colors=[_COLOURS[sig]] if sig in _COLOURS else None)
 
 
-def _style(rec, sig: str) -> None:
-    rec.log(entity_of(sig), _series_style(sig), static=True)
+def _style(rec, sig: str, *, entity: str | None = None) -> None:
+    rec.log(entity or entity_of(sig), _series_style(sig), static=True)
 
 
 #: Samples per ``send_columns`` call when a finished trace is sent; before each block after the first the
@@ -285,9 +285,11 @@ SEND_BLOCK = 32768
 FLUSH_TIMEOUT = 60.0
 
 
-def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True) -> set[str]:
-    """Every 1-D series of the trace (but ``skip``), sent as columns in blocks of :data:`SEND_BLOCK` samples;
-    returns the panels used."""
+def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True,
+                 axes: Sequence[str] | None = None) -> set[str]:
+    """Every series of the trace (but ``skip``), sent as columns in blocks of :data:`SEND_BLOCK` samples; a
+    2-D (n, d) signal as one series per column at ``<entity>/<axis>`` (:func:`axis_names`, ``axes`` the
+    task axes' labels); returns the panels used."""
     import rerun as rr
 
     t = np.asarray(signals["t"], dtype=float)
@@ -298,6 +300,17 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
         if sig == "t":
             continue
         values = np.asarray(values, dtype=float)
+        if values.ndim == 2 and values.shape[0] == t.size:
+            # a task-space (n, d) or joint-space (n, n_joints) signal: one series per column, <name>/<axis>
+            if sig in skip:
+                continue
+            panels.add(panel_of(sig))
+            labels = axis_names(sig, values.shape[1], axes)
+            for j, label in enumerate(labels):
+                if style:
+                    _style(rec, sig, entity=f"{entity_of(sig)}/{label}")
+                series.append((f"{entity_of(sig)}/{label}", np.ascontiguousarray(values[:, j])))
+            continue
         if values.shape != t.shape:
             continue  # not a time series
         panels.add(panel_of(sig))
@@ -305,16 +318,29 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
             continue
         if style:
             _style(rec, sig)
-        series.append((sig, values))
+        series.append((entity_of(sig), values))
     for k0 in range(0, max(t.size, 1), SEND_BLOCK):
         if k0:  # the previous block reaches the sinks before the next one is built; the last one is left
             rec.flush(timeout_sec=FLUSH_TIMEOUT)  # to the caller's final flush, so its encoding overlaps what follows
         k1 = min(k0 + SEND_BLOCK, t.size)
         times = [rr.TimeColumn(TIMELINE, duration=t[k0:k1])]
         offsets = _unit_offsets(k1 - k0)
-        for sig, values in series:
-            rec.send_columns(entity_of(sig), indexes=times, columns=_scalar_column(values[k0:k1], offsets))
+        for entity, values in series:
+            rec.send_columns(entity, indexes=times, columns=_scalar_column(values[k0:k1], offsets))
     return panels
+
+
+#: Signals whose columns are the task axes (the others of 2-D shape are joint-indexed: q, joint torques).
+TASK_SIGNALS = {"x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "x_ref", "tau_m_task", "tau_s_task", "x_m_meas",
+                "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas"}
+
+
+def axis_names(sig: str, width: int, axes: Sequence[str] | None = None) -> list[str]:
+    """The entity suffixes of the columns of a 2-D signal: the task axes' labels (``x``, ``y``, ``z``) for a
+    task-space signal when they are known and fit, else ``j0``, ``j1``, ... (joint-indexed, or unknown)."""
+    if sig in TASK_SIGNALS and axes is not None and len(axes) == width:
+        return list(axes)
+    return [f"j{j}" for j in range(width)]
 
 
 def _unit_offsets(n: int) -> np.ndarray:
@@ -355,6 +381,7 @@ def write_rrd(
     command: str = "run",
     properties: dict | None = None,
     meanwhile: Callable[[], object] | None = None,
+    axes: Sequence[str] | None = None,
 ) -> Path:
     """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given).
 
@@ -375,6 +402,7 @@ def write_rrd(
             work (the run directory's other files) done while the SDK's writer thread still encodes and
             writes the recording (its LZ4 compression is most of a recording's cost), instead of after it.
             An exception from it propagates (the recording is still closed).
+        axes: the task axes' labels of (n, d) signals (MJCF devices): their series are ``<name>/<label>``.
     """
     import rerun as rr
 
@@ -388,7 +416,7 @@ def write_rrd(
         # the series first: they are most of what the SDK's writer thread encodes (LZ4, ~0.7 µs per sample
         # of 9 signals), and it encodes them while this thread builds the rest (properties, documents, scene,
         # blueprint, the caller's other files); the order of a recording's messages does not matter to it
-        panels = _send_series(rec, signals)
+        panels = _send_series(rec, signals, axes=axes)
         send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
         _send_documents(rec, config_yaml() if callable(config_yaml) else config_yaml, metrics)
         if callable(scene):

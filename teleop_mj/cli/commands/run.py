@@ -16,6 +16,7 @@ import argparse
 from pathlib import Path
 
 from teleop_mj import config
+from teleop_mj.errors import ConfigError
 from teleop_mj.io.outputs import check_free_space, check_out_dir, claimed, default_out
 from teleop_mj.cli.arguments import out_dir_arg
 from teleop_mj.io.run_dir import RUN_FILES, write_outputs  # noqa: F401  (re-exported: the names run has always had)
@@ -59,6 +60,9 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
     out = out if out is not None else default_out(exp.name)
     check_out_dir(out)
     address = connect or exp.recording.connect
+    if (address or spawn) and exp.master.model is not None:
+        raise ConfigError("recording.connect: live streaming of MJCF devices is not available yet (the run's "
+                          "recording.rrd holds the whole trace)")
     sim = Simulation(exp)  # refuses a run over sim.max_memory_mb or the available memory before allocating
     check_free_space(out, sim.estimate.output_bytes(rrd=rrd and exp.recording.rerun))
     with claimed(out):
