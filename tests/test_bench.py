@@ -103,3 +103,13 @@ def test_compile_probe_cold_compiles_and_warm_loads():
     # kernels compile on first use (the first run), not at import: compiling costs more than loading the cache
     assert c["cold"]["first_run_s"] > c["warm"]["first_run_s"] + 1.0
     assert c["cold"]["process_s"] > c["warm"]["process_s"] + 1.0
+
+
+def test_the_multi_dof_entry_reports_its_loop_against_a_bare_loop(quick):
+    """Issue 16: the 3-DoF master + 7-DoF slave loop next to a bare Python loop on the same model."""
+    m = re.search(rf"^multi-DoF \((\S+), 3 joints, driving (\S+), 7 joints; pp, 3-D position task\): bare {NUM} "
+                  rf"µs/step, loop {NUM} µs/step, loop/bare {NUM} \(target issue 16: <= 2\)$", quick, re.M)
+    assert m, quick
+    bare, loop, ratio = map(float, m.groups()[2:])
+    assert 0 < bare and 0 < loop
+    assert ratio == pytest.approx(loop / bare, abs=0.01 + 0.01 * loop / bare)

@@ -16,6 +16,11 @@ average. The scenario is the seed's contact experiment (``configs/base/seed.yaml
   world-step, with the bare ``mj_step`` of that model beside it.
 * :func:`compile_figures`: a fresh process importing the package and running a first experiment, once with
   an empty kernel cache (``NUMBA_CACHE_DIR``: every kernel compiles) and once with the cache it filled.
+* :func:`mdof_figures` (issue 16's benchmark): the 3-DoF master driving the 7-DoF slave in a 3-D position
+  task (pp, free motion, a circle), the compiled engine against a bare Python loop on the same two-device
+  model (read the task state, write a PD force on the task actuators, ``mj_step``). The devices are
+  :func:`mdof_devices`: the shipped ``models/devices/phantom3.xml`` and ``panda7.xml`` when they are in the
+  tree, else the checkout's test fixtures ``tests/models/arm3.xml`` and ``arm7.xml`` (or any given pair).
 """
 from __future__ import annotations
 
@@ -35,7 +40,7 @@ from teleop_mj.core import couplings
 from teleop_mj.core.plant import Plant
 
 __all__ = ["SEED_BASE", "experiment_for", "architectures", "bare_loop_us", "run_figures", "worlds_figures",
-           "compile_figures", "load_average"]
+           "compile_figures", "load_average", "mdof_devices", "mdof_experiment", "mdof_bare_loop_us", "mdof_figures"]
 
 SEED_BASE = configs_dir() / "base" / "seed.yaml"
 
@@ -181,6 +186,77 @@ def compile_figures() -> dict:
         cold = _child(cache)
         warm = _child(cache)
     return {"cold": cold, "warm": warm}
+
+
+def mdof_devices() -> tuple[Path, Path]:
+    """(master, slave) MJCF of the multi-DoF benchmark: the shipped 3-DoF and 7-DoF devices if present, else
+    the checkout's fixtures (site ``ee`` on both)."""
+    from teleop_mj.config.shipped import models_dir
+
+    shipped = models_dir() / "devices"
+    if (shipped / "phantom3.xml").is_file() and (shipped / "panda7.xml").is_file():
+        return shipped / "phantom3.xml", shipped / "panda7.xml"
+    fixtures = Path(__file__).resolve().parents[2] / "tests" / "models"
+    return fixtures / "arm3.xml", fixtures / "arm7.xml"
+
+
+def mdof_experiment(*, duration: float, master: Path | str | None = None, slave: Path | str | None = None,
+                    end_effector: str = "ee") -> config.Experiment:
+    """The multi-DoF scenario: pp with stiff local loops, a 3-D position task, the operator's PID on a 2 cm
+    circle in the x-y plane at 0.5 Hz, free motion, 1 kHz."""
+    dm, ds = mdof_devices()
+    circle = [{"type": "sine", "amplitude": 0.02, "frequency": 0.5, "phase": 1.5707963267948966, "offset": -0.02},
+              {"type": "sine", "amplitude": 0.02, "frequency": 0.5}, {"type": "constant", "value": 0.0}]
+    return config.load_dict({
+        "name": "bench_mdof", "sim": {"duration": duration}, "environment": {"type": "none"},
+        "architecture": {"type": "pp", "b_m": 2.0, "k_m": 200.0, "b_s": 40.0, "k_s": 1500.0},
+        "master": {"model": str(master or dm), "end_effector": end_effector},
+        "slave": {"model": str(slave or ds), "end_effector": end_effector},
+        "operator": {"type": "pid", "kp": 100.0, "ki": 0.0, "kd": 2.0, "reference": circle}}, name="bench_mdof")
+
+
+def mdof_bare_loop_us(experiment: config.Experiment) -> float:
+    """µs per step of the floor loop on the experiment's two-device model: read the task positions and
+    velocities (MuJoCo's ``actuator_length``/``actuator_velocity`` of the task actuators), write a PD force
+    on each side's task actuators, ``mj_step``."""
+    from teleop_mj.core.task_space import TaskPlant
+
+    plant = TaskPlant(experiment)
+    m, d = plant.model, plant.data
+    ix = plant.wiring.index[0]
+    am, a_s = ix[4].copy(), ix[5].copy()
+    length, velocity, ctrl = d.actuator_length, d.actuator_velocity, d.ctrl
+    kp, kd = 100.0, 10.0
+    step = mujoco.mj_step
+    n = experiment.sim.steps
+    t0 = time.perf_counter()
+    for _ in range(n):
+        e = length[a_s] - length[am]
+        de = velocity[a_s] - velocity[am]
+        ctrl[am] = kp * e + kd * de
+        ctrl[a_s] = -kp * e - kd * de
+        step(m, d)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def mdof_figures(*, duration: float = 5.0, repeat: int = 3, master=None, slave=None) -> dict:
+    """Issue 16's benchmark (best of ``repeat``, interleaved): ``bare_us`` (:func:`mdof_bare_loop_us`),
+    ``loop_us`` (the compiled engine's loop, µs per step), ``ratio`` = loop / bare (target <= 2), the
+    devices' files and joint counts, and whether the run ``completed``."""
+    from teleop_mj.core.loop import Simulation
+
+    exp = mdof_experiment(duration=duration, master=master, slave=slave)
+    bares, loops, completed = [], [], True
+    for _ in range(repeat):
+        bares.append(mdof_bare_loop_us(exp))
+        result = Simulation(exp).run()
+        loops.append(result.timing["loop_s"] / result.metrics["steps"] * 1e6)
+        completed = completed and result.reason == "completed"
+    bare, loop = min(bares), min(loops)
+    return {"bare_us": bare, "loop_us": loop, "ratio": loop / bare, "master": Path(exp.master.model).name,
+            "slave": Path(exp.slave.model).name, "joints_m": result.signals["q_m"].shape[1],
+            "joints_s": result.signals["q_s"].shape[1], "position_rmse": result.metrics["position_rmse"],
+            "completed": completed, "steps": result.metrics["steps"]}
 
 
 def load_average() -> str:

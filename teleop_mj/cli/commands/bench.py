@@ -30,6 +30,8 @@ __all__ = ["register", "SEED_BASE", "TARGET_LOOP", "TARGET_FULL", "TARGET_WORLD_
 MAIN_CONFIG = configs_dir() / "fig03_four_channel_contact_sine.yaml"
 #: Issue 14's targets: loop / bare, full / bare, and µs per world-step of pp over 1000 worlds.
 TARGET_LOOP, TARGET_FULL, TARGET_WORLD_US = 1.3, 1.8, 0.6
+#: Issue 16's target: the multi-DoF loop within this factor of a bare Python loop on the same model.
+TARGET_MDOF = 2.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,6 +45,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="simulated seconds of each world (default 2)")
     p.add_argument("--quick", action="store_true",
                    help="a fast smoke run: 0.5 s runs, one repetition, 20 worlds of 0.2 s, no compile probe")
+    p.add_argument("--mdof-master", default=None, metavar="MJCF",
+                   help="master MJCF of the multi-DoF entry (default: models/devices/phantom3.xml if present, "
+                        "else tests/models/arm3.xml)")
+    p.add_argument("--mdof-slave", default=None, metavar="MJCF",
+                   help="slave MJCF of the multi-DoF entry (default: models/devices/panda7.xml if present, "
+                        "else tests/models/arm7.xml); both need a site named ee")
     p.set_defaults(func=_main)
 
 
@@ -124,6 +132,12 @@ def _main(args: argparse.Namespace) -> int:
     on, off = min(ons), min(offs)
     print(f"bare mj_step loop, contact detection on: {on:.2f} µs/step, off (mjDSBL_CONTACT, as run): "
           f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
+
+    md = bench.mdof_figures(duration=min(args.duration, 0.5 if args.quick else 5.0), repeat=args.repeat,
+                            master=args.mdof_master, slave=args.mdof_slave)
+    print(f"multi-DoF ({md['master']}, {md['joints_m']} joints, driving {md['slave']}, {md['joints_s']} joints; pp, "
+          f"3-D position task): bare {md['bare_us']:.2f} µs/step, loop {md['loop_us']:.2f} µs/step, loop/bare "
+          f"{md['ratio']:.2f} (target issue 16: <= {TARGET_MDOF:g})" + ("" if md["completed"] else " (diverged)"))
 
     seconds = 1 if args.quick else 60
     main = config.load(MAIN_CONFIG, [f"sim.duration={seconds}"])
