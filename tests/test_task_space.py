@@ -269,3 +269,41 @@ def test_a_model_path_is_relative_to_the_config_file(tmp_path):
     assert Path(e.master.model) == tmp_path / "m.xml"
     assert config.load_dict(arms(master={"model": "teleop/master.xml", "task": "joints"},
                                  slave={"model": "teleop/master.xml", "task": "joints"})).master.model
+
+
+# --------------------------------------------------------------------------------------------------------
+# Outputs and the other engines
+
+
+def test_a_run_directory_of_mjcf_devices_holds_task_and_joint_arrays(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    import yaml
+
+    from teleop_mj.cli.commands.run import run_experiment
+
+    cfg = tmp_path / "arms.yaml"
+    data = arms(sim={"duration": 0.3}, operator={"type": "pid", "kp": 100.0, "ki": 0.0, "kd": 2.0,
+                                                 "reference": {"type": "constant", "value": [0.01, 0.0, -0.01]}})
+    cfg.write_text(yaml.safe_dump(data))
+    result, out, _ = run_experiment(cfg, out=tmp_path / "run")
+    trace = np.load(out / "trace.npz")
+    assert trace["x_m"].shape == (300, 3) and trace["tau_s"].shape == (300, 4) and trace["q_m"].shape == (300, 3)
+    np.testing.assert_array_equal(trace["x_s"], result.signals["x_s"])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert {"position_rmse", "position_rmse_x", "position_rmse_y", "position_rmse_z"} <= set(metrics)
+    assert config.load(out / "config.yaml").master.model == ARM3  # the resolved config loads again
+    rerun = Path(sys.executable).with_name("rerun")
+    proc = subprocess.run([str(rerun), "rrd", "print", str(out / "recording.rrd")], capture_output=True, text=True)
+    assert proc.returncode == 0
+    for entity in ("plots/position/x_m/x", "plots/position/x_s/z", "plots/force/f_h/y", "plots/actuator/tau_s/j3"):
+        assert entity in proc.stdout, entity
+
+
+def test_mjcf_devices_are_not_worlds_of_one_model_so_sweeps_run_them_one_by_one():
+    from teleop_mj.core.worlds import Worlds
+
+    with pytest.raises(ConfigError, match=r"^master\.model: MJCF devices run one by one"):
+        Worlds([config.load_dict(arms())] * 2)

@@ -28,7 +28,8 @@ already resident when it is built::
                + COUPLING_METRICS_BYTES_PER_SAMPLE           (a coupling with signals: its metrics')
     delay_line_bytes = per line: RING_BYTES_PER_VALUE * packet width * (longest delay + 1)
 
-``signals`` counts every recorded (n,) array of ``trace.npz``: ``t``, the base signals, ``x_ref``, the
+``signals`` counts every recorded (steps,) column of ``trace.npz`` (an (n, d) signal of MJCF devices is d
+of them, the joint tables q and tau one per joint): ``t``, the base signals, ``x_ref``, the
 measured signals, the coupling's own and derived signals and the channels' ``age``; ``trace_bytes`` (8
 per sample and signal) is the size of the returned arrays and of ``trace.npz``. Resident memory (max
 RSS) of ``teleop-mj run`` of fig03 with its recording, measured before the engine against the estimate of
@@ -44,6 +45,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from teleop_mj.config.task import task_axes
 from teleop_mj.errors import ConfigError
 
 __all__ = [
@@ -180,8 +182,20 @@ def _signal_count(experiment, coupling) -> int:
     e = experiment
     ideal_sensors = e.sensors.master.ideal and e.sensors.slave.ideal
     network = 0 if e.channel.ideal else 2
-    return (1 + _TABLE_SIGNALS + int(e.operator.type == "pid") + (0 if ideal_sensors else _TABLE_SIGNALS)
-            + len(coupling.signal_names) + len(coupling.derived_signals) + network)
+    d = task_axes(e)
+    if d == 1 and e.master.model is None:  # the 1-DoF scene: one column per signal
+        return (1 + _TABLE_SIGNALS + int(e.operator.type == "pid") + (0 if ideal_sensors else _TABLE_SIGNALS)
+                + len(coupling.signal_names) + len(coupling.derived_signals) + network)
+    # MJCF devices: every task signal has d columns, and the joint table q_m, q_s, tau_m, tau_s (2 n_joints
+    # columns per device) comes beside them; counted in (steps,) columns
+    from teleop_mj.config.task import device_info
+
+    joints = sum(len(device_info(dev.model, key=f"{side}.model").joints)
+                 for side, dev in (("master", e.master), ("slave", e.slave)))
+    sides = (coupling.master, coupling.slave)
+    own = sum(len(s.signals) + (d - 1) * len(s.vector_signals) for s in sides)
+    return (1 + d * (_TABLE_SIGNALS + int(e.operator.type == "pid") + (0 if ideal_sensors else _TABLE_SIGNALS))
+            + 2 * joints + own + len(coupling.derived_signals) + network)
 
 
 def estimate(experiment, *, coupling=None) -> Estimate:
@@ -209,7 +223,8 @@ def estimate(experiment, *, coupling=None) -> Estimate:
     per_sample = (TRACE_BYTES_PER_VALUE * signals + PROFILE_BYTES_PER_VALUE * profiles
                   + NOISE_BYTES_PER_SAMPLE * noisy + NETWORK_BYTES_PER_SAMPLE * network
                   + METRICS_BYTES_PER_SAMPLE + (COUPLING_METRICS_BYTES_PER_SAMPLE if own else 0))
-    widths = (coupling.packet_ms.width, coupling.packet_sm.width)  # values per packet, ms and sm
+    d = task_axes(e)
+    widths = (coupling.packet_ms.size(d), coupling.packet_sm.size(d))  # values per packet, ms and sm
     # the engine's ring of each line keeps the packets of its last (longest delay + 1) samples
     delay_bytes = sum(RING_BYTES_PER_VALUE * width * (d + 1) for (_, d, _), width in zip(lines, widths))
     key, longest, _ = max(lines, key=lambda item: item[1])
