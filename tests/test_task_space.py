@@ -238,10 +238,9 @@ def test_a_model_without_joints_and_a_one_sided_model_are_refused(tmp_path):
     (dict(operator={"type": "force", "profile": {"type": "constant", "value": [1.0, 2.0]}}), "operator.profile.value"),
     (dict(sensors={"slave": {"estimator": {"type": "kf"}}}), "sensors.slave.estimator.type"),
 ])
-def test_what_d_axes_cannot_do_is_refused_before_the_run(sections, key):
-    e = config.load_dict(arms(**sections))
+def test_what_d_axes_cannot_do_is_refused_with_the_config(sections, key):
     with pytest.raises(ConfigError) as err:
-        simulate(e)
+        config.load_dict(arms(**sections))  # teleop-mj validate refuses it: no run needed
     assert str(err.value).startswith(key), str(err.value)
 
 
@@ -267,8 +266,12 @@ def test_a_model_path_is_relative_to_the_config_file(tmp_path):
                    "operator: {type: force, profile: {type: constant, value: [0, 0, 0]}}\n")
     e = config.load(cfg)
     assert Path(e.master.model) == tmp_path / "m.xml"
-    assert config.load_dict(arms(master={"model": "teleop/master.xml", "task": "joints"},
-                                 slave={"model": "teleop/master.xml", "task": "joints"})).master.model
+    # not found beside the config, nor absolute: the shipped models folder
+    e = config.load_dict(arms(master={"model": "teleop/master.xml", "task": "joints"},
+                              slave={"model": "teleop/slave.xml", "task": "joints"},
+                              operator={"type": "force", "profile": {"type": "constant", "value": 1.0}}))
+    r = simulate(e.model_copy(update={"sim": e.sim.model_copy(update={"duration": 0.01})}))
+    assert r.signals["q_s"].shape == (10, 1)
 
 
 # --------------------------------------------------------------------------------------------------------

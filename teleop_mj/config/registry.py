@@ -15,18 +15,20 @@ from __future__ import annotations
 
 import importlib
 
-__all__ = ["register_model", "config_model", "models", "min_delay"]
+__all__ = ["register_model", "config_model", "models", "min_delay", "max_axes"]
 
 _MODELS: dict[str, type] = {}
 _MIN_DELAY: dict[str, int] = {}
+_MAX_AXES: dict[str, int] = {}
 
 
-def register_model(name: str, model: type, *, min_delay: int | None = None) -> None:
+def register_model(name: str, model: type, *, min_delay: int | None = None, max_axes: int | None = None) -> None:
     """Validate ``architecture`` sections whose ``type`` is ``name`` with the pydantic ``model``.
 
     Args:
         min_delay: the smallest ``channel.delay`` [samples] the architecture runs with, as
             :func:`teleop_mj.core.couplings.register` passes it from the coupling's spec.
+        max_axes: the largest task-space dimension its laws support (``CouplingSpec.max_axes``; None: any).
     """
     known = _MODELS.get(name)
     if known is not None and known is not model:
@@ -34,6 +36,8 @@ def register_model(name: str, model: type, *, min_delay: int | None = None) -> N
     _MODELS[name] = model
     if min_delay is not None:
         _MIN_DELAY[name] = int(min_delay)
+    if max_axes is not None:
+        _MAX_AXES[name] = int(max_axes)
 
 
 def _load_providers() -> None:
@@ -64,3 +68,9 @@ def min_delay(name: str) -> int:
     """
     _load_providers()
     return _MIN_DELAY.get(name, 0)
+
+
+def max_axes(name: str) -> int | None:
+    """The largest number of task axes architecture ``name`` supports (``CouplingSpec.max_axes``), None: any."""
+    _load_providers()
+    return _MAX_AXES.get(name)

@@ -480,11 +480,14 @@ class Experiment(Strict):
     def _check_devices(self) -> None:
         """Articulated devices (``master.model``/``slave.model``): both or neither, what they support, and
         the MJCF checks of :func:`teleop_mj.config.task.check_devices`."""
+        from teleop_mj.config.task import check_axes, check_devices
+
         m, s = self.master.model is not None, self.slave.model is not None
         if m != s:
             missing = "slave.model" if m else "master.model"
             raise ValueError(f"{missing}: both devices are MJCF models or neither (the other one is)")
         if not m:
+            check_axes(self, 1)  # the 1-DoF scene is the one-axis task space
             return
         if self.sim.integrator == "rk4":
             raise ValueError("sim.integrator: rk4 cannot be split into mj_step1/mj_step2, which MJCF devices "
@@ -494,6 +497,4 @@ class Experiment(Strict):
                              f"use one of {', '.join(_ARTICULATED_ENVIRONMENTS)}")
         if (self.master.task == "joints") != (self.slave.task == "joints"):
             raise ValueError("slave.task: both tasks are joints or both are position axes")
-        from teleop_mj.config.task import check_devices
-
         check_devices(self)

@@ -21,7 +21,7 @@ from pathlib import Path
 from teleop_mj.errors import ConfigError
 
 __all__ = ["AXES", "DeviceInfo", "model_path", "device_info", "task_axes", "axis_labels", "articulated",
-           "check_devices"]
+           "check_devices", "check_axes"]
 
 #: The position axes a task may name, and their index in the world frame.
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -141,3 +141,47 @@ def check_devices(experiment) -> None:
         what = "joint counts" if experiment.master.task == "joints" else "task dimensions"
         raise ConfigError(f"slave.task: the {what} differ (master {dims[0]}, slave {dims[1]}): both devices "
                           f"need the same number of task axes")
+    check_axes(experiment, dims[0])
+
+
+def _profiles_fit(profile, d: int, key: str) -> None:
+    if isinstance(profile, tuple):
+        if len(profile) != d:
+            raise ConfigError(f"{key}: {len(profile)} profiles for a task space of {d} axes")
+    elif isinstance(profile.value, tuple):
+        if len(profile.value) != d:
+            raise ConfigError(f"{key}.value: {len(profile.value)} components for a task space of {d} axes")
+    elif d != 1:
+        raise ConfigError(f"{key}: one scalar profile for a task space of {d} axes; give a list of {d} profiles "
+                          f"(one per axis) or a constant vector value")
+
+
+def check_axes(experiment, d: int) -> None:
+    """What a task space of d axes asks of the other sections, checked with the config: the operator's
+    profiles (one per axis), the architecture's ``max_axes`` and its per-axis gains (lists of d), the
+    sensors' estimators (per-axis estimation is ideal only for d > 1).
+
+    Raises:
+        ConfigError: naming the key.
+    """
+    from teleop_mj.config.registry import max_axes
+
+    op = experiment.operator
+    if op.type == "pid":
+        _profiles_fit(op.reference, d, "operator.reference")
+    elif op.type == "force":
+        _profiles_fit(op.profile, d, "operator.profile")
+    arch = experiment.architecture
+    most = max_axes(arch.type)
+    if most is not None and d > most:
+        raise ConfigError(f"architecture.type: {arch.type} supports at most {most} task axis(es); the devices' "
+                          f"task has {d}")
+    for key, value in arch:
+        if isinstance(value, tuple) and key != "type" and len(value) != d and all(
+                isinstance(v, (int, float)) for v in value):
+            raise ConfigError(f"architecture.{key}: {len(value)} values for a task space of {d} axes")
+    for side in ("master", "slave"):
+        kind = getattr(experiment.sensors, side).estimator.type
+        if d > 1 and kind != "ideal":
+            raise ConfigError(f"sensors.{side}.estimator.type: {kind} estimates one axis; a task space of {d} axes "
+                              f"needs ideal (noise and quantisation apply per axis)")

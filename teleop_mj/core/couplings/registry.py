@@ -18,7 +18,7 @@ def register(spec: CouplingSpec) -> CouplingSpec:
     if spec.name in _REGISTRY:
         raise ValueError(f"architecture {spec.name!r} registered twice")
     _REGISTRY[spec.name] = spec
-    register_model(spec.name, spec.config, min_delay=min_delay(spec))
+    register_model(spec.name, spec.config, min_delay=min_delay(spec), max_axes=spec.max_axes)
     return spec
 
 
