@@ -310,3 +310,22 @@ def test_mjcf_devices_are_not_worlds_of_one_model_so_sweeps_run_them_one_by_one(
 
     with pytest.raises(ConfigError, match=r"^master\.model: MJCF devices run one by one"):
         Worlds([config.load_dict(arms())] * 2)
+
+
+def test_noise_and_quantisation_apply_per_axis_from_the_side_s_own_stream():
+    """The measured position of axis i is round((x_i + n_i) / q) q, n the master sensor's own seeded
+    stream drawn (d, steps) (SeedSequence(seed).spawn(6)[0], position then force)."""
+    sigma, q, seed = 1e-3, 2e-4, 7
+    e = config.load_dict(cartesian(architecture={"type": "pp"}, sim={"duration": 0.5, "seed": seed},
+                                   sensors={"master": {"position_noise": sigma, "position_resolution": q,
+                                                       "force_noise": 0.1}},
+                                   operator={"type": "pid", "kp": 300.0, "ki": 0.0, "kd": 30.0, "reference": REFS}))
+    s = simulate(e).signals
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(6)[0])
+    noise = rng.normal(0.0, sigma, (3, 500))
+    force = rng.normal(0.0, 0.1, (3, 500))
+    expected = np.floor((s["x_m"] + noise.T) / q + 0.5) * q
+    np.testing.assert_array_equal(s["x_m_meas"], expected)
+    np.testing.assert_array_equal(s["f_h_meas"], s["f_h"] + force.T)
+    np.testing.assert_array_equal(s["x_s_meas"], s["x_s"])  # the slave's sensors stay ideal
+    assert len(np.unique(np.round(np.diff(s["x_m_meas"][:, 2]) / q))) > 2  # quantised steps, several of them

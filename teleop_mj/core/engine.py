@@ -1,20 +1,25 @@
 """The compiled step loop: operator, sensors, coupling, channel and MuJoCo, for W worlds, in one kernel call.
 
 One call of :func:`run_block` advances samples ``k0 .. k1-1`` of every world; Python runs once per block
-(4096 samples), never per sample. Per sample k and world w (all forces held over [k, k+1),
-docs/algorithms.md §0)::
+(4096 samples), never per sample. Per sample k and world w, each quantity on d task axes (all forces held
+over [k, k+1), docs/algorithms.md §0; docs/design.md, "Axes" and "Articulated devices")::
 
-    x, v        <- MjData qpos / qvel of the world's joints
+    mj_step1    MJCF devices only (``split``): positions, transmissions and velocities of the state at k
+    x, v        <- the world's d axes: qpos / qvel of the 1-DoF slides, or the task actuators'
+                   actuator_length / actuator_velocity
     f_h         <- operator(k, x_m, v_m)                              (OPERATOR law)
     meas_m/s    <- sensor(k, x, v, f): noise, quantisation, estimator  (SENSOR law)
     tx          <- coupling emit_m / emit_s                            (spec.EMIT)
     rx          <- channel: the packets due at k (constant delay, or the precomputed network schedule)
     tau_m/s     <- coupling act_m / act_s                              (spec.ACT)
-    ctrl        <- tau_m, tau_s, f_h; qfrc_applied <- -f_env for a force/spring environment
+    ctrl        <- tau_m, tau_s, f_h; qfrc_applied <- -f_env for a force/spring environment (1-DoF)
+    q, J^T tau  recorded for MJCF devices (from MuJoCo's actuator_moment of step1)
     mj_step     (all worlds at once: they are bodies of one MuJoCo model), nstep times
-    f_e         <- the world's wall sensor (+ f_env); record row k; stop a world that left its bounds
+                (``split``: mj_step2, then nstep - 1 mj_step)
+    f_e         <- the world's force sensor (+ f_env); record row k; stop a world that left its bounds
 
-MuJoCo's ``mj_step`` is called from inside the kernel through its C address (:func:`mj_step_address`),
+MuJoCo's ``mj_step`` (and ``mj_step1`` / ``mj_step2``) is called from inside the kernel through its C
+address (:func:`mj_step_address`),
 so the loop never returns to Python between samples. The laws are passed as first-class functions of fixed
 signatures, so one compiled engine serves every architecture, operator and sensor, and the disk cache
 (:mod:`teleop_mj.jit`) keeps it between processes.
@@ -38,7 +43,8 @@ __all__ = ["run_block", "prepare", "mj_step_address", "network_schedule", "CHANN
            "CHANNEL_SCHEDULE", "INDEX_FIELDS", "BOUND_OK", "BOUND_POSITION_M", "BOUND_POSITION_S",
            "BOUND_FORCE_M", "BOUND_FORCE_S"]
 
-#: Columns of the engine's (W, 8) int64 index table: MjData addresses of each world's quantities.
+#: Fields of the engine's (W, 8, d) int64 index table: MjData addresses of each world's quantities, per
+#: task axis (x in ``xsrc``, v in ``vsrc``, tau_m, tau_s, f_h in ``ctrl``, f_e in ``sensordata``).
 INDEX_FIELDS = ("qpos_m", "qpos_s", "dof_m", "dof_s", "tau_m", "tau_s", "f_h", "f_e")
 #: Channel kinds: a constant delay (``delay`` samples), or a precomputed schedule (``ptr``/``src``).
 CHANNEL_CONSTANT, CHANNEL_SCHEDULE = 0, 1

@@ -20,6 +20,8 @@ matplotlib is the optional ``plot`` extra (``pip install 'teleop-mj[plot]'``).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import textwrap
 from dataclasses import dataclass, field
@@ -356,7 +358,37 @@ def plot_run(run_dir: str | Path, out: str | Path | None = None, *, dpi: int = D
     """
     signals, info = load_run(run_dir)
     out = Path(out) if out is not None else Path(run_dir)
+    if np.ndim(signals.get("x_m")) == 2:  # MJCF devices: one figure per task axis
+        return _plot_axes(signals, info, out, _axis_labels(Path(run_dir), signals["x_m"].shape[1]), dpi=dpi)
     paths = [save(figure(signals, info), out / "figure.png", dpi=dpi)]
     for pid in panels_for(signals):
         paths.append(save(panel_figure(signals, pid, info), out / f"{pid}.png", dpi=dpi))
+    return paths
+
+
+def _axis_labels(run_dir: Path, d: int) -> list[str]:
+    """The task axes' labels from the run's config (``master.task``), else 0, 1, ..."""
+    try:
+        task = (yaml.safe_load((run_dir / "config.yaml").read_text()) or {}).get("master", {}).get("task")
+    except (OSError, yaml.YAMLError, AttributeError):
+        task = None
+    if isinstance(task, list) and len(task) == d:
+        return [str(a) for a in task]
+    return [f"q{i}" if task == "joints" else str(i) for i in range(d)]
+
+
+def _plot_axes(signals, info: RunInfo, out: Path, labels: list[str], *, dpi: int) -> list[Path]:
+    """Task-space (n, d) signals: ``figure_<axis>.png`` per axis (each the 1-DoF layout of that axis's
+    columns), and ``figure.png`` the first axis's."""
+    n = np.shape(signals["t"])[0]
+    paths = []
+    for i, label in enumerate(labels):
+        axis = {k: (v[:, i] if np.ndim(v) == 2 and v.shape == (n, len(labels)) and k not in ("q_m", "q_s",
+                                                                                          "tau_m", "tau_s")
+                    else v) for k, v in signals.items()}
+        axis_info = dataclasses.replace(info, name=f"{info.name} [{label}]")
+        fig = figure(axis, axis_info)
+        if i == 0:
+            paths.append(save(fig, out / "figure.png", dpi=dpi))
+        paths.append(save(fig, out / f"figure_{label}.png", dpi=dpi))
     return paths

@@ -133,11 +133,16 @@ def _main(args: argparse.Namespace) -> int:
     print(f"bare mj_step loop, contact detection on: {on:.2f} µs/step, off (mjDSBL_CONTACT, as run): "
           f"{off:.2f} µs/step ({(off - on) / on * 100:+.1f} %)")
 
-    md = bench.mdof_figures(duration=min(args.duration, 0.5 if args.quick else 5.0), repeat=args.repeat,
-                            master=args.mdof_master, slave=args.mdof_slave)
-    print(f"multi-DoF ({md['master']}, {md['joints_m']} joints, driving {md['slave']}, {md['joints_s']} joints; pp, "
-          f"3-D position task): bare {md['bare_us']:.2f} µs/step, loop {md['loop_us']:.2f} µs/step, loop/bare "
-          f"{md['ratio']:.2f} (target issue 16: <= {TARGET_MDOF:g})" + ("" if md["completed"] else " (diverged)"))
+    try:
+        md = bench.mdof_figures(duration=min(args.duration, 0.5 if args.quick else 5.0), repeat=args.repeat,
+                                master=args.mdof_master, slave=args.mdof_slave)
+    except ConfigError as exc:  # an install without the devices (the fixtures live in the checkout's tests/)
+        print(f"multi-DoF: skipped ({exc})")
+    else:
+        print(f"multi-DoF ({md['master']}, {md['joints_m']} joints, driving {md['slave']}, {md['joints_s']} joints; "
+              f"pp, 3-D position task): bare {md['bare_us']:.2f} µs/step, loop {md['loop_us']:.2f} µs/step, "
+              f"loop/bare {md['ratio']:.2f} (target issue 16: <= {TARGET_MDOF:g})"
+              + ("" if md["completed"] else " (diverged)"))
 
     seconds = 1 if args.quick else 60
     main = config.load(MAIN_CONFIG, [f"sim.duration={seconds}"])
