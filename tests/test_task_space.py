@@ -329,3 +329,10 @@ def test_noise_and_quantisation_apply_per_axis_from_the_side_s_own_stream():
     np.testing.assert_array_equal(s["f_h_meas"], s["f_h"] + force.T)
     np.testing.assert_array_equal(s["x_s_meas"], s["x_s"])  # the slave's sensors stay ideal
     assert len(np.unique(np.round(np.diff(s["x_m_meas"][:, 2]) / q))) > 2  # quantised steps, several of them
+
+
+def test_the_hybrid_analysis_refuses_mjcf_devices():
+    from teleop_mj.analysis.hybrid import check_experiment
+
+    with pytest.raises(ConfigError, match=r"^master\.model: the hybrid analysis is of the 1-DoF scene"):
+        check_experiment(config.load_dict(arms()))

@@ -654,9 +654,14 @@ def check_experiment(experiment: Any) -> None:
     one constant delay both ways: ``channel.delay_back`` unset or equal to ``channel.delay``, and an ideal
     channel (no jitter, loss or burst).
 
+    MJCF devices (``master.model``) are refused: the analysis is of the 1-DoF devices.
+
     Raises:
-        ConfigError: naming ``architecture.type``, ``channel.delay_back`` or ``channel``.
+        ConfigError: naming ``master.model``, ``architecture.type``, ``channel.delay_back`` or ``channel``.
     """
+    if getattr(experiment.master, "model", None) is not None:
+        raise ConfigError("master.model: the hybrid analysis is of the 1-DoF scene; MJCF devices (a task "
+                          "space, configuration-dependent inertia) are not modelled")
     arch = experiment.architecture.type
     if arch not in HYBRID_ARCHITECTURES:
         raise ConfigError(f"architecture.type: the hybrid analysis covers {', '.join(HYBRID_ARCHITECTURES)} "
