@@ -174,32 +174,26 @@ _ENGINE_SIG = types.int64(
 )
 
 
-@njit(_ENGINE_SIG)
-def run_block(k0, k1, step_fn, step1_fn, step2_fn, model_ptr, data_ptr, nstep, split,
-              xsrc, vsrc, ctrl, sensordata, qfrc, qpos, index, fe_gain,
-              op_fn, op_p, op_s, op_ref,
-              sen_m, sen_mp, sen_ms, noise_m, sen_s, sen_sp, sen_ss, noise_s,
-              emit_m, act_m, p_m, s_m, sig_m, emit_s, act_s, p_s, s_s, sig_s,
-              kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, rx_s, idle_ms, lost_ms,
-              kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, rx_m, idle_sm, lost_sm,
-              summed_ms, summed_sm, hold,
-              meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, x_m, v_m, x_s, v_s, f_h, f_e,
-              env_kind, env, env_prof, bounds, force_bound,
-              base, measured, record_measured, tab_m, tab_s,
-              qadr, tab_q, moment, mom_nnz, mom_adr, mom_col, dof_row,
-              done, status, stop_on_first):
-    """Advance samples k0 .. k1-1 of every running world; returns the next sample to run (k1, or the
-    sample after the one where a world stopped when ``stop_on_first``). See the module docstring.
+@njit(inline="always")
+def _loop(k0, k1, op_fn, sen_m, sen_s, emit_m, act_m, emit_s, act_s,
+          mj, mjdata, op, sen, sides, line_ms, line_sm, merge, scratch, envt, rec, joints, run, d):
+    """The body of :func:`run_block` for d task axes; the arrays come grouped in tuples (``run_block``'s
+    names), so that numba can inline it (a call of more than 30 arguments is not inlined)."""
+    step_fn, step1_fn, step2_fn, model_ptr, data_ptr, nstep, split = mj
+    xsrc, vsrc, ctrl, sensordata, qfrc, qpos, index, fe_gain = mjdata
+    op_p, op_s, op_ref = op
+    sen_mp, sen_ms, noise_m, sen_sp, sen_ss, noise_s = sen
+    p_m, s_m, sig_m, p_s, s_s, sig_s = sides
+    kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, rx_s, idle_ms, lost_ms = line_ms
+    kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, rx_m, idle_sm, lost_sm = line_sm
+    summed_ms, summed_sm, hold = merge
+    meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, x_m, v_m, x_s, v_s, f_h, f_e = scratch
+    env_kind, env, env_prof, bounds, force_bound = envt
+    base, measured, record_measured, tab_m, tab_s = rec
+    qadr, tab_q, moment, mom_nnz, mom_adr, mom_col, dof_row = joints
+    done, status, stop_on_first = run
 
-    Per world and axis i < d, ``index[w, f, i]`` is the address of field f (:data:`INDEX_FIELDS`): x from
-    ``xsrc`` and v from ``vsrc`` (qpos / qvel of the 1-DoF scene's slide joints, or the task actuators'
-    ``actuator_length`` / ``actuator_velocity``), the ctrl of tau_m, tau_s, f_h, and the sensordata of f_e
-    (f_e_i = ``fe_gain[w, i]`` * sensordata, 0 where the address is -1). ``split`` 1 calls ``mj_step1``
-    before the laws (the task positions at the current state) and ``mj_step2`` after, then ``nstep - 1``
-    ``mj_step``; 0 calls ``mj_step`` nstep times after the laws (the 1-DoF scene reads qpos directly).
-    """
     W = index.shape[0]
-    d = index.shape[2]
     n_sig_m = sig_m.shape[1]
     n_sig_s = sig_s.shape[1]
     n_q = qadr.shape[1]
@@ -306,6 +300,54 @@ def run_block(k0, k1, step_fn, step1_fn, step2_fn, model_ptr, data_ptr, nstep, s
         if stop and stop_on_first:
             return k + 1
     return k1
+
+
+
+
+@njit(_ENGINE_SIG)
+def run_block(k0, k1, step_fn, step1_fn, step2_fn, model_ptr, data_ptr, nstep, split,
+              xsrc, vsrc, ctrl, sensordata, qfrc, qpos, index, fe_gain,
+              op_fn, op_p, op_s, op_ref,
+              sen_m, sen_mp, sen_ms, noise_m, sen_s, sen_sp, sen_ss, noise_s,
+              emit_m, act_m, p_m, s_m, sig_m, emit_s, act_s, p_s, s_s, sig_s,
+              kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, rx_s, idle_ms, lost_ms,
+              kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, rx_m, idle_sm, lost_sm,
+              summed_ms, summed_sm, hold,
+              meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, x_m, v_m, x_s, v_s, f_h, f_e,
+              env_kind, env, env_prof, bounds, force_bound,
+              base, measured, record_measured, tab_m, tab_s,
+              qadr, tab_q, moment, mom_nnz, mom_adr, mom_col, dof_row,
+              done, status, stop_on_first):
+    """Advance samples k0 .. k1-1 of every running world; returns the next sample to run (k1, or the
+    sample after the one where a world stopped when ``stop_on_first``). See the module docstring.
+
+    Per world and axis i < d, ``index[w, f, i]`` is the address of field f (:data:`INDEX_FIELDS`): x from
+    ``xsrc`` and v from ``vsrc`` (qpos / qvel of the 1-DoF scene's slide joints, or the task actuators'
+    ``actuator_length`` / ``actuator_velocity``), the ctrl of tau_m, tau_s, f_h, and the sensordata of f_e
+    (f_e_i = ``fe_gain[w, i]`` * sensordata, 0 where the address is -1). ``split`` 1 calls ``mj_step1``
+    before the laws (the task positions at the current state) and ``mj_step2`` after, then ``nstep - 1``
+    ``mj_step``; 0 calls ``mj_step`` nstep times after the laws (the 1-DoF scene reads qpos directly).
+    """
+    mj = (step_fn, step1_fn, step2_fn, model_ptr, data_ptr, nstep, split)
+    mjdata = (xsrc, vsrc, ctrl, sensordata, qfrc, qpos, index, fe_gain)
+    op = (op_p, op_s, op_ref)
+    sen = (sen_mp, sen_ms, noise_m, sen_sp, sen_ss, noise_s)
+    sides = (p_m, s_m, sig_m, p_s, s_s, sig_s)
+    line_ms = (kind_ms, delay_ms, ptr_ms, src_ms, ring_ms, last_ms, have_ms, rx_s, idle_ms, lost_ms)
+    line_sm = (kind_sm, delay_sm, ptr_sm, src_sm, ring_sm, last_sm, have_sm, rx_m, idle_sm, lost_sm)
+    merge = (summed_ms, summed_sm, hold)
+    scratch = (meas_m, meas_s, tx_ms, tx_sm, tau_m, tau_s, x_m, v_m, x_s, v_s, f_h, f_e)
+    envt = (env_kind, env, env_prof, bounds, force_bound)
+    rec = (base, measured, record_measured, tab_m, tab_s)
+    joints = (qadr, tab_q, moment, mom_nnz, mom_adr, mom_col, dof_row)
+    run = (done, status, stop_on_first)
+    # Two inlined copies of the loop: the 1-DoF scene's with d = 1 a constant, so that every axis loop
+    # unrolls (measured: the loop of runtime d costs ~60-90 ns more per sample at d = 1), and any d.
+    if index.shape[2] == 1:
+        return _loop(k0, k1, op_fn, sen_m, sen_s, emit_m, act_m, emit_s, act_s,
+                     mj, mjdata, op, sen, sides, line_ms, line_sm, merge, scratch, envt, rec, joints, run, 1)
+    return _loop(k0, k1, op_fn, sen_m, sen_s, emit_m, act_m, emit_s, act_s,
+                 mj, mjdata, op, sen, sides, line_ms, line_sm, merge, scratch, envt, rec, joints, run, index.shape[2])
 
 
 def prepare(*laws) -> None:
