@@ -1,5 +1,6 @@
 """The simulation core (layer ``core``): the run (:mod:`~teleop_mj.core.loop`), the compiled engine
 (:mod:`~teleop_mj.core.engine`) and the laws' signatures, the couplings (:mod:`~teleop_mj.core.couplings`),
-plant, channel, sensors, operator, metrics, progress, resources and the signal table
+plant (the 1-DoF scene), task_space (MJCF devices), channel, sensors, operator, metrics, progress, resources and
+the signal table
 (:mod:`~teleop_mj.core.signals`). Core never imports analysis, output, io, apps or the CLI.
 """
