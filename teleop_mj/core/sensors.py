@@ -51,28 +51,36 @@ def measure(k, w, p, s, noise, x, v, f, meas):
     """
     mode = int(p[w, 0])
     d = x.shape[1]
-    for i in range(d):
-        xi = x[w, i]
-        vi = v[w, i]
-        fi = f[w, i]
+    if mode <= 1:  # the velocity is MuJoCo's (ideal, or true beside a measured position), axis by axis
+        for i in range(d):
+            xi = x[w, i]
+            vi = v[w, i]
+            fi = f[w, i]
+            if p[w, 3] != 0.0:
+                xi = xi + noise[w, i, k]
+            if p[w, 4] != 0.0:
+                xi = math.floor(xi / p[w, 4] + 0.5) * p[w, 4]
+            if p[w, 5] != 0.0:
+                fi = fi + noise[w, d + i, k]
+            meas[w, 3 * d + i] = fi
+            meas[w, i] = xi
+            meas[w, d + i] = vi
+            if mode == 0:  # ideal sensors on both sides: the loop's original form, a = dv * (1/dt)
+                meas[w, 2 * d + i] = (vi - s[w, i]) * p[w, 2]
+            else:
+                meas[w, 2 * d + i] = (vi - s[w, i]) / p[w, 1]
+            s[w, i] = vi
+    else:  # an in-loop estimator (one axis: SideSensor refuses d > 1); the world's rows as views
+        xi = x[w, 0]
+        fi = f[w, 0]
         if p[w, 3] != 0.0:
-            xi = xi + noise[w, i, k]
+            xi = xi + noise[w, 0, k]
         if p[w, 4] != 0.0:
             xi = math.floor(xi / p[w, 4] + 0.5) * p[w, 4]
         if p[w, 5] != 0.0:
-            fi = fi + noise[w, d + i, k]
-        meas[w, 3 * d + i] = fi
-        if mode == 0:  # ideal sensors on both sides: the loop's original form, a = dv * (1/dt)
-            meas[w, i] = xi
-            meas[w, d + i] = vi
-            meas[w, 2 * d + i] = (vi - s[w, i]) * p[w, 2]
-            s[w, i] = vi
-        elif mode == 1:  # true velocity beside a measured position
-            meas[w, i] = xi
-            meas[w, d + i] = vi
-            meas[w, 2 * d + i] = (vi - s[w, i]) / p[w, 1]
-            s[w, i] = vi
-        elif mode == 2:  # estimators (d = 1 only, SideSensor refuses more): the world's rows as views
+            fi = fi + noise[w, 1, k]
+        meas[w, 3] = fi
+        if mode == 2:
             meas[w, 0], meas[w, 1], meas[w, 2] = difference_step(p[w, _EST:], s[w], xi, 0)
         elif mode == 3 or mode == 4:
             meas[w, 0], meas[w, 1], meas[w, 2] = kalman_step(p[w, _EST:], s[w], xi, mode - 3)
