@@ -336,3 +336,18 @@ def test_the_hybrid_analysis_refuses_mjcf_devices():
 
     with pytest.raises(ConfigError, match=r"^master\.model: the hybrid analysis is of the 1-DoF scene"):
         check_experiment(config.load_dict(arms()))
+
+
+def test_a_sweep_of_mjcf_devices_runs_its_points_one_by_one_and_says_so(tmp_path):
+    import yaml
+
+    from teleop_mj.apps.sweep import run_sweep
+
+    cfg = tmp_path / "arms.yaml"
+    cfg.write_text(yaml.safe_dump(arms(sim={"duration": 0.2})))
+    s = run_sweep(cfg, grid=["architecture.k_s=40,80"], out=tmp_path / "sweep", workers=1, progress=False)
+    assert s.engine == "process" and s.note.startswith("lockstep not used: MJCF devices")
+    assert s.ran == 2 and s.errors == 0
+    one = simulate(config.load_dict(arms(sim={"duration": 0.2}, architecture={"type": "pp", "k_s": 80.0})))
+    text = (tmp_path / "sweep" / "results.csv").read_text()
+    assert repr(one.metrics["position_rmse_x"]) in text or f"{one.metrics['position_rmse_x']}" in text

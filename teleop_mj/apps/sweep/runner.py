@@ -16,6 +16,8 @@ raised as :class:`~teleop_mj.errors.ConfigError` *before* the output directory i
 """
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import time
 from dataclasses import dataclass
@@ -76,7 +78,8 @@ class SweepSummary:
     (not settled) and, of those, ``oscillating``/``diverged``: among all rows of this grid; ``wall_s``: time
     of this invocation [s]; ``first_error``: the message of the first failed point in grid order ("" if
     none); ``engine``: ``lockstep`` or ``process``; ``batches``: the lockstep batches run now (0 for the
-    process engine)."""
+    process engine); ``note``: why the lockstep engine asked for was not used ("" if it was, or not asked).
+    """
 
     out: Path
     total: int
@@ -92,6 +95,7 @@ class SweepSummary:
     diverged: int = 0
     engine: str = "process"
     batches: int = 0
+    note: str = ""
 
 
 def _names_key(message: str, keys: tuple[str, ...]) -> bool:
@@ -194,9 +198,14 @@ def run_sweep(
     p = plan(config_path, grid=grid, overrides=overrides, max_points=max_points)
     out = Path(out) if out is not None else default_sweep_out(config_path)
     check_out_dir(out)
+    note = ""
+    if engine == "lockstep" and isinstance(p.base.get("master"), dict) and p.base["master"].get("model"):
+        # worlds of one model hold the 1-DoF scene (teleop_mj.core.worlds): MJCF devices run one by one
+        engine, note = "process", "lockstep not used: MJCF devices (master.model) run one by one"
     with claimed(out):  # a second sweep (or run) into the same directory is refused
-        return _run(p, out, t0, workers=workers, scheduler=scheduler, rrd=rrd, retry_errors=retry_errors,
-                    progress=progress, on_outcome=on_outcome, engine=engine, worlds=worlds)
+        summary = _run(p, out, t0, workers=workers, scheduler=scheduler, rrd=rrd, retry_errors=retry_errors,
+                       progress=progress, on_outcome=on_outcome, engine=engine, worlds=worlds)
+    return dataclasses.replace(summary, note=note) if note else summary
 
 
 def _run(p: Plan, out: Path, t0: float, *, workers, scheduler, rrd, retry_errors, progress, on_outcome,

@@ -58,6 +58,8 @@ def _main(args: argparse.Namespace) -> int:
         where = f"{s.backend}, {s.workers} worker(s)" if s.ran else "nothing to run"
         if s.ran and s.engine == "lockstep":
             where += f", lockstep in {s.batches} batch(es)"
+        if s.note:
+            where += f"; {s.note}"
         print(f"sweep: {s.total} points, {s.ran} run now ({where}), {s.skipped} already done; "
               f"{s.unstable} unstable ({s.oscillating} oscillating, {s.diverged} diverged), "
               f"{s.errors} with errors; {s.wall_s:.1f} s")
