@@ -351,3 +351,19 @@ def test_a_sweep_of_mjcf_devices_runs_its_points_one_by_one_and_says_so(tmp_path
     one = simulate(config.load_dict(arms(sim={"duration": 0.2}, architecture={"type": "pp", "k_s": 80.0})))
     text = (tmp_path / "sweep" / "results.csv").read_text()
     assert repr(one.metrics["position_rmse_x"]) in text or f"{one.metrics['position_rmse_x']}" in text
+
+
+def test_transparent_four_channel_on_arms_reaches_the_point_with_a_consistent_nominal_model():
+    """The four-channel's model terms use master/slave.mass and .damping as the task-space model. With the
+    joints undamped (damping: 0, so the task-space damping is 0 as the model says) and no mass feed-forward
+    (gamma 0), at rest tau_s = K_s (x_m - x_s) + f_h = 0 and (1 + C_mf) f_h = K_m (x_m - x_s) give
+    x_s = x_m and f_h = 0: the PD operator's point, exactly."""
+    target = [0.03, -0.02, 0.025]
+    r = simulate(config.load_dict(arms(
+        sim={"duration": 6.0}, master={"damping": 0.0}, slave={"damping": 0.0},
+        architecture={"type": "four_channel", "b_m": 2.0, "k_m": 200.0, "b_s": 20.0, "k_s": 800.0, "gamma": 0.0},
+        operator={"type": "pid", "kp": 100.0, "ki": 0.0, "kd": 2.0,
+                  "reference": {"type": "constant", "value": target}})))
+    np.testing.assert_allclose(r.signals["x_s"][-1], target, atol=2e-6)
+    np.testing.assert_allclose(r.signals["x_m"][-1], target, atol=2e-6)
+    assert r.metrics["position_rmse"] < 2e-3
