@@ -9,15 +9,15 @@ world origin: task coordinates are each device's own). Per device:
   (``task: [x, y, z]`` or a subset) a *site transmission* on the end-effector site with ``refsite`` the
   world-fixed site ``origin`` at the end effector's initial position (so x = 0 at t = 0, as the 1-DoF
   devices start at 0, and ``workspace`` bounds the displacement) and ``gear`` the unit world axis: MuJoCo
-  then gives the task
-  coordinate x_i = e_i . (p_site - p_origin) as ``actuator_length`` and its rate as
+  then gives the task coordinate x_i = e_i . (p_site - p_origin) as ``actuator_length`` and its rate as
   ``actuator_velocity``, and maps the task force f_i to the joints by the site Jacobian,
   tau = J_i^T f_i (MuJoCo's ``actuator_moment``), exactly. ``task: joints``: one joint actuator per
   joint (gear 1: length = q, velocity = qdot). ``tau_<axis>`` carry the coupling's force; the master's
   ``f_h_<axis>`` carry the operator's, on the same transmission.
-* **Gravity compensation**: every body of both devices has ``gravcomp = 1`` when the model has gravity:
-  MuJoCo applies -m g at each body's centre of mass as a passive force (``qfrc_gravcomp``), exactly, every
-  step; it is not an actuator force, so ``tau_m``/``tau_s`` never include it.
+* **Gravity compensation**: every body of both devices has ``gravcomp = 1`` when the combined model has
+  gravity (the slave MJCF's ``<option gravity>``): MuJoCo applies the force cancelling each body's weight at
+  its centre of mass as a passive force (``qfrc_gravcomp``), exactly, every step; it is not an actuator
+  force, so ``tau_m``/``tau_s`` never include it.
 * **Joint damping and limits** are the MJCF's; ``master.mass`` / ``master.damping`` (and the slave's)
   override them only where the config sets them (pydantic's ``model_fields_set``): mass scales every
   body's mass and inertia by one factor so the device's total mass is the value; damping sets every joint's.
@@ -104,12 +104,12 @@ def _task_actuators(spec: mujoco.MjSpec, dev, side: str, info) -> list[str]:
     return names
 
 
-def _device_spec(e: Experiment, side: str) -> tuple[mujoco.MjSpec, list[str]]:
-    """One device's spec with the config's overrides, gravity compensation and task actuators."""
+def _device_spec(e: Experiment, side: str, *, gravity: bool) -> tuple[mujoco.MjSpec, list[str]]:
+    """One device's spec with the config's overrides, gravity compensation (``gravity``: the combined model
+    has gravity) and task actuators."""
     dev = getattr(e, side)
     info = device_info(dev.model, key=f"{side}.model")
     spec = mujoco.MjSpec.from_file(str(model_path(dev.model)))
-    gravity = any(g != 0.0 for g in spec.option.gravity)
     bodies = [b for b in spec.bodies if b.name != "world"]
     if "mass" in dev.model_fields_set:
         compiled = spec.compile()  # the masses MuJoCo infers (from geoms where not explicit); sets body.id
@@ -156,8 +156,9 @@ def add_environment(spec: mujoco.MjSpec, experiment: Experiment, *, slave_prefix
 
 def build_spec(e: Experiment) -> mujoco.MjSpec:
     """The combined spec of both devices and the environment, not compiled (see the module docstring)."""
-    spec_m, _ = _device_spec(e, "master")
-    spec_s, _ = _device_spec(e, "slave")
+    gravity = any(g != 0.0 for g in device_info(e.slave.model, key="slave.model").gravity)
+    spec_m, _ = _device_spec(e, "master", gravity=gravity)
+    spec_s, _ = _device_spec(e, "slave", gravity=gravity)
     parent = mujoco.MjSpec()
     parent.option.timestep = e.sim.dt / e.sim.substeps  # equal before attaching: no option conflict
     for name in ("gravity", "wind", "magnetic", "density", "viscosity", "impratio", "tolerance", "ls_tolerance",
