@@ -297,7 +297,9 @@ def test_a_run_directory_of_mjcf_devices_holds_task_and_joint_arrays(tmp_path):
     np.testing.assert_array_equal(trace["x_s"], result.signals["x_s"])
     metrics = json.loads((out / "metrics.json").read_text())
     assert {"position_rmse", "position_rmse_x", "position_rmse_y", "position_rmse_z"} <= set(metrics)
-    assert config.load(out / "config.yaml").master.model == ARM3  # the resolved config loads again
+    again = config.load(out / "config.yaml")  # the resolved config loads again, and is the same run
+    assert again.master.model == ARM3 and "mass" not in again.master.model_fields_set
+    np.testing.assert_array_equal(simulate(again).signals["q_s"], result.signals["q_s"])
     rerun = Path(sys.executable).with_name("rerun")
     proc = subprocess.run([str(rerun), "rrd", "print", str(out / "recording.rrd")], capture_output=True, text=True)
     assert proc.returncode == 0

@@ -477,5 +477,16 @@ def load(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Exper
 
 
 def to_yaml(experiment: Experiment) -> str:
-    """The fully resolved config as YAML (every default explicit), loadable again with ``load``."""
-    return yaml.safe_dump(experiment.model_dump(mode="json"), sort_keys=False)
+    """The fully resolved config as YAML (every default explicit), loadable again with ``load``.
+
+    An MJCF device's ``mass`` and ``damping`` stay out unless the config set them: given, they override
+    the model, so writing the defaults would change the run that the file describes.
+    """
+    data = experiment.model_dump(mode="json")
+    for side in ("master", "slave"):
+        dev = getattr(experiment, side)
+        if dev.model is not None:
+            for key in ("mass", "damping"):
+                if key not in dev.model_fields_set:
+                    data[side].pop(key, None)
+    return yaml.safe_dump(data, sort_keys=False)
