@@ -286,6 +286,11 @@ def _resolve_extends(path: Path, seen: tuple[Path, ...] = (), *, what: str = "")
     op = data.get("operator")
     if isinstance(op, dict) and isinstance(op.get("file"), str) and not Path(op["file"]).is_absolute():
         op["file"] = str(path.parent / op["file"])  # operator.file (replay) likewise
+    for side in ("master", "slave"):  # an MJCF device: relative to this file if it is there (else models/)
+        dev = data.get(side)
+        model = dev.get("model") if isinstance(dev, dict) else None
+        if isinstance(model, str) and not Path(model).is_absolute() and (path.parent / model).is_file():
+            dev["model"] = str(path.parent / model)
     parents = data.pop("extends", None)
     if parents is None:
         return data
@@ -374,6 +379,15 @@ def apply_overrides(data: dict, overrides: list[tuple[str, Any]]) -> dict:
 
 
 _TAGS = {"pid", "force", "replay", "arm", "udp"}  # discriminator tags pydantic puts in error locations
+#: What a union branch says when the input is of another kind (a mapping given to a list branch ...).
+_KIND_ERRORS = {"tuple_type", "model_type", "model_attributes_type", "dict_type", "float_type", "int_type",
+                "list_type", "string_type"}
+
+
+def _is_branch(part) -> bool:
+    """A union branch's tag in an error location (``tuple[...]``, ``function-after[...]``, ``float``)."""
+    return isinstance(part, str) and ("[" in part or part in ("float", "int", "str", "bool", "constrained-float",
+                                                              "constrained-int"))
 _FIELD_FIRST = re.compile(r"^([A-Za-z_][\w.]*): (.*)$")
 
 
@@ -389,8 +403,23 @@ def _flow(value: Any) -> str:
 def _format(exc: ValidationError, prefix: str = "") -> str:
     """One line naming every offending key path, e.g. ``master.mass: must be > 0 (got -1)``."""
     messages = []
-    for err in exc.errors(include_url=False):
-        loc = [str(p) for p in err["loc"] if str(p) not in _TAGS]
+    errors = exc.errors(include_url=False)
+    # A union of a section and a list of them (``operator.reference``, a scalar or per-axis gain): pydantic
+    # reports every branch; the branch that does not take the input's kind says only so. Keep the other's.
+    branch_of = [next((i for i, p in enumerate(e["loc"]) if _is_branch(p)), None) for e in errors]
+    deep, specific = set(), set()  # union locations with an error inside a branch / of more than a kind
+    for e, i in zip(errors, branch_of):
+        if i is not None:
+            if len(e["loc"]) > i + 1:
+                deep.add(tuple(e["loc"][:i]))
+            if e["type"] not in _KIND_ERRORS:
+                specific.add(tuple(e["loc"][:i]))
+    for err, i in zip(errors, branch_of):
+        if i is not None and len(err["loc"]) == i + 1:
+            at = tuple(err["loc"][:i])
+            if at in deep or (err["type"] in _KIND_ERRORS and at in specific):
+                continue  # the branch that does not take this kind of input
+        loc = [str(p) for p in err["loc"] if str(p) not in _TAGS and not _is_branch(p)]
         path = ".".join([prefix] * bool(prefix) + loc)
         msg = err["msg"].removeprefix("Value error, ")
         # Model-level validators name their field first ("c2: ..."): make it part of the key path.
@@ -491,5 +520,16 @@ def check_replay(experiment: Experiment) -> None:
 
 
 def to_yaml(experiment: Experiment) -> str:
-    """The fully resolved config as YAML (every default explicit), loadable again with ``load``."""
-    return yaml.safe_dump(experiment.model_dump(mode="json"), sort_keys=False)
+    """The fully resolved config as YAML (every default explicit), loadable again with ``load``.
+
+    An MJCF device's ``mass`` and ``damping`` stay out unless the config set them: given, they override
+    the model, so writing the defaults would change the run that the file describes.
+    """
+    data = experiment.model_dump(mode="json")
+    for side in ("master", "slave"):
+        dev = getattr(experiment, side)
+        if dev.model is not None:
+            for key in ("mass", "damping"):
+                if key not in dev.model_fields_set:
+                    data[side].pop(key, None)
+    return yaml.safe_dump(data, sort_keys=False)

@@ -23,7 +23,7 @@ __all__ = ["evaluate", "Operator", "pid_force", "profile_force", "arm_force", "a
 
 
 def evaluate(profile: Profile, t: np.ndarray) -> np.ndarray:
-    """Sample a profile at times ``t`` (n,) [s]. Returns (n,) in the profile's unit (m or N)."""
+    """Sample a scalar profile at times ``t`` (n,) [s]. Returns (n,) in the profile's unit (m or N)."""
     t = np.asarray(t, dtype=float)
     p = profile
     after = t >= p.start
@@ -32,7 +32,10 @@ def evaluate(profile: Profile, t: np.ndarray) -> np.ndarray:
     if p.type == "step":
         return np.where(after, p.offset + p.amplitude, p.offset)
     if p.type == "sine":
-        return np.where(after, p.offset + p.amplitude * np.sin(2 * np.pi * p.frequency * (t - p.start)), p.offset)
+        arg = 2 * np.pi * p.frequency * (t - p.start)
+        if p.phase:  # only when given: a phase of 0 leaves the 1-DoF arithmetic untouched
+            arg = arg + p.phase
+        return np.where(after, p.offset + p.amplitude * np.sin(arg), p.offset)
     if p.type == "ramp":
         return p.offset + p.amplitude * np.clip((t - p.start) / p.rise, 0.0, 1.0)
     if p.type == "chirp":
@@ -51,23 +54,25 @@ def evaluate(profile: Profile, t: np.ndarray) -> np.ndarray:
 
 
 @njit(OPERATOR)
-def pid_force(k, w, p, s, ref, x_m, v_m):
-    """f_h = kp e + ki integral(e) dt - kd v_m, e = x_ref - x_m (seed §2.1 human-intention controller).
+def pid_force(k, w, p, s, ref, x_m, v_m, f_h):
+    """Per task axis i: f_h_i = kp e_i + ki integral(e_i) dt - kd v_m,i, e_i = x_ref,i - x_m,i (seed §2.1
+    human-intention controller, applied axis by axis with the same gains).
 
-    p = (kp [N/m], ki [N/(m s)], kd [N s/m], dt [s]); s = (integral of e [m s],); ref = x_ref (steps,) [m].
-    The operator feels the true handle position and velocity (the hand is on the device: no encoder). The
-    integral is by forward Euler over the held sample.
+    p = (kp [N/m], ki [N/(m s)], kd [N s/m], dt [s]); s = (integral of e_i [m s], one per axis);
+    ref = x_ref (d, steps) [m]. The operator feels the true handle position and velocity (the hand is on the
+    device: no encoder). The integral is by forward Euler over the held sample.
     """
-    e = ref[w, k] - x_m
-    f = p[w, 0] * e + p[w, 1] * s[w, 0] - p[w, 2] * v_m
-    s[w, 0] += e * p[w, 3]
-    return f
+    for i in range(x_m.shape[1]):
+        e = ref[w, i, k] - x_m[w, i]
+        f_h[w, i] = p[w, 0] * e + p[w, 1] * s[w, i] - p[w, 2] * v_m[w, i]
+        s[w, i] += e * p[w, 3]
 
 
 @njit(OPERATOR)
-def profile_force(k, w, p, s, ref, x_m, v_m):
-    """f_h(t_k) = profile(t_k), open loop; ref = the profile (steps,) [N]."""
-    return ref[w, k]
+def profile_force(k, w, p, s, ref, x_m, v_m, f_h):
+    """f_h(t_k) = profile(t_k) on each axis, open loop; ref = the profiles (d, steps) [N]."""
+    for i in range(x_m.shape[1]):
+        f_h[w, i] = ref[w, i, k]
 
 
 @njit
@@ -77,13 +82,13 @@ def arm_spring(stiffness, drive, x_m):
 
 
 @njit(OPERATOR)
-def arm_force(k, w, p, s, ref, x_m, v_m):
-    """f_h = K (x_0(t_k) - x_m(k)) + f_0(t_k), held over the sample (docs/algorithms.md §8.2).
+def arm_force(k, w, p, s, ref, x_m, v_m, f_h):
+    """f_h = K (x_0(t_k) - x_m(k)) + f_0(t_k), held over the sample (docs/algorithms.md §8.2); one axis.
 
-    p = (K [N/m],); ref = K x_0 + f_0 (steps,) [N]. The arm's mass and damper are not here: MuJoCo carries
+    p = (K [N/m],); ref = K x_0 + f_0 (1, steps) [N]. The arm's mass and damper are not here: MuJoCo carries
     them (the master's body mass and joint damping), so the damper is integrated implicitly.
     """
-    return arm_spring(p[w, 0], ref[w, k], x_m)
+    f_h[w, 0] = arm_spring(p[w, 0], ref[w, 0, k], x_m[w, 0])
 
 
 def arm_signals(cfg: ArmOperator, signals: dict[str, np.ndarray], *, dt: float) -> dict[str, np.ndarray]:
@@ -118,18 +123,17 @@ def replayed(cfg: ReplayOperator, *, dt: float, steps: int) -> np.ndarray:
 
 
 @njit(OPERATOR)
-def device_coupling(k, w, p, s, ref, x_m, v_m):
+def device_coupling(k, w, p, s, ref, x_m, v_m, f_h):
     """f_h = K_c (x_dev - x_m) + B_c (v_dev - v_m): a real device's measured state drives the simulated master
     through a virtual coupling (a spring-damper between the two; Colgate, Stanley & Brown, "Issues in the
     haptic display of tool use", IROS 1995; Adams & Hannaford, IEEE T-RA 15(3), 1999), docs/live.md.
 
-    p = (K_c [N/m], B_c [N s/m]); ref = (x_dev [m] (steps,), then v_dev [m/s] (steps,)) concatenated:
-    ``ref[w, k]`` and ``ref[w, steps + k]``, written sample by sample by the live link before sample k runs.
+    p = (K_c [N/m], B_c [N s/m]); ref = (2, steps): x_dev [m] ``ref[w, 0, k]`` and v_dev [m/s]
+    ``ref[w, 1, k]``, written sample by sample by the live link before sample k runs. One axis.
     The coupling is passive for any K_c, B_c >= 0 in continuous time; sampled, it is stable on the master's
     mass M_m while K_c dt^2 / M_m and B_c dt / M_m are well below 4 and 2 (defaults: 0.01 and 0.1).
     """
-    n = ref.shape[1] // 2
-    return p[w, 0] * (ref[w, k] - x_m) + p[w, 1] * (ref[w, n + k] - v_m)
+    f_h[w, 0] = p[w, 0] * (ref[w, 0, k] - x_m[w, 0]) + p[w, 1] * (ref[w, 1, k] - v_m[w, 0])
 
 
 @dataclass(frozen=True)
@@ -139,9 +143,9 @@ class Operator:
     Attributes:
         law: the compiled :data:`~teleop_mj.core.signatures.OPERATOR` kernel.
         params: (n_p,) float64, the law's parameters; state_size: entries of its state (zero at the start).
-        ref: (steps,) float64, the law's precomputed input.
-        x_ref: the recorded reference position (steps,) [m], or None when the operator tracks none (the
-            arm's intention point).
+        ref: (d, steps) float64, the law's precomputed input, one row per task axis.
+        x_ref: the recorded reference position (steps,) [m] for d = 1, (d, steps) for d > 1, or None when
+            the operator tracks none.
         derive: the operator's own signals from the finished trace, ``derive(signals) -> {name: (n,)}``,
             or None.
     """
@@ -154,29 +158,66 @@ class Operator:
     derive: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]] | None = None
 
 
+def axes_profiles(profile, d: int, *, key: str) -> list:
+    """The per-axis profiles of ``profile`` for a task space of d axes: a list of profiles gives one per
+    axis (its length must be d); one profile with a vector ``value`` (a constant) one row per component;
+    one scalar profile serves d = 1 only.
+
+    Raises:
+        ConfigError: naming ``key`` when the count does not match d.
+    """
+    from teleop_mj.errors import ConfigError
+
+    if isinstance(profile, (list, tuple)):
+        if len(profile) != d:
+            raise ConfigError(f"{key}: {len(profile)} profiles for a task space of {d} axes")
+        return list(profile)
+    if isinstance(profile.value, tuple):
+        if len(profile.value) != d:
+            raise ConfigError(f"{key}.value: {len(profile.value)} components for a task space of {d} axes")
+        return [profile.model_copy(update={"value": float(v)}) for v in profile.value]
+    if d != 1:
+        raise ConfigError(f"{key}: one scalar profile for a task space of {d} axes; give a list of {d} "
+                          f"profiles (one per axis) or a constant vector value")
+    return [profile]
+
+
+def _rows(profile, t: np.ndarray, d: int, key: str) -> np.ndarray:
+    """(d, steps) C-contiguous: the per-axis profiles sampled at ``t``."""
+    out = np.empty((d, len(t)))
+    for i, prof in enumerate(axes_profiles(profile, d, key=key)):
+        out[i] = evaluate(prof, t)
+    return out
+
+
 def create(cfg: PidOperator | ForceOperator | ReplayOperator | ArmOperator | UdpOperator, *, dt: float,
-           steps: int) -> Operator:
-    """The operator of ``operator.type`` (pid: :func:`pid_force`; force and a replayed f_h:
-    :func:`profile_force`; a replayed x_ref: :func:`pid_force` on it; arm: :func:`arm_force`; udp: force
-    mode :func:`profile_force` over the received forces, state mode :func:`device_coupling`; their ``ref``
-    is zero until the live link writes it, sample by sample)."""
-    if cfg.type == "udp":
-        if cfg.mode == "force":
-            return Operator(profile_force, np.zeros(1), 1, np.zeros(steps), None)
-        return Operator(device_coupling, np.array([cfg.stiffness, cfg.damping], dtype=float), 1,
-                        np.zeros(2 * steps), None)
+           steps: int, d: int = 1) -> Operator:
+    """The operator of ``operator.type`` for a task space of d axes (d = 1: the 1-DoF scene) (pid:
+    :func:`pid_force`; force and a replayed f_h: :func:`profile_force`; a replayed x_ref: :func:`pid_force`
+    on it; arm: :func:`arm_force`; udp: force mode :func:`profile_force` over the received forces, state mode
+    :func:`device_coupling`; their ``ref`` is zero until the live link writes it, sample by sample). Replay,
+    arm and udp drive the 1-DoF scene only (the config refuses them with MJCF devices)."""
     t = np.arange(steps) * dt
     if cfg.type == "pid":
-        x_ref = evaluate(cfg.reference, t)
-        return Operator(pid_force, np.array([cfg.kp, cfg.ki, cfg.kd, dt], dtype=float), 1, x_ref, x_ref)
+        ref = _rows(cfg.reference, t, d, "operator.reference")
+        return Operator(pid_force, np.array([cfg.kp, cfg.ki, cfg.kd, dt], dtype=float), d, ref,
+                        ref[0] if d == 1 else ref)
+    if cfg.type == "force":
+        return Operator(profile_force, np.zeros(1), 1, _rows(cfg.profile, t, d, "operator.profile"), None)
+    if d != 1:  # unreachable: the config refuses these operators with MJCF devices
+        raise ValueError(f"operator.type: {cfg.type} drives the 1-DoF scene only")
+    if cfg.type == "udp":
+        if cfg.mode == "force":
+            return Operator(profile_force, np.zeros(1), 1, np.zeros((1, steps)), None)
+        return Operator(device_coupling, np.array([cfg.stiffness, cfg.damping], dtype=float), 1,
+                        np.zeros((2, steps)), None)
     if cfg.type == "replay":
-        rec = replayed(cfg, dt=dt, steps=steps)
+        rec = np.ascontiguousarray(replayed(cfg, dt=dt, steps=steps), dtype=float)
         if cfg.signal == "x_ref":
-            return Operator(pid_force, np.array([*cfg.gains(), dt], dtype=float), 1, rec, rec)
-        return Operator(profile_force, np.zeros(1), 1, rec, None)
-    if cfg.type == "arm":
-        x0 = evaluate(cfg.reference, t)
-        drive = np.ascontiguousarray(cfg.stiffness * x0 + evaluate(cfg.profile, t), dtype=float)
-        return Operator(arm_force, np.array([cfg.stiffness], dtype=float), 1, drive, x0,
-                        lambda signals: arm_signals(cfg, signals, dt=dt))
-    return Operator(profile_force, np.zeros(1), 1, np.ascontiguousarray(evaluate(cfg.profile, t), dtype=float), None)
+            return Operator(pid_force, np.array([*cfg.gains(), dt], dtype=float), 1, rec[None], rec)
+        return Operator(profile_force, np.zeros(1), 1, rec[None], None)
+    # arm
+    x0 = evaluate(cfg.reference, t)
+    drive = np.ascontiguousarray(cfg.stiffness * x0 + evaluate(cfg.profile, t), dtype=float)
+    return Operator(arm_force, np.array([cfg.stiffness], dtype=float), 1, drive[None], x0,
+                    lambda signals: arm_signals(cfg, signals, dt=dt))

@@ -85,11 +85,11 @@ class DeviceLink:
         self.base: np.ndarray | None = None
 
     def prepare(self, ref: np.ndarray, base: np.ndarray) -> None:
-        """``ref``: the operator's input, (steps,) forces or (2 steps,) positions then velocities; ``base``:
+        """``ref``: the operator's input, (1, steps) forces or (2, steps) positions and velocities; ``base``:
         the run's (8, steps) base table (the replies read tau_m, f_h, x_m, v_m from it)."""
-        want = self.steps * (2 if self.mode == "state" else 1)
-        if ref.shape != (want,):
-            raise ValueError(f"the operator's input has shape {ref.shape}, expected ({want},)")
+        want = (2 if self.mode == "state" else 1, self.steps)
+        if ref.shape != want:
+            raise ValueError(f"the operator's input has shape {ref.shape}, expected {want}")
         self.ref, self.base = ref, base
 
     # -- receiving ------------------------------------------------------------------------------------------
@@ -154,9 +154,9 @@ class DeviceLink:
             self.held[k] = 1
         self.seq[k] = self.last_seq
         ref = self.ref
-        ref[k] = self._a
+        ref[0, k] = self._a
         if self.mode == "state":
-            ref[self.steps + k] = self._b
+            ref[1, k] = self._b
         return None
 
     # -- sending --------------------------------------------------------------------------------------------
@@ -189,8 +189,8 @@ class DeviceLink:
         """``device_held`` (1 where the sample held the last input); state mode: ``x_dev``, ``v_dev``."""
         out = {"device_held": self.held[:n].astype(float)}
         if self.mode == "state":
-            out["x_dev"] = self.ref[:n]
-            out["v_dev"] = self.ref[self.steps:self.steps + n]
+            out["x_dev"] = self.ref[0, :n]
+            out["v_dev"] = self.ref[1, :n]
         return out
 
     def metrics(self, n: int) -> dict[str, Any]:

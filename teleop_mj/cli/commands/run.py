@@ -68,6 +68,9 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
     if exp.sim.realtime and (address or spawn):
         raise ConfigError("sim.realtime: a paced run cannot also stream to a viewer (--connect, --spawn, "
                           "recording.connect); its recording is written when it ends")
+    if (address or spawn) and exp.master.model is not None:
+        raise ConfigError("recording.connect: live streaming of MJCF devices is not available yet (the run's "
+                          "recording.rrd holds the whole trace)")
     sim = Simulation(exp)  # refuses a run over sim.max_memory_mb or the available memory before allocating
     check_free_space(out, sim.estimate.output_bytes(rrd=rrd and exp.recording.rerun))
     with claimed(out):
