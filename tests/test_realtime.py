@@ -123,7 +123,7 @@ class _Interrupting:
     def receive(self, k, now):
         if k == self.at:
             raise KeyboardInterrupt
-        self.ref[k] = 1.0
+        self.ref[0, k] = 1.0
         return None
 
     def send(self, k):

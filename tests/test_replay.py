@@ -126,7 +126,7 @@ def test_a_relative_file_is_relative_to_the_config_that_names_it(tmp_path):
                    "architecture: pf\n" % (CONFIGS / "base" / "seed.yaml"))
     e = config.load(cfg)
     assert e.operator.file == str(tmp_path / "data" / "rec.csv")
-    assert operator.create(e.operator, dt=e.sim.dt, steps=e.sim.steps).ref.shape == (1000,)
+    assert operator.create(e.operator, dt=e.sim.dt, steps=e.sim.steps).ref.shape == (1, 1000)
 
 
 def test_the_shipped_replay_config_replays_its_100_hz_recording():

@@ -153,7 +153,7 @@ def test_a_live_force_session_is_the_offline_run_of_the_forces_the_client_sent(t
     # replayed offline through the plain force operator: the same run, bit for bit
     offline = Simulation(experiment(sim={"duration": duration}, operator={"type": "force"},
                                     architecture={"type": "pp"}))
-    offline.operator = operator.Operator(operator.profile_force, np.zeros(1), 1, f_client.copy(), None)
+    offline.operator = operator.Operator(operator.profile_force, np.zeros(1), 1, f_client.copy()[None], None)
     ref = offline.run()
     for name in ("x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "tau_m", "tau_s"):
         assert np.array_equal(r.signals[name], ref.signals[name]), name
@@ -200,7 +200,7 @@ def test_a_live_state_session_drives_the_master_through_the_virtual_coupling(tmp
     # and the offline run of the same device states is the same run
     offline = Simulation(experiment(sim={"duration": 0.6}, operator={"type": "force"}))
     offline.operator = operator.Operator(operator.device_coupling, np.array([K, B]), 1,
-                                         np.r_[used[:, 0], used[:, 1]], None)
+                                         np.ascontiguousarray(used[:, :2].T), None)
     ref = offline.run()
     for name in ("x_m", "x_s", "f_h", "tau_m", "tau_s"):
         assert np.array_equal(s[name], ref.signals[name]), name
@@ -286,7 +286,7 @@ def test_the_link_takes_the_newest_packet_holds_refuses_stale_and_foreign_and_st
     exp = experiment(sim={"duration": 0.01, "realtime": True},
                      operator={"type": "udp", "bind": "127.0.0.1:0", "timeout": 100.0, "start_timeout": 5.0})
     link = DeviceLink(exp.operator, steps=10, dt=1e-3)
-    ref, base = np.zeros(10), np.arange(80.0).reshape(8, 10)
+    ref, base = np.zeros((1, 10)), np.arange(80.0).reshape(8, 10)
     link.prepare(ref, base)
     device = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -301,14 +301,14 @@ def test_the_link_takes_the_newest_packet_holds_refuses_stale_and_foreign_and_st
         link.start()
         assert link.peer == device.getsockname()  # learned from the first packet
         t = 100.0
-        assert link.receive(0, t) is None and ref[0] == 1.5 and link.held[0] == 0
+        assert link.receive(0, t) is None and ref[0, 0] == 1.5 and link.held[0] == 0
         for seq, f in ((3, 9.0), (7, 2.5), (6, 3.5)):  # 3: older; 6 after 7: overtaken
             device.sendto(dp.encode_uplink(seq, 0.0, f), link.address)
         other.sendto(dp.encode_uplink(8, 0.0, 4.0), link.address)  # not the device
         settle()
-        assert link.receive(1, t + 0.001) is None and ref[1] == 2.5 and link.held[1] == 0
+        assert link.receive(1, t + 0.001) is None and ref[0, 1] == 2.5 and link.held[1] == 0
         assert link.rejected["stale"] == 2 and link.rejected["peer"] == 1
-        assert link.receive(2, t + 0.002) is None and ref[2] == 2.5 and link.held[2] == 1  # held
+        assert link.receive(2, t + 0.002) is None and ref[0, 2] == 2.5 and link.held[2] == 1  # held
         # silent for 100 ms after the last packet: still held; just over it: the safe stop
         assert link.receive(3, t + 0.001 + 0.100) is None and link.held[3] == 1
         reason = link.receive(4, t + 0.001 + 0.1001)

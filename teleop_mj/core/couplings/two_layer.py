@@ -635,10 +635,10 @@ def check_axes(experiment, d: int) -> None:
 
 
 def task_axes(experiment) -> int:
-    """The task's d as far as this module can tell from the config: the length of ``master.task`` when it
-    is a list (the multi-DoF config), else 1."""
-    task = getattr(getattr(experiment, "master", None), "task", None)
-    return len(task) if isinstance(task, (list, tuple)) else 1
+    """The task's d (:func:`teleop_mj.config.task.task_axes`: 1 for the 1-DoF scene)."""
+    from teleop_mj.config.task import task_axes as axes
+
+    return axes(experiment)
 
 
 def _idle(experiment) -> tuple[np.ndarray, np.ndarray]:
