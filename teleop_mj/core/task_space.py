@@ -161,6 +161,7 @@ def build_spec(e: Experiment) -> mujoco.MjSpec:
     spec_s, _ = _device_spec(e, "slave", gravity=gravity)
     parent = mujoco.MjSpec()
     parent.option.timestep = e.sim.dt / e.sim.substeps  # equal before attaching: no option conflict
+    parent.option.integrator = _INTEGRATORS[e.sim.integrator]
     for name in ("gravity", "wind", "magnetic", "density", "viscosity", "impratio", "tolerance", "ls_tolerance",
                  "iterations", "ls_iterations", "cone", "jacobian", "solver", "disableflags", "enableflags"):
         value = getattr(spec_s.option, name)
@@ -168,6 +169,7 @@ def build_spec(e: Experiment) -> mujoco.MjSpec:
         setattr(spec_m.option, name, value)  # equal options: attach reports no conflict
     for child in (spec_m, spec_s):
         child.option.timestep = e.sim.dt / e.sim.substeps
+        child.option.integrator = parent.option.integrator  # the config's, set below; equal: no conflict
     parent.attach(spec_m, prefix=PREFIX["master"], frame=parent.worldbody.add_frame())
     parent.attach(spec_s, prefix=PREFIX["slave"], frame=parent.worldbody.add_frame())
     parent.option.timestep = e.sim.dt / e.sim.substeps
