@@ -8,10 +8,12 @@ average. The scenario is the seed's contact experiment (``configs/base/seed.yaml
 
 * :func:`bare_loop_us`: the floor, a Python loop on the same compiled model that reads positions and
   velocities through cached views, writes a PD force into ``ctrl`` and calls ``mj_step``.
+* :func:`loop_us`: the compiled engine alone (a run without hooks or outputs).
 * :func:`run_figures`: one run as ``teleop-mj run`` does it: build (:class:`teleop_mj.core.loop.Simulation`:
-  model, operator, sensors, channel), the loop (the compiled engine), the collection (signals and
-  metrics), and the run directory written (``trace.npz``, ``metrics.json``, ``config.yaml``,
-  ``recording.rrd``: :func:`teleop_mj.io.run_dir.write_outputs`), each timed.
+  model, operator, sensors, channel), the loop (the compiled engine, the recording streamed through its
+  ``on_block`` hook), the collection (signals and metrics), and the run directory written (``trace.npz``,
+  ``metrics.json``, ``config.yaml``, ``recording.rrd``: :func:`teleop_mj.io.run_dir.run_and_write`, the
+  same call as ``teleop-mj run``), each timed.
 * :func:`worlds_figures`: the engine over N worlds of one model (:mod:`teleop_mj.core.worlds`), µs per
   world-step, with the bare ``mj_step`` of that model beside it.
 * :func:`compile_figures`: a fresh process importing the package and running a first experiment, once with
@@ -34,7 +36,7 @@ from teleop_mj.config.shipped import configs_dir
 from teleop_mj.core import couplings
 from teleop_mj.core.plant import Plant
 
-__all__ = ["SEED_BASE", "experiment_for", "architectures", "bare_loop_us", "run_figures", "worlds_figures",
+__all__ = ["SEED_BASE", "experiment_for", "architectures", "bare_loop_us", "loop_us", "run_figures", "worlds_figures",
            "compile_figures", "load_average"]
 
 SEED_BASE = configs_dir() / "base" / "seed.yaml"
@@ -83,23 +85,32 @@ def bare_loop_us(experiment: config.Experiment, *, contact: bool = False) -> flo
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def run_figures(experiment: config.Experiment, *, rrd: bool = True) -> dict:
-    """One run timed as ``teleop-mj run`` does it, in a temporary directory.
+def loop_us(experiment: config.Experiment) -> float:
+    """µs per step of the compiled engine alone: a run with no hooks and no outputs (its ``loop_s``)."""
+    from teleop_mj.core.loop import Simulation
 
-    Returns seconds ``build_s`` (the Simulation), ``loop_s`` (the engine), ``collect_s`` (signals and
-    metrics), ``files_s`` (trace.npz, metrics.json, config.yaml), ``rrd_s`` (recording.rrd), ``full_s``
-    (all of it, staging and the directory's rename included); ``steps`` run; ``completed`` (False: the
-    run diverged, its figures are over fewer steps).
+    result = Simulation(experiment).run()
+    return result.timing["loop_s"] / max(result.metrics["steps"], 1) * 1e6
+
+
+def run_figures(experiment: config.Experiment, *, rrd: bool = True) -> dict:
+    """One run timed as ``teleop-mj run`` does it (:func:`teleop_mj.io.run_dir.run_and_write`: the
+    recording streamed during the loop, the final flush included), in a temporary directory.
+
+    Returns seconds ``build_s`` (the Simulation), ``loop_s`` (the engine, with the recording's hand-over
+    per block), ``collect_s`` (signals and metrics), ``files_s`` (trace.npz, metrics.json, config.yaml),
+    ``rrd_s`` (recording.rrd's wall time after the loop: the last block, derived signals, metrics,
+    blueprint, the final flush), ``full_s`` (all of it, staging and the directory's rename included);
+    ``steps`` run; ``completed`` (False: the run diverged, its figures are over fewer steps).
     """
-    from teleop_mj.io.run_dir import write_outputs
+    from teleop_mj.io.run_dir import run_and_write
     from teleop_mj.core.loop import Simulation
 
     with tempfile.TemporaryDirectory(prefix="teleop-mj-bench-") as tmp:
         t0 = time.perf_counter()
         sim = Simulation(experiment)
         t1 = time.perf_counter()
-        result = sim.run()
-        written = write_outputs(Path(tmp) / "out", result, rrd=rrd)
+        result, written = run_and_write(Path(tmp) / "out", sim, rrd=rrd)
         t2 = time.perf_counter()
     return {"build_s": t1 - t0, "loop_s": result.timing["loop_s"], "collect_s": result.timing["collect_s"],
             "files_s": written.get("files_s", 0.0), "rrd_s": written.get("rrd_s", 0.0), "full_s": t2 - t0,

@@ -162,7 +162,7 @@ _ENGINE_SIG = types.int64(
 )
 
 
-@njit(_ENGINE_SIG)
+@njit(_ENGINE_SIG, nogil=True)
 def run_block(k0, k1, step_fn, model_ptr, data_ptr, nstep, qpos, qvel, ctrl, sensordata, qfrc,
               index, op_fn, op_p, op_s, op_ref,
               sen_m, sen_mp, sen_ms, noise_m, sen_s, sen_sp, sen_ss, noise_s,

@@ -241,6 +241,33 @@ class Batch:
         """(W,) samples recorded per world: where it stopped, or the whole run."""
         return np.where(self.done >= 0, self.done, self.steps)
 
+    def _tables(self, w: int) -> dict[str, np.ndarray]:
+        """World ``w``'s signals the engine writes, (steps,) views in the trace's order: the base signals,
+        ``x_ref`` (the operator's, known before the run), the measured ones (noisy sensors), the master's and
+        the slave's coupling signals."""
+        p, spec = self.parts[w], self.spec
+        out = {name: self.base[w, j] for j, name in enumerate(BASE_SIGNALS)}
+        if p.operator.x_ref is not None:
+            out["x_ref"] = p.operator.x_ref
+        if not self.ideal[w]:
+            out.update((name, self.measured[w, j]) for j, name in enumerate(MEASURED_SIGNALS))
+        out.update((name, self.tab_m[w, j]) for j, name in enumerate(spec.master.signals))
+        out.update((name, self.tab_s[w, j]) for j, name in enumerate(spec.slave.signals))
+        return out
+
+    def _ages(self, w: int) -> dict[str, np.ndarray]:
+        """World ``w``'s channel ages (a network line's, drawn before the run), (steps,) each."""
+        p = self.parts[w]
+        return {f"channel_{tag}_age": line.age for tag, line in (("ms", p.ch_ms), ("sm", p.ch_sm))
+                if line.age is not None}
+
+    def series(self, w: int) -> dict[str, np.ndarray]:
+        """Every signal of world ``w`` known while it runs: name -> (steps,) float64 view of the arrays the
+        engine writes (or of those drawn before the run), in the trace's order; sample k of each is final
+        once the engine has run past k. ``t`` and the derived signals (``CouplingSpec.derive``, computed from
+        the finished trace) are not in it. What a recording streamed during the run reads."""
+        return {**self._tables(w), **self._ages(w)}
+
     def result(self, w: int, *, loop_s: float, us_per_step: float, bad_qacc: bool, hook_s: float = 0.0) -> Result:
         """World ``w``'s :class:`Result`: views of the tables (no copy: a diverged run's views keep the whole
         allocation, whose unwritten pages the OS never had to provide), its metrics and stop reason."""
@@ -256,22 +283,10 @@ class Batch:
             reason = "diverged: MuJoCo reported a bad acceleration (mjWARN_BADQACC)"
         t1 = time.perf_counter()
         signals: dict[str, np.ndarray] = {"t": np.arange(n) * dt}
-        for j, name in enumerate(BASE_SIGNALS):
-            signals[name] = base[w, j, :n]
-        if p.operator.x_ref is not None:
-            signals["x_ref"] = p.operator.x_ref[:n]
-        if not self.ideal[w]:
-            for j, name in enumerate(MEASURED_SIGNALS):
-                signals[name] = self.measured[w, j, :n]
-        for j, name in enumerate(spec.master.signals):
-            signals[name] = self.tab_m[w, j, :n]
-        for j, name in enumerate(spec.slave.signals):
-            signals[name] = self.tab_s[w, j, :n]
+        signals.update((name, v[:n]) for name, v in self._tables(w).items())
         if spec.derive is not None:
             signals.update(spec.derive(signals))
-        for tag, line in (("ms", p.ch_ms), ("sm", p.ch_sm)):
-            if line.age is not None:
-                signals[f"channel_{tag}_age"] = line.age[:n]
+        signals.update((name, v[:n]) for name, v in self._ages(w).items())
         metrics = compute_metrics(e, signals, stop_reason=reason)
         stable = metrics["stable"]
         if spec.metrics is not None:
@@ -318,10 +333,15 @@ class Simulation:
         return self.estimate.trace_bytes
 
     def run(self, *, on_block: Callable[[int, int, np.ndarray], None] | None = None, block_steps: int = 0,
-            progress: Progress | None = None) -> Result:
+            progress: Progress | None = None,
+            on_start: Callable[[dict[str, np.ndarray]], None] | None = None) -> Result:
         """Simulate to the end (or to divergence).
 
         Args:
+            on_start: optional hook, called once before the first sample as ``on_start(series)``: the run's
+                signals as (steps,) views of the arrays the engine writes (:meth:`Batch.series`; sample k of
+                each is final once ``on_block`` reported a ``k1 > k``). A recording streamed during the run
+                reads its blocks from them (the coupling's signals are not in ``rows``).
             on_block: optional hook, called as ``on_block(k0, k1, rows)`` each time samples ``k0 .. k1-1``
                 are done: every ``block_steps`` samples and once for the last (possibly partial) block,
                 also when the run diverges. ``rows`` is the run's (steps, 8) float64 trace in
@@ -349,6 +369,8 @@ class Simulation:
                       stop_on_first=1)
         done = batch.done
         rows = batch.base[0].T  # what on_block sees: (steps, 8), row k = sample k
+        if on_start is not None:
+            on_start(batch.series(0))
         every = block_steps if on_block is not None else 0
         hook_s = 0.0
         k = 0

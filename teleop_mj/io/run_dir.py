@@ -1,13 +1,22 @@
 """The run directory, written in one place: ``recording.rrd``, ``trace.npz``, ``metrics.json`` and
 ``config.yaml`` (resolved) of one simulated experiment (docs/contract.md).
 
-Used by ``teleop-mj run`` (:mod:`teleop_mj.cli.commands.run`), the gallery's ``--runs`` directories
-(:mod:`teleop_mj.apps.gallery`) and ``teleop-mj bench``, so every run directory has the same files and JSON.
+Two entries, one set of files:
+
+* :func:`run_and_write` runs a :class:`~teleop_mj.core.loop.Simulation` and writes its directory, the
+  recording streamed during the run (:class:`~teleop_mj.output.recording.RecordingWriter` on the loop's
+  ``on_start`` / ``on_block`` hooks, so its encoding overlaps the loop): what ``teleop-mj run`` and
+  ``teleop-mj bench`` do;
+* :func:`write_outputs` writes the directory of a finished :class:`~teleop_mj.core.loop.Result` (the
+  gallery's ``--runs`` directories), the recording from the whole trace.
+
+Either way the directory is staged and appears whole or not at all (:func:`teleop_mj.io.outputs.staged`).
 """
 from __future__ import annotations
 
 import functools
 import json
+import threading
 import time
 from pathlib import Path
 
@@ -16,20 +25,67 @@ import numpy as np
 from teleop_mj import config
 from teleop_mj.io.outputs import staged
 
-__all__ = ["RUN_FILES", "write_outputs"]
+__all__ = ["RUN_FILES", "write_outputs", "run_and_write"]
 
 #: What ``run`` writes (docs/contract.md).
 RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
 
 
+class _Files:
+    """The resolved yaml (made once, by whichever thread asks first) and the trace files of one run."""
+
+    def __init__(self, experiment, timing: dict) -> None:
+        self.experiment, self.timing = experiment, timing
+        self._yaml: str | None = None
+        self._lock = threading.Lock()
+
+    def yaml(self) -> str:
+        with self._lock:
+            if self._yaml is None:
+                t0 = time.perf_counter()
+                self._yaml = config.to_yaml(self.experiment)
+                self.timing["yaml_s"] = time.perf_counter() - t0
+            return self._yaml
+
+    def write(self, tmp: Path, result, metrics: dict) -> None:
+        """``trace.npz``, ``metrics.json``, ``config.yaml`` into ``tmp`` (``files_s``: their time, and the
+        yaml's if it is made here)."""
+        t0 = time.perf_counter()  # the yaml counts here only when it was not made during the run
+        text = self.yaml()
+        np.savez(tmp / "trace.npz", **result.signals)
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        (tmp / "config.yaml").write_text(text)
+        self.timing["files_s"] = time.perf_counter() - t0
+
+
+def _metrics(result) -> dict:
+    metrics = dict(result.metrics)
+    metrics["reason"] = result.reason
+    return metrics
+
+
+def _recording_args(exp, files: _Files, *, connect: str | None, live) -> dict:
+    from teleop_mj.output import recording, scene
+
+    rate = exp.recording.scene_rate
+    return dict(name=exp.name, properties=recording.experiment_properties(exp), config_yaml=files.yaml,
+                scene=functools.partial(scene.from_experiment, exp) if rate > 0 else None, scene_rate=rate or 50.0,
+                connect=None if live is not None else connect or exp.recording.connect)
+
+
+def _finish_live(live, result, files: _Files, metrics: dict, timing: dict) -> None:
+    t0 = time.perf_counter()
+    live.finish(result.signals, config_yaml=files.yaml(), metrics=metrics)
+    timing["live_s"] = time.perf_counter() - t0
+
+
 def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None,
                   live=None) -> dict[str, float]:
-    """Write the run's files into ``out_dir`` atomically; returns write timings [s] (``files_s``: the trace
-    files and the resolved yaml; ``rrd_s``: the rest of the recording's wall time).
+    """Write a finished run's files into ``out_dir`` atomically; returns write timings [s] (``files_s``: the
+    trace files and the resolved yaml; ``rrd_s``: the rest of the recording's wall time).
 
-    The recording's series are handed to Rerun first; the yaml, the 3D scene and the trace files are made
-    while the SDK's writer thread still compresses them (:func:`~teleop_mj.output.recording.write_rrd`'s
-    ``meanwhile``), which is what bounds the time of a run directory.
+    The recording is written from the whole trace (:func:`~teleop_mj.output.recording.write_rrd`); the
+    trace files are written while the SDK's writer thread still compresses it (its ``meanwhile``).
 
     Args:
         connect: send the whole recording to this viewer address at the end (when not streamed live).
@@ -37,48 +93,91 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
             of the recording (the signals the loop did not hold, config, metrics) and closed.
     """
     exp = result.experiment
-    timing = {}
-    metrics = dict(result.metrics)
-    metrics["reason"] = result.reason
-    yaml_text: list[str] = []
-
-    def resolved_yaml() -> str:  # config.yaml and the recording's config document; made once, when first needed
-        if not yaml_text:
-            t0 = time.perf_counter()
-            yaml_text.append(config.to_yaml(exp))
-            timing["yaml_s"] = time.perf_counter() - t0
-        return yaml_text[0]
-
+    timing: dict[str, float] = {}
+    files = _Files(exp, timing)
+    metrics = _metrics(result)
     try:
         with staged(out_dir, replaces=RUN_FILES) as tmp:
-            def write_files() -> None:
-                text = resolved_yaml()
-                t0 = time.perf_counter()
-                np.savez(tmp / "trace.npz", **result.signals)
-                (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-                (tmp / "config.yaml").write_text(text)
-                timing["files_s"] = timing["yaml_s"] + time.perf_counter() - t0
-
             if rrd and exp.recording.rerun:
-                from teleop_mj.output import recording, scene
+                from teleop_mj.output import recording
 
                 t0 = time.perf_counter()
-                rate = exp.recording.scene_rate
-                # the yaml, the scene and the trace files are made while the SDK's writer thread encodes the
-                # series (write_rrd calls them after sending the series)
-                recording.write_rrd(
-                    tmp / "recording.rrd", result.signals, config_yaml=resolved_yaml, metrics=metrics, name=exp.name,
-                    connect=None if live is not None else connect or exp.recording.connect,
-                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 else None,
-                    scene_rate=rate or 50.0, properties=recording.experiment_properties(exp), meanwhile=write_files)
+                recording.write_rrd(tmp / "recording.rrd", result.signals, metrics=metrics,
+                                    meanwhile=lambda: files.write(tmp, result, metrics),
+                                    **_recording_args(exp, files, connect=connect, live=live))
                 timing["rrd_s"] = time.perf_counter() - t0 - timing.get("files_s", 0.0)
             else:
-                write_files()
+                files.write(tmp, result, metrics)
         if live is not None:
-            t0 = time.perf_counter()
-            live.finish(result.signals, config_yaml=resolved_yaml(), metrics=metrics)
-            timing["live_s"] = time.perf_counter() - t0
+            _finish_live(live, result, files, metrics, timing)
     finally:
         if live is not None:
             live.close()
     return timing
+
+
+def run_and_write(out_dir: Path, sim, *, rrd: bool = True, connect: str | None = None, live=None,
+                  progress=None):
+    """Run ``sim`` (a :class:`~teleop_mj.core.loop.Simulation`, not yet run) and write its directory into
+    ``out_dir`` atomically, the recording streamed while the loop runs; returns ``(result, timing)``.
+
+    The recording's series, 3D frames and static parts are handed to a
+    :class:`~teleop_mj.output.recording.RecordingWriter` block by block (every
+    :data:`~teleop_mj.output.recording.RECORD_BLOCK` samples, or the live stream's blocks), whose sender
+    thread and the SDK's writer thread encode them while the engine (which runs without the GIL) computes
+    the next block. After the loop: the derived signals, metrics, properties and blueprint, the trace files
+    (while the SDK encodes the last block), one flush. A run that diverges writes the samples it has, as
+    the post-hoc form does. ``timing``: ``files_s`` (trace files and yaml), ``rrd_s`` (the recording's wall
+    time after the loop, but the files), ``live_s`` (the live stream's end).
+
+    Args:
+        connect: also send the recording to this viewer address (when not streamed live).
+        live: a :class:`~teleop_mj.output.recording.LiveStream` to stream the run to (its blocks drive the
+            loop's); it is finished and closed here.
+        progress: the loop's :class:`~teleop_mj.core.progress.Progress` report, or None.
+
+    Raises:
+        OutputError: the disk filled while writing (nothing is left behind); whatever the run raised (the
+        recording is closed and the directory not written).
+    """
+    exp = sim.experiment
+    timing: dict[str, float] = {}
+    files = _Files(exp, timing)
+    writer = None
+    try:
+        with staged(out_dir, replaces=RUN_FILES) as tmp:
+            if rrd and exp.recording.rerun:
+                from teleop_mj.output import recording
+
+                writer = recording.RecordingWriter(tmp / "recording.rrd", dt=exp.sim.dt,
+                                                   extra=sim.coupling.derived_signals,
+                                                   **_recording_args(exp, files, connect=connect, live=live))
+            hooks = [h for h in (writer, live) if h is not None]
+            block = min(h.block_steps for h in hooks) if hooks else 0
+
+            def on_block(k0: int, k1: int, rows: np.ndarray) -> None:
+                for hook in hooks:
+                    hook(k0, k1, rows)
+
+            try:
+                result = sim.run(on_start=writer.start if writer is not None else None,
+                                 on_block=on_block if hooks else None, block_steps=block, progress=progress)
+            except BaseException:
+                if writer is not None:
+                    writer.close()
+                raise
+            metrics = _metrics(result)
+            if writer is not None:
+                t0 = time.perf_counter()
+                writer.finish(result.signals, metrics=metrics, meanwhile=lambda: files.write(tmp, result, metrics))
+                timing["rrd_s"] = time.perf_counter() - t0 - timing.get("files_s", 0.0)
+            else:
+                files.write(tmp, result, metrics)
+        if live is not None:
+            _finish_live(live, result, files, metrics, timing)
+    finally:
+        if writer is not None:
+            writer.close()
+        if live is not None:
+            live.close()
+    return result, timing

@@ -48,7 +48,7 @@ from teleop_mj.core.signals import BASE_SIGNALS, panel_of  # noqa: F401  (panel_
 from teleop_mj.output.scene import FORCES as _FORCES
 
 __all__ = ["APPLICATION_ID", "TIMELINE", "PANELS", "FORCE_SCALE", "panel_of", "entity_of", "write_rrd",
-           "blueprint", "send_scene", "send_properties", "experiment_properties", "new_stream",
+           "RecordingWriter", "RECORD_BLOCK", "blueprint", "send_scene", "send_properties", "experiment_properties", "new_stream",
            "normalise_address", "has_display", "LiveStream"]
 
 #: The application id of every recording (the viewer groups recordings by it).
@@ -219,25 +219,34 @@ def _send_scene_static(rec, scene, signals_present: Iterable[str]) -> None:
 
 
 def _send_scene_frames(rec, scene, t: np.ndarray, signals: dict[str, np.ndarray], idx: np.ndarray) -> int:
-    """Transforms and force arrows of the moving bodies at the samples ``idx`` of ``t``; returns frames sent."""
+    """Transforms and force arrows of the moving bodies at the samples ``idx`` of ``t``; returns frames sent.
+
+    The columns are built from their component batches directly: the same descriptors and arrow data as
+    ``rr.Transform3D.columns(translation=..., quaternion=...)`` and ``rr.Arrows3D.columns(vectors=...)``
+    (tests/test_recording_fast.py), at a tenth of the archetypes' Python cost (a run streams them per block).
+    """
     import rerun as rr
 
     if idx.size == 0:
         return 0
     times = [rr.TimeColumn(TIMELINE, duration=t[idx])]
+    offsets = _unit_offsets(idx.size)
     for body in scene.bodies:
         if body.joint is None or body.joint not in signals:
             continue
         path = f"scene/{body.name}"
         translation = body.positions(np.asarray(signals[body.joint])[idx])
-        extra = {}
+        cols = [rr.ComponentColumn(rr.Transform3D.descriptor_translation(),
+                                   rr.components.Translation3DBatch(translation), offsets=offsets)]
         if tuple(body.quat) != (1.0, 0.0, 0.0, 0.0):  # a translation row resets the rotation: repeat it
-            extra["quaternion"] = np.repeat([_xyzw(body.quat)], idx.size, axis=0)
-        rec.send_columns(path, indexes=times, columns=rr.Transform3D.columns(translation=translation, **extra))
+            cols.append(rr.ComponentColumn(rr.Transform3D.descriptor_quaternion(), rr.components.RotationQuatBatch(
+                np.repeat([_xyzw(body.quat)], idx.size, axis=0)), offsets=offsets))
+        rec.send_columns(path, indexes=times, columns=cols)
         force = _FORCES.get(body.joint)
         if force in signals:
             vectors = np.asarray(signals[force])[idx, None] * FORCE_SCALE * np.asarray(body.axis)[None, :]
-            rec.send_columns(f"{path}/{force}", indexes=times, columns=rr.Arrows3D.columns(vectors=vectors))
+            rec.send_columns(f"{path}/{force}", indexes=times, columns=[rr.ComponentColumn(
+                rr.Arrows3D.descriptor_vectors(), rr.components.Vector3DBatch(vectors), offsets=offsets)])
     return int(idx.size)
 
 
@@ -273,48 +282,22 @@ def _style(rec, sig: str) -> None:
     rec.log(entity_of(sig), _series_style(sig), static=True)
 
 
-#: Samples per ``send_columns`` call when a finished trace is sent; before each block after the first the
-#: stream is flushed, so the SDK holds at most about one block at a time and writing a recording needs
-#: ~40 MB whatever the trace's length (one call per signal for the whole trace held ~385 B per sample:
-#: 220 MiB for 600 s at 1 kHz; blocks of 16384 samples ~30 MB). 32768 is above the seed's 20 s at 1 kHz, so
-#: such a run's recording is never flushed half-way and is encoded while the rest is built.
+#: Most samples per ``send_columns`` call; before a piece that would take the samples sent since the last
+#: flush past it, the stream is flushed, so the SDK holds at most about one such block at a time and
+#: writing a recording needs ~40 MB whatever the trace's length (one call per signal for the whole trace
+#: held ~385 B per sample: 220 MiB for 600 s at 1 kHz; blocks of 16384 samples ~30 MB). 32768 is above the
+#: seed's 20 s at 1 kHz, so such a run's recording is never flushed half-way.
 SEND_BLOCK = 32768
+#: Samples the loop runs between two hand-overs to :class:`RecordingWriter` when a run streams its
+#: recording: the SDK's writer thread compresses block i while the engine computes block i + 1, and what is
+#: left after the loop is the last block's send and compression (~0.1 µs per sample and signal). Smaller
+#: blocks shorten that tail but cost ~20 µs per signal and block in ``send_columns``: 2048 samples (2 s at
+#: 1 kHz) balance the two (measured: docs/design.md, "The recording").
+RECORD_BLOCK = 2048
 #: Longest wait [s] for a flush of the file sink (milliseconds normally). A sink that failed (a disk that
 #: filled while writing) can otherwise leave the flush waiting for ever; past this it raises, and the
 #: caller reports the full disk (:mod:`teleop_mj.io.outputs`).
 FLUSH_TIMEOUT = 60.0
-
-
-def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True) -> set[str]:
-    """Every 1-D series of the trace (but ``skip``), sent as columns in blocks of :data:`SEND_BLOCK` samples;
-    returns the panels used."""
-    import rerun as rr
-
-    t = np.asarray(signals["t"], dtype=float)
-    skip = set(skip)
-    panels = set()
-    series = []
-    for sig, values in signals.items():
-        if sig == "t":
-            continue
-        values = np.asarray(values, dtype=float)
-        if values.shape != t.shape:
-            continue  # not a time series
-        panels.add(panel_of(sig))
-        if sig in skip:
-            continue
-        if style:
-            _style(rec, sig)
-        series.append((sig, values))
-    for k0 in range(0, max(t.size, 1), SEND_BLOCK):
-        if k0:  # the previous block reaches the sinks before the next one is built; the last one is left
-            rec.flush(timeout_sec=FLUSH_TIMEOUT)  # to the caller's final flush, so its encoding overlaps what follows
-        k1 = min(k0 + SEND_BLOCK, t.size)
-        times = [rr.TimeColumn(TIMELINE, duration=t[k0:k1])]
-        offsets = _unit_offsets(k1 - k0)
-        for sig, values in series:
-            rec.send_columns(entity_of(sig), indexes=times, columns=_scalar_column(values[k0:k1], offsets))
-    return panels
 
 
 def _unit_offsets(n: int) -> np.ndarray:
@@ -326,20 +309,286 @@ def _scalar_column(values: np.ndarray, offsets: np.ndarray) -> list:
     """The ``Scalars`` column of one series, one value per row: what ``rr.Scalars.columns(scalars=values)``
     sends, built from the (shared) ``offsets`` of :func:`_unit_offsets` (a third of its Python cost: the
     archetype's validation, the partition's ``ones``/``cumsum``, repeated per signal)."""
+    import pyarrow as pa
     import rerun as rr
 
+    # a float64 arrow array over the values' own buffer (a contiguous float64 slice is not copied; the
+    # batch's own conversion copies it through ``flatten``), which the batch takes as it is
+    values = pa.array(np.ascontiguousarray(values, dtype=np.float64), type=pa.float64())
     return [rr.ComponentColumn(rr.Scalars.descriptor_scalars(), rr.components.ScalarBatch(values), offsets=offsets)]
 
 
-def _send_documents(rec, config_yaml: str, metrics: dict) -> None:
+def _send_config(rec, config_yaml: str) -> None:
     import rerun as rr
 
     rec.log("config", rr.TextDocument(config_yaml, media_type=rr.MediaType.TEXT), static=True)
-    rec.log(
-        "metrics",
-        rr.TextDocument(json.dumps(metrics, indent=2, default=str), media_type=rr.MediaType.TEXT),
-        static=True,
-    )
+
+
+def _send_metrics(rec, metrics: dict) -> None:
+    import rerun as rr
+
+    rec.log("metrics", rr.TextDocument(json.dumps(metrics, indent=2, default=str), media_type=rr.MediaType.TEXT),
+            static=True)
+
+
+def _send_documents(rec, config_yaml: str, metrics: dict) -> None:
+    _send_config(rec, config_yaml)
+    _send_metrics(rec, metrics)
+
+
+def _time_series(signals: dict[str, np.ndarray], n: int) -> dict[str, np.ndarray]:
+    """The time series of ``signals`` (but ``t``): name -> (n,) float64."""
+    out = {}
+    for sig, values in signals.items():
+        if sig == "t":
+            continue
+        values = np.asarray(values, dtype=float)
+        if values.shape == (n,):
+            out[sig] = values
+    return out
+
+
+class RecordingWriter:
+    """Writes one recording, block by block, while its samples are produced; what a run and ``write_rrd``
+    both use, so a recording streamed during the run and one written from a finished trace are one thing.
+
+    The series are sent as columns (``send_columns``, one call per signal and block of samples) by a
+    sender thread: during a run the engine computes without the GIL (``run_block`` is ``nogil``), so the
+    sender builds the columns and Rerun's own writer thread encodes and compresses them (LZ4, most of a
+    recording's cost) on the other core while the loop runs, instead of after it. Everything that does
+    not depend on the results is sent from the sender thread before the first block (the series' styling,
+    the 3D scene's geometry, the ``config`` document); the 3D frames go with their blocks. What needs the
+    finished run (derived signals, ``metrics``, the recording properties, the blueprint) is sent by
+    :meth:`finish`.
+
+    Use: ``start(series)`` (the loop's ``on_start``), ``writer(k0, k1, rows)`` (its ``on_block``: samples
+    ``0 .. k1-1`` of every series are final), then ``finish(signals, metrics=...)``; ``close()`` on
+    failure. The samples' times are ``k * dt`` (the loop's ``t``), or the ``t`` given to :meth:`start`.
+
+    Args:
+        path: the ``.rrd`` file; connect: also send to this viewer address (gRPC).
+        name: the recording name (the experiment's); command: the ``teleop-mj`` command (``config``
+            property); properties: more ``config`` property entries (:func:`experiment_properties`).
+        dt: the sample time [s] (> 0).
+        config_yaml: the resolved config (or a callable returning it, called in the sender thread), stored
+            as the ``config`` document before the first block; None: given to :meth:`finish`.
+        scene: the run's :class:`~teleop_mj.output.scene.Scene`, or a callable returning it (called in the
+            sender thread); None: no 3D view. scene_rate: its display rate [Hz].
+        extra: names of series only :meth:`finish` will have (derived ones), for the blueprint's panels.
+        block_steps: samples handed over per send (the loop's block when streaming).
+    """
+
+    def __init__(self, path: str | Path, *, name: str, dt: float, command: str = "run",
+                 properties: dict | None = None, config_yaml: str | Callable[[], str] | None = None,
+                 scene=None, scene_rate: float = 50.0, extra: Iterable[str] = (), connect: str | None = None,
+                 block_steps: int = RECORD_BLOCK) -> None:
+        import queue
+        import threading
+
+        import rerun as rr
+
+        self.path = Path(path)
+        self.name, self.command, self.properties = name, command, properties
+        self.dt, self.scene_rate, self.block_steps = float(dt), float(scene_rate), max(1, int(block_steps))
+        self._config_yaml, self._scene, self._extra = config_yaml, scene, tuple(extra)
+        self._series: dict[str, np.ndarray] = {}
+        self._t: np.ndarray | None = None
+        self._blueprint: frozenset | None = None  # the panels of the blueprint sent
+        self._posted = 0  # samples handed to the sender
+        self._sent = 0  # samples sent
+        self._unflushed = 0  # samples sent since the last flush
+        self._pieces = 0  # send_columns rounds made
+        self._frames_from = 0  # first sample whose 3D frame is not yet sent
+        self._error: BaseException | None = None
+        self._rec = rec = new_stream(name)
+        sinks = [rr.FileSink(str(self.path))]
+        if connect:
+            sinks.append(rr.GrpcSink(connect))
+        rec.set_sinks(*sinks)
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._sender, name="teleop-mj-recording", daemon=True)
+        self._thread.start()
+
+    # -- the loop's side ---------------------------------------------------------------------------------
+
+    def start(self, series: dict[str, np.ndarray], *, t: np.ndarray | None = None) -> None:
+        """The series to send (name -> (steps,) array, read block by block; its time series only) and,
+        optionally, their times ``t`` [s] (default ``k * dt``). Queues the static part."""
+        t = None if t is None else np.asarray(t, dtype=float)
+        steps = len(t) if t is not None else max((len(v) for v in series.values()), default=0)
+        self._t = t
+        self._series = _time_series(series, steps)
+        self._queue.put("start")
+
+    def __call__(self, k0: int, k1: int, rows: np.ndarray | None = None) -> None:
+        """The loop's ``on_block`` hook: samples ``0 .. k1-1`` are final; hands them over every
+        ``block_steps`` samples (about a microsecond: the sender thread does the work)."""
+        if k1 - self._posted >= self.block_steps:
+            self._posted = k1
+            self._queue.put(k1)
+
+    # -- the sender thread -------------------------------------------------------------------------------
+
+    def _sender(self) -> None:
+        import queue
+
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if item != "start":  # merge whatever queued up meanwhile: send up to the furthest sample
+                try:
+                    while True:
+                        nxt = self._queue.get_nowait()
+                        if not isinstance(nxt, int):
+                            self._queue.put(nxt)  # None (stop) or nothing else: handled next round
+                            break
+                        item = nxt
+                except queue.Empty:
+                    pass
+            if self._error is not None:
+                continue  # already failed: finish() reports it; keep draining
+            try:
+                if item == "start":
+                    self._prologue()
+                else:
+                    self._send_to(item)
+            except BaseException as exc:
+                self._error = exc
+
+    def _prologue(self) -> None:
+        """What does not depend on the results: styling, the scene's geometry, the config document, the
+        blueprint (its panels: the series' and the announced ``extra`` ones)."""
+        rec = self._rec
+        if callable(self._config_yaml):
+            self._config_yaml = self._config_yaml()
+        if self._config_yaml is not None:
+            _send_config(rec, self._config_yaml)
+        if callable(self._scene):
+            self._scene = self._scene()
+        for sig in self._series:
+            _style(rec, sig)
+        if self._scene is not None:
+            _send_scene_static(rec, self._scene, list(self._series) + ["t"])
+        panels = frozenset(panel_of(s) for s in (*self._series, *self._extra))
+        self._blueprint = panels
+        rec.send_blueprint(blueprint(panels, title=self.name, scene=self._scene is not None))  # ~10 ms
+
+    def _times(self, k0: int, k1: int) -> np.ndarray:
+        return self._t[k0:k1] if self._t is not None else np.arange(k0, k1) * self.dt
+
+    def _send_to(self, n: int) -> None:
+        """Send samples ``self._sent .. n-1`` of every series, in pieces of at most :data:`SEND_BLOCK` (an
+        empty trace: one empty piece, so its entities exist)."""
+        import rerun as rr
+
+        rec = self._rec
+        while self._sent < n or not self._pieces:
+            k0 = self._sent
+            k1 = min(n, k0 + SEND_BLOCK)
+            if self._unflushed and self._unflushed + (k1 - k0) > SEND_BLOCK:
+                rec.flush(timeout_sec=FLUSH_TIMEOUT)  # the SDK holds at most about one block
+                self._unflushed = 0
+            times = [rr.TimeColumn(TIMELINE, duration=self._times(k0, k1))]
+            offsets = _unit_offsets(k1 - k0)
+            for sig, values in self._series.items():
+                rec.send_columns(entity_of(sig), indexes=times, columns=_scalar_column(values[k0:k1], offsets))
+            self._send_frames(k1)
+            self._sent = k1
+            self._unflushed += k1 - k0
+            self._pieces += 1
+
+    def _send_frames(self, k1: int) -> None:
+        """The 3D frames of samples ``self._frames_from .. k1-1`` (none while fewer than 2 samples exist:
+        a one-sample trace has no display grid)."""
+        from teleop_mj.output.scene import display_indices
+
+        if self._scene is None or k1 < 2:
+            return
+        dt = float(self._t[1] - self._t[0]) if self._t is not None else self.dt
+        idx = display_indices(k1, dt, self.scene_rate, start=self._frames_from)
+        if idx.size:
+            k0 = int(idx[0])
+            frames = {s: v for s, v in self._series.items() if s in _SCENE_SIGNALS}
+            _send_scene_frames(self._rec, self._scene, self._times(k0, k1), {s: v[k0:k1] for s, v in frames.items()},
+                               idx - k0)
+        self._frames_from = k1
+
+    # -- the end -----------------------------------------------------------------------------------------
+
+    def _drain(self) -> None:
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+
+    def finish(self, signals: dict[str, np.ndarray], *, metrics: dict, config_yaml: str | Callable[[], str] | None = None,
+               meanwhile: Callable[[], object] | None = None) -> Path:
+        """Send the rest and close: the samples not yet sent (up to ``len(signals["t"])``), the series of
+        ``signals`` the writer did not have (derived ones), the ``config`` document (if not given before),
+        ``metrics`` (document and property), the recording properties and the blueprint; then
+        ``meanwhile()`` (other work done while the SDK still encodes), then one flush.
+
+        Raises:
+            whatever failed in the sender thread (re-raised here), or in ``meanwhile``; the recording is
+            closed in every case.
+        """
+        try:
+            rec = self._rec
+            t = np.asarray(signals["t"], dtype=float)
+            n = t.size
+            self._queue.put(n)
+            self._drain()
+            if self._error is not None:
+                raise self._error
+            rest = {s: v for s, v in _time_series(signals, n).items() if s not in self._series}
+            if rest:
+                for sig in rest:
+                    _style(rec, sig)
+                self._series, self._t, self._sent, self._pieces, self._frames_from = rest, t, 0, 0, n
+                self._send_to(n)
+            if self._config_yaml is None and config_yaml is not None:
+                _send_config(rec, config_yaml() if callable(config_yaml) else config_yaml)
+            _send_metrics(rec, metrics)
+            send_properties(rec, name=self.name, command=self.command, config=self.properties, metrics=metrics)
+            panels = frozenset(panel_of(s) for s in _time_series(signals, n))
+            if self._blueprint != panels:  # not sent yet, or the derived signals were not those announced
+                rec.send_blueprint(blueprint(panels, title=self.name, scene=self._scene is not None))
+            if meanwhile is not None:
+                meanwhile()
+            rec.flush(timeout_sec=FLUSH_TIMEOUT)
+        finally:
+            self.close()
+        return self.path
+
+    def close(self) -> None:
+        """Stop the sender thread and disconnect (idempotent; what was sent so far stays in the file)."""
+        self._drain()
+        if self._rec is not None:
+            self._rec.disconnect()
+            self._rec = None
+
+
+def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = ()) -> None:
+    """Every time series of a finished trace (but ``skip``), styled and sent as columns in pieces of
+    :data:`SEND_BLOCK` samples, the stream flushed between them (the live stream's signals it did not have)."""
+    import rerun as rr
+
+    t = np.asarray(signals["t"], dtype=float)
+    series = {s: v for s, v in _time_series(signals, t.size).items() if s not in set(skip)}
+    for sig in series:
+        _style(rec, sig)
+    for k0 in range(0, max(t.size, 1), SEND_BLOCK):
+        if k0:
+            rec.flush(timeout_sec=FLUSH_TIMEOUT)
+        k1 = min(k0 + SEND_BLOCK, t.size)
+        times = [rr.TimeColumn(TIMELINE, duration=t[k0:k1])]
+        offsets = _unit_offsets(k1 - k0)
+        for sig, values in series.items():
+            rec.send_columns(entity_of(sig), indexes=times, columns=_scalar_column(values[k0:k1], offsets))
+
+
+#: The trace signals the 3D scene reads: the joints and the forces drawn on them.
+_SCENE_SIGNALS = frozenset(_FORCES) | frozenset(_FORCES.values())
 
 
 def write_rrd(
@@ -356,52 +605,37 @@ def write_rrd(
     properties: dict | None = None,
     meanwhile: Callable[[], object] | None = None,
 ) -> Path:
-    """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given).
+    """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given): the same
+    recording a run streams (:class:`RecordingWriter`), from the whole trace as one block.
 
     Args:
         signals: name -> (n,) array; must contain ``t`` [s].
         config_yaml: the resolved config, stored as a static text document at ``config``; or a callable
-            returning it (called once the series are sent: its cost overlaps their encoding).
+            returning it (called in the writer's sender thread, while the series are prepared).
         metrics: stored as JSON at ``metrics``, and as the ``metrics`` recording property.
         name: the recording name (the experiment's).
         command: the ``teleop-mj`` command writing it (``config`` property).
         properties: more ``config`` property entries (:func:`experiment_properties`).
         connect: gRPC address of a running viewer (e.g. ``rerun+http://127.0.0.1:9876/proxy``), sent the
-            whole recording at the end (see :class:`LiveStream` for streaming during the run).
-        scene: the run's :class:`~teleop_mj.output.scene.Scene`, or a callable returning it (called once the
-            series are sent, so that building it overlaps their encoding); None: no 3D view.
+            whole recording (see :class:`LiveStream` for streaming during the run).
+        scene: the run's :class:`~teleop_mj.output.scene.Scene`, or a callable returning it (called once,
+            in the sender thread); None: no 3D view.
         scene_rate: display rate of the 3D scene [Hz].
         meanwhile: called once, when everything has been handed to the SDK and before the final flush: other
             work (the run directory's other files) done while the SDK's writer thread still encodes and
             writes the recording (its LZ4 compression is most of a recording's cost), instead of after it.
             An exception from it propagates (the recording is still closed).
     """
-    import rerun as rr
-
-    path = Path(path)
-    rec = new_stream(name)
-    sinks = [rr.FileSink(str(path))]
-    if connect:
-        sinks.append(rr.GrpcSink(connect))
-    rec.set_sinks(*sinks)
+    t = np.asarray(signals["t"], dtype=float)
+    writer = RecordingWriter(path, name=name, dt=float(t[1] - t[0]) if t.size > 1 else 1.0, command=command,
+                             properties=properties, config_yaml=config_yaml, scene=scene, scene_rate=scene_rate,
+                             connect=connect)
     try:
-        # the series first: they are most of what the SDK's writer thread encodes (LZ4, ~0.7 µs per sample
-        # of 9 signals), and it encodes them while this thread builds the rest (properties, documents, scene,
-        # blueprint, the caller's other files); the order of a recording's messages does not matter to it
-        panels = _send_series(rec, signals)
-        send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
-        _send_documents(rec, config_yaml() if callable(config_yaml) else config_yaml, metrics)
-        if callable(scene):
-            scene = scene()
-        if scene is not None:
-            send_scene(rec, scene, signals, rate=scene_rate)
-        rec.send_blueprint(blueprint(panels, title=name, scene=scene is not None))
-        if meanwhile is not None:
-            meanwhile()
-        rec.flush(timeout_sec=FLUSH_TIMEOUT)
+        writer.start(signals, t=t)
+        writer(0, t.size)
+        return writer.finish(signals, metrics=metrics, meanwhile=meanwhile)
     finally:
-        rec.disconnect()
-    return path
+        writer.close()
 
 
 # --------------------------------------------------------------------------------------------------------

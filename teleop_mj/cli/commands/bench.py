@@ -4,9 +4,10 @@ For every architecture the compiled engine runs (:func:`teleop_mj.core.couplings
 registry example on the seed's contact scenario), best of ``--repeat`` interleaved runs:
 
 * ``bare``: a Python loop of ``mj_step`` on the same model with cached views (read state, write ctrl,
-  step); ``loop``: the compiled engine; ``full``: what ``teleop-mj run`` does (build, loop, signals and
-  metrics, the run directory with its recording); each as µs/step and as a ratio to ``bare``, and where
-  the full run's time goes.
+  step); ``loop``: the compiled engine alone (no hooks, no outputs); ``full``: what ``teleop-mj run`` does,
+  through the same call (build, the loop with the recording streamed through its ``on_block`` hook, signals
+  and metrics, the run directory with its recording, the final flush); each as µs/step and as a ratio to
+  ``bare``, and where the full run's time goes.
 * the engine over ``--worlds`` worlds of ``pp`` in one model (µs per world-step);
 * first-run compile time (a fresh process with an empty kernel cache) and the warm start (cache filled);
 * the bare loop with MuJoCo's contact detection on and off, and a 60 s experiment written end to end.
@@ -69,8 +70,8 @@ def _main(args: argparse.Namespace) -> int:
     print(f"teleop-mj bench: seed contact scenario, {args.duration:g} s at 1 kHz, best of {args.repeat}; "
           f"load average {bench.load_average()} (other jobs on the machine raise every figure)")
     print("bare: Python loop of mj_step on the same model, cached views (read state, write ctrl, step)")
-    print("loop: the compiled engine; full: what `teleop-mj run` does (build, loop, signals and metrics, "
-          "trace.npz, metrics.json, config.yaml, recording.rrd)")
+    print("loop: the compiled engine alone; full: what `teleop-mj run` does (build, loop with the recording "
+          "streamed, signals and metrics, trace.npz, metrics.json, config.yaml, recording.rrd, its final flush)")
     print(f"{'architecture':<16}{'bare µs/step':>14}{'loop µs/step':>14}{'loop/bare':>11}"
           f"{'full µs/step':>14}{'full/bare':>11}")
     # warm up: the kernels from the cache, Rerun's first stream, the first model compile
@@ -78,13 +79,14 @@ def _main(args: argparse.Namespace) -> int:
     rows = []
     for name in names:
         exp = bench.experiment_for(name, duration=args.duration)
-        bares, runs = [], []
+        bares, loops, runs = [], [], []
         for _ in range(args.repeat):  # interleaved, best of each: robust to other load on the machine
             bares.append(bench.bare_loop_us(exp))
+            loops.append(bench.loop_us(exp))
             runs.append(bench.run_figures(exp))
         bare = min(bares)
         n = runs[0]["steps"]
-        loop = min(r["loop_s"] for r in runs) / n * 1e6
+        loop = min(loops)
         best = min(runs, key=lambda r: r["full_s"])
         full = best["full_s"] / n * 1e6
         rows.append((name, best, n))
@@ -92,7 +94,8 @@ def _main(args: argparse.Namespace) -> int:
         print(f"{name:<16}{bare:>14.2f}{loop:>14.2f}{loop / bare:>11.2f}{full:>14.2f}{full / bare:>11.2f}{flag}")
     if rows:
         print(f"targets (issue 14): loop/bare <= {TARGET_LOOP}, full/bare <= {TARGET_FULL}")
-        print("\nwhere the full run's time goes, µs/step (the best full run of each):")
+        print("\nwhere the full run's time goes, µs/step (the best full run of each; loop: with the recording "
+              "streamed; rrd: the recording after the loop):")
         print(f"{'architecture':<16}{'build':>9}{'loop':>9}{'collect':>9}{'files':>9}{'rrd':>9}{'other':>9}")
         for name, r, n in rows:
             parts = [r["build_s"], r["loop_s"], r["collect_s"], r["files_s"], r["rrd_s"]]

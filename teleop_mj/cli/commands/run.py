@@ -8,7 +8,8 @@ not empty text) and the free space for the estimated outputs are checked, and DI
 A run whose loop takes longer than :data:`~teleop_mj.core.progress.RUN_PROGRESS_AFTER` seconds reports its
 progress on stderr (:mod:`teleop_mj.core.progress`: a bar on a terminal, a line every 10 % otherwise), unless
 ``--quiet``.
-The files are written by :func:`teleop_mj.io.run_dir.write_outputs` (re-exported here).
+The run and its files: :func:`teleop_mj.io.run_dir.run_and_write` (the recording streamed during the loop);
+:func:`~teleop_mj.io.run_dir.write_outputs` (re-exported here) writes a finished result's.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from pathlib import Path
 from teleop_mj import config
 from teleop_mj.io.outputs import check_free_space, check_out_dir, claimed, default_out
 from teleop_mj.cli.arguments import out_dir_arg
-from teleop_mj.io.run_dir import RUN_FILES, write_outputs  # noqa: F401  (re-exported: the names run has always had)
+from teleop_mj.io.run_dir import RUN_FILES, run_and_write, write_outputs  # noqa: F401  (re-exported: the names run has always had)
 
 __all__ = ["register", "run_experiment", "write_outputs"]
 
@@ -71,17 +72,11 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
         bar = (Progress(sim.steps, desc=f"run {exp.name}", unit="samples", after=RUN_PROGRESS_AFTER)
                if progress else None)
         try:
-            if live is None:
-                result = sim.run(progress=bar)
-            else:
-                result = sim.run(on_block=live, block_steps=live.block_steps, progress=bar)
+            result, timing = run_and_write(out, sim, rrd=rrd, connect=connect, live=live, progress=bar)
         except BaseException:
-            if live is not None:
-                live.close()
             if bar is not None:
                 bar.close()  # end the bar's line before the error message
             raise
-        timing = write_outputs(out, result, rrd=rrd, live=live)
         if after is not None:
             after(out)
     return result, out, timing
