@@ -49,7 +49,9 @@ def test_the_breakdown_adds_up_to_the_full_run(quick):
         parts = re.search(rf"^{name}" + rf"\s+(-?\d+\.\d+)" * 6 + "$", quick, re.M)
         assert parts, quick
         build, loop_part, collect, files, rrd, other = map(float, parts.groups())
-        assert loop_part >= loop - 0.005  # the row's loop is the best of all runs, this one the best full run's
+        # the row's loop is the engine alone (a run without outputs), this one the best full run's loop with
+        # its recording streamed: both are the loop of a whole run, neither is the full run
+        assert 0 < loop < full and 0 < loop_part < full
         assert sum((build, loop_part, collect, files, rrd, other)) == pytest.approx(full, abs=0.07)
         assert min(build, collect, files, rrd) >= 0 and rrd > 0  # the recording was written
 

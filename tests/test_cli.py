@@ -109,14 +109,16 @@ def test_diverged_run_is_a_result(tmp_path: Path):
 
 
 def test_failure_while_writing_leaves_no_partial_directory(tmp_path: Path, monkeypatch):
+    """The recording's sender thread fails while the run streams it (as a full disk makes the SDK's writer
+    fail): the error comes out of ``run`` and nothing is left, neither DIR nor its staging folder."""
     import teleop_mj.output.recording as recording
 
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(recording, "write_rrd", boom)
+    monkeypatch.setattr(recording.RecordingWriter, "_send_to", boom)
     out = tmp_path / "partial"
-    with pytest.raises(RuntimeError):
+    with pytest.raises(RuntimeError, match="disk full"):
         main(["run", str(FIG3), "--set", "sim.duration=0.5", "--out", str(out)])
     assert not out.exists() and not any(tmp_path.iterdir())
 

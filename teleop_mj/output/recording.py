@@ -375,13 +375,14 @@ class RecordingWriter:
         scene: the run's :class:`~teleop_mj.output.scene.Scene`, or a callable returning it (called in the
             sender thread); None: no 3D view. scene_rate: its display rate [Hz].
         extra: names of series only :meth:`finish` will have (derived ones), for the blueprint's panels.
-        block_steps: samples handed over per send (the loop's block when streaming).
+        block_steps: samples handed over per send (the loop's block when streaming; default
+            :data:`RECORD_BLOCK`).
     """
 
     def __init__(self, path: str | Path, *, name: str, dt: float, command: str = "run",
                  properties: dict | None = None, config_yaml: str | Callable[[], str] | None = None,
                  scene=None, scene_rate: float = 50.0, extra: Iterable[str] = (), connect: str | None = None,
-                 block_steps: int = RECORD_BLOCK) -> None:
+                 block_steps: int | None = None) -> None:
         import queue
         import threading
 
@@ -389,7 +390,8 @@ class RecordingWriter:
 
         self.path = Path(path)
         self.name, self.command, self.properties = name, command, properties
-        self.dt, self.scene_rate, self.block_steps = float(dt), float(scene_rate), max(1, int(block_steps))
+        self.dt, self.scene_rate = float(dt), float(scene_rate)
+        self.block_steps = max(1, int(RECORD_BLOCK if block_steps is None else block_steps))
         self._config_yaml, self._scene, self._extra = config_yaml, scene, tuple(extra)
         self._series: dict[str, np.ndarray] = {}
         self._t: np.ndarray | None = None
