@@ -125,9 +125,9 @@ def test_a_run_that_diverges_writes_a_valid_complete_recording(tmp_path, monkeyp
     """fig03 with gamma = 1 leaves its bounds mid-run: the loop stops at a sample that is no block boundary;
     the streamed recording ends there, holds every series up to it and the metrics, equals the post-hoc one."""
     exp = config.load(FIG3, ["architecture.gamma=1.0", "sim.duration=3"])
-    result, out, calls, _ = _streamed(tmp_path, exp, monkeypatch, block=256, send_block=1000)
+    result, out, calls, _ = _streamed(tmp_path, exp, monkeypatch, block=64, send_block=100)
     n = result.metrics["steps"]
-    assert result.reason.startswith("diverged") and 0 < n < exp.sim.steps and n % 256
+    assert result.reason.startswith("diverged") and 200 < n < exp.sim.steps and n % 64  # 296 samples
     assert calls[-1][0] == n  # the loop's last hand-over is where it stopped
     assert rrd_verify(out / "recording.rrd").returncode == 0
     from test_cli import _scalars
