@@ -164,8 +164,9 @@ class _Spy:
 def test_blocks_are_flushed_between_them_only_and_meanwhile_runs_before_the_last_flush(
         tmp_path, monkeypatch, n, block, mid_flushes):
     """A flush before each block after the first (the SDK holds one block at a time), none after the last
-    (it is encoded while the rest is built), ``meanwhile`` once, then the one final flush; every sample
-    read back."""
+    (it is encoded while the rest is built), ``meanwhile`` once (while the writer's sender thread still
+    sends, so the flushes between blocks may fall before or after it), then the one final flush; every
+    sample read back."""
     from test_cli import _scalars
 
     monkeypatch.setattr(recording, "SEND_BLOCK", block)
@@ -174,7 +175,8 @@ def test_blocks_are_flushed_between_them_only_and_meanwhile_runs_before_the_last
     calls = []
     recording.write_rrd(tmp_path / "r.rrd", signals, config_yaml="a: 1", metrics={}, name="blocks",
                         meanwhile=lambda: (calls.append(len(spy.events)), spy.events.append("meanwhile")))
-    assert spy.events == ["flush"] * mid_flushes + ["meanwhile", "flush"] and calls == [mid_flushes]
+    assert spy.events.count("meanwhile") == 1 and len(calls) == 1
+    assert spy.events.count("flush") == mid_flushes + 1 and spy.events[-1] == "flush"
     logged = _scalars(tmp_path / "r.rrd")
     for sig in ("x_m", "f_e"):
         np.testing.assert_array_equal(logged["/" + recording.entity_of(sig)], signals[sig], err_msg=sig)

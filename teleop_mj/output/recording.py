@@ -129,10 +129,16 @@ def send_properties(rec, *, name: str, command: str, config: dict | None = None,
 
     rec.send_recording_name(name)
     rec.send_property("config", rr.AnyValues(**_scalars({"name": name, "command": command, **(config or {})})))
-    if metrics:
-        scalars = _scalars(metrics)
-        if scalars:
-            rec.send_property("metrics", rr.AnyValues(**scalars))
+    _send_metrics_property(rec, metrics)
+
+
+def _send_metrics_property(rec, metrics: dict | None) -> None:
+    """The ``metrics`` recording property (the scalar entries; nothing when there are none)."""
+    import rerun as rr
+
+    scalars = _scalars(metrics or {})
+    if scalars:
+        rec.send_property("metrics", rr.AnyValues(**scalars))
 
 
 def entity_of(name: str) -> str:
@@ -356,10 +362,10 @@ class RecordingWriter:
     sender thread: during a run the engine computes without the GIL (``run_block`` is ``nogil``), so the
     sender builds the columns and Rerun's own writer thread encodes and compresses them (LZ4, most of a
     recording's cost) on the other core while the loop runs, instead of after it. Everything that does
-    not depend on the results is sent from the sender thread before the first block (the series' styling,
-    the 3D scene's geometry, the ``config`` document); the 3D frames go with their blocks. What needs the
-    finished run (derived signals, ``metrics``, the recording properties, the blueprint) is sent by
-    :meth:`finish`.
+    not depend on the results is sent from the sender thread before the first block (the recording's name
+    and ``config`` property, the series' styling, the 3D scene's geometry, the ``config`` document, the
+    blueprint); the 3D frames go with their blocks. What needs the finished run (derived signals, the
+    ``metrics`` document and property) is sent by :meth:`finish`.
 
     Use: ``start(series)`` (the loop's ``on_start``), ``writer(k0, k1, rows)`` (its ``on_block``: samples
     ``0 .. k1-1`` of every series are final), then ``finish(signals, metrics=...)``; ``close()`` on
@@ -400,6 +406,7 @@ class RecordingWriter:
         self._sent = 0  # samples sent
         self._unflushed = 0  # samples sent since the last flush
         self._pieces = 0  # send_columns rounds made
+        self._named = False  # the name and config properties sent
         self._frames_from = 0  # first sample whose 3D frame is not yet sent
         self._error: BaseException | None = None
         self._rec = rec = new_stream(name)
@@ -462,6 +469,8 @@ class RecordingWriter:
         """What does not depend on the results: styling, the scene's geometry, the config document, the
         blueprint (its panels: the series' and the announced ``extra`` ones)."""
         rec = self._rec
+        send_properties(rec, name=self.name, command=self.command, config=self.properties)  # metrics: finish()
+        self._named = True
         if callable(self._config_yaml):
             self._config_yaml = self._config_yaml()
         if self._config_yaml is not None:
@@ -525,10 +534,11 @@ class RecordingWriter:
 
     def finish(self, signals: dict[str, np.ndarray], *, metrics: dict, config_yaml: str | Callable[[], str] | None = None,
                meanwhile: Callable[[], object] | None = None) -> Path:
-        """Send the rest and close: the samples not yet sent (up to ``len(signals["t"])``), the series of
-        ``signals`` the writer did not have (derived ones), the ``config`` document (if not given before),
-        ``metrics`` (document and property), the recording properties and the blueprint; then
-        ``meanwhile()`` (other work done while the SDK still encodes), then one flush.
+        """Send the rest and close: the samples not yet sent (up to ``len(signals["t"])``: by the sender
+        thread, while this one runs ``meanwhile()``, other work such as the run directory's other files), the
+        series of ``signals`` the writer did not have (derived ones), the ``config`` document (if not given
+        before), ``metrics`` (document and property), the blueprint if its panels were not those announced;
+        then one flush.
 
         Raises:
             whatever failed in the sender thread (re-raised here), or in ``meanwhile``; the recording is
@@ -538,7 +548,10 @@ class RecordingWriter:
             rec = self._rec
             t = np.asarray(signals["t"], dtype=float)
             n = t.size
-            self._queue.put(n)
+            self._queue.put(n)  # the last samples; the sender sends them while this thread goes on
+            self._queue.put(None)
+            if meanwhile is not None:
+                meanwhile()
             self._drain()
             if self._error is not None:
                 raise self._error
@@ -551,12 +564,12 @@ class RecordingWriter:
             if self._config_yaml is None and config_yaml is not None:
                 _send_config(rec, config_yaml() if callable(config_yaml) else config_yaml)
             _send_metrics(rec, metrics)
-            send_properties(rec, name=self.name, command=self.command, config=self.properties, metrics=metrics)
+            if not self._named:
+                send_properties(rec, name=self.name, command=self.command, config=self.properties)
+            _send_metrics_property(rec, metrics)
             panels = frozenset(panel_of(s) for s in _time_series(signals, n))
             if self._blueprint != panels:  # not sent yet, or the derived signals were not those announced
                 rec.send_blueprint(blueprint(panels, title=self.name, scene=self._scene is not None))
-            if meanwhile is not None:
-                meanwhile()
             rec.flush(timeout_sec=FLUSH_TIMEOUT)
         finally:
             self.close()
