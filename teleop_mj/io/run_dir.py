@@ -14,11 +14,14 @@ Either way the directory is staged and appears whole or not at all (:func:`teleo
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
+import sys
 import threading
 import time
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -56,6 +59,24 @@ class _Files:
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         (tmp / "config.yaml").write_text(text)
         self.timing["files_s"] = time.perf_counter() - t0
+
+
+#: The interpreter's thread switch interval [s] while a recording streams: the engine returns from each
+#: block (it runs without the GIL) needing the GIL back, which the recording's sender thread, busy in
+#: Python, gives up only when the interval expires (5 ms by default: up to 5 ms lost per block).
+SWITCH_INTERVAL = 0.0005
+
+
+@contextlib.contextmanager
+def _quick_gil_handover(on: bool) -> Iterator[None]:
+    """:data:`SWITCH_INTERVAL` for the block (if ``on``), the previous interval restored after it."""
+    before = sys.getswitchinterval()
+    if on:
+        sys.setswitchinterval(min(before, SWITCH_INTERVAL))
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(before)
 
 
 def _metrics(result) -> dict:
@@ -160,8 +181,9 @@ def run_and_write(out_dir: Path, sim, *, rrd: bool = True, connect: str | None =
                     hook(k0, k1, rows)
 
             try:
-                result = sim.run(on_start=writer.start if writer is not None else None,
-                                 on_block=on_block if hooks else None, block_steps=block, progress=progress)
+                with _quick_gil_handover(writer is not None):
+                    result = sim.run(on_start=writer.start if writer is not None else None,
+                                     on_block=on_block if hooks else None, block_steps=block, progress=progress)
             except BaseException:
                 if writer is not None:
                     writer.close()
