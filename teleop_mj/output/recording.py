@@ -404,7 +404,8 @@ class RecordingWriter:
         self._blueprint: frozenset | None = None  # the panels of the blueprint sent
         self._posted = 0  # samples handed to the sender
         self._sent = 0  # samples sent
-        self._unflushed = 0  # samples sent since the last flush
+        self._unflushed = 0  # rows (samples x series) sent since the last flush
+        self._width = 1  # series of a block: the flush budget is SEND_BLOCK samples of each
         self._pieces = 0  # send_columns rounds made
         self._named = False  # the name and config properties sent
         self._frames_from = 0  # first sample whose 3D frame is not yet sent
@@ -427,6 +428,7 @@ class RecordingWriter:
         steps = len(t) if t is not None else max((len(v) for v in series.values()), default=0)
         self._t = t
         self._series = _time_series(series, steps)
+        self._width = max(len(self._series), 1)
         self._queue.put("start")
 
     def __call__(self, k0: int, k1: int, rows: np.ndarray | None = None) -> None:
@@ -490,14 +492,17 @@ class RecordingWriter:
 
     def _send_to(self, n: int) -> None:
         """Send samples ``self._sent .. n-1`` of every series, in pieces of at most :data:`SEND_BLOCK` (an
-        empty trace: one empty piece, so its entities exist)."""
+        empty trace: one empty piece, so its entities exist). Before a piece that would take the rows sent
+        since the last flush past :data:`SEND_BLOCK` samples of every series, the stream is flushed (a few
+        derived series sent after a run's blocks do not make it wait)."""
         import rerun as rr
 
         rec = self._rec
         while self._sent < n or not self._pieces:
             k0 = self._sent
             k1 = min(n, k0 + SEND_BLOCK)
-            if self._unflushed and self._unflushed + (k1 - k0) > SEND_BLOCK:
+            rows = (k1 - k0) * len(self._series)
+            if self._unflushed and self._unflushed + rows > SEND_BLOCK * self._width:
                 rec.flush(timeout_sec=FLUSH_TIMEOUT)  # the SDK holds at most about one block
                 self._unflushed = 0
             times = [rr.TimeColumn(TIMELINE, duration=self._times(k0, k1))]
@@ -506,7 +511,7 @@ class RecordingWriter:
                 rec.send_columns(entity_of(sig), indexes=times, columns=_scalar_column(values[k0:k1], offsets))
             self._send_frames(k1)
             self._sent = k1
-            self._unflushed += k1 - k0
+            self._unflushed += rows
             self._pieces += 1
 
     def _send_frames(self, k1: int) -> None:
