@@ -296,10 +296,11 @@ def _style(rec, sig: str) -> None:
 SEND_BLOCK = 32768
 #: Samples the loop runs between two hand-overs to :class:`RecordingWriter` when a run streams its
 #: recording: the SDK's writer thread compresses block i while the engine computes block i + 1, and what is
-#: left after the loop is the last block's send and compression (~0.1 µs per sample and signal). Smaller
-#: blocks shorten that tail but cost ~20 µs per signal and block in ``send_columns``: 2048 samples (2 s at
-#: 1 kHz) balance the two (measured: docs/design.md, "The recording").
-RECORD_BLOCK = 2048
+#: left after the loop is the last block's send and compression (~0.05 µs per sample and signal). Smaller
+#: blocks shorten that tail but cost ~30 µs per signal and block in ``send_columns`` and ~0.3 ms per call of
+#: the engine (its laws' addresses looked up again each call); the loop's own block (4096, ``CHUNK``) was
+#: best measured (docs/design.md, "The recording, written while the run runs").
+RECORD_BLOCK = 4096
 #: Longest wait [s] for a flush of the file sink (milliseconds normally). A sink that failed (a disk that
 #: filled while writing) can otherwise leave the flush waiting for ever; past this it raises, and the
 #: caller reports the full disk (:mod:`teleop_mj.io.outputs`).

@@ -479,7 +479,10 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
     residual = h_m + h_s + signals["E_flight"] + e_del - h0
 
     def work(tau, x):
-        return float(np.dot(tau[:-1], np.diff(x)))
+        # a plain (pairwise) sum, not np.dot: over 10 000 samples OpenBLAS splits a dot product over its
+        # threads (so its last bits depend on the machine's cores) and leaves them spinning for a while
+        # after it, on the core the run's recording is being compressed on
+        return float(np.sum(tau[:-1] * np.diff(x)))
 
     return {
         "min_tank_m": float(h_m.min()),
