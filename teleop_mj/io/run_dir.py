@@ -85,12 +85,16 @@ def _metrics(result) -> dict:
     return metrics
 
 
-def _recording_args(exp, files: _Files, *, connect: str | None, live) -> dict:
+def _recording_args(exp, files: _Files, *, connect: str | None, live, model=None) -> dict:
+    """The recording's arguments; ``model``: the run's compiled model (its scene is read from it, not
+    compiled again; MuJoCo never writes a model while stepping, so a thread may read it meanwhile)."""
     from teleop_mj.output import recording, scene
 
     rate = exp.recording.scene_rate
+    build = (functools.partial(scene.from_model, model) if model is not None
+             else functools.partial(scene.from_experiment, exp))
     return dict(name=exp.name, properties=recording.experiment_properties(exp), config_yaml=files.yaml,
-                scene=functools.partial(scene.from_experiment, exp) if rate > 0 else None, scene_rate=rate or 50.0,
+                scene=build if rate > 0 else None, scene_rate=rate or 50.0,
                 connect=None if live is not None else connect or exp.recording.connect)
 
 
@@ -172,7 +176,8 @@ def run_and_write(out_dir: Path, sim, *, rrd: bool = True, connect: str | None =
 
                 writer = recording.RecordingWriter(tmp / "recording.rrd", dt=exp.sim.dt,
                                                    extra=sim.coupling.derived_signals,
-                                                   **_recording_args(exp, files, connect=connect, live=live))
+                                                   **_recording_args(exp, files, connect=connect, live=live,
+                                                                     model=sim.plant.model))
             hooks = [h for h in (writer, live) if h is not None]
             block = min(h.block_steps for h in hooks) if hooks else 0
 
