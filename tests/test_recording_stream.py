@@ -204,3 +204,28 @@ def test_the_scene_columns_are_what_the_archetypes_send():
             assert [c.component_descriptor() for c in got] == [c.component_descriptor() for c in want], path
             for g, w in zip(got, want):
                 assert g.as_arrow_array().equals(w.as_arrow_array()), path
+
+
+def test_a_disk_that_cannot_take_what_is_pending_stops_the_recording_before_the_sdk_meets_it(tmp_path, monkeypatch):
+    """Rerun's file sink only logs a full disk, and a flush or disconnect asked of it afterwards can wait for
+    ever: so before each send and flush the writer checks the room for what the SDK may still write. Too
+    little: the recording's file is emptied (its blocks freed for the SDK's last writes) and ENOSPC raised;
+    enough: nothing happens. The boundary is the pending bytes plus FULL_BELOW."""
+    import errno
+
+    path = tmp_path / "r.rrd"
+    path.write_bytes(b"x" * 1000)
+
+    class Vfs:
+        def __init__(self, free):
+            self.f_bavail, self.f_frsize = free, 1
+
+    for free, raises in ((5000 + recording.FULL_BELOW, False), (4999 + recording.FULL_BELOW, True)):
+        monkeypatch.setattr(recording.os, "statvfs", lambda p, free=free: Vfs(free))
+        if raises:
+            with pytest.raises(OSError) as err:
+                recording._room(path, 5000)
+            assert err.value.errno == errno.ENOSPC and path.stat().st_size == 0
+        else:
+            recording._room(path, 5000)
+            assert path.stat().st_size == 1000

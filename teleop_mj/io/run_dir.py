@@ -79,6 +79,11 @@ def _quick_gil_handover(on: bool) -> Iterator[None]:
         sys.setswitchinterval(before)
 
 
+def _trace_bytes(result) -> int:
+    """About what ``trace.npz``, ``metrics.json`` and ``config.yaml`` take on disk [bytes]."""
+    return sum(np.asarray(v).nbytes + 256 for v in result.signals.values()) + 64 * 1024
+
+
 def _metrics(result) -> dict:
     metrics = dict(result.metrics)
     metrics["reason"] = result.reason
@@ -196,7 +201,8 @@ def run_and_write(out_dir: Path, sim, *, rrd: bool = True, connect: str | None =
             metrics = _metrics(result)
             if writer is not None:
                 t0 = time.perf_counter()
-                writer.finish(result.signals, metrics=metrics, meanwhile=lambda: files.write(tmp, result, metrics))
+                writer.finish(result.signals, metrics=metrics, meanwhile=lambda: files.write(tmp, result, metrics),
+                              meanwhile_bytes=_trace_bytes(result))
                 timing["rrd_s"] = time.perf_counter() - t0 - timing.get("files_s", 0.0)
             else:
                 files.write(tmp, result, metrics)

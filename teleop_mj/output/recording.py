@@ -301,10 +301,46 @@ SEND_BLOCK = 32768
 #: the engine (its laws' addresses looked up again each call); the loop's own block (4096, ``CHUNK``) was
 #: best measured (docs/design.md, "The recording, written while the run runs").
 RECORD_BLOCK = 4096
+#: Free bytes under which the recording's file system counts as full (the run directory's staging uses the
+#: same threshold to recognise a full disk behind Rerun's errors).
+FULL_BELOW = 64 * 1024
 #: Longest wait [s] for a flush of the file sink (milliseconds normally). A sink that failed (a disk that
 #: filled while writing) can otherwise leave the flush waiting for ever; past this it raises, and the
 #: caller reports the full disk (:mod:`teleop_mj.io.outputs`).
 FLUSH_TIMEOUT = 60.0
+
+
+#: What the SDK writes to the file, with a margin: bytes per scalar row (36 before LZ4: 16 row id, 8 time, 4
+#: offset, 8 value; 20-22 measured after it, random values included; the run's free-space check counts
+#: 21), per 3D-frame row, and for the rest (styling, scene geometry, documents, blueprint).
+ROW_BYTES, FRAME_BYTES, STATIC_BYTES = 28, 64, 256 * 1024
+
+
+def _room(path: Path, pending: int) -> None:
+    """Make sure the SDK can write ``pending`` more bytes to ``path`` before it is asked to flush.
+
+    Rerun's file sink only logs a write error, and a flush during which its writer fails (a full disk)
+    never returns, nor does the disconnect after it. So a flush is never asked of a disk that cannot take
+    what is pending: then the recording's own file is emptied (its blocks freed: the run directory is lost
+    anyway, and the SDK's last writes now fit) and ENOSPC is raised instead.
+
+    Raises:
+        OSError: ENOSPC, when the file system holding ``path`` has less than ``pending`` + :data:`FULL_BELOW`
+            bytes free.
+    """
+    import errno
+
+    try:
+        st = os.statvfs(path.parent)
+    except OSError:
+        return
+    if st.f_bavail * st.f_frsize >= pending + FULL_BELOW:
+        return
+    try:
+        os.truncate(path, 0)
+    except OSError:
+        pass
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
 
 
 def _unit_offsets(n: int) -> np.ndarray:
@@ -408,6 +444,8 @@ class RecordingWriter:
         self._unflushed = 0  # rows (samples x series) sent since the last flush
         self._width = 1  # series of a block: the flush budget is SEND_BLOCK samples of each
         self._pieces = 0  # send_columns rounds made
+        self._rows = self._frame_rows = 0  # scalar rows and 3D-frame rows sent (what the file will hold)
+        self._flushed = False  # the final flush returned
         self._named = False  # the name and config properties sent
         self._frames_from = 0  # first sample whose 3D frame is not yet sent
         self._error: BaseException | None = None
@@ -503,6 +541,7 @@ class RecordingWriter:
             k0 = self._sent
             k1 = min(n, k0 + SEND_BLOCK)
             rows = (k1 - k0) * len(self._series)
+            self._make_room(rows * ROW_BYTES)  # the sink must never meet a full disk (see _room)
             if self._unflushed and self._unflushed + rows > SEND_BLOCK * self._width:
                 rec.flush(timeout_sec=FLUSH_TIMEOUT)  # the SDK holds at most about one block
                 self._unflushed = 0
@@ -513,6 +552,7 @@ class RecordingWriter:
             self._send_frames(k1)
             self._sent = k1
             self._unflushed += rows
+            self._rows += rows
             self._pieces += 1
 
     def _send_frames(self, k1: int) -> None:
@@ -527,8 +567,8 @@ class RecordingWriter:
         if idx.size:
             k0 = int(idx[0])
             frames = {s: v for s, v in self._series.items() if s in _SCENE_SIGNALS}
-            _send_scene_frames(self._rec, self._scene, self._times(k0, k1), {s: v[k0:k1] for s, v in frames.items()},
-                               idx - k0)
+            self._frame_rows += 4 * _send_scene_frames(self._rec, self._scene, self._times(k0, k1),
+                                                       {s: v[k0:k1] for s, v in frames.items()}, idx - k0)
         self._frames_from = k1
 
     # -- the end -----------------------------------------------------------------------------------------
@@ -539,16 +579,19 @@ class RecordingWriter:
             self._thread.join()
 
     def finish(self, signals: dict[str, np.ndarray], *, metrics: dict, config_yaml: str | Callable[[], str] | None = None,
-               meanwhile: Callable[[], object] | None = None) -> Path:
+               meanwhile: Callable[[], object] | None = None, meanwhile_bytes: int = 0) -> Path:
         """Send the rest and close: the samples not yet sent (up to ``len(signals["t"])``: by the sender
         thread, while this one runs ``meanwhile()``, other work such as the run directory's other files), the
         series of ``signals`` the writer did not have (derived ones), the ``config`` document (if not given
         before), ``metrics`` (document and property), the blueprint if its panels were not those announced;
         then one flush.
 
+        ``meanwhile_bytes``: about what ``meanwhile`` writes on the recording's file system (checked to fit
+        with what the SDK may still write, :func:`_room`).
+
         Raises:
-            whatever failed in the sender thread (re-raised here), or in ``meanwhile``; the recording is
-            closed in every case.
+            whatever failed in the sender thread (re-raised here), or in ``meanwhile``; OSError (ENOSPC)
+            when the disk cannot take the rest; the recording is closed in every case.
         """
         try:
             rec = self._rec
@@ -557,6 +600,7 @@ class RecordingWriter:
             self._queue.put(n)  # the last samples; the sender sends them while this thread goes on
             self._queue.put(None)
             if meanwhile is not None:
+                self._make_room(meanwhile_bytes)  # what meanwhile writes beside the recording must fit too
                 meanwhile()
             self._drain()
             if self._error is not None:
@@ -576,17 +620,35 @@ class RecordingWriter:
             panels = frozenset(panel_of(s) for s in _time_series(signals, n))
             if self._blueprint != panels:  # not sent yet, or the derived signals were not those announced
                 rec.send_blueprint(blueprint(panels, title=self.name, scene=self._scene is not None))
+            self._make_room()
             rec.flush(timeout_sec=FLUSH_TIMEOUT)
+            self._flushed = True
         finally:
             self.close()
         return self.path
 
+    def _make_room(self, extra: int = 0) -> None:
+        """Before more is sent, a flush or the disconnect: the disk can take what the SDK may still write,
+        and ``extra`` bytes more (:func:`_room`)."""
+        try:
+            written = os.path.getsize(self.path)
+        except OSError:
+            written = 0
+        bound = self._rows * ROW_BYTES + self._frame_rows * FRAME_BYTES + STATIC_BYTES
+        _room(self.path, max(bound - written, 0) + extra)
+
     def close(self) -> None:
-        """Stop the sender thread and disconnect (idempotent; what was sent so far stays in the file)."""
+        """Stop the sender thread and disconnect (idempotent; what was sent so far stays in the file, unless
+        the disk cannot take it: then the file is emptied first, see :func:`_room`)."""
         self._drain()
         if self._rec is not None:
-            self._rec.disconnect()
-            self._rec = None
+            rec, self._rec = self._rec, None
+            if not self._flushed:  # a failure: what the SDK still holds must fit, or the disconnect hangs
+                try:
+                    self._make_room()
+                except OSError:
+                    pass  # reported by finish() or by the caller's own error
+            rec.disconnect()
 
 
 def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = ()) -> None:
