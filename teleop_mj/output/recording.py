@@ -330,17 +330,23 @@ def _room(path: Path, pending: int) -> None:
     """
     import errno
 
-    try:
-        st = os.statvfs(path.parent)
-    except OSError:
-        return
-    if st.f_bavail * st.f_frsize >= pending + FULL_BELOW:
+    if _fits(path, pending):
         return
     try:
         os.truncate(path, 0)
     except OSError:
         pass
     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+
+def _fits(path: Path, pending: int) -> bool:
+    """Whether the file system holding ``path`` has ``pending`` + :data:`FULL_BELOW` bytes free (True where
+    it cannot be asked)."""
+    try:
+        st = os.statvfs(path.parent)
+    except OSError:
+        return True
+    return st.f_bavail * st.f_frsize >= pending + FULL_BELOW
 
 
 def _unit_offsets(n: int) -> np.ndarray:
@@ -446,6 +452,7 @@ class RecordingWriter:
         self._pieces = 0  # send_columns rounds made
         self._rows = self._frame_rows = 0  # scalar rows and 3D-frame rows sent (what the file will hold)
         self._flushed = False  # the final flush returned
+        self._since_flush = (0, 0, 0)  # (rows, frame rows, file size) at the last flush
         self._named = False  # the name and config properties sent
         self._frames_from = 0  # first sample whose 3D frame is not yet sent
         self._error: BaseException | None = None
@@ -544,6 +551,7 @@ class RecordingWriter:
             self._make_room(rows * ROW_BYTES)  # the sink must never meet a full disk (see _room)
             if self._unflushed and self._unflushed + rows > SEND_BLOCK * self._width:
                 rec.flush(timeout_sec=FLUSH_TIMEOUT)  # the SDK holds at most about one block
+                self._flushed_now()
                 self._unflushed = 0
             times = [rr.TimeColumn(TIMELINE, duration=self._times(k0, k1))]
             offsets = _unit_offsets(k1 - k0)
@@ -586,8 +594,9 @@ class RecordingWriter:
         before), ``metrics`` (document and property), the blueprint if its panels were not those announced;
         then one flush.
 
-        ``meanwhile_bytes``: about what ``meanwhile`` writes on the recording's file system (checked to fit
-        with what the SDK may still write, :func:`_room`).
+        ``meanwhile_bytes``: about what ``meanwhile`` writes on the recording's file system. When it and all
+        the SDK may still write do not surely fit, ``meanwhile`` runs after the final flush instead (so it
+        never makes the SDK meet a full disk, :func:`_room`).
 
         Raises:
             whatever failed in the sender thread (re-raised here), or in ``meanwhile``; OSError (ENOSPC)
@@ -599,8 +608,12 @@ class RecordingWriter:
             n = t.size
             self._queue.put(n)  # the last samples; the sender sends them while this thread goes on
             self._queue.put(None)
-            if meanwhile is not None:
-                self._make_room(meanwhile_bytes)  # what meanwhile writes beside the recording must fit too
+            # meanwhile writes beside the SDK when both surely fit (what is still to send counted whole):
+            # its work overlaps the last block's; else after the final flush, when the SDK writes no more
+            later = meanwhile
+            unsent = (n - self._sent) * len(self._series) + n * (len(signals) - 1 - len(self._series))
+            if meanwhile is not None and _fits(self.path, self._pending() + unsent * ROW_BYTES + meanwhile_bytes):
+                later = None
                 meanwhile()
             self._drain()
             if self._error is not None:
@@ -623,19 +636,32 @@ class RecordingWriter:
             self._make_room()
             rec.flush(timeout_sec=FLUSH_TIMEOUT)
             self._flushed = True
+            if later is not None:
+                later()
         finally:
             self.close()
         return self.path
 
+    def _size(self) -> int:
+        try:
+            return os.path.getsize(self.path)
+        except OSError:
+            return 0
+
+    def _pending(self) -> int:
+        """At most what the SDK may still write [bytes]: what was sent since the last flush (all before it
+        is in the file), less what the file grew by since."""
+        rows, frames, size = self._since_flush
+        bound = (self._rows - rows) * ROW_BYTES + (self._frame_rows - frames) * FRAME_BYTES + STATIC_BYTES
+        return max(bound - (self._size() - size), 0)
+
     def _make_room(self, extra: int = 0) -> None:
         """Before more is sent, a flush or the disconnect: the disk can take what the SDK may still write,
         and ``extra`` bytes more (:func:`_room`)."""
-        try:
-            written = os.path.getsize(self.path)
-        except OSError:
-            written = 0
-        bound = self._rows * ROW_BYTES + self._frame_rows * FRAME_BYTES + STATIC_BYTES
-        _room(self.path, max(bound - written, 0) + extra)
+        _room(self.path, self._pending() + extra)
+
+    def _flushed_now(self) -> None:
+        self._since_flush = (self._rows, self._frame_rows, self._size())
 
     def close(self) -> None:
         """Stop the sender thread and disconnect (idempotent; what was sent so far stays in the file, unless
