@@ -611,7 +611,7 @@ class RecordingWriter:
             # meanwhile writes beside the SDK when both surely fit (what is still to send counted whole):
             # its work overlaps the last block's; else after the final flush, when the SDK writes no more
             later = meanwhile
-            unsent = (n - self._sent) * len(self._series) + n * (len(signals) - 1 - len(self._series))
+            unsent = (n - self._sent) * len(self._series) + n * max(len(signals) - 1 - len(self._series), 0)
             if meanwhile is not None and _fits(self.path, self._pending() + unsent * ROW_BYTES + meanwhile_bytes):
                 later = None
                 meanwhile()
