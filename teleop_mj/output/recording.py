@@ -435,8 +435,6 @@ class RecordingWriter:
         import queue
         import threading
 
-        import rerun as rr
-
         self.path = Path(path)
         self.name, self.command, self.properties = name, command, properties
         self.dt, self.scene_rate = float(dt), float(scene_rate)
@@ -456,11 +454,8 @@ class RecordingWriter:
         self._named = False  # the name and config properties sent
         self._frames_from = 0  # first sample whose 3D frame is not yet sent
         self._error: BaseException | None = None
-        self._rec = rec = new_stream(name)
-        sinks = [rr.FileSink(str(self.path))]
-        if connect:
-            sinks.append(rr.GrpcSink(connect))
-        rec.set_sinks(*sinks)
+        self._connect = connect
+        self._rec = None  # opened by the sender thread (a file sink costs ~2 ms to open), used by finish()
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._sender, name="teleop-mj-recording", daemon=True)
         self._thread.start()
@@ -486,9 +481,23 @@ class RecordingWriter:
 
     # -- the sender thread -------------------------------------------------------------------------------
 
+    def _open(self) -> None:
+        import rerun as rr
+
+        rec = new_stream(self.name)
+        sinks = [rr.FileSink(str(self.path))]
+        if self._connect:
+            sinks.append(rr.GrpcSink(self._connect))
+        rec.set_sinks(*sinks)
+        self._rec = rec
+
     def _sender(self) -> None:
         import queue
 
+        try:
+            self._open()
+        except BaseException as exc:  # reported by finish(); the items are drained unsent
+            self._error = exc
         while True:
             item = self._queue.get()
             if item is None:
@@ -603,7 +612,6 @@ class RecordingWriter:
             when the disk cannot take the rest; the recording is closed in every case.
         """
         try:
-            rec = self._rec
             t = np.asarray(signals["t"], dtype=float)
             n = t.size
             self._queue.put(n)  # the last samples; the sender sends them while this thread goes on
@@ -618,6 +626,7 @@ class RecordingWriter:
             self._drain()
             if self._error is not None:
                 raise self._error
+            rec = self._rec
             rest = {s: v for s, v in _time_series(signals, n).items() if s not in self._series}
             if rest:
                 for sig in rest:
