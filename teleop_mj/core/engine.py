@@ -304,7 +304,7 @@ def _loop(k0, k1, op_fn, sen_m, sen_s, emit_m, act_m, emit_s, act_s,
 
 
 
-@njit(_ENGINE_SIG)
+@njit(_ENGINE_SIG, nogil=True)
 def run_block(k0, k1, step_fn, step1_fn, step2_fn, model_ptr, data_ptr, nstep, split,
               xsrc, vsrc, ctrl, sensordata, qfrc, qpos, index, fe_gain,
               op_fn, op_p, op_s, op_ref,

@@ -292,6 +292,42 @@ class Batch:
         """(W,) samples recorded per world: where it stopped, or the whole run."""
         return np.where(self.done >= 0, self.done, self.steps)
 
+    def _tables(self, w: int, n: int | None = None) -> dict[str, np.ndarray]:
+        """World ``w``'s signals the engine writes, views of its first ``n`` samples (None: all) in the trace's
+        order: the base signals, ``x_ref`` (the operator's, known before the run), the measured ones (noisy
+        sensors), the master's and the slave's coupling signals. (n,) for the 1-DoF scene; a task-space
+        vector of MJCF devices is (n, d) (a transposed view)."""
+        p, spec, d, wr = self.parts[w], self.spec, self.d, self.wiring
+        n = self.base.shape[2] if n is None else n
+
+        def rows(table: np.ndarray, where: slice, vector: bool) -> np.ndarray:
+            return table[w, where, :n].T if vector else table[w, where.start, :n]
+
+        out = {name: rows(self.base, slice(j * d, (j + 1) * d), wr.vector) for j, name in enumerate(BASE_SIGNALS)}
+        if p.operator.x_ref is not None:
+            out["x_ref"] = p.operator.x_ref[..., :n].T if wr.vector else p.operator.x_ref[:n]
+        if not self.ideal[w]:
+            for j, name in enumerate(MEASURED_SIGNALS):
+                out[name] = rows(self.measured, slice(j * d, (j + 1) * d), wr.vector)
+        for tab, side in ((self.tab_m, spec.master), (self.tab_s, spec.slave)):
+            for name, where in side.signal_layout(d).items():
+                out[name] = rows(tab, where, wr.vector and name in side.vector_signals)
+        return out
+
+    def _ages(self, w: int) -> dict[str, np.ndarray]:
+        """World ``w``'s channel ages (a network line's, drawn before the run), (steps,) each."""
+        p = self.parts[w]
+        return {f"channel_{tag}_age": line.age for tag, line in (("ms", p.ch_ms), ("sm", p.ch_sm))
+                if line.age is not None}
+
+    def series(self, w: int) -> dict[str, np.ndarray]:
+        """Every signal of world ``w`` known while it runs: name -> view of the arrays the engine writes (or
+        of those drawn before the run), in the trace's order; sample k of each is final once the engine has
+        run past k. ``t`` and the derived signals (``CouplingSpec.derive``, the operator's ``derive``, computed
+        from the finished trace) are not in it. What a recording streamed during the run reads (the 1-DoF
+        scene: (steps,) each)."""
+        return {**self._tables(w), **self._ages(w)}
+
     def result(self, w: int, *, loop_s: float, us_per_step: float, bad_qacc: bool, hook_s: float = 0.0,
                stopped: str | None = None) -> Result:
         """World ``w``'s :class:`Result`: views of the tables (no copy: a diverged run's views keep the whole
@@ -315,23 +351,9 @@ class Batch:
         t1 = time.perf_counter()
         d, wr = self.d, self.wiring
         signals: dict[str, np.ndarray] = {"t": np.arange(n) * dt}
-
-        def rows(table: np.ndarray, where: slice, vector: bool) -> np.ndarray:
-            # (n,) for a 1-DoF scalar row; (n, d) (a transposed view) for a task-space vector
-            return table[w, where, :n].T if vector else table[w, where.start, :n]
-
-        for j, name in enumerate(BASE_SIGNALS):
-            signals[name] = rows(base, slice(j * d, (j + 1) * d), wr.vector)
-        if p.operator.x_ref is not None:
-            signals["x_ref"] = p.operator.x_ref[..., :n].T if wr.vector else p.operator.x_ref[:n]
+        signals.update(self._tables(w, n))
         if p.operator.derive is not None:
             signals.update(p.operator.derive(signals))
-        if not self.ideal[w]:
-            for j, name in enumerate(MEASURED_SIGNALS):
-                signals[name] = rows(self.measured, slice(j * d, (j + 1) * d), wr.vector)
-        for tab, side in ((self.tab_m, spec.master), (self.tab_s, spec.slave)):
-            for name, where in side.signal_layout(d).items():
-                signals[name] = rows(tab, where, wr.vector and name in side.vector_signals)
         if self.tab_q.shape[2]:
             # articulated devices: tau_m/tau_s are the joint torques of the task actuators (J^T tau), the
             # task-space actuator forces are tau_m_task/tau_s_task; q_m/q_s the joint positions
@@ -342,9 +364,7 @@ class Batch:
             signals["tau_m"], signals["tau_s"] = q[nm + ns:2 * nm + ns].T, q[2 * nm + ns:].T
         if spec.derive is not None:
             signals.update(spec.derive(signals))
-        for tag, line in (("ms", p.ch_ms), ("sm", p.ch_sm)):
-            if line.age is not None:
-                signals[f"channel_{tag}_age"] = line.age[:n]
+        signals.update((name, v[:n]) for name, v in self._ages(w).items())
         metrics = compute_metrics(e, signals, stop_reason="completed" if stopped is not None else reason,
                                   axes=axis_labels(e) if wr.vector else ())
         if stopped is not None:
@@ -410,10 +430,15 @@ class Simulation:
                      stop_on_first=1, wiring=wiring)
 
     def run(self, *, on_block: Callable[[int, int, np.ndarray], None] | None = None, block_steps: int = 0,
-            progress: Progress | None = None) -> Result:
+            progress: Progress | None = None,
+            on_start: Callable[[dict[str, np.ndarray]], None] | None = None) -> Result:
         """Simulate to the end (or to divergence).
 
         Args:
+            on_start: optional hook, called once before the first sample as ``on_start(series)``: the run's
+                signals as (steps,) views of the arrays the engine writes (:meth:`Batch.series`; sample k of
+                each is final once ``on_block`` reported a ``k1 > k``). A recording streamed during the run
+                reads its blocks from them (the coupling's signals are not in ``rows``).
             on_block: optional hook, called as ``on_block(k0, k1, rows)`` each time samples ``k0 .. k1-1``
                 are done: every ``block_steps`` samples and once for the last (possibly partial) block,
                 also when the run diverges. ``rows`` is the run's (steps, 8) float64 trace in
@@ -435,6 +460,8 @@ class Simulation:
         batch = self.batch()
         done = batch.done
         rows = batch.base[0].T  # what on_block sees: (steps, 8), row k = sample k
+        if on_start is not None:
+            on_start(batch.series(0))
         every = block_steps if on_block is not None else 0
         hook_s = 0.0
         k = 0
