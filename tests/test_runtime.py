@@ -527,7 +527,9 @@ def test_sigterm_while_writing_removes_the_staging_folder(tmp_path: Path):
     import signal
 
     out = tmp_path / "out"
-    proc = _popen("run", str(FIG3), "--set", "sim.duration=120", "--out", str(out), "--quiet")
+    # long enough that a loaded machine cannot finish it between the first staged file (the recording, opened
+    # when the run starts: it is written during the loop) and the signal
+    proc = _popen("run", str(FIG3), "--set", "sim.duration=600", "--out", str(out), "--quiet")
     staging = _wait_for(lambda: [p for p in tmp_path.iterdir() if p.name.startswith(".out.staging-")], 120,
                         "the staging folder", proc)
     assert staging[0].name.startswith(f".out.staging-{proc.pid}-")  # the owner is in the name
