@@ -400,10 +400,11 @@ def axis_names(sig: str, width: int, axes: Sequence[str] | None = None) -> list[
     return [f"j{j}" for j in range(width)]
 
 
-def _time_series(signals: dict[str, np.ndarray], n: int,
-                 axes: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+def _time_series(signals: dict[str, np.ndarray], n: int, axes: Sequence[str] | None = None, *,
+                 vectors: bool = True) -> dict[str, np.ndarray]:
     """The time series of ``signals`` (but ``t``): name -> (n,) float64; a 2-D (n, d) signal (MJCF devices)
-    gives one series per column, ``<name>/<axis>`` (:func:`axis_names`, ``axes`` the task axes' labels)."""
+    gives one series per column, ``<name>/<axis>`` (:func:`axis_names`, ``axes`` the task axes' labels),
+    unless ``vectors`` is false."""
     out = {}
     for sig, values in signals.items():
         if sig == "t":
@@ -411,7 +412,7 @@ def _time_series(signals: dict[str, np.ndarray], n: int,
         values = np.asarray(values, dtype=float)
         if values.shape == (n,):
             out[sig] = values
-        elif values.ndim == 2 and values.shape[0] == n:
+        elif vectors and values.ndim == 2 and values.shape[0] == n:
             for j, label in enumerate(axis_names(sig, values.shape[1], axes)):
                 out[f"{sig}/{label}"] = np.ascontiguousarray(values[:, j])
     return out
@@ -707,13 +708,14 @@ class RecordingWriter:
             rec.disconnect()
 
 
-def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = ()) -> None:
-    """Every time series of a finished trace (but ``skip``), styled and sent as columns in pieces of
-    :data:`SEND_BLOCK` samples, the stream flushed between them (the live stream's signals it did not have)."""
+def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = ()) -> set[str]:
+    """Every (n,) time series of a finished trace (but ``skip``), styled and sent as columns in pieces of
+    :data:`SEND_BLOCK` samples, the stream flushed between them (the live stream's signals it did not have);
+    returns the panels used."""
     import rerun as rr
 
     t = np.asarray(signals["t"], dtype=float)
-    series = {s: v for s, v in _time_series(signals, t.size).items() if s not in set(skip)}
+    series = {s: v for s, v in _time_series(signals, t.size, vectors=False).items() if s not in set(skip)}
     for sig in series:
         _style(rec, sig)
     for k0 in range(0, max(t.size, 1), SEND_BLOCK):
@@ -724,6 +726,7 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
         offsets = _unit_offsets(k1 - k0)
         for sig, values in series.items():
             rec.send_columns(entity_of(sig), indexes=times, columns=_scalar_column(values[k0:k1], offsets))
+    return {panel_of(s) for s in series}
 
 
 #: The trace signals the 3D scene reads: the joints and the forces drawn on them.
