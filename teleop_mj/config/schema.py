@@ -672,8 +672,8 @@ class RecordingConfig(Strict):
     stream_block: Positive = 0.5
 
 
-#: ``environment.type`` values MJCF devices run with (the geometric contact adds ``plane`` and ``box``).
-_ARTICULATED_ENVIRONMENTS = ("none",)
+#: ``environment.type`` values MJCF devices run with: free motion and the geometric contact (core/contact.py).
+_ARTICULATED_ENVIRONMENTS = ("none",) + GEOMETRIC_ENVIRONMENTS
 
 
 class Experiment(Strict):

@@ -35,7 +35,9 @@ import mujoco
 import numpy as np
 
 from teleop_mj.config import Experiment
-from teleop_mj.config.task import AXES, device_info, model_path, task_axes
+from teleop_mj.config.schema import GEOMETRIC_ENVIRONMENTS
+from teleop_mj.config.task import AXES, TIP, device_info, load_spec, task_axes
+from teleop_mj.core import contact
 from teleop_mj.core.plant import _INTEGRATORS, can_collide
 from teleop_mj.errors import ConfigError
 
@@ -108,8 +110,8 @@ def _device_spec(e: Experiment, side: str, *, gravity: bool) -> tuple[mujoco.MjS
     """One device's spec with the config's overrides, gravity compensation (``gravity``: the combined model
     has gravity) and task actuators."""
     dev = getattr(e, side)
-    info = device_info(dev.model, key=f"{side}.model")
-    spec = mujoco.MjSpec.from_file(str(model_path(dev.model)))
+    spec, info = load_spec(dev.model, end_effector=None if dev.task == "joints" else dev.end_effector,
+                           key=f"{side}.model")
     bodies = [b for b in spec.bodies if b.name != "world"]
     if "mass" in dev.model_fields_set:
         compiled = spec.compile()  # the masses MuJoCo infers (from geoms where not explicit); sets body.id
@@ -147,11 +149,20 @@ def _device_spec(e: Experiment, side: str, *, gravity: bool) -> tuple[mujoco.MjS
 
 
 def add_environment(spec: mujoco.MjSpec, experiment: Experiment, *, slave_prefix: str) -> None:
-    """Add the remote environment to the combined spec (the one place the geometric contact connects:
-    ``environment.type`` plane/box add their geom, pair and ``f_e`` sensor here, named ``f_e``, whose
-    sensordata the engine reads through :func:`wiring_of`). ``none``: free motion, nothing to add."""
-    if experiment.environment.type != "none":  # unreachable: the config refuses other types for now
-        raise ConfigError(f"environment.type: {experiment.environment.type} is not available with MJCF devices yet")
+    """Add the remote environment to the combined spec: the one place the geometric contact connects.
+
+    ``environment.type`` plane/box: :func:`teleop_mj.core.contact.add_environment` adds the static geom (in
+    the world frame, which is the slave's base frame: the slave is attached at the world origin), its
+    contact pair with the slave's ``ee_tip`` (named ``slave/ee_tip`` once attached) and the pair's contact
+    force sensor ``f_e``, whose sensordata the engine reads through :func:`wiring_of`. The pair's solref is
+    set on the compiled model (:func:`build_model`, :func:`teleop_mj.core.contact.set_contact`).
+    ``none``: free motion, nothing to add.
+    """
+    env = experiment.environment
+    if env.type in GEOMETRIC_ENVIRONMENTS:
+        contact.add_environment(spec, env, tip=f"{slave_prefix}{TIP}")
+    elif env.type != "none":  # unreachable: the config refuses the 1-DoF types with MJCF devices
+        raise ConfigError(f"environment.type: {env.type} is not available with MJCF devices")
 
 
 def build_spec(e: Experiment) -> mujoco.MjSpec:
@@ -190,6 +201,13 @@ def build_model(e: Experiment) -> mujoco.MjModel:
         raise ConfigError(f"master.model: MuJoCo cannot compile the devices ({first})") from None
     if not can_collide(model):
         model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    if e.environment.type in GEOMETRIC_ENVIRONMENTS:
+        # The contact's solref divides by MuJoCo's inverse weight at qpos0 (body_invweight0), which the
+        # compiler computed for the masses of the spec (the config's mass override included); mj_setConst
+        # recomputes it for the compiled model as it is, so a later change of the model's masses would be
+        # caught here too (docs/devices.md, "The contact force").
+        mujoco.mj_setConst(model, mujoco.MjData(model))
+        contact.set_contact(model, e.environment)
     return model
 
 
