@@ -46,7 +46,7 @@ from teleop_mj.config import EnvironmentConfig
 from teleop_mj.config.schema import GEOMETRIC_ENVIRONMENTS
 
 __all__ = ["CONTACT_SOLIMP", "FRICTION_IMPRATIO", "ForceSensor", "add_environment", "set_contact",
-           "contact_weight", "force_sensor", "plane_quat", "penetration"]
+           "contact_weight", "force_sensor", "plane_quat", "penetration", "tip_penetration"]
 
 #: Constant, tiny impedance (MuJoCo's minimum 1e-4), the 1-DoF wall's: the normal force then follows
 #: solref's stiffness and damping.
@@ -189,3 +189,31 @@ def penetration(env: EnvironmentConfig, centre: np.ndarray, radius: float) -> np
     q = np.abs(c @ rot.reshape(3, 3)) - np.asarray(env.size)
     outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
     return radius - (outside + np.minimum(np.max(q, axis=-1), 0.0))
+
+
+def tip_penetration(env: EnvironmentConfig, slave_model: str, q_s: np.ndarray, *, tip: str = "ee_tip",
+                    key: str = "slave.model") -> np.ndarray:
+    """Penetration depth [m] of the slave's tip sphere into the environment at each recorded pose.
+
+    Independent of the run's contact solver: the tip's centre from MuJoCo's forward kinematics of the slave
+    file alone (``mj_kinematics`` at each row of ``q_s``), then :func:`penetration`'s closed form.
+
+    Args:
+        env: a ``plane`` or ``box`` environment; slave_model: the slave's MJCF (``slave.model``).
+        q_s: (n, n_joints) joint positions of the slave, dof order (the recorded ``q_s``).
+
+    Returns:
+        (n,) penetration depth, > 0 in contact.
+    """
+    from teleop_mj.config.task import load_spec
+
+    spec, _ = load_spec(slave_model, end_effector=None, tip=tip, key=key)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    gid = model.geom(tip).id
+    centres = np.empty((len(q_s), 3))
+    for k, q in enumerate(np.asarray(q_s, dtype=float)):  # once per run (metrics), not per step
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        centres[k] = data.geom_xpos[gid]
+    return penetration(env, centres, float(model.geom_size[gid, 0]))

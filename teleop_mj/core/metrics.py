@@ -2,7 +2,8 @@
 
 Contract names: ``contact_force_rmse`` (RMS of f_h - f_e over the samples in contact, the samples where
 the wall force is positive; None when there is none), ``position_rmse`` (RMS of x_m - x_s over the run),
-``max_penetration`` (max of x_s - wall position, >= 0) [m], ``contact_samples``, ``stable``,
+``max_penetration`` (max of x_s - wall position, >= 0; with a plane or box the tip sphere's depth by its closed
+form, :func:`teleop_mj.core.contact.tip_penetration`) [m], ``contact_samples``, ``stable``,
 ``stability`` and ``stability_reason`` (:func:`classify_stability`).
 The simulator adds ``steps`` and ``us_per_step``; couplings add their own.
 """
@@ -18,6 +19,7 @@ __all__ = [
     "compute_metrics",
     "rms",
     "rms_ratio",
+    "task_force",
     "classify_stability",
     "Stability",
     "STABILITY_CLASSES",
@@ -57,6 +59,14 @@ def rms_ratio(applied: np.ndarray, demanded: np.ndarray) -> float | None:
     """RMS(applied) / RMS(demanded): how much of a demanded force was applied (None if none demanded)."""
     den = rms(demanded)
     return rms(applied) / den if den > 0 else None
+
+
+def task_force(signals: dict[str, np.ndarray], side: str) -> np.ndarray:
+    """The coupling's force on ``side`` (``"m"`` or ``"s"``) in the task space, along ``x_<side>`` [N]: the
+    1-DoF scene's ``tau_<side>``, or ``tau_<side>_task`` (T, d) of MJCF devices (whose ``tau_<side>`` holds
+    the joint torques J^T tau, (T, n_joints)). A coupling's port work, budgets and demand ratios are in
+    the task space, against this force."""
+    return signals.get(f"tau_{side}_task", signals[f"tau_{side}"])
 
 
 @dataclass(frozen=True)
@@ -276,6 +286,20 @@ def compute_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: 
     }
 
 
+def _max_tip_penetration(experiment, signals: dict[str, np.ndarray], contact: np.ndarray) -> float:
+    """max over the contact samples of the slave tip's penetration into a plane/box [m] (0 without one):
+    the closed form of :func:`teleop_mj.core.contact.tip_penetration` at the recorded ``q_s``."""
+    from teleop_mj.config.schema import GEOMETRIC_ENVIRONMENTS
+
+    env = experiment.environment
+    if env.type not in GEOMETRIC_ENVIRONMENTS or not contact.any() or "q_s" not in signals:
+        return 0.0
+    from teleop_mj.core.contact import tip_penetration
+
+    depth = tip_penetration(env, experiment.slave.model, signals["q_s"][contact])
+    return max(float(np.max(depth)), 0.0)
+
+
 def _vector_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: str,
                     axes: tuple[str, ...]) -> dict[str, Any]:
     """:func:`compute_metrics` of (n, d) task-space signals."""
@@ -288,7 +312,7 @@ def _vector_metrics(experiment, signals: dict[str, np.ndarray], *, stop_reason: 
     out: dict[str, Any] = {
         "contact_force_rmse": rms(_norm(f_h[contact] - f_e[contact])) if n_contact else None,
         "position_rmse": rms(_norm(x_m - x_s)) if n else None,
-        "max_penetration": 0.0,  # the geometric contact's (environment.type plane/box) once it lands
+        "max_penetration": _max_tip_penetration(experiment, signals, contact),
         "contact_samples": n_contact,
         "stable": cls.label == "settled",
         "stability": cls.label,

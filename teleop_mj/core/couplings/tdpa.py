@@ -126,7 +126,7 @@ from teleop_mj.core.couplings.four_channel import params as plain_params
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import MEASUREMENT, CouplingSpec, Packet, Side
 from teleop_mj.jit import njit
-from teleop_mj.core.metrics import rms_ratio
+from teleop_mj.core.metrics import rms_ratio, task_force
 from teleop_mj.core.signatures import ACT, EMIT
 
 __all__ = [
@@ -481,13 +481,10 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict:
     if not len(obs_m):
         return {}
     dt, eps = experiment.sim.dt, epsilon(experiment)
-    def coords(side):
-        # what tau_<side> acts along: the task positions, or the joints' when tau holds joint torques
-        tau, x = signals[f"tau_{side}"], signals[f"x_{side}"]
-        return x if np.shape(tau) == np.shape(x) or f"q_{side}" not in signals else signals[f"q_{side}"]
-
-    true_m = port_energies(signals["tau_m"], coords("m"))
-    true_s = port_energies(signals["tau_s"], coords("s"))
+    # The observer's work is in the task space: the task force along the task positions (the joint torques
+    # of MJCF devices, tau_m/tau_s, do the same work along q but are not what the PC limited).
+    true_m = port_energies(task_force(signals, "m"), signals["x_m"])
+    true_s = port_energies(task_force(signals, "s"), signals["x_s"])
 
     def violation(out, e_in_other, n):
         rx = np.concatenate([np.zeros(min(n, len(out))), e_in_other[: max(len(out) - n, 0)]])
@@ -507,7 +504,7 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict:
 
     def excess(side):
         x, v = seen(side)
-        return float(prediction_excess(signals[f"tau_{side}"], x, v, dt=dt, eps=eps)[-1])
+        return float(prediction_excess(task_force(signals, side), x, v, dt=dt, eps=eps)[-1])
 
     count = 0
     if experiment.architecture.pc == "strict":
@@ -525,8 +522,8 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict:
         "E_out_m": float(signals["E_out_m"][-1]),
         "E_in_s": float(signals["E_in_s"][-1]),
         "E_out_s": float(signals["E_out_s"][-1]),
-        "tau_ratio_m": rms_ratio(signals["tau_m"], signals["tau_m_tl"]),
-        "tau_ratio_s": rms_ratio(signals["tau_s"], signals["tau_s_tl"]),
+        "tau_ratio_m": rms_ratio(task_force(signals, "m"), signals["tau_m_tl"]),
+        "tau_ratio_s": rms_ratio(task_force(signals, "s"), signals["tau_s_tl"]),
         "strict_violations": int(count),
     }
 

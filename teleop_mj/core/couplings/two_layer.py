@@ -89,7 +89,7 @@ from teleop_mj.errors import ConfigError
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side, layout
 from teleop_mj.jit import njit
-from teleop_mj.core.metrics import rms_ratio
+from teleop_mj.core.metrics import rms_ratio, task_force
 from teleop_mj.core.signatures import ACT, EMIT
 
 __all__ = [
@@ -693,8 +693,8 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
         "max_bookkeeping_error": float(np.max(np.abs(residual))),
         "work_m": work(signals["tau_m"], coords("m")),
         "work_s": work(signals["tau_s"], coords("s")),
-        "tau_ratio_m": rms_ratio(signals["tau_m"], signals["tau_m_tl"]),
-        "tau_ratio_s": rms_ratio(signals["tau_s"], signals["tau_s_tl"]),
+        "tau_ratio_m": rms_ratio(task_force(signals, "m"), signals["tau_m_tl"]),
+        "tau_ratio_s": rms_ratio(task_force(signals, "s"), signals["tau_s_tl"]),
         "strict_violations": int(signals["strict_violations_m"][-1] + signals["strict_violations_s"][-1]),
         "strict_deficit_bound_m": float(signals["strict_deficit_m"][-1]),
         "strict_deficit_bound_s": float(signals["strict_deficit_s"][-1]),
