@@ -1,10 +1,11 @@
 """The passivity invariants of issue 16's acceptance in d task axes, as functions of a finished trace.
 
-Each takes the signals dict of a run (the harness's ``tests/axes_harness.py`` today; a
-:class:`teleop_mj.core.loop.Result`'s ``signals`` once the d-axis engine records them with the same
-names: ``x_*, v_*, tau_*`` (T, d) task-space arrays, the couplings' signals, vector ones (T, d)) and
-raises AssertionError with the sample and the size of a violation. Energies are in J; ``tol`` is the
-round-off allowed [J].
+Each takes the signals dict of a run (the harness's ``tests/axes_harness.py``, or a
+:class:`teleop_mj.core.loop.Result`'s ``signals`` of the engine, ``tests/test_mdof_acceptance.py``; the
+task forces are ``tau_*_task`` there, ``tau_*`` the joint torques), with the names ``x_*, v_*, tau_*``
+(T, d) task-space arrays and the couplings' signals, vector ones (T, d); each raises
+AssertionError with the sample and the size of a violation. Energies are in J; ``tol`` is the round-off
+allowed [J].
 """
 from __future__ import annotations
 
@@ -64,9 +65,11 @@ def tank_bookkeeping(signals: dict, h_m0: float, h_s0: float, *, strict: bool, t
         for side in "ms":
             low = signals[f"H_{side}"] + signals[f"strict_deficit_{side}"]
             assert low.min() >= -tol, f"H_{side} below -deficit by {-low.min():.3g} J at k = {int(low.argmin())}"
+    # the task forces (an engine run of MJCF devices records joint torques as tau_*, the task's as tau_*_task)
+    tau_m, tau_s = (_rows(signals.get(f"tau_{j}_task", signals[f"tau_{j}"])) for j in "ms")
     work = np.concatenate([[0.0], np.cumsum(
-        np.sum(_rows(signals["tau_m"])[:-1] * np.diff(_rows(signals["x_m"]), axis=0), axis=1)
-        + np.sum(_rows(signals["tau_s"])[:-1] * np.diff(_rows(signals["x_s"]), axis=0), axis=1))])
+        np.sum(tau_m[:-1] * np.diff(_rows(signals["x_m"]), axis=0), axis=1)
+        + np.sum(tau_s[:-1] * np.diff(_rows(signals["x_s"]), axis=0), axis=1))])
     allowed = e0 + signals["E_tlc"] + tol * 1e3
     assert (work <= allowed).all(), f"the actuators delivered {np.max(work - allowed):.3g} J too much"
 

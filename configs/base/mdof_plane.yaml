@@ -3,7 +3,7 @@
 # The plane lies 1 cm below the arm's tip sphere at the start (the tip's centre starts at z = 0.5203 m, its
 # radius is 0.01 m). The operator's intention PID follows a path into the surface: approach and press
 # (z: down 2 cm over 0.2-1.0 s, 1 cm beyond the surface, about 2 N through the PID's kp), then slide along
-# it (x: 6 cm over 1.5-3.0 s) and hold. Experiments extend this file and set the architecture.
+# it (x: 6 cm over 1.5-3.0 s while y swings 2 cm at 0.5 Hz from 1.5 s). Experiments extend this file and set the architecture.
 sim:
   dt: 0.001
   duration: 4.0
@@ -27,7 +27,7 @@ operator:
   kd: 5.0
   reference:
     - {type: ramp, amplitude: 0.06, start: 1.5, rise: 1.5}
-    - {type: constant, value: 0.0}
+    - {type: sine, amplitude: 0.02, frequency: 0.5, start: 1.5}
     - {type: ramp, amplitude: -0.02, start: 0.2, rise: 0.8}
 channel:
   delay: 10

@@ -677,11 +677,6 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
             return float(np.dot(tau[:-1], np.diff(x)))
         return float(np.sum(tau[:-1] * np.diff(x, axis=0)))  # d axes: the power summed over the axes
 
-    def coords(side):
-        # what tau_<side> acts along: the task positions, or the joints' when tau holds joint torques
-        tau, x = signals[f"tau_{side}"], signals[f"x_{side}"]
-        return x if np.shape(tau) == np.shape(x) or f"q_{side}" not in signals else signals[f"q_{side}"]
-
     return {
         "min_tank_m": float(h_m.min()),
         "min_tank_s": float(h_s.min()),
@@ -691,8 +686,10 @@ def metrics(experiment, signals: dict[str, np.ndarray]) -> dict[str, float]:
         "E_tlc": float(signals["E_tlc"][-1]),
         "E_initial": float(h0),
         "max_bookkeeping_error": float(np.max(np.abs(residual))),
-        "work_m": work(signals["tau_m"], coords("m")),
-        "work_s": work(signals["tau_s"], coords("s")),
+        # the task force along the task positions (MJCF devices' tau_* are joint torques, whose columns may
+        # number d as well: the phantom's 3 joints in a 3-D task)
+        "work_m": work(task_force(signals, "m"), signals["x_m"]),
+        "work_s": work(task_force(signals, "s"), signals["x_s"]),
         "tau_ratio_m": rms_ratio(task_force(signals, "m"), signals["tau_m_tl"]),
         "tau_ratio_s": rms_ratio(task_force(signals, "s"), signals["tau_s_tl"]),
         "strict_violations": int(signals["strict_violations_m"][-1] + signals["strict_violations_s"][-1]),
