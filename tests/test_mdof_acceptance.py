@@ -26,6 +26,7 @@ from teleop_mj import config
 from teleop_mj.core import contact, task_space
 from teleop_mj.core.couplings import tdpa
 from teleop_mj.core.loop import simulate
+from teleop_mj.errors import ConfigError
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 KE, BE = 2000.0, 50.0
@@ -111,6 +112,47 @@ def test_the_push_reads_zero_force_before_contact_and_its_sign_is_the_1dof_one()
     assert free[:50].all() and not free[-100:].any()
     assert not s["f_e"][free].any()
     assert (s["f_e"][-100:, 2] < 0).all() and np.abs(s["f_e"][-100:, :2]).max() < 1e-12
+
+
+def test_the_contact_law_follows_a_mass_override_of_the_slave():
+    """slave.mass rescales the arm's bodies before compiling; the contact's solref is computed after it
+    (mj_setConst, set_contact), so the push still gives F / Ke, and a heavier arm changes the weights."""
+    n = np.array([0.0, 0.0, 1.0])
+    F = 4.0
+    centre, r = tip_start()
+    plane = {"type": "plane", "position": (centre - (r + 0.002) * n).tolist(), "normal": n.tolist(),
+             "stiffness": KE, "damping": BE}
+    sections = dict(architecture=PUSH_ARCHS["pp"][0], environment=plane, sim={"duration": 1.5},
+                    operator={"type": "force", "profile": {"type": "constant", "value": [0.0, 0.0, -F]}})
+    light = task_space.TaskPlant(config.load_dict(shipped_pair(**sections)))
+    e = config.load_dict(shipped_pair(**sections, slave={"model": "panda7", "end_effector": "ee", "mass": 40.0}))
+    heavy = task_space.TaskPlant(e)
+    bodies = [b for b in range(heavy.model.nbody) if heavy.model.body(b).name.startswith("slave/")]
+    ratio = heavy.model.body_mass[bodies] / light.model.body_mass[bodies]
+    assert abs(heavy.model.body_mass[bodies].sum() - 40.0) < 1e-9 and np.ptp(ratio) < 1e-12
+    # every body's principal inertia scales by the same factor, its frame kept (the file's fullinertia)
+    np.testing.assert_allclose(heavy.model.body_inertia[bodies], light.model.body_inertia[bodies] * ratio[0, None],
+                               rtol=1e-12)
+    np.testing.assert_allclose(np.abs(heavy.model.body_iquat[bodies]), np.abs(light.model.body_iquat[bodies]),
+                               atol=1e-12)
+    assert contact.contact_weight(heavy.model) < contact.contact_weight(light.model)
+    s = simulate(e).signals
+    depth = contact.tip_penetration(e.environment, "panda7", s["q_s"][-250:])
+    assert abs((s["f_e"][-250:] @ -n).mean() / F - 1.0) < 0.02
+    assert abs(depth.mean() / (F / KE) - 1.0) < 0.03
+
+
+def test_a_slave_without_the_tip_geom_is_refused_with_the_config(tmp_path):
+    arm = tmp_path / "arm.xml"
+    arm.write_text('<mujoco><worldbody><body name="l"><joint name="j" type="hinge"/><geom size="0.05"/>'
+                   '<site name="ee" pos="0.1 0 0"/></body></worldbody></mujoco>')
+    plane = {"type": "plane", "position": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}
+    with pytest.raises(ConfigError, match=r"^slave\.model: environment\.type plane .*'ee_tip'") as err:
+        config.load_dict(shipped_pair(environment=plane, master={"model": str(arm), "end_effector": "ee",
+                                                                   "task": ["x"]},
+                                      slave={"model": str(arm), "end_effector": "ee", "task": ["x"]},
+                                      operator={"type": "force", "profile": {"type": "constant", "value": 0.0}}))
+    assert "\n" not in str(err.value)
 
 
 # --------------------------------------------------------------------------------------------------------

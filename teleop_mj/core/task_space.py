@@ -125,6 +125,8 @@ def _device_spec(e: Experiment, side: str, *, gravity: bool) -> tuple[mujoco.MjS
             i = body.id
             body.explicitinertial = True
             body.mass = mass[i] * scale
+            # the compiled principal inertia and its frame replace a file's fullinertia (MuJoCo refuses both)
+            body.fullinertia = [float("nan")] * 6
             body.inertia = inertia[i] * scale
             body.ipos = ipos[i]
             body.iquat = iquat[i]
