@@ -153,6 +153,12 @@ def test_a_slave_without_the_tip_geom_is_refused_with_the_config(tmp_path):
                                       slave={"model": str(arm), "end_effector": "ee", "task": ["x"]},
                                       operator={"type": "force", "profile": {"type": "constant", "value": 0.0}}))
     assert "\n" not in str(err.value)
+    joints = {"type": "plane", "position": [0.3, 0.0, 0.5], "normal": [0.0, 0.0, 1.0]}
+    with pytest.raises(ConfigError, match=r"^slave\.task: environment\.type plane needs a position task"):
+        config.load_dict(shipped_pair(environment=joints, master={"model": "planar2_master", "task": "joints"},
+                                      slave={"model": "planar2_slave", "task": "joints"},
+                                      operator={"type": "force", "profile": {"type": "constant",
+                                                                             "value": [0.0, 0.0]}}))
 
 
 # --------------------------------------------------------------------------------------------------------

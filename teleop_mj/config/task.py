@@ -215,12 +215,7 @@ def device_info(model: str | Path, *, key: str) -> DeviceInfo:
         unsupported, or unnamed joints).
     """
     path = device_path(model, key=key)
-    try:
-        mtime = os.stat(path).st_mtime
-    except OSError:  # removed meanwhile
-        device_path(str(path), key=key)
-        raise
-    return _read(str(path), mtime, key)
+    return _read(str(path), os.stat(path).st_mtime, key)
 
 
 def load_spec(model: str | Path, *, end_effector: str | None = "ee", tip: str | None = None,
@@ -315,6 +310,9 @@ def check_devices(experiment) -> None:
             raise ConfigError(f"slave.model: environment.type {env.type} is touched by the slave's geom {TIP!r}, "
                               f"which {experiment.slave.model} does not have")
         _check_role(info, end_effector=None, tip=TIP, key="slave.model")
+        if experiment.slave.task == "joints":  # f_e is a world-frame force: it has no joint-task components
+            raise ConfigError(f"slave.task: environment.type {env.type} needs a position task ([x, y, z] or a "
+                              f"subset): the contact force has no components along a joints task")
     if dims[0] != dims[1]:
         what = "joint counts" if experiment.master.task == "joints" else "task dimensions"
         raise ConfigError(f"slave.task: the {what} differ (master {dims[0]}, slave {dims[1]}): both devices "
