@@ -390,3 +390,116 @@ def test_the_camera_looks_across_the_parts():
     assert right[1] > 0
     (qx, qy, _), t1 = art.eye(parts()[:1])  # one part: from the front
     assert qy < t1[1] and abs(qx - t1[0]) < 1e-9
+
+
+# --------------------------------------------------------------------------------------------------------
+# Through the run command: two shipped devices, the run's own model
+
+
+@pytest.fixture(scope="module")
+def shipped_run(tmp_path_factory):
+    """A 0.4 s free-motion run of the shipped phantom3 master driving the panda7 slave (the PID pulls the
+    master's stylus along a 3-D line), written by ``run_experiment`` as ``teleop-mj run`` does."""
+    import yaml
+
+    from teleop_mj.cli.commands.run import run_experiment
+
+    tmp = tmp_path_factory.mktemp("shipped")
+    cfg = tmp / "phantom_panda.yaml"
+    cfg.write_text(yaml.safe_dump(dict(
+        name="phantom_panda", architecture={"type": "pp"}, sim={"duration": 0.4}, environment={"type": "none"},
+        master={"model": "devices/phantom3.xml", "end_effector": "ee"},
+        slave={"model": "devices/panda7.xml", "end_effector": "ee"},
+        operator={"type": "pid", "kp": 200.0, "ki": 0.0, "kd": 4.0,
+                  "reference": [{"type": "ramp", "amplitude": 0.04, "start": 0.0, "rise": 0.3},
+                                {"type": "ramp", "amplitude": -0.03, "start": 0.0, "rise": 0.3},
+                                {"type": "ramp", "amplitude": 0.02, "start": 0.0, "rise": 0.3}]})))
+    result, out, _ = run_experiment(cfg, out=tmp / "run")
+    return result, out
+
+
+def test_a_run_of_shipped_devices_records_every_body_where_mujoco_puts_it(shipped_run):
+    """Every body of both devices is in the run's recording, at MuJoCo's pose for the recorded q (fresh
+    ``mj_forward`` on the model compiled again from the config), the master shifted by its offset; the
+    arrows are the task forces; the file verifies."""
+    from teleop_mj.core.task_space import build_model
+
+    result, out = shipped_run
+    rrd = out / "recording.rrd"
+    assert rrd_verify(rrd).returncode == 0
+    ents = read(rrd)
+    model = build_model(result.experiment)
+    sig = result.signals
+    assert sig["q_m"].shape == (400, 3) and sig["q_s"].shape == (400, 7)
+    offset = np.array(ents["/scene/master"]["static"]["Transform3D:translation"], dtype=float).ravel()
+    assert offset[1] < -0.2 and offset[0] == offset[2] == 0.0  # beside the slave, not inside it
+    assert np.ptp(sig["q_m"], axis=0).max() > 0.05  # the devices moved: the poses are not the rest pose
+    jm = [j for j in range(model.njnt) if model.joint(j).name.startswith("master/")]
+    js = [j for j in range(model.njnt) if model.joint(j).name.startswith("slave/")]
+    for prefix, q, joints in (("master", sig["q_m"], jm), ("slave", sig["q_s"], js)):
+        bodies = [b for b in range(model.nbody) if model.body(b).name.startswith(prefix + "/")
+                  and model.body_weldid[b] != 0]
+        assert len(bodies) == (3 if prefix == "master" else 8)  # turret, upper arm, forearm; link1..7, probe
+        for b in bodies:
+            ent = ents[f"/scene/{prefix}/{model.body(b).name[len(prefix) + 1:]}"]
+            idx = np.rint(ent["t"] * 1e-9 / 1e-3).astype(int)
+            assert idx.tolist() == list(range(0, 400, 20))  # 50 Hz of a 1 kHz run
+            got = rows(ent["Transform3D:translation"])
+            for row in range(0, idx.size, 5):
+                data = mujoco.MjData(model)
+                data.qpos[[model.jnt_qposadr[j] for j in joints]] = q[idx[row]]
+                mujoco.mj_forward(model, data)
+                np.testing.assert_allclose(got[row], data.xpos[b], atol=1e-6)
+    # the arrows: f_h at the master's site, along the task's x, y, z, 5 mm per N
+    arrows = ents["/scene/master/f_h"]
+    idx = np.rint(arrows["t"] * 1e-9 / 1e-3).astype(int)
+    np.testing.assert_allclose(rows(arrows["Arrows3D:vectors"]), sig["f_h"][idx] * art.FORCE_SCALE, atol=1e-6)
+    assert np.abs(sig["f_h"][idx]).max() > 0.1
+    assert "/scene/slave/f_e" in ents and "/scene/slave/contact" in ents  # free motion: an empty contact row
+    assert all(len(v) == 0 for v in ents["/scene/slave/contact"]["Points3D:positions"])
+
+
+def test_a_run_s_recording_has_one_panel_per_quantity_and_its_axes(shipped_run):
+    """One multi-scalar entity per (T, d) signal with the task's axis names, the joint signals j0..; one
+    view per quantity beside the scene; no per-axis entity of the old form."""
+    import rerun.chunk as rc
+
+    result, out = shipped_run
+    rrd = out / "recording.rrd"
+    ents = read(rrd)
+    x_s = ents["/plots/position/x_s"]
+    np.testing.assert_array_equal(np.array(x_s["Scalars:scalars"]), result.signals["x_s"])
+    assert x_s["static"]["SeriesLines:names"] == ["x_s/x", "x_s/y", "x_s/z"]
+    assert ents["/plots/actuator/tau_s"]["static"]["SeriesLines:names"] == [f"tau_s/j{i}" for i in range(7)]
+    assert not [e for e in ents if e.startswith("/plots/") and e.count("/") > 3], "per-axis entities"
+    reader = rc.RrdReader(str(rrd))
+    views = {}
+    for store in reader.blueprints():
+        for chunk in reader.stream(store=store).to_chunks():
+            rb = chunk.to_record_batch()
+            if "ViewBlueprint:display_name" in rb.schema.names:
+                for name, origin in zip(rb.column("ViewBlueprint:display_name").to_pylist(),
+                                        rb.column("ViewBlueprint:space_origin").to_pylist()):
+                    views[name[0]] = origin[0]
+    vectors = [k for k, v in result.signals.items() if np.ndim(v) == 2]
+    assert {"x_m", "x_s", "f_h", "f_e", "tau_m", "tau_s", "q_m", "q_s"} <= set(vectors)
+    for name in vectors:
+        assert f"plots/{recording.panel_of(name)}/{name}" in views.values(), name
+    assert views["Scene 3D"] == "scene"
+
+
+def test_streaming_an_mjcf_run_live_is_refused_before_any_work(tmp_path: Path):
+    import yaml
+
+    from teleop_mj.cli.commands.run import run_experiment
+    from teleop_mj.errors import ConfigError
+
+    cfg = tmp_path / "arms.yaml"
+    cfg.write_text(yaml.safe_dump(dict(
+        architecture={"type": "pp"}, sim={"duration": 0.1}, environment={"type": "none"},
+        master={"model": "devices/phantom3.xml", "end_effector": "ee"},
+        slave={"model": "devices/panda7.xml", "end_effector": "ee"},
+        operator={"type": "force", "profile": {"type": "constant", "value": [0.0, 0.0, 0.0]}})))
+    with pytest.raises(ConfigError, match=r"^recording\.connect: live streaming of MJCF devices"):
+        run_experiment(cfg, out=tmp_path / "run", connect="9876")
+    assert not (tmp_path / "run").exists()

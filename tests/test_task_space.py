@@ -303,8 +303,10 @@ def test_a_run_directory_of_mjcf_devices_holds_task_and_joint_arrays(tmp_path):
     rerun = Path(sys.executable).with_name("rerun")
     proc = subprocess.run([str(rerun), "rrd", "print", str(out / "recording.rrd")], capture_output=True, text=True)
     assert proc.returncode == 0
-    for entity in ("plots/position/x_m/x", "plots/position/x_s/z", "plots/force/f_h/y", "plots/actuator/tau_s/j3"):
+    # one multi-scalar entity per (T, d) signal, its lines named per axis (docs/contract.md)
+    for entity in ("/plots/position/x_m", "/plots/position/x_s", "/plots/force/f_h", "/plots/actuator/tau_s"):
         assert entity in proc.stdout, entity
+    assert "/plots/position/x_m/x" not in proc.stdout and "/plots/actuator/tau_s/j3" not in proc.stdout
 
 
 def test_mjcf_devices_are_not_worlds_of_one_model_so_sweeps_run_them_one_by_one():

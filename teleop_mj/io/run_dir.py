@@ -24,7 +24,7 @@ RUN_FILES = ("recording.rrd", "trace.npz", "metrics.json", "config.yaml")
 
 
 def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None,
-                  live=None) -> dict[str, float]:
+                  live=None, model=None) -> dict[str, float]:
     """Write the run's files into ``out_dir`` atomically; returns write timings [s] (``files_s``: the trace
     files and the resolved yaml; ``rrd_s``: the rest of the recording's wall time).
 
@@ -36,6 +36,9 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
         connect: send the whole recording to this viewer address at the end (when not streamed live).
         live: the :class:`~teleop_mj.output.recording.LiveStream` the run was streamed to; it is sent the rest
             of the recording (the signals the loop did not hold, config, metrics) and closed.
+        model: MJCF devices: the run's compiled model of both devices (``Simulation.plant.model``), whose
+            bodies the recording's articulated scene draws (:func:`teleop_mj.output.articulated.run_parts`);
+            None: compiled again from the config (``core.task_space.build_model``, the same model).
     """
     exp = result.experiment
     timing = {}
@@ -61,19 +64,27 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
                 timing["files_s"] = timing["yaml_s"] + time.perf_counter() - t0
 
             if rrd and exp.recording.rerun:
-                from teleop_mj.output import recording, scene
+                from teleop_mj.output import articulated as art, axes, recording, scene
 
                 t0 = time.perf_counter()
                 rate = exp.recording.scene_rate
+                mjcf = articulated(exp)
+
+                def parts():  # made while the SDK encodes the series
+                    from teleop_mj.core.task_space import build_model
+
+                    return art.run_parts(model if model is not None else build_model(exp), exp)
+
                 # the yaml, the scene and the trace files are made while the SDK's writer thread encodes the
                 # series (write_rrd calls them after sending the series)
                 recording.write_rrd(
                     tmp / "recording.rrd", result.signals, config_yaml=resolved_yaml, metrics=metrics, name=exp.name,
                     connect=None if live is not None else connect or exp.recording.connect,
-                    # MJCF devices: their articulated 3D scene is output/articulated.py's; the 1-DoF scene is not theirs
-                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 and not articulated(exp) else None,
+                    # MJCF devices: the articulated scene of every body (output/articulated.py), not the 1-DoF one
+                    scene=functools.partial(scene.from_experiment, exp) if rate > 0 and not mjcf else None,
+                    parts=parts if rate > 0 and mjcf else None,
                     scene_rate=rate or 50.0, properties=recording.experiment_properties(exp), meanwhile=write_files,
-                    axes=axis_labels(exp) or None)
+                    axes=axes.task_axes_of(result.signals, axis_labels(exp)) if mjcf else None)
                 timing["rrd_s"] = time.perf_counter() - t0 - timing.get("files_s", 0.0)
             else:
                 write_files()

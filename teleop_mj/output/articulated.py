@@ -43,8 +43,9 @@ import numpy as np
 
 from teleop_mj.output.scene import Shape, display_indices
 
-__all__ = ["FORCE_SCALE", "MAX_CONTACTS", "AXES", "Part", "Geom", "Layout", "Frames", "Resolved", "layout",
-           "geoms", "frames", "force_vectors", "resolve", "send_static", "send_frames", "send_articulated", "eye"]
+__all__ = ["FORCE_SCALE", "MAX_CONTACTS", "AXES", "CONTACT_GEOM", "Part", "Geom", "Layout", "Frames", "Resolved",
+           "layout", "geoms", "frames", "force_vectors", "resolve", "send_static", "send_frames", "send_articulated",
+           "eye", "run_parts"]
 
 #: Length of a force arrow per newton [m/N] (the 1-DoF scene's: 30 N -> 0.15 m).
 FORCE_SCALE = 0.005
@@ -54,6 +55,9 @@ MAX_CONTACTS = 8
 
 #: The task-space axis names, in the order of the site's world position (x, y, z).
 AXES = ("x", "y", "z")
+
+#: The slave's geom that touches the environment (docs/devices.md; :mod:`teleop_mj.core.contact`'s tip).
+CONTACT_GEOM = "ee_tip"
 
 #: MuJoCo draws geom groups 0, 1 and 2 by default; higher groups are hidden helpers (as in its viewer).
 _VISIBLE_GROUPS = 3
@@ -84,6 +88,8 @@ class Part:
         task: the world axes the force's d columns are along (``master.task``: a subset of x, y, z).
         contact_geom: the geom whose contacts are drawn (the slave's ``ee_tip``); while it touches
             something the arrow starts at the contact point. None: no contact drawn.
+        world_geoms: draw the world body's unprefixed geoms (floor, environment) under this part; None: the
+            first part of its model does (a shared model's world is drawn once).
     """
 
     prefix: str
@@ -94,6 +100,7 @@ class Part:
     force: str | None = None
     task: tuple[str, ...] = AXES
     contact_geom: str | None = None
+    world_geoms: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -417,7 +424,8 @@ def resolve(parts, signals: dict) -> list[Resolved]:
         offset = np.asarray(part.offset, dtype=float)
         if offset.shape != (3,) or not np.all(np.isfinite(offset)):
             raise ValueError(f"scene part {part.prefix!r}: offset {part.offset!r} is not a finite 3-vector [m]")
-        lay = layout(part, world_geoms=id(part.model) not in seen)  # a shared model's world geoms: drawn once
+        world = id(part.model) not in seen if part.world_geoms is None else part.world_geoms
+        lay = layout(part, world_geoms=world)  # a shared model's world geoms: drawn once
         seen.add(id(part.model))
         q = _trace(part, signals, lay)
         if q.shape[0] != t.size:
@@ -530,3 +538,44 @@ def eye(parts) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     across = np.array([spread[1], -spread[0]]) / norm if norm > 1e-9 else np.array([0.0, -1.0])
     position = centre + radius * np.array([2.2 * across[0], 2.2 * across[1], 1.2])
     return tuple(float(x) for x in position), tuple(float(x) for x in centre)
+
+
+def _reach(model: mujoco.MjModel, prefix: str) -> float:
+    """[m] the largest distance from the world origin of a body of ``prefix`` or of its geoms' extents, at
+    ``qpos0`` (MuJoCo's ``xpos`` and ``geom_rbound``): a sphere about the device's base that holds it."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    own = [g for g in range(model.ngeom) if _name(model, "body", int(model.geom_bodyid[g])).startswith(prefix)]
+    if not own:
+        return 0.0
+    return float(max(np.linalg.norm(data.geom_xpos[g]) + model.geom_rbound[g] for g in own))
+
+
+def run_parts(model: mujoco.MjModel, experiment) -> list[Part]:
+    """The parts of a run of MJCF devices, from its compiled model (``core.task_space.build_model``: both
+    devices under the prefixes ``master/`` and ``slave/``, each at the world origin).
+
+    The slave stays where the model has it, with the world's geoms (the environment's plane or box is in
+    the slave's frame); the master is drawn beside it, shifted along -y by its reach plus half the slave's
+    and 0.1 m (:func:`_reach`), so that the two bases never overlap. A position task draws ``f_h`` at the
+    master's end-effector site and ``f_e`` at the slave's (at the contact point while ``ee_tip`` touches);
+    a ``task: joints`` force is in joint space and gets no arrow. The slave's ``ee_tip`` contacts are drawn
+    when the model has that geom.
+
+    Args:
+        model: the run's combined model. experiment: its resolved config (``end_effector``, ``task``).
+    """
+    sides = {"master": ("q_m", "f_h"), "slave": ("q_s", "f_e")}
+    out = {}
+    for side, (q, force) in sides.items():
+        dev = getattr(experiment, side)
+        position = dev.task != "joints"
+        contact = None
+        if side == "slave" and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"slave/{CONTACT_GEOM}") >= 0:
+            contact = CONTACT_GEOM
+        out[side] = dict(prefix=side, model=model, q=q, site=dev.end_effector if position else None,
+                         force=force if position else None, task=tuple(dev.task) if position else AXES,
+                         contact_geom=contact)
+    gap = _reach(model, "master/") + 0.5 * _reach(model, "slave/") + 0.1
+    return [Part(**out["master"], offset=(0.0, -gap, 0.0), world_geoms=False),
+            Part(**out["slave"], world_geoms=True)]

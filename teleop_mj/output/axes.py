@@ -24,7 +24,7 @@ import numpy as np
 
 from teleop_mj.core.signals import SIGNALS, panel_of
 
-__all__ = ["JOINT_SIGNALS", "AXIS_COLOURS", "vector_signals", "axis_names", "send_axes", "blueprint"]
+__all__ = ["JOINT_SIGNALS", "AXIS_COLOURS", "vector_signals", "axis_names", "task_axes_of", "send_axes", "blueprint"]
 
 #: The signals in joint space, shaped (T, n_joints); every other (T, d) signal is in the task space.
 JOINT_SIGNALS = ("q_m", "q_s", "tau_m", "tau_s")
@@ -57,6 +57,15 @@ def axis_names(name: str, d: int, axes: dict[str, Iterable[str]] | None = None) 
     if name in JOINT_SIGNALS:
         return tuple(f"j{i}" for i in range(d))
     return ("x", "y", "z")[:d] if d <= 3 else tuple(str(i) for i in range(d))
+
+
+def task_axes_of(signals: dict[str, np.ndarray], labels: Iterable[str]) -> dict[str, tuple[str, ...]]:
+    """The ``axes`` of :func:`send_axes` for a run: the task axes' ``labels`` (``config.task.axis_labels``:
+    x, y, z or q0, q1, ...) for every (T, d) signal with d = len(labels) that is not a joint signal
+    (:data:`JOINT_SIGNALS` keep ``j0``, ``j1``, ...)."""
+    labels = tuple(labels)
+    return {name: labels for name, d in vector_signals(signals).items()
+            if name not in JOINT_SIGNALS and d == len(labels)}
 
 
 def _colours(names: tuple[str, ...]) -> list[tuple[int, int, int]]:

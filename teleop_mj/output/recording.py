@@ -22,6 +22,10 @@ display rate ``recording.scene_rate`` [Hz] (default 50, not every physics step),
 the finished trace, with the forces ``f_h`` and ``f_e`` as arrows (``scene/master/f_h``,
 ``scene/slave/f_e``, :data:`FORCE_SCALE` m per N). A ``Spatial3DView`` of ``scene`` sits next to the plots.
 
+MJCF devices (issue 16): each (T, d) signal is one multi-scalar entity (:mod:`teleop_mj.output.axes`) and the
+3D scene is the articulated one (:mod:`teleop_mj.output.articulated`: every body of both devices), passed to
+:func:`write_rrd` as ``axes`` and ``parts``; the blueprint is then :func:`teleop_mj.output.axes.blueprint`.
+
 Live streaming (:class:`LiveStream`): during a run, blocks of samples (``recording.stream_block`` [s] of
 simulated time each) are handed over by the loop's ``on_block`` hook and sent to a viewer by a sender
 thread (base signals and the 3D scene; ``x_ref`` whole at the start); the signals the loop does not hold
@@ -285,11 +289,10 @@ SEND_BLOCK = 32768
 FLUSH_TIMEOUT = 60.0
 
 
-def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True,
-                 axes: Sequence[str] | None = None) -> set[str]:
-    """Every series of the trace (but ``skip``), sent as columns in blocks of :data:`SEND_BLOCK` samples; a
-    2-D (n, d) signal as one series per column at ``<entity>/<axis>`` (:func:`axis_names`, ``axes`` the
-    task axes' labels); returns the panels used."""
+def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (), style: bool = True) -> set[str]:
+    """Every (n,) series of the trace (but ``skip``), sent as columns in blocks of :data:`SEND_BLOCK`
+    samples; returns the panels used. A (n, d) signal (MJCF devices) is not sent here: it is one
+    multi-scalar entity of :mod:`teleop_mj.output.axes` (:func:`write_rrd` sends both)."""
     import rerun as rr
 
     t = np.asarray(signals["t"], dtype=float)
@@ -300,17 +303,6 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
         if sig == "t":
             continue
         values = np.asarray(values, dtype=float)
-        if values.ndim == 2 and values.shape[0] == t.size:
-            # a task-space (n, d) or joint-space (n, n_joints) signal: one series per column, <name>/<axis>
-            if sig in skip:
-                continue
-            panels.add(panel_of(sig))
-            labels = axis_names(sig, values.shape[1], axes)
-            for j, label in enumerate(labels):
-                if style:
-                    _style(rec, sig, entity=f"{entity_of(sig)}/{label}")
-                series.append((f"{entity_of(sig)}/{label}", np.ascontiguousarray(values[:, j])))
-            continue
         if values.shape != t.shape:
             continue  # not a time series
         panels.add(panel_of(sig))
@@ -328,19 +320,6 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
         for entity, values in series:
             rec.send_columns(entity, indexes=times, columns=_scalar_column(values[k0:k1], offsets))
     return panels
-
-
-#: Signals whose columns are the task axes (the others of 2-D shape are joint-indexed: q, joint torques).
-TASK_SIGNALS = {"x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "x_ref", "tau_m_task", "tau_s_task", "x_m_meas",
-                "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas"}
-
-
-def axis_names(sig: str, width: int, axes: Sequence[str] | None = None) -> list[str]:
-    """The entity suffixes of the columns of a 2-D signal: the task axes' labels (``x``, ``y``, ``z``) for a
-    task-space signal when they are known and fit, else ``j0``, ``j1``, ... (joint-indexed, or unknown)."""
-    if sig in TASK_SIGNALS and axes is not None and len(axes) == width:
-        return list(axes)
-    return [f"j{j}" for j in range(width)]
 
 
 def _unit_offsets(n: int) -> np.ndarray:
@@ -381,7 +360,8 @@ def write_rrd(
     command: str = "run",
     properties: dict | None = None,
     meanwhile: Callable[[], object] | None = None,
-    axes: Sequence[str] | None = None,
+    parts=None,
+    axes: dict[str, Sequence[str]] | None = None,
 ) -> Path:
     """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given).
 
@@ -402,7 +382,12 @@ def write_rrd(
             work (the run directory's other files) done while the SDK's writer thread still encodes and
             writes the recording (its LZ4 compression is most of a recording's cost), instead of after it.
             An exception from it propagates (the recording is still closed).
-        axes: the task axes' labels of (n, d) signals (MJCF devices): their series are ``<name>/<label>``.
+        parts: the articulated scene of MJCF devices (:func:`teleop_mj.output.articulated.run_parts`), a list
+            of :class:`~teleop_mj.output.articulated.Part` or a callable returning it (called when ``scene``
+            would be); sent at ``scene_rate`` [Hz] (:func:`~teleop_mj.output.articulated.send_articulated`).
+        axes: signal -> the names of its d columns, for the (n, d) signals (MJCF devices), each sent as one
+            multi-scalar entity with lines ``<name>/<axis>`` (:func:`teleop_mj.output.axes.send_axes`; a
+            signal not named here: :func:`teleop_mj.output.axes.axis_names`'s default).
     """
     import rerun as rr
 
@@ -416,14 +401,28 @@ def write_rrd(
         # the series first: they are most of what the SDK's writer thread encodes (LZ4, ~0.7 µs per sample
         # of 9 signals), and it encodes them while this thread builds the rest (properties, documents, scene,
         # blueprint, the caller's other files); the order of a recording's messages does not matter to it
-        panels = _send_series(rec, signals, axes=axes)
+        from teleop_mj.output import axes as per_axis
+
+        panels = _send_series(rec, signals)
+        vectors = per_axis.send_axes(rec, signals, axes=axes) if per_axis.vector_signals(signals) else {}
         send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
         _send_documents(rec, config_yaml() if callable(config_yaml) else config_yaml, metrics)
         if callable(scene):
             scene = scene()
         if scene is not None:
             send_scene(rec, scene, signals, rate=scene_rate)
-        rec.send_blueprint(blueprint(panels, title=name, scene=scene is not None))
+        if callable(parts):
+            parts = parts()
+        if parts:
+            from teleop_mj.output import articulated
+
+            articulated.send_articulated(rec, parts, signals, rate=scene_rate)
+        if vectors or parts:
+            eye = articulated.eye(parts) if parts else None
+            rec.send_blueprint(per_axis.blueprint(panels, vectors, title=name, scene=bool(parts) or scene is not None,
+                                                  eye=eye))
+        else:  # the 1-DoF layout, as it has always been
+            rec.send_blueprint(blueprint(panels, title=name, scene=scene is not None))
         if meanwhile is not None:
             meanwhile()
         rec.flush(timeout_sec=FLUSH_TIMEOUT)

@@ -76,7 +76,7 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
     with claimed(out):
         if exp.sim.realtime:
             result = _run_paced(sim, quiet=not progress)
-            timing = write_outputs(out, result, rrd=rrd)
+            timing = write_outputs(out, result, rrd=rrd, model=sim.plant.model if exp.master.model is not None else None)
             if after is not None:
                 after(out)
             return result, out, timing
@@ -99,7 +99,8 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
             if bar is not None:
                 bar.close()  # end the bar's line before the error message
             raise
-        timing = write_outputs(out, result, rrd=rrd, live=live)
+        timing = write_outputs(out, result, rrd=rrd, live=live,
+                               model=sim.plant.model if exp.master.model is not None else None)
         if after is not None:
             after(out)
     return result, out, timing
