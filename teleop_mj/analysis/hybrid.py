@@ -648,21 +648,22 @@ def analyze(
 HYBRID_ARCHITECTURES = ("four_channel", "pp", "pf")
 
 
-def check_experiment(experiment: Any) -> None:
+def check_experiment(experiment: Any, *, mjcf: bool = False) -> None:
     """Refuse an experiment the hybrid analysis does not model, before any work.
 
     The analysis (docs/algorithms.md §1.4) is of a four_channel, pp or pf architecture over a channel with
     one constant delay both ways: ``channel.delay_back`` unset or equal to ``channel.delay``, and an ideal
     channel (no jitter, loss or burst).
 
-    MJCF devices (``master.model``) are refused: the analysis is of the 1-DoF devices.
+    MJCF devices (``master.model``) are refused unless ``mjcf``: their analysis is per task axis, where the
+    task space is decoupled (:mod:`teleop_mj.analysis.task_hybrid`, which checks that itself).
 
     Raises:
         ConfigError: naming ``master.model``, ``architecture.type``, ``channel.delay_back`` or ``channel``.
     """
-    if getattr(experiment.master, "model", None) is not None:
-        raise ConfigError("master.model: the hybrid analysis is of the 1-DoF scene; MJCF devices (a task "
-                          "space, configuration-dependent inertia) are not modelled")
+    if getattr(experiment.master, "model", None) is not None and not mjcf:
+        raise ConfigError("master.model: the hybrid analysis is of the 1-DoF scene; MJCF devices are analysed per "
+                          "task axis (analysis.task_hybrid.analyze_axes)")
     arch = experiment.architecture.type
     if arch not in HYBRID_ARCHITECTURES:
         raise ConfigError(f"architecture.type: the hybrid analysis covers {', '.join(HYBRID_ARCHITECTURES)} "

@@ -94,11 +94,15 @@ def _main(args: argparse.Namespace) -> int:
     exp = config.load(args.config, args.overrides)
     out = args.out if args.out is not None else default_out(Path(args.config).stem)
     check_out_dir(out)  # before the analysis and the identification runs
-    analysis.check_experiment(exp)  # architecture, channel.delay_back, an ideal channel: before any work
+    mjcf = exp.master.model is not None
+    # architecture, channel.delay_back, an ideal channel: before any work
+    analysis.check_experiment(exp, mjcf=mjcf)
     arch = exp.architecture.type
     if args.domain == "discrete" and args.fmax >= 0.5 / exp.sim.dt:
         raise InputError(f"--fmax: must be below the Nyquist frequency {0.5 / exp.sim.dt:g} Hz (got {args.fmax})")
     freq = analysis.frequency_grid(fmin=args.fmin, fmax=args.fmax, points=args.points)
+    if mjcf:
+        return _per_axis(args, exp, freq, out)
     result = analysis.analyze_experiment(exp, freq, domain=args.domain)
     ident = None
     if args.identify:
@@ -131,4 +135,43 @@ def _main(args: argparse.Namespace) -> int:
                 print(f"  identified {f:8.3f} Hz: max rel. error {100 * ec:7.3f} % (continuous), "
                       f"{100 * ed:.2e} % (discrete)")
         print(f"  wrote {out}/hybrid.json, hybrid.png")
+    return 0
+
+
+def _per_axis(args: argparse.Namespace, exp, freq, out: Path) -> int:
+    """MJCF devices: one two-port per task axis where the task space is decoupled
+    (:mod:`teleop_mj.analysis.task_hybrid`); ``hybrid.json`` holds ``frequency_hz``, ``task_space`` (each
+    device's task-space mass, damping, stiffness matrices and the largest relative coupling found) and
+    ``axes``: per axis the 1-DoF document; one figure ``hybrid_<axis>.png`` per axis."""
+    from teleop_mj.analysis.task_hybrid import DECOUPLED_TOL, analyze_axes
+
+    if args.identify:
+        raise InputError("--identify: the identification runs are of the 1-DoF scene; MJCF devices take the "
+                         "analytic per-axis analysis only")
+    res = analyze_axes(exp, freq, domain=args.domain)  # ConfigError (exit 2) on coupled axes, before writing
+    doc = {
+        "frequency_hz": [float(f) for f in freq],
+        "task_space": {
+            "criterion": f"task-space mass, damping and stiffness diagonal at the initial pose (relative "
+                         f"off-diagonal <= {DECOUPLED_TOL:g})",
+            "coupling": res.coupling,
+            **{side: {k: getattr(getattr(res, side), k).tolist() for k in ("mass", "damping", "stiffness")}
+               for side in ("master", "slave")},
+        },
+        "axes": {a: hybrid_report(r) for a, r in zip(res.axes, res.results)},
+    }
+    with staged(out) as tmp:
+        (tmp / "hybrid.json").write_text(json.dumps(doc, indent=1) + "\n")
+        for a, r in zip(res.axes, res.results):
+            write_figure(tmp / f"hybrid_{a}.png", r, None, title=f"{exp.name}: axis {a}")
+    if not args.quiet:
+        print(f"{exp.name}: {exp.architecture.type}, {args.domain}, {len(freq)} frequencies "
+              f"{args.fmin:.4g}..{args.fmax:.4g} Hz, delay {exp.channel.delay} samples, {len(res.axes)} decoupled "
+              f"task axes (coupling {res.coupling:.1e})")
+        for i, (a, r) in enumerate(zip(res.axes, res.results)):
+            lw = r.llewellyn
+            print(f"  axis {a}: master {res.master.mass[i, i]:.6g} kg, {res.master.damping[i, i]:.6g} N s/m; slave "
+                  f"{res.slave.mass[i, i]:.6g} kg, {res.slave.damping[i, i]:.6g} N s/m; eta_min {lw.eta_min:.6g}; "
+                  f"absolutely stable {str(lw.absolutely_stable).lower()}")
+        print(f"  wrote {out}/hybrid.json, " + ", ".join(f"hybrid_{a}.png" for a in res.axes))
     return 0
