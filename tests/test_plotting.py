@@ -134,3 +134,34 @@ def test_plot_exits_2_with_one_line_on_a_bad_run_dir(tmp_path: Path, capsys, mak
     assert len(err) == 1 and err[0].startswith("teleop-mj: error: ") and "Traceback" not in err[0]
     assert ("trace" in err[0]) or ("no such run directory" in err[0])
     assert not run.exists() or not any(p.suffix == ".png" for p in run.iterdir())
+
+
+def test_an_mjcf_run_gets_one_figure_per_task_axis_with_that_axis_columns(tmp_path: Path):
+    """A d = 3 run (the cartesian fixtures, three PID axes): figure_q0..q2, each drawing column i of every
+    (T, d) signal, the axis's own metric in its subtitle, and its task actuator force as tau_m."""
+    import yaml
+
+    models = Path(__file__).parent / "models"
+    cfg = tmp_path / "cart.yaml"
+    refs = [{"type": "sine", "amplitude": a, "frequency": 1.0} for a in (0.1, -0.2, 0.3)]
+    cfg.write_text(yaml.safe_dump(dict(
+        architecture={"type": "pp"}, sim={"duration": 0.5}, environment={"type": "none"},
+        master={"model": str(models / "cartesian3_master.xml"), "task": "joints"},
+        slave={"model": str(models / "cartesian3_slave.xml"), "task": "joints"},
+        operator={"type": "pid", "kp": 300.0, "ki": 0.0, "kd": 30.0, "reference": refs})))
+    run = tmp_path / "run"
+    assert main(["run", str(cfg), "--out", str(run), "--no-rrd", "--quiet"]) == 0
+    paths = plotting.plot_run(run, tmp_path / "png")
+    assert [p.name for p in paths] == ["figure.png", "figure_q0.png", "figure_q1.png", "figure_q2.png"]
+    for png in paths:
+        assert_picture(png)
+    signals, info = plotting.load_run(run)
+    for i in range(3):
+        axis = plotting.axis_signals(signals, i, 3)
+        np.testing.assert_array_equal(axis["x_s"], signals["x_s"][:, i])
+        np.testing.assert_array_equal(axis["tau_s"], signals["tau_s_task"][:, i])
+        assert "q_m" not in axis and np.ndim(axis["f_h"]) == 1
+        lines = {ln.get_label(): ln.get_ydata() for ax in plotting.figure(axis, info).axes for ln in ax.get_lines()}
+        np.testing.assert_array_equal(lines["x_m"], signals["x_m"][:, i])
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert plotting._axis_metrics(metrics, "q2")["position_rmse"] == metrics["position_rmse_q2"] != metrics["position_rmse"]

@@ -377,17 +377,47 @@ def _axis_labels(run_dir: Path, d: int) -> list[str]:
     return [f"q{i}" if task == "joints" else str(i) for i in range(d)]
 
 
-def _plot_axes(signals, info: RunInfo, out: Path, labels: list[str], *, dpi: int) -> list[Path]:
-    """Task-space (n, d) signals: ``figure_<axis>.png`` per axis (each the 1-DoF layout of that axis's
-    columns), and ``figure.png`` the first axis's."""
+#: Joint-space signals of MJCF devices (T, n_joints): not per task axis, left out of the axis figures.
+_JOINT_SIGNALS = ("q_m", "q_s", "tau_m", "tau_s")
+
+
+def axis_signals(signals: Mapping[str, np.ndarray], i: int, d: int) -> dict[str, np.ndarray]:
+    """The 1-DoF view of task axis ``i`` of a run of MJCF devices with d task axes: every (T, d) signal's
+    column i under its own name, the task-space actuator forces ``tau_m_task``, ``tau_s_task`` column i as
+    ``tau_m``, ``tau_s`` (what the 1-DoF actuator panel draws; the joint torques are not per axis), the joint
+    signals left out, (T,) signals as they are."""
     n = np.shape(signals["t"])[0]
+    out = {}
+    for k, v in signals.items():
+        if k in _JOINT_SIGNALS:
+            continue
+        if np.ndim(v) == 2:
+            if np.shape(v) == (n, d):
+                out[k] = np.asarray(v)[:, i]
+            continue
+        out[k] = v
+    for task, name in (("tau_m_task", "tau_m"), ("tau_s_task", "tau_s")):
+        if task in out:
+            out[name] = out.pop(task)
+    return out
+
+
+def _axis_metrics(metrics: Mapping[str, Any], label: str) -> dict[str, Any]:
+    """The run's metrics with each per-axis value (``<name>_<axis>``) in place of its norm over the axes."""
+    out = dict(metrics)
+    for key in list(metrics):
+        if f"{key}_{label}" in metrics:
+            out[key] = metrics[f"{key}_{label}"]
+    return out
+
+
+def _plot_axes(signals, info: RunInfo, out: Path, labels: list[str], *, dpi: int) -> list[Path]:
+    """Task-space (n, d) signals: ``figure_<axis>.png`` per axis (the 1-DoF layout of that axis:
+    :func:`axis_signals`, the axis's own metrics in the subtitle), and ``figure.png`` the first axis's."""
     paths = []
     for i, label in enumerate(labels):
-        axis = {k: (v[:, i] if np.ndim(v) == 2 and v.shape == (n, len(labels)) and k not in ("q_m", "q_s",
-                                                                                          "tau_m", "tau_s")
-                    else v) for k, v in signals.items()}
-        axis_info = dataclasses.replace(info, name=f"{info.name} [{label}]")
-        fig = figure(axis, axis_info)
+        axis_info = dataclasses.replace(info, name=f"{info.name} [{label}]", metrics=_axis_metrics(info.metrics, label))
+        fig = figure(axis_signals(signals, i, len(labels)), axis_info)
         if i == 0:
             paths.append(save(fig, out / "figure.png", dpi=dpi))
         paths.append(save(fig, out / f"figure_{label}.png", dpi=dpi))
