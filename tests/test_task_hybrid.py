@@ -131,3 +131,15 @@ def test_the_1dof_check_still_refuses_mjcf_devices_unless_asked():
     hybrid.check_experiment(e, mjcf=True)  # the per-axis path's checks of architecture and channel pass
     with pytest.raises(ConfigError, match=r"^architecture\.type"):
         task_hybrid.analyze_axes(config.load_dict(cartesian(architecture={"type": "scattering_pf"}, channel={"delay": 2})), FREQ)
+
+
+def test_a_task_the_device_cannot_move_in_is_refused_as_singular():
+    """The planar 2-DoF arms in a 3-D task: the site cannot move along z (a zero Jacobian row), so
+    J M^-1 J^T is singular and there is no task-space inertia to analyse."""
+    e = config.load_dict(dict(
+        sim={"duration": 1.0}, architecture={"type": "pp"}, environment={"type": "none"},
+        master={"model": "devices/planar2_master.xml", "end_effector": "ee", "task": ["x", "y", "z"]},
+        slave={"model": "devices/planar2_slave.xml", "end_effector": "ee", "task": ["x", "y", "z"]},
+        operator={"type": "force", "profile": {"type": "constant", "value": [0.0, 0.0, 0.0]}}))
+    with pytest.raises(ConfigError, match=r"^master\.task: the task Jacobian is singular at the initial pose"):
+        task_hybrid.analyze_axes(e, FREQ)
