@@ -43,7 +43,8 @@ def _egl() -> bool:
 def test_the_script_regenerates_the_pictures(tmp_path: Path):
     if not _egl():
         pytest.skip("no EGL context for MuJoCo's offscreen renderer here")
-    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": path}
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "mdof_pictures.py"), "--out", str(tmp_path / "img"),
                            "--work", str(tmp_path / "work")], env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr

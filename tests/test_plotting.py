@@ -164,4 +164,5 @@ def test_an_mjcf_run_gets_one_figure_per_task_axis_with_that_axis_columns(tmp_pa
         lines = {ln.get_label(): ln.get_ydata() for ax in plotting.figure(axis, info).axes for ln in ax.get_lines()}
         np.testing.assert_array_equal(lines["x_m"], signals["x_m"][:, i])
     metrics = json.loads((run / "metrics.json").read_text())
-    assert plotting._axis_metrics(metrics, "q2")["position_rmse"] == metrics["position_rmse_q2"] != metrics["position_rmse"]
+    per_axis = plotting._axis_metrics(metrics, "q2")
+    assert per_axis["position_rmse"] == metrics["position_rmse_q2"] != metrics["position_rmse"]

@@ -130,7 +130,8 @@ def test_the_1dof_check_still_refuses_mjcf_devices_unless_asked():
         hybrid.analyze_experiment(e, FREQ)
     hybrid.check_experiment(e, mjcf=True)  # the per-axis path's checks of architecture and channel pass
     with pytest.raises(ConfigError, match=r"^architecture\.type"):
-        task_hybrid.analyze_axes(config.load_dict(cartesian(architecture={"type": "scattering_pf"}, channel={"delay": 2})), FREQ)
+        scattering = cartesian(architecture={"type": "scattering_pf"}, channel={"delay": 2})
+        task_hybrid.analyze_axes(config.load_dict(scattering), FREQ)
 
 
 def test_a_task_the_device_cannot_move_in_is_refused_as_singular():
@@ -143,3 +144,14 @@ def test_a_task_the_device_cannot_move_in_is_refused_as_singular():
         operator={"type": "force", "profile": {"type": "constant", "value": [0.0, 0.0, 0.0]}}))
     with pytest.raises(ConfigError, match=r"^master\.task: the task Jacobian is singular at the initial pose"):
         task_hybrid.analyze_axes(e, FREQ)
+
+
+@pytest.mark.parametrize("off,decoupled", [(0.0, True), (0.99e-6, True), (1.01e-6, False), (1e-2, False)])
+def test_the_criterion_flips_at_its_tolerance(off, decoupled):
+    """|A_01| / sqrt(A_00 A_11) against DECOUPLED_TOL: the 1 kg and 4 kg axes with an off-diagonal of
+    off * 2 kg are decoupled just below the tolerance and coupled just above it."""
+    a = np.array([[1.0, 2.0 * off, 0.0], [2.0 * off, 4.0, 0.0], [0.0, 0.0, 9.0]])
+    r, where = task_hybrid.coupling(a)
+    assert r == pytest.approx(off, rel=1e-12)
+    assert (r <= task_hybrid.DECOUPLED_TOL) == decoupled
+    assert where == ((0, 1) if off else None)
