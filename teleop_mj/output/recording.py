@@ -366,7 +366,7 @@ def write_rrd(
     """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given).
 
     Args:
-        signals: name -> (n,) array; must contain ``t`` [s].
+        signals: name -> (n,) array, or (n, d) (MJCF devices: see ``axes``); must contain ``t`` [s].
         config_yaml: the resolved config, stored as a static text document at ``config``; or a callable
             returning it (called once the series are sent: its cost overlaps their encoding).
         metrics: stored as JSON at ``metrics``, and as the ``metrics`` recording property.
