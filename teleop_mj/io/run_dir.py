@@ -102,8 +102,22 @@ def _recording_args(exp, files: _Files, *, connect: str | None, live, model=None
     # MJCF devices: their articulated 3D scene is output/articulated.py's; the 1-DoF scene is not theirs
     return dict(name=exp.name, properties=recording.experiment_properties(exp), config_yaml=files.yaml,
                 scene=build if rate > 0 and not articulated(exp) else None, scene_rate=rate or 50.0,
-                connect=None if live is not None else connect or exp.recording.connect,
-                axes=axis_labels(exp) or None)
+                connect=None if live is not None else connect or exp.recording.connect)
+
+
+def _articulated_args(exp, result, model) -> dict:
+    """MJCF devices: the recording's articulated scene of every body (:func:`teleop_mj.output.articulated.run_parts`,
+    built from ``model``, the run's compiled model, or compiled again from the config when None) and the names of
+    the (n, d) signals' columns (:func:`teleop_mj.output.axes.task_axes_of`)."""
+    from teleop_mj.output import articulated as art, axes
+
+    def parts():  # made while the SDK encodes the series
+        from teleop_mj.core.task_space import build_model
+
+        return art.run_parts(model if model is not None else build_model(exp), exp)
+
+    return dict(parts=parts if exp.recording.scene_rate > 0 else None,
+                axes=axes.task_axes_of(result.signals, axis_labels(exp)))
 
 
 def _finish_live(live, result, files: _Files, metrics: dict, timing: dict) -> None:
@@ -113,9 +127,9 @@ def _finish_live(live, result, files: _Files, metrics: dict, timing: dict) -> No
 
 
 def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | None = None,
-                  live=None) -> dict[str, float]:
-    """Write a finished run's files into ``out_dir`` atomically; returns write timings [s] (``files_s``: the
-    trace files and the resolved yaml; ``rrd_s``: the rest of the recording's wall time).
+                  live=None, model=None) -> dict[str, float]:
+    """Write the run's files into ``out_dir`` atomically; returns write timings [s] (``files_s``: the trace
+    files and the resolved yaml; ``rrd_s``: the rest of the recording's wall time).
 
     The recording is written from the whole trace (:func:`~teleop_mj.output.recording.write_rrd`); the
     trace files are written while the SDK's writer thread still compresses it (its ``meanwhile``).
@@ -124,6 +138,9 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
         connect: send the whole recording to this viewer address at the end (when not streamed live).
         live: the :class:`~teleop_mj.output.recording.LiveStream` the run was streamed to; it is sent the rest
             of the recording (the signals the loop did not hold, config, metrics) and closed.
+        model: MJCF devices: the run's compiled model of both devices (``Simulation.plant.model``), whose
+            bodies the recording's articulated scene draws (:func:`teleop_mj.output.articulated.run_parts`);
+            None: compiled again from the config (``core.task_space.build_model``, the same model).
     """
     exp = result.experiment
     timing: dict[str, float] = {}
@@ -135,9 +152,11 @@ def write_outputs(out_dir: Path, result, *, rrd: bool = True, connect: str | Non
                 from teleop_mj.output import recording
 
                 t0 = time.perf_counter()
+                args = _recording_args(exp, files, connect=connect, live=live)
+                if articulated(exp):
+                    args.update(_articulated_args(exp, result, model))
                 recording.write_rrd(tmp / "recording.rrd", result.signals, metrics=metrics,
-                                    meanwhile=lambda: files.write(tmp, result, metrics),
-                                    **_recording_args(exp, files, connect=connect, live=live))
+                                    meanwhile=lambda: files.write(tmp, result, metrics), **args)
                 timing["rrd_s"] = time.perf_counter() - t0 - timing.get("files_s", 0.0)
             else:
                 files.write(tmp, result, metrics)
@@ -177,7 +196,7 @@ def run_and_write(out_dir: Path, sim, *, rrd: bool = True, connect: str | None =
     if articulated(exp):
         # MJCF devices: their (n, d) signals are recorded from the finished trace, one series per axis
         result = sim.run(progress=progress)
-        return result, write_outputs(out_dir, result, rrd=rrd, connect=connect, live=live)
+        return result, write_outputs(out_dir, result, rrd=rrd, connect=connect, live=live, model=sim.plant.model)
     timing: dict[str, float] = {}
     files = _Files(exp, timing)
     writer = None

@@ -22,6 +22,10 @@ display rate ``recording.scene_rate`` [Hz] (default 50, not every physics step),
 the finished trace, with the forces ``f_h`` and ``f_e`` as arrows (``scene/master/f_h``,
 ``scene/slave/f_e``, :data:`FORCE_SCALE` m per N). A ``Spatial3DView`` of ``scene`` sits next to the plots.
 
+MJCF devices (issue 16): each (T, d) signal is one multi-scalar entity (:mod:`teleop_mj.output.axes`) and the
+3D scene is the articulated one (:mod:`teleop_mj.output.articulated`: every body of both devices), passed to
+:func:`write_rrd` as ``axes`` and ``parts``; the blueprint is then :func:`teleop_mj.output.axes.blueprint`.
+
 Live streaming (:class:`LiveStream`): during a run, blocks of samples (``recording.stream_block`` [s] of
 simulated time each) are handed over by the loop's ``on_block`` hook and sent to a viewer by a sender
 thread (base signals and the 3D scene; ``x_ref`` whole at the start); the signals the loop does not hold
@@ -142,8 +146,7 @@ def _send_metrics_property(rec, metrics: dict | None) -> None:
 
 
 def entity_of(name: str) -> str:
-    """``plots/<panel>/<name>``; a task axis's series ``<signal>/<axis>`` is in its signal's panel."""
-    return f"plots/{panel_of(name.split('/')[0])}/{name}"
+    return f"plots/{panel_of(name)}/{name}"
 
 
 def blueprint(panels: Iterable[str], *, title: str = "teleop-mj", scene: bool = False):
@@ -282,8 +285,7 @@ def _series_style(sig: str):
     """The static styling of a series, built once per process (building it costs ~0.8 ms each)."""
     import rerun as rr
 
-    base = sig.split("/")[0]  # a task axis's series is styled as its signal
-    return rr.SeriesLines(names=sig, colors=[_COLOURS[base]] if base in _COLOURS else None)
+    return rr.SeriesLines(names=sig, colors=[_COLOURS[sig]] if sig in _COLOURS else None)
 
 
 def _style(rec, sig: str) -> None:
@@ -387,24 +389,9 @@ def _send_documents(rec, config_yaml: str, metrics: dict) -> None:
     _send_metrics(rec, metrics)
 
 
-#: Signals whose columns are the task axes (the others of 2-D shape are joint-indexed: q, joint torques).
-TASK_SIGNALS = {"x_m", "x_s", "v_m", "v_s", "f_h", "f_e", "x_ref", "tau_m_task", "tau_s_task", "x_m_meas",
-                "v_m_est", "a_m_est", "f_h_meas", "x_s_meas", "v_s_est", "a_s_est", "f_e_meas"}
-
-
-def axis_names(sig: str, width: int, axes: Sequence[str] | None = None) -> list[str]:
-    """The entity suffixes of the columns of a 2-D signal: the task axes' labels (``x``, ``y``, ``z``) for a
-    task-space signal when they are known and fit, else ``j0``, ``j1``, ... (joint-indexed, or unknown)."""
-    if sig in TASK_SIGNALS and axes is not None and len(axes) == width:
-        return list(axes)
-    return [f"j{j}" for j in range(width)]
-
-
-def _time_series(signals: dict[str, np.ndarray], n: int, axes: Sequence[str] | None = None, *,
-                 vectors: bool = True) -> dict[str, np.ndarray]:
-    """The time series of ``signals`` (but ``t``): name -> (n,) float64; a 2-D (n, d) signal (MJCF devices)
-    gives one series per column, ``<name>/<axis>`` (:func:`axis_names`, ``axes`` the task axes' labels),
-    unless ``vectors`` is false."""
+def _time_series(signals: dict[str, np.ndarray], n: int) -> dict[str, np.ndarray]:
+    """The (n,) time series of ``signals`` (but ``t``): name -> (n,) float64. A (n, d) signal (MJCF devices)
+    is not one: it is one multi-scalar entity of :mod:`teleop_mj.output.axes`."""
     out = {}
     for sig, values in signals.items():
         if sig == "t":
@@ -412,9 +399,6 @@ def _time_series(signals: dict[str, np.ndarray], n: int, axes: Sequence[str] | N
         values = np.asarray(values, dtype=float)
         if values.shape == (n,):
             out[sig] = values
-        elif vectors and values.ndim == 2 and values.shape[0] == n:
-            for j, label in enumerate(axis_names(sig, values.shape[1], axes)):
-                out[f"{sig}/{label}"] = np.ascontiguousarray(values[:, j])
     return out
 
 
@@ -452,7 +436,7 @@ class RecordingWriter:
     def __init__(self, path: str | Path, *, name: str, dt: float, command: str = "run",
                  properties: dict | None = None, config_yaml: str | Callable[[], str] | None = None,
                  scene=None, scene_rate: float = 50.0, extra: Iterable[str] = (), connect: str | None = None,
-                 block_steps: int | None = None, axes: Sequence[str] | None = None) -> None:
+                 block_steps: int | None = None) -> None:
         import queue
         import threading
 
@@ -461,7 +445,6 @@ class RecordingWriter:
         self.dt, self.scene_rate = float(dt), float(scene_rate)
         self.block_steps = max(1, int(RECORD_BLOCK if block_steps is None else block_steps))
         self._config_yaml, self._scene, self._extra = config_yaml, scene, tuple(extra)
-        self._axes = axes
         self._series: dict[str, np.ndarray] = {}
         self._t: np.ndarray | None = None
         self._blueprint: frozenset | None = None  # the panels of the blueprint sent
@@ -490,7 +473,7 @@ class RecordingWriter:
         t = None if t is None else np.asarray(t, dtype=float)
         steps = len(t) if t is not None else max((len(v) for v in series.values()), default=0)
         self._t = t
-        self._series = _time_series(series, steps, self._axes)
+        self._series = _time_series(series, steps)
         self._width = max(len(self._series), 1)
         self._queue.put("start")
 
@@ -560,7 +543,7 @@ class RecordingWriter:
             _style(rec, sig)
         if self._scene is not None:
             _send_scene_static(rec, self._scene, list(self._series) + ["t"])
-        panels = frozenset(panel_of(s.split("/")[0]) for s in (*self._series, *self._extra))
+        panels = frozenset(panel_of(s) for s in (*self._series, *self._extra))
         self._blueprint = panels
         rec.send_blueprint(blueprint(panels, title=self.name, scene=self._scene is not None))  # ~10 ms
 
@@ -649,7 +632,7 @@ class RecordingWriter:
             if self._error is not None:
                 raise self._error
             rec = self._rec
-            rest = {s: v for s, v in _time_series(signals, n, self._axes).items() if s not in self._series}
+            rest = {s: v for s, v in _time_series(signals, n).items() if s not in self._series}
             if rest:
                 for sig in rest:
                     _style(rec, sig)
@@ -661,7 +644,7 @@ class RecordingWriter:
             if not self._named:
                 send_properties(rec, name=self.name, command=self.command, config=self.properties)
             _send_metrics_property(rec, metrics)
-            panels = frozenset(panel_of(s.split("/")[0]) for s in _time_series(signals, n, self._axes))
+            panels = frozenset(panel_of(s) for s in _time_series(signals, n))
             if self._blueprint != panels:  # not sent yet, or the derived signals were not those announced
                 rec.send_blueprint(blueprint(panels, title=self.name, scene=self._scene is not None))
             self._make_room()
@@ -715,7 +698,7 @@ def _send_series(rec, signals: dict[str, np.ndarray], *, skip: Iterable[str] = (
     import rerun as rr
 
     t = np.asarray(signals["t"], dtype=float)
-    series = {s: v for s, v in _time_series(signals, t.size, vectors=False).items() if s not in set(skip)}
+    series = {s: v for s, v in _time_series(signals, t.size).items() if s not in set(skip)}
     for sig in series:
         _style(rec, sig)
     for k0 in range(0, max(t.size, 1), SEND_BLOCK):
@@ -746,13 +729,14 @@ def write_rrd(
     command: str = "run",
     properties: dict | None = None,
     meanwhile: Callable[[], object] | None = None,
-    axes: Sequence[str] | None = None,
+    parts=None,
+    axes: dict[str, Sequence[str]] | None = None,
 ) -> Path:
     """Write a recording of a finished trace to ``path`` (and send it to ``connect`` if given): the same
     recording a run streams (:class:`RecordingWriter`), from the whole trace as one block.
 
     Args:
-        signals: name -> (n,) array; must contain ``t`` [s].
+        signals: name -> (n,) array, or (n, d) (MJCF devices: see ``axes``); must contain ``t`` [s].
         config_yaml: the resolved config, stored as a static text document at ``config``; or a callable
             returning it (called in the writer's sender thread, while the series are prepared).
         metrics: stored as JSON at ``metrics``, and as the ``metrics`` recording property.
@@ -768,18 +752,79 @@ def write_rrd(
             work (the run directory's other files) done while the SDK's writer thread still encodes and
             writes the recording (its LZ4 compression is most of a recording's cost), instead of after it.
             An exception from it propagates (the recording is still closed).
-        axes: the task axes' labels of (n, d) signals (MJCF devices): their series are ``<name>/<label>``.
+        parts: the articulated scene of MJCF devices (:func:`teleop_mj.output.articulated.run_parts`), a list
+            of :class:`~teleop_mj.output.articulated.Part` or a callable returning it (called when ``scene``
+            would be); sent at ``scene_rate`` [Hz] (:func:`~teleop_mj.output.articulated.send_articulated`).
+        axes: signal -> the names of its d columns, for the (n, d) signals (MJCF devices), each sent as one
+            multi-scalar entity with lines ``<name>/<axis>`` (:func:`teleop_mj.output.axes.send_axes`; a
+            signal not named here: :func:`teleop_mj.output.axes.axis_names`'s default).
     """
+    if parts is not None or _has_vectors(signals):
+        return _write_articulated(path, signals, config_yaml=config_yaml, metrics=metrics, name=name,
+                                  connect=connect, scene=scene, scene_rate=scene_rate, command=command,
+                                  properties=properties, meanwhile=meanwhile, parts=parts, axes=axes)
     t = np.asarray(signals["t"], dtype=float)
     writer = RecordingWriter(path, name=name, dt=float(t[1] - t[0]) if t.size > 1 else 1.0, command=command,
                              properties=properties, config_yaml=config_yaml, scene=scene, scene_rate=scene_rate,
-                             connect=connect, axes=axes)
+                             connect=connect)
     try:
         writer.start(signals, t=t)
         writer(0, t.size)
         return writer.finish(signals, metrics=metrics, meanwhile=meanwhile)
     finally:
         writer.close()
+
+
+def _has_vectors(signals: dict[str, np.ndarray]) -> bool:
+    n = np.shape(signals["t"])[0]
+    return any(np.ndim(v) == 2 and np.shape(v)[0] == n for k, v in signals.items() if k != "t")
+
+
+def _write_articulated(path, signals, *, config_yaml, metrics, name, connect, scene, scene_rate, command,
+                       properties, meanwhile, parts, axes) -> Path:
+    """:func:`write_rrd` of a trace with (n, d) signals or an articulated scene (MJCF devices), from the
+    finished trace: the (n,) series, the (n, d) ones as multi-scalar entities (:mod:`teleop_mj.output.axes`),
+    the articulated scene (:mod:`teleop_mj.output.articulated`) and their blueprint."""
+    import rerun as rr
+
+    path = Path(path)
+    rec = new_stream(name)
+    sinks = [rr.FileSink(str(path))]
+    if connect:
+        sinks.append(rr.GrpcSink(connect))
+    rec.set_sinks(*sinks)
+    try:
+        # the series first: they are most of what the SDK's writer thread encodes (LZ4, ~0.7 µs per sample
+        # of 9 signals), and it encodes them while this thread builds the rest (properties, documents, scene,
+        # blueprint, the caller's other files); the order of a recording's messages does not matter to it
+        from teleop_mj.output import axes as per_axis
+
+        panels = _send_series(rec, signals)
+        vectors = per_axis.send_axes(rec, signals, axes=axes) if per_axis.vector_signals(signals) else {}
+        send_properties(rec, name=name, command=command, config=properties, metrics=metrics)
+        _send_documents(rec, config_yaml() if callable(config_yaml) else config_yaml, metrics)
+        if callable(scene):
+            scene = scene()
+        if scene is not None:
+            send_scene(rec, scene, signals, rate=scene_rate)
+        if callable(parts):
+            parts = parts()
+        if parts:
+            from teleop_mj.output import articulated
+
+            articulated.send_articulated(rec, parts, signals, rate=scene_rate)
+        if vectors or parts:
+            eye = articulated.eye(parts) if parts else None
+            rec.send_blueprint(per_axis.blueprint(panels, vectors, title=name, scene=bool(parts) or scene is not None,
+                                                  eye=eye))
+        else:  # the 1-DoF layout, as it has always been
+            rec.send_blueprint(blueprint(panels, title=name, scene=scene is not None))
+        if meanwhile is not None:
+            meanwhile()
+        rec.flush(timeout_sec=FLUSH_TIMEOUT)
+    finally:
+        rec.disconnect()
+    return path
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -77,7 +77,7 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
     with claimed(out):
         if exp.sim.realtime:
             result = _run_paced(sim, quiet=not progress)
-            timing = write_outputs(out, result, rrd=rrd)
+            timing = write_outputs(out, result, rrd=rrd, model=sim.plant.model if exp.master.model is not None else None)
             if after is not None:
                 after(out)
             return result, out, timing
