@@ -271,6 +271,8 @@ def _hybrid_configs() -> list[Path]:
     out = []
     for path in sorted(CONFIGS.glob("*.yaml")):
         exp = config.load(path)
+        if exp.master.model is not None:  # MJCF devices: the identification drives the 1-DoF scene only
+            continue
         if exp.architecture.type in HYBRID_ARCHITECTURES and exp.channel.ideal and exp.channel.delay_back in (None, exp.channel.delay):
             out.append(path)
     return out

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, replace
 import mujoco
 import numpy as np
 
-from teleop_mj.output.scene import Shape, display_indices
+from teleop_mj.output.scene import GEOM_KINDS, Shape, display_indices
 
 __all__ = ["FORCE_SCALE", "MAX_CONTACTS", "AXES", "CONTACT_GEOM", "Part", "Geom", "Layout", "Frames", "Resolved",
            "layout", "geoms", "frames", "force_vectors", "resolve", "send_static", "send_frames", "send_articulated",
@@ -62,12 +62,9 @@ CONTACT_GEOM = "ee_tip"
 #: MuJoCo draws geom groups 0, 1 and 2 by default; higher groups are hidden helpers (as in its viewer).
 _VISIBLE_GROUPS = 3
 
+#: The geom types drawn: the 1-DoF scene's primitives, and the ellipsoids and meshes of articulated models.
 _KINDS = {
-    int(mujoco.mjtGeom.mjGEOM_BOX): "box",
-    int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
-    int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
-    int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
-    int(mujoco.mjtGeom.mjGEOM_PLANE): "plane",
+    **GEOM_KINDS,
     int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid",
     int(mujoco.mjtGeom.mjGEOM_MESH): "mesh",
 }

@@ -132,7 +132,7 @@ def blueprint(panels: Iterable[str], vectors: dict[str, tuple[str, ...]], *, tit
     """
     import rerun.blueprint as rrb
 
-    from teleop_mj.output.recording import PANELS
+    from teleop_mj.output.recording import PANELS, layout
 
     panels = set(panels)
     by_panel: dict[str, list[str]] = {}
@@ -147,17 +147,4 @@ def blueprint(panels: Iterable[str], vectors: dict[str, tuple[str, ...]], *, tit
         for name in own:
             unit = SIGNALS[name].unit if name in SIGNALS else ""
             views.append(rrb.TimeSeriesView(origin=f"plots/{p}/{name}", name=f"{name} [{unit}]" if unit else name))
-    docs = [rrb.TextDocumentView(origin="metrics", name="Metrics"), rrb.TextDocumentView(origin="config", name="Config")]
-    if scene:
-        position, target = eye or ((0.45, -1.5, 0.8), (0.45, 0.2, 0.0))
-        controls = rrb.EyeControls3D(position=position, look_target=target, eye_up=(0.0, 0.0, 1.0))
-        side = rrb.Vertical(rrb.Spatial3DView(origin="scene", name="Scene 3D", eye_controls=controls),
-                            rrb.Tabs(*docs), row_shares=[3, 2])
-        shares = [3, 2]
-    else:
-        side = rrb.Vertical(*docs)
-        shares = [3, 1]
-    return rrb.Blueprint(
-        rrb.Horizontal(rrb.Grid(*views, grid_columns=2 if len(views) > 3 else 1), side, column_shares=shares),
-        rrb.TimePanel(state="collapsed"),
-    )
+    return layout(views, scene=scene, eye=eye)

@@ -154,11 +154,24 @@ def blueprint(panels: Iterable[str], *, title: str = "teleop-mj", scene: bool = 
     import rerun.blueprint as rrb
 
     views = [rrb.TimeSeriesView(origin=f"plots/{p}", name=PANELS[p]) for p in PANELS if p in set(panels)]
+    return layout(views, scene=scene)
+
+
+#: Where the 3D view's camera starts: (position, look target) [m] (the 1-DoF scene's).
+EYE = ((0.45, -1.5, 0.8), (0.45, 0.2, 0.0))
+
+
+def layout(views: list, *, scene: bool = False, eye: tuple[tuple[float, ...], tuple[float, ...]] | None = None):
+    """The recording's layout: the time-series ``views`` in a grid, beside them the 3D scene (if ``scene``,
+    its camera at ``eye`` = (position, look target) [m], default :data:`EYE`) over the metrics and config."""
+    import rerun.blueprint as rrb
+
     docs = [rrb.TextDocumentView(origin="metrics", name="Metrics"), rrb.TextDocumentView(origin="config", name="Config")]
     if scene:
-        eye = rrb.EyeControls3D(position=(0.45, -1.5, 0.8), look_target=(0.45, 0.2, 0.0), eye_up=(0.0, 0.0, 1.0))
-        side = rrb.Vertical(rrb.Spatial3DView(origin="scene", name="Scene 3D", eye_controls=eye), rrb.Tabs(*docs),
-                            row_shares=[3, 2])
+        position, target = eye or EYE
+        controls = rrb.EyeControls3D(position=position, look_target=target, eye_up=(0.0, 0.0, 1.0))
+        side = rrb.Vertical(rrb.Spatial3DView(origin="scene", name="Scene 3D", eye_controls=controls),
+                            rrb.Tabs(*docs), row_shares=[3, 2])
         shares = [3, 2]
     else:
         side = rrb.Vertical(*docs)

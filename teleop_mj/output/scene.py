@@ -18,14 +18,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-__all__ = ["Shape", "Body", "Scene", "FORCES", "from_model", "from_experiment", "display_indices",
+__all__ = ["Shape", "Body", "Scene", "FORCES", "GEOM_KINDS", "from_model", "from_experiment", "display_indices",
            "display_stride"]
 
 #: Joint (trace signal) -> the force drawn as an arrow on that body: the operator's hand on the master,
 #: the slave's push on the wall (both along +x, [N]).
 FORCES = {"x_m": "f_h", "x_s": "f_e"}
 
-_KINDS = {
+#: MuJoCo geom type -> the primitive shape drawn for it.
+GEOM_KINDS = {
     int(mujoco.mjtGeom.mjGEOM_BOX): "box",
     int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
     int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
@@ -114,11 +115,11 @@ def from_model(model: mujoco.MjModel) -> Scene:
     for b in range(model.nbody):
         shapes = []
         for g in range(model.ngeom):
-            if model.geom_bodyid[g] != b or int(model.geom_type[g]) not in _KINDS:
+            if model.geom_bodyid[g] != b or int(model.geom_type[g]) not in GEOM_KINDS:
                 continue
             shapes.append(Shape(
                 name=model.geom(g).name or f"geom{g}",
-                kind=_KINDS[int(model.geom_type[g])],
+                kind=GEOM_KINDS[int(model.geom_type[g])],
                 pos=_t(model.geom_pos[g]), quat=_t(model.geom_quat[g]),
                 size=_t(model.geom_size[g]), rgba=_t(model.geom_rgba[g]),
             ))
