@@ -166,3 +166,18 @@ def test_an_mjcf_run_gets_one_figure_per_task_axis_with_that_axis_columns(tmp_pa
     metrics = json.loads((run / "metrics.json").read_text())
     per_axis = plotting._axis_metrics(metrics, "q2")
     assert per_axis["position_rmse"] == metrics["position_rmse_q2"] != metrics["position_rmse"]
+
+
+@pytest.mark.parametrize("env,expected", [
+    ({"type": "plane", "position": [0.3, 0.0, 0.5], "normal": [0.0, 0.0, 1.0]},
+     "plane at [0.3, 0, 0.5] m, normal [0, 0, 1]"),
+    ({"type": "box", "position": [0.4, 0.0, 0.45], "size": [0.05, 0.05, 0.05]}, "box at [0.4, 0, 0.45] m"),
+    ({"type": "none"}, "free motion"),
+    ({"type": "wall", "position": 0.02}, "wall at 0.02 m"),
+])
+def test_the_title_names_the_environment(env, expected):
+    """A run onto a plane or a box is not titled "free motion" (the wall and free-motion titles unchanged)."""
+    from teleop_mj.output.plotting import RunInfo, _title
+
+    title = _title(RunInfo.from_config({"name": "r", "environment": env}))
+    assert title.split(" | ")[-1] == expected, title

@@ -75,6 +75,8 @@ class RunInfo:
         architecture: ``architecture.type``, e.g. ``four_channel``.
         delay: ``channel.delay`` [samples].
         wall: wall position [m] when ``environment.type`` is ``wall``, else None.
+        contact: a geometric environment's title (``plane at [x, y, z] m, normal [nx, ny, nz]``, ``box at
+            ...``) when ``environment.type`` is ``plane`` or ``box``, else None.
         metrics: the run's metrics (``metrics.json``), may be empty.
     """
 
@@ -83,6 +85,7 @@ class RunInfo:
     architecture: str = ""
     delay: int | None = None
     wall: float | None = None
+    contact: str | None = None
     metrics: Mapping[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -91,12 +94,19 @@ class RunInfo:
         env = cfg.get("environment") or {}
         arch = cfg.get("architecture") or {}
         wall = env.get("position") if env.get("type", "wall") == "wall" else None
+        contact = None
+        if env.get("type") in ("plane", "box"):
+            where = ", ".join(f"{float(v):g}" for v in env.get("position") or ())
+            contact = f"{env['type']} at [{where}] m"
+            if env["type"] == "plane" and env.get("normal") is not None:
+                contact += ", normal [" + ", ".join(f"{float(v):g}" for v in env["normal"]) + "]"
         return cls(
             name=str(cfg.get("name", "run")),
             description=str(cfg.get("description", "") or ""),
             architecture=str(arch.get("type", "") if isinstance(arch, Mapping) else arch),
             delay=(cfg.get("channel") or {}).get("delay"),
             wall=None if wall is None else float(wall),
+            contact=contact,
             metrics=dict(metrics or {}),
         )
 
@@ -179,6 +189,8 @@ def _title(info: RunInfo) -> str:
         bits.append(f"delay {info.delay} samples")
     if info.wall is not None:
         bits.append(f"wall at {info.wall:g} m")
+    elif info.contact is not None:
+        bits.append(info.contact)
     else:
         bits.append("free motion")
     head = " | ".join(bits)
