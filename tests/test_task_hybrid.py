@@ -155,3 +155,62 @@ def test_the_criterion_flips_at_its_tolerance(off, decoupled):
     assert r == pytest.approx(off, rel=1e-12)
     assert (r <= task_hybrid.DECOUPLED_TOL) == decoupled
     assert where == ((0, 1) if off else None)
+
+
+GANTRY_M, GANTRY_S = str(MODELS / "gantry3_master.xml"), str(MODELS / "gantry3_slave.xml")
+#: The gantries' task-space masses and dampings per axis x, y, z (tests/models/gantry3_*.xml).
+GANTRY = {"master": ((0.9, 3.0), (0.6, 4.0), (0.3, 5.0)), "slave": ((2.0, 10.0), (1.0, 12.0), (0.5, 14.0))}
+
+
+def gantry_on_plane(normal, **sections) -> dict:
+    d = dict(sim={"duration": 1.0}, architecture={"type": "pp"}, channel={"delay": 5},
+             environment={"type": "plane", "position": [0.0, 0.0, 0.24], "normal": normal,
+                          "stiffness": 3000.0, "damping": 25.0},
+             master={"model": GANTRY_M, "end_effector": "ee"}, slave={"model": GANTRY_S, "end_effector": "ee"},
+             operator={"type": "force", "profile": {"type": "constant", "value": [0.0, 0.0, 0.0]}})
+    for key, value in sections.items():
+        d[key] = {**d.get(key, {}), **value}
+    return d
+
+
+@pytest.mark.parametrize("domain", ["continuous", "discrete"])
+@pytest.mark.parametrize("normal,axis", [([0.0, 0.0, 1.0], 2), ([0.0, 0.0, -1.0], 2), ([1.0, 0.0, 0.0], 0),
+                                         ([0.0, -1.0, 0.0], 1)])
+def test_an_axis_aligned_plane_is_the_1dof_wall_on_its_axis_and_free_motion_on_the_others(normal, axis, domain):
+    """A frictionless plane whose normal is task axis i (either sign: f_e_i = Ke dx_i + Be v_i both ways) on
+    the decoupled gantries: axis i is the 1-DoF analysis of a wall of the same Ke, Be with that axis's
+    masses and dampings, the other axes the 1-DoF free-motion analysis of theirs (Z_t there is Z_e's
+    absence: no environment), per-axis gains k_s included."""
+    k_s = [250.0, 400.0, 900.0]
+    e = config.load_dict(gantry_on_plane(normal, architecture={"k_s": k_s}))
+    res = task_hybrid.analyze_axes(e, FREQ, domain=domain)
+    assert res.axes == ("x", "y", "z") and res.coupling == 0.0
+    np.testing.assert_allclose(res.slave.mass, np.diag([2.0, 1.0, 0.5]), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(res.master.damping, np.diag([3.0, 4.0, 5.0]), rtol=1e-12, atol=1e-15)
+    for i in range(3):
+        wall = {"type": "wall", "position": 0.0, "stiffness": 3000.0, "damping": 25.0} if i == axis else \
+            {"type": "none"}
+        ref = hybrid.analyze_experiment(one_dof(GANTRY["master"][i], GANTRY["slave"][i], channel={"delay": 5},
+                                                architecture={"type": "pp", "k_s": k_s[i]}, environment=wall),
+                                        FREQ, domain=domain)
+        assert_same_two_port(res.results[i], ref)
+        assert (res.results[i].ze is None) == (i != axis)
+        if i == axis:
+            np.testing.assert_allclose(res.results[i].ze, ref.ze, rtol=1e-12)
+            np.testing.assert_allclose(res.results[i].zt, ref.zt, rtol=1e-10)
+            # Z_e = Be + Ke / (j w) in continuous time, the closed form
+            if domain == "continuous":
+                w = 2 * np.pi * FREQ
+                np.testing.assert_allclose(res.results[i].ze, 25.0 + 3000.0 / (1j * w), rtol=1e-12)
+
+
+@pytest.mark.parametrize("env,match", [
+    ({"normal": [0.0, 0.6, 0.8]}, r"^environment\.type: plane"),
+    ({"friction": 0.5}, r"^environment\.type: plane"),
+])
+def test_an_oblique_or_rough_plane_is_refused_on_the_decoupled_gantries(env, match):
+    """The same decoupled devices: a plane whose normal is not a task axis, or with friction, couples the
+    axes through the contact, and the per-axis analysis refuses it in one line."""
+    e = config.load_dict(gantry_on_plane([0.0, 0.0, 1.0], environment=env))
+    with pytest.raises(ConfigError, match=match):
+        task_hybrid.analyze_axes(e, FREQ)
