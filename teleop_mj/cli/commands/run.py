@@ -70,8 +70,8 @@ def run_experiment(path: str | Path, overrides=(), out: Path | None = None, *, r
         raise ConfigError("sim.realtime: a paced run cannot also stream to a viewer (--connect, --spawn, "
                           "recording.connect); its recording is written when it ends")
     if (address or spawn) and exp.master.model is not None:
-        raise ConfigError("recording.connect: live streaming of MJCF devices is not available yet (the run's "
-                          "recording.rrd holds the whole trace)")
+        raise ConfigError("recording.connect: live streaming of MJCF devices is not available yet (write the "
+                          "recording with recording.rerun: true and open recording.rrd after the run)")
     sim = Simulation(exp)  # refuses a run over sim.max_memory_mb or the available memory before allocating
     check_free_space(out, sim.estimate.output_bytes(rrd=rrd and exp.recording.rerun))
     with claimed(out):
