@@ -772,7 +772,9 @@ def write_rrd(
             multi-scalar entity with lines ``<name>/<axis>`` (:func:`teleop_mj.output.axes.send_axes`; a
             signal not named here: :func:`teleop_mj.output.axes.axis_names`'s default).
     """
-    if parts is not None or _has_vectors(signals):
+    from teleop_mj.output.axes import vector_signals
+
+    if parts is not None or vector_signals(signals):
         return _write_articulated(path, signals, config_yaml=config_yaml, metrics=metrics, name=name,
                                   connect=connect, scene=scene, scene_rate=scene_rate, command=command,
                                   properties=properties, meanwhile=meanwhile, parts=parts, axes=axes)
@@ -786,11 +788,6 @@ def write_rrd(
         return writer.finish(signals, metrics=metrics, meanwhile=meanwhile)
     finally:
         writer.close()
-
-
-def _has_vectors(signals: dict[str, np.ndarray]) -> bool:
-    n = np.shape(signals["t"])[0]
-    return any(np.ndim(v) == 2 and np.shape(v)[0] == n for k, v in signals.items() if k != "t")
 
 
 def _write_articulated(path, signals, *, config_yaml, metrics, name, connect, scene, scene_rate, command,

@@ -85,6 +85,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from teleop_mj.config import NonNegative, Positive, Strict
+from teleop_mj.config.task import task_axes
 from teleop_mj.errors import ConfigError
 from teleop_mj.core.couplings.registry import register
 from teleop_mj.core.couplings.spec import CouplingSpec, Packet, Side, layout
@@ -125,7 +126,6 @@ __all__ = [
     "strict_vector",
     "idle_packet",
     "state_axes",
-    "task_axes",
     "check_axes",
     "PARAMS_VECTOR",
     "STATE_VECTOR",
@@ -632,13 +632,6 @@ def check_axes(experiment, d: int) -> None:
         value = getattr(arch, key, None)
         if isinstance(value, list) and len(value) != d:
             raise ConfigError(f"architecture.{key}: {len(value)} per-axis values for a task of {d} axes")
-
-
-def task_axes(experiment) -> int:
-    """The task's d (:func:`teleop_mj.config.task.task_axes`: 1 for the 1-DoF scene)."""
-    from teleop_mj.config.task import task_axes as axes
-
-    return axes(experiment)
 
 
 def _idle(experiment) -> tuple[np.ndarray, np.ndarray]:
