@@ -69,6 +69,11 @@ def njit(*args, **kwargs):
     kwargs.setdefault("cache", True)
     if args and isinstance(args[0], numba.core.typing.templates.Signature):
         sig, rest = args[0], args[1:]
+        # A kernel of fixed signature (the engine, the laws) only touches the arrays it is given: without
+        # numba's reference counting (NRT) it neither increfs nor decrefs its array arguments, which cost
+        # ~10 ns per array per call (measured: 0.26 of 0.58 us per world-step of the engine's pp loop went
+        # to the channel's two calls alone). One that allocates says ``_nrt=True``.
+        kwargs.setdefault("_nrt", False)
 
         def decorate(fn):
             kernel = numba.njit(*rest, **kwargs)(fn)

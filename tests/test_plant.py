@@ -90,3 +90,31 @@ def test_config_overrides_mjcf():
     assert m.jnt_solref[m.joint("x_s").id] == pytest.approx([-200.0 * w, -10.0 * w])
     assert m.opt.timestep == exp.sim.dt
     assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+
+
+@pytest.mark.parametrize("integrator", ["implicitfast", "implicit", "euler", "rk4"])
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_the_constraint_force_is_the_wall_sensor_bit_for_bit(integrator, substeps):
+    """The engine reads the 1-DoF f_e as -qfrc_constraint of the slave dof (core.loop.reads_constraint_force):
+    on and off the wall, loading and unloading, it is the jointlimitfrc sensor's value exactly, except under
+    RK4, whose later stages overwrite qfrc_constraint (there the engine reads the sensor)."""
+    from teleop_mj.core.loop import reads_constraint_force, scene_wiring
+
+    exp = experiment(environment={"stiffness": 2000.0, "damping": 30.0, "position": 0.0},
+                     sim={"integrator": integrator, "substeps": substeps})
+    plant = Plant(exp)
+    d, ix = plant.data, plant.index
+    index = np.array([[ix.qpos_m, ix.qpos_s, ix.dof_m, ix.dof_s, ix.tau_m, ix.tau_s, ix.f_h, ix.f_e]])
+    wiring = scene_wiring(plant.model, d, index)
+    via_constraint, differ, active = reads_constraint_force(plant.model), 0, 0
+    for k in range(3000):
+        d.ctrl[ix.tau_s] = 20.0 * math.sin(0.01 * k) + 5.0  # in and out of the wall
+        plant.step()
+        sensor = d.sensordata[ix.f_e]
+        engine = wiring.fe_gain[0, 0] * wiring.fsrc[wiring.index[0, 7, 0]]
+        assert engine == sensor, (k, engine, sensor)
+        active += sensor != 0.0
+        differ += -d.qfrc_constraint[ix.dof_s] != sensor
+    assert 500 < active < 2500  # both sides of the wall were visited
+    assert via_constraint == (integrator != "rk4")
+    assert (differ == 0) == via_constraint  # RK4 would have read the wrong force

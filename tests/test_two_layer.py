@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 import numba
 from numba.core.runtime import _nrt_python as nrt
 
-from teleop_mj import config
+from teleop_mj import config, jit
 from teleop_mj.core import engine
 from teleop_mj.core.channel import Line
 from teleop_mj.config import registry
@@ -680,18 +680,24 @@ def _act_allocating(k, w, p, s, meas, rx, tau, sig):
 
 
 def test_the_per_sample_laws_allocate_nothing():
-    """An act law costs exactly the allocations of a law that does nothing (the calls' own views of their
-    arguments): no array, list or tuple on the heap per sample; a law that builds one array is seen."""
+    """The package's act laws are compiled without numba's reference counting (``teleop_mj.jit.njit`` of a
+    fixed signature): a call makes no heap object at all, while a plain numba law of the same signature
+    counts the views of its arguments; a law that builds an array does not even compile that way."""
     enabled = nrt.memsys_stats_enabled()
     nrt.memsys_enable_stats()
     try:
         baseline = _allocations(_act_noop)
+        assert baseline > 0  # the counter sees a plain law's argument views
         assert _allocations(_act_allocating) == baseline + 50
-        for fn in (tl.act_force, tl.act_pd, _act_constant):
-            assert _allocations(fn) == baseline, fn
+        assert _allocations(_act_constant) == baseline  # the test's own layer: views only, no array
+        for fn in (tl.act_force, tl.act_pd):
+            assert _allocations(fn) == 0, fn
     finally:
         if not enabled:
             nrt.memsys_disable_stats()
+    law = jit.njit(ACT)(_act_allocating.py_func)
+    with pytest.raises(numba.core.errors.NumbaError):
+        law.compile(ACT)
 
 
 def test_config_needs_a_delay_and_rejects_bad_values():

@@ -156,8 +156,12 @@ def test_the_model_holds_independent_copies_of_the_single_runs_model():
             assert m.dof_invweight0[m.jnt_dofadr[a.id]] == one.dof_invweight0[one.jnt_dofadr[b.id]]
         # the world's wall acts on its own slave only: its f_e sensor reads its own x_s limit
         assert m.sensor(p + "f_e").objid[0] == m.joint(p + "x_s").id
-        for field in ("timestep", "integrator", "disableflags", "tolerance", "iterations", "solver", "cone"):
+        for field in ("timestep", "integrator", "tolerance", "iterations", "solver", "cone"):
             assert getattr(m.opt, field) == getattr(one.opt, field), field
+        # the same flags, but the sensor stage: the engine reads f_e from qfrc_constraint (not under RK4)
+        sensor = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+        assert m.opt.disableflags & ~sensor == one.opt.disableflags & ~sensor
+        assert bool(m.opt.disableflags & sensor) == (e.sim.integrator != "rk4")
         np.testing.assert_array_equal(m.opt.gravity, one.opt.gravity)
 
 

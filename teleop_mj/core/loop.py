@@ -28,6 +28,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
+import mujoco
 import numpy as np
 
 from teleop_mj.config import Experiment
@@ -44,6 +45,7 @@ from teleop_mj.core.task_space import TaskPlant, Wiring
 from teleop_mj.errors import ConfigError
 
 __all__ = ["Result", "Simulation", "simulate", "Batch", "WorldParts", "world_parts", "BASE_SIGNALS", "CHUNK",
+           "scene_wiring", "reads_constraint_force",
            "paced_only"]
 
 #: Samples per engine call (the progress report's granularity).
@@ -149,11 +151,29 @@ def _stack3(rows: Sequence[np.ndarray]) -> np.ndarray:
 
 def scene_wiring(model, data, index: np.ndarray) -> Wiring:
     """The engine's wiring of the 1-DoF scene (one slide joint per device, read from qpos/qvel, mj_step
-    after the laws): ``index`` (W, 8) of :data:`teleop_mj.core.engine.INDEX_FIELDS`, d = 1."""
+    after the laws): ``index`` (W, 8) of :data:`teleop_mj.core.engine.INDEX_FIELDS`, d = 1.
+
+    f_e is read as ``-qfrc_constraint[dof_s]`` (:func:`reads_constraint_force`), else from the ``f_e``
+    sensor's address in ``index``."""
     W = index.shape[0]
-    return Wiring(index=np.ascontiguousarray(index, dtype=np.int64).reshape(W, 8, 1), fe_gain=np.ones((W, 1)),
-                  xsrc=data.qpos, vsrc=data.qvel, split=0, vector=False, qadr=np.zeros((W, 0), dtype=np.int64),
-                  dof_row=np.full(model.nv, -1, dtype=np.int64))
+    ix = np.array(index, dtype=np.int64).reshape(W, 8, 1)
+    if reads_constraint_force(model):
+        ix[:, 7] = ix[:, 3]  # the slave's dof
+        fe_gain, fsrc = np.full((W, 1), -1.0), data.qfrc_constraint
+    else:
+        fe_gain, fsrc = np.ones((W, 1)), data.sensordata
+    return Wiring(index=ix, fe_gain=fe_gain, xsrc=data.qpos, vsrc=data.qvel, fsrc=fsrc, split=0, vector=False,
+                  qadr=np.zeros((W, 0), dtype=np.int64), dof_row=np.full(model.nv, -1, dtype=np.int64))
+
+
+def reads_constraint_force(model) -> bool:
+    """True when the 1-DoF scene's f_e is read as ``-qfrc_constraint[dof_s]`` rather than from its
+    ``jointlimitfrc`` sensor. The wall is the slave joint's upper limit (Jacobian -1) and nothing else
+    constrains that dof, so this is the limit force itself, bit for bit the sensor's value, without
+    MuJoCo's per-sensor scan of every constraint row (O(N^2) over N worlds of one model). Not with RK4:
+    its later stages overwrite ``qfrc_constraint`` while the sensors keep the step's start
+    (``tests/test_plant.py``)."""
+    return model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4
 
 
 def _stack(rows: Sequence[np.ndarray], *, dtype=float, width: int | None = None) -> np.ndarray:
@@ -198,11 +218,11 @@ class Batch:
         self.wiring = wr = wiring
         ix = wr.index
         self.d = d = ix.shape[2]
-        sens = data.sensordata
+        sens = wr.fsrc
         x_m, x_s = wr.xsrc[ix[:, 0]], wr.xsrc[ix[:, 1]]  # (W, d) copies (fancy indexing)
         v_m, v_s = wr.vsrc[ix[:, 2]], wr.vsrc[ix[:, 3]]
         f_e = np.where(ix[:, 7] >= 0, wr.fe_gain * sens[np.maximum(ix[:, 7], 0)] if sens.size else 0.0, 0.0)
-        f_e = np.ascontiguousarray(f_e, dtype=float)
+        f_e = np.ascontiguousarray(f_e, dtype=float) + 0.0  # -0.0 (an idle constraint force, negated) -> +0.0, as the engine
         n_sm = max(layout_size(spec.master.state, spec.master.vector_state, d), 1)
         n_ss = max(layout_size(spec.slave.state, spec.slave.vector_state, d), 1)
         p_m, p_s = _stack([p.p_m for p in parts]), _stack([p.p_s for p in parts])
@@ -263,7 +283,7 @@ class Batch:
         hold = 1 if parts[0].ch_ms.hold else 0
         head = (engine.mj_step_address(), engine.mj_step_address("mj_step1"), engine.mj_step_address("mj_step2"),
                 model._address, data._address, nstep, wr.split,
-                wr.xsrc, wr.vsrc, data.ctrl, data.sensordata, data.qfrc_applied, data.qpos, ix,
+                wr.xsrc, wr.vsrc, data.ctrl, wr.fsrc, data.qfrc_applied, data.qpos, ix,
                 np.ascontiguousarray(wr.fe_gain, dtype=float),
                 ops[0].law, _stack([o.params for o in ops]), op_s, _stack3([o.ref for o in ops]),
                 measure, _stack([p.sensor_m.params for p in parts]), sen_ms, _noise([p.sensor_m for p in parts]),

@@ -61,6 +61,10 @@ class Wiring:
         fe_gain: (W, d) float64, f_e_i = fe_gain * sensordata[address].
         xsrc, vsrc: the MjData arrays x and v are read from (``qpos``/``qvel`` of the 1-DoF scene,
             ``actuator_length``/``actuator_velocity`` of the task actuators).
+        fsrc: the MjData array f_e is read from: ``sensordata`` (the environment's force sensor of
+            articulated devices), ``qfrc_constraint`` (the 1-DoF wall: minus the slave dof's constraint force,
+            exactly the ``jointlimitfrc`` sensor's value, without MuJoCo's per-sensor scan of every
+            constraint row, which over N worlds of one model is O(N^2)).
         split: 1: the engine calls mj_step1 before the laws and mj_step2 after (articulated devices).
         vector: the task signals are (T, d) arrays (articulated devices, whatever d), not (T,).
         qadr: (W, nq_m + nq_s) qpos addresses of the joints recorded as q_m, q_s; dof_row: (nv,) the row of
@@ -72,6 +76,7 @@ class Wiring:
     fe_gain: np.ndarray
     xsrc: np.ndarray
     vsrc: np.ndarray
+    fsrc: np.ndarray
     split: int
     vector: bool
     qadr: np.ndarray
@@ -244,7 +249,8 @@ def wiring_of(model: mujoco.MjModel, data: mujoco.MjData, e: Experiment) -> Wiri
     dof_row = np.full(model.nv, -1, dtype=np.int64)
     for r, j in enumerate(jm + js):
         dof_row[model.jnt_dofadr[j]] = nq + r
-    return Wiring(index=index, fe_gain=fe_gain, xsrc=data.actuator_length, vsrc=data.actuator_velocity, split=1,
+    return Wiring(index=index, fe_gain=fe_gain, xsrc=data.actuator_length, vsrc=data.actuator_velocity,
+                  fsrc=data.sensordata, split=1,
                   vector=True, qadr=qadr, dof_row=dof_row,
                   joints_m=tuple(model.joint(j).name[len(PREFIX["master"]):] for j in jm),
                   joints_s=tuple(model.joint(j).name[len(PREFIX["slave"]):] for j in js))

@@ -2,8 +2,8 @@
 
 World i is a copy of the single run's scene (master, slave and wall: :func:`teleop_mj.core.plant.build_model`)
 attached to one model under the prefix ``g{i // GROUP}/w{i}/`` (:func:`prefix`, :func:`build_model`). The copies share the model's
-options (time step, integrator) and nothing else: every geom is visual only (``contype = conaffinity =
-0``, so contact detection stays off, :func:`~teleop_mj.core.plant.can_collide`), each wall is the upper
+options (time step, integrator) and nothing else: a world keeps only what MuJoCo integrates (its geoms,
+all visual, and its sites go: :func:`_physics_only`; contact detection stays off), each wall is the upper
 limit of its own slave joint with its own ``solref``, and each world is a separate kinematic tree, so
 MuJoCo's constraint islands solve each world's wall by itself. One ``mj_step`` steps all of them; the
 engine (:func:`teleop_mj.core.engine.run_block`) runs each world's operator, sensors, coupling and channel
@@ -37,7 +37,7 @@ import numpy as np
 from teleop_mj.config import Experiment
 from teleop_mj.core import resources
 from teleop_mj.core.couplings import spec_of
-from teleop_mj.core.loop import CHUNK, Batch, paced_only, world_parts
+from teleop_mj.core.loop import CHUNK, Batch, paced_only, reads_constraint_force, world_parts
 from teleop_mj.core.plant import SCENE, _INTEGRATORS, can_collide, scene_spec, set_wall
 from teleop_mj.errors import ConfigError
 
@@ -91,13 +91,28 @@ _OPTIONS = ("timestep", "integrator", "gravity", "wind", "magnetic", "density", 
             "o_friction", "sleep_tolerance")
 
 
+def _physics_only(spec: mujoco.MjSpec) -> None:
+    """Strip a world's scene to what MuJoCo integrates: every geom (visual only, ``contype = conaffinity =
+    0``; the bodies' inertia is explicit), site, light and the wall's static body go. MuJoCo would
+    otherwise place them in space at every step (measured: 0.07 of 0.39 us per world-step in free motion at
+    N = 1000); the trajectories are the same bit for bit (``tests/test_worlds.py``). Pictures and
+    recordings are made from the single run's scene (:mod:`teleop_mj.output.scene`), never from this
+    model."""
+    for kind in (spec.geoms, spec.sites, spec.lights):
+        for item in list(kind):
+            spec.delete(item)
+    wall = spec.body("wall")
+    if wall is not None:
+        spec.delete(wall)
+
+
 def build_model(experiments: Sequence[Experiment], *, scene: Path | str = SCENE) -> mujoco.MjModel:
     """Compile one model holding a copy of the scene per experiment (world i under :func:`prefix` ``(i)``).
 
     The options are the single run's (time step ``dt / substeps``, integrator, no auto-reset, contact
     detection off when nothing can collide); per world: masses, damping, and the wall's range and
     ``solref = (-Ke w, -Be w)`` with the world's own slave ``w = dof_invweight0`` (docs/algorithms.md §0).
-    Only world 0 keeps the floor and the light (visual only).
+    Nothing visual is kept (:func:`_physics_only`).
 
     Raises:
         ConfigError: the experiments do not share :data:`SHARED`, or MuJoCo refuses a value.
@@ -117,10 +132,7 @@ def build_model(experiments: Sequence[Experiment], *, scene: Path | str = SCENE)
         group = empty()
         for i in range(g0, min(g0 + GROUP, len(children))):
             child = children[i]
-            if i:
-                for light in list(child.lights):
-                    child.delete(light)
-                child.delete(child.geom("floor"))
+            _physics_only(child)
             group.attach(child, prefix=f"w{i}/", frame=group.worldbody.add_frame())
         parent.attach(group, prefix=f"g{g0 // GROUP}/", frame=parent.worldbody.add_frame())
     parent.option.timestep = first.sim.dt / first.sim.substeps
@@ -137,6 +149,11 @@ def build_model(experiments: Sequence[Experiment], *, scene: Path | str = SCENE)
             set_wall(model, f"{prefix(i)}x_s", env)
     if not can_collide(model):
         model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    if reads_constraint_force(model):
+        # The engine then reads no sensor, and MuJoCo's jointlimitfrc sensor scans every constraint row of
+        # the model: N worlds at their walls cost O(N^2) (measured: 0.2 us per world-step at N = 1000).
+        # Sensors are outputs only: the physics is unchanged.
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     return model
 
 
