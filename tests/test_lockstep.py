@@ -220,5 +220,6 @@ def test_bench_sweep_reports_both_engines(capsys):
         # all-in µs per world-step is the warm wall time over the world-steps: the two columns are one figure
         assert warm * us_all * 300 / 1e6 == pytest.approx(1.0, rel=0.02)
         assert 0 < us_loop <= us_all  # the loop is part of the point's time
-    assert re.search(r"^lockstep kernel, 3 worlds of pp in one model: \d+\.\d+ us per world-step", out, re.M)
+    assert re.search(r"^lockstep kernel, 3 worlds of pp in one model \(delays 0..400, walls 100..5000 N/m\): "
+                     r"\d+\.\d+ us per world-step \(loop only, best of 3", out, re.M)
     assert re.search(r"^lockstep vs process, warm pts/s: \d+\.\d+x on 1 worker", out, re.M)

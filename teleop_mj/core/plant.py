@@ -15,6 +15,7 @@ joint limit, not a contact, so the trace is bit-identical and each ``mj_step`` s
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,11 +60,30 @@ def can_collide(model: mujoco.MjModel) -> bool:
     return bool(np.any(match & (body[:, None] != body[None, :])))
 
 
-def scene_spec(experiment: Experiment, *, scene: Path | str = SCENE) -> mujoco.MjSpec:
+@functools.lru_cache(maxsize=8)
+def _template(scene: str, visual: bool) -> mujoco.MjSpec:
+    """The scene parsed once per process (a copy costs 0.01 ms, parsing the XML 0.3 ms); never edited:
+    :func:`scene_spec` edits a copy. ``visual=False``: only what MuJoCo integrates, for the worlds of one
+    model (:mod:`teleop_mj.core.worlds`): every geom (visual only, ``contype = conaffinity = 0``; the
+    bodies' inertia is explicit), site, light and the wall's static body go. MuJoCo would otherwise place
+    them in space at every step (measured: 0.07 of 0.39 us per world-step in free motion over 1000
+    worlds); the trajectories are the same bit for bit (``tests/test_worlds.py``). Pictures and recordings
+    are made from the single run's scene (:mod:`teleop_mj.output.scene`), never from such a model."""
+    spec = mujoco.MjSpec.from_file(scene)
+    if not visual:
+        for kind in (spec.geoms, spec.sites, spec.lights):
+            for item in list(kind):
+                spec.delete(item)
+        spec.delete(spec.body("wall"))
+    return spec
+
+
+def scene_spec(experiment: Experiment, *, scene: Path | str = SCENE, visual: bool = True) -> mujoco.MjSpec:
     """The scene with the experiment's masses, damping and wall (joint range and body), not compiled: the
     one place a config becomes a device model (a single run's model, and each world of
-    :mod:`teleop_mj.core.worlds`). The wall's solref is set on the compiled model (:func:`build_model`)."""
-    spec = mujoco.MjSpec.from_file(str(scene))
+    :mod:`teleop_mj.core.worlds`, ``visual=False``: see :func:`_template`). The wall's solref is set on the
+    compiled model (:func:`build_model`)."""
+    spec = _template(str(scene), visual).copy()
     for name, dev in (("master", experiment.master), ("slave", experiment.slave)):
         body = spec.body(name)
         body.explicitinertial = True
@@ -77,15 +97,17 @@ def scene_spec(experiment: Experiment, *, scene: Path | str = SCENE) -> mujoco.M
         spec.joint("x_m").damping = [experiment.master.damping + op.damping, 0.0, 0.0]
     env = experiment.environment
     joint = spec.joint("x_s")
-    wall = spec.body("wall")
+    wall = spec.body("wall") if visual else None
     joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
     if env.type == "wall":
         joint.range = [env.position - 1.0e6, env.position]
-        wall.pos = [env.position, 0.0, 0.0]
+        if wall is not None:
+            wall.pos = [env.position, 0.0, 0.0]
     else:
         # Free motion: keep the (never reached) limit so the f_e sensor exists and reads 0.
         joint.range = [-1.0e9, 1.0e9]
-        spec.delete(wall)
+        if wall is not None:
+            spec.delete(wall)
     return spec
 
 

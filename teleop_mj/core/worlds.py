@@ -3,7 +3,7 @@
 World i is a copy of the single run's scene (master, slave and wall: :func:`teleop_mj.core.plant.build_model`)
 attached to one model under the prefix ``g{i // GROUP}/w{i}/`` (:func:`prefix`, :func:`build_model`). The copies share the model's
 options (time step, integrator) and nothing else: a world keeps only what MuJoCo integrates (its geoms,
-all visual, and its sites go: :func:`_physics_only`; contact detection stays off), each wall is the upper
+all visual, and its sites go: ``plant.scene_spec(visual=False)``; contact detection stays off), each wall is the upper
 limit of its own slave joint with its own ``solref``, and each world is a separate kinematic tree, so
 MuJoCo's constraint islands solve each world's wall by itself. One ``mj_step`` steps all of them; the
 engine (:func:`teleop_mj.core.engine.run_block`) runs each world's operator, sensors, coupling and channel
@@ -91,35 +91,20 @@ _OPTIONS = ("timestep", "integrator", "gravity", "wind", "magnetic", "density", 
             "o_friction", "sleep_tolerance")
 
 
-def _physics_only(spec: mujoco.MjSpec) -> None:
-    """Strip a world's scene to what MuJoCo integrates: every geom (visual only, ``contype = conaffinity =
-    0``; the bodies' inertia is explicit), site, light and the wall's static body go. MuJoCo would
-    otherwise place them in space at every step (measured: 0.07 of 0.39 us per world-step in free motion at
-    N = 1000); the trajectories are the same bit for bit (``tests/test_worlds.py``). Pictures and
-    recordings are made from the single run's scene (:mod:`teleop_mj.output.scene`), never from this
-    model."""
-    for kind in (spec.geoms, spec.sites, spec.lights):
-        for item in list(kind):
-            spec.delete(item)
-    wall = spec.body("wall")
-    if wall is not None:
-        spec.delete(wall)
-
-
 def build_model(experiments: Sequence[Experiment], *, scene: Path | str = SCENE) -> mujoco.MjModel:
     """Compile one model holding a copy of the scene per experiment (world i under :func:`prefix` ``(i)``).
 
     The options are the single run's (time step ``dt / substeps``, integrator, no auto-reset, contact
     detection off when nothing can collide); per world: masses, damping, and the wall's range and
     ``solref = (-Ke w, -Be w)`` with the world's own slave ``w = dof_invweight0`` (docs/algorithms.md §0).
-    Nothing visual is kept (:func:`_physics_only`).
+    Nothing visual is kept (``scene_spec(visual=False)``).
 
     Raises:
         ConfigError: the experiments do not share :data:`SHARED`, or MuJoCo refuses a value.
     """
     check_shared(experiments)
     first = experiments[0]
-    children = [scene_spec(e, scene=scene) for e in experiments]
+    children = [scene_spec(e, scene=scene, visual=False) for e in experiments]
 
     def empty() -> mujoco.MjSpec:
         spec = mujoco.MjSpec()
@@ -132,7 +117,6 @@ def build_model(experiments: Sequence[Experiment], *, scene: Path | str = SCENE)
         group = empty()
         for i in range(g0, min(g0 + GROUP, len(children))):
             child = children[i]
-            _physics_only(child)
             group.attach(child, prefix=f"w{i}/", frame=group.worldbody.add_frame())
         parent.attach(group, prefix=f"g{g0 // GROUP}/", frame=parent.worldbody.add_frame())
     parent.option.timestep = first.sim.dt / first.sim.substeps

@@ -190,7 +190,7 @@ class LocalPool(Backend):
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         if ctx.get_start_method() == "forkserver":
-            ctx.set_forkserver_preload(["teleop_mj.core.loop", "teleop_mj.apps.sweep.point"])
+            ctx.set_forkserver_preload(["teleop_mj.core.loop", "teleop_mj.apps.sweep.point", "teleop_mj.apps.sweep.preload"])
             from multiprocessing import forkserver
 
             with _safe_child_environment():

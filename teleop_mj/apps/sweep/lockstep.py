@@ -40,10 +40,11 @@ __all__ = ["STRUCTURE_KEYS", "BATCH_WORLDS", "BATCH_BYTES", "structure_key", "ba
 STRUCTURE_KEYS = ("sim.dt", "sim.substeps", "sim.integrator", "sim.duration", "sim.force_bound",
                   "architecture.type", "operator.type", "channel.on_loss")
 
-#: Worlds per batch at most. Measured (docs/sweeps.md, "Lockstep engine"): the engine's cost per
-#: world-step is lowest at 8-16 worlds and grows past ~32 (the per-world rows of its arrays leave the
-#: cache), while a batch of a few worlds already pays the model's build and the metrics once per world.
-BATCH_WORLDS = 16
+#: Worlds per batch at most. Measured (``bench-sweep``; docs/sweeps.md, "Lockstep engine"), 10 s pp points
+#: of the map's delays and stiffnesses, configs to metrics: 0.83 us per world-step in batches of 8, 0.71
+#: of 16, 0.69 of 32, 0.65 of 64 (the engine prefetches the next world's rows, so its cost no longer grows
+#: with the batch); 32 keeps a 400-point map on 2 workers in 13 batches, balanced to one batch.
+BATCH_WORLDS = 32
 
 #: Memory one batch may take [bytes]: the sum of its worlds' estimates (:mod:`teleop_mj.core.resources`,
 #: the traces the metrics are computed from, the channels' rings); a worker holds one batch at a time.

@@ -116,18 +116,22 @@ def throughput(base: dict, *, points: int, workers: int, engine: str = "process"
             "occupancy": occupancy, "us_loop": loops[len(loops) // 2], "us_all": workers * (t2 - t1) / steps * 1e6}
 
 
-def kernel(base: dict, *, worlds: int) -> dict[str, float]:
+def kernel(base: dict, *, worlds: int, repeat: int = 3) -> dict[str, float]:
     """The lockstep kernel alone: ``worlds`` points (:func:`_axis_points`) as worlds of one model, the
-    loop without results. ``us`` [µs per world-step], ``build_s`` (configs, channels, model) [s]."""
+    loop without results, best of ``repeat`` (each a new model, as a batch of a sweep). ``us`` [µs per
+    world-step], ``build_s`` (configs, channels, model; the best) [s]."""
     from teleop_mj import config as cfg
     from teleop_mj.core.worlds import Worlds
 
-    t0 = time.perf_counter()
-    exps = [cfg.load_dict(cfg.apply_overrides(base, list(p)), name="bench") for p in _axis_points(worlds)]
-    w = Worlds(exps)
-    t1 = time.perf_counter()
-    w.run(results=False)
-    return {"us": w.loop_s / max(w.world_steps, 1) * 1e6, "build_s": t1 - t0}
+    best, build = float("inf"), float("inf")
+    for _ in range(max(repeat, 1)):
+        t0 = time.perf_counter()
+        exps = [cfg.load_dict(cfg.apply_overrides(base, list(p)), name="bench") for p in _axis_points(worlds)]
+        w = Worlds(exps)
+        build = min(build, time.perf_counter() - t0)
+        w.run(results=False)
+        best = min(best, w.loop_s / max(w.world_steps, 1) * 1e6)
+    return {"us": best, "build_s": build}
 
 
 def full_map(base: dict, *, delays: int, max_delay: int, stiffnesses: int, workers: int,
@@ -184,8 +188,9 @@ def _main(args: argparse.Namespace) -> int:
               "with other jobs)")
     if args.kernel_worlds and "lockstep" in engines:
         k = kernel(base, worlds=args.kernel_worlds)
-        print(f"lockstep kernel, {args.kernel_worlds} worlds of {args.arch} in one model: {k['us']:.3f} us per "
-              f"world-step (loop only; built in {k['build_s']:.2f} s; target of issue 15: <= 0.6)")
+        print(f"lockstep kernel, {args.kernel_worlds} worlds of {args.arch} in one model (delays 0..400, walls "
+              f"100..5000 N/m): {k['us']:.3f} us per world-step (loop only, best of 3; built in {k['build_s']:.2f} s; "
+              "target of issue 15: <= 0.6)")
     if not args.no_map:
         walls = {}
         for engine in engines:
