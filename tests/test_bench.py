@@ -67,9 +67,9 @@ def test_every_architecture_a_config_can_name_is_benchmarked():
 
 
 def test_the_worlds_kernel_and_the_compile_line(quick):
-    m = re.search(rf"kernel over 20 worlds of pp in one model \(0\.2 s each, .*\): {NUM} µs per world-step "
-                  rf"\(target <= 0\.6\); bare mj_step of that model in free motion: {NUM} µs per world-step; "
-                  rf"build {NUM} s; 20 of 20 worlds ran to the end", quick)
+    m = re.search(rf"kernel over 20 worlds of pp \(0\.2 s each, .*; models of at most 20 worlds, core\.worlds\.TILE\): "
+                  rf"{NUM} µs per world-step \(target <= 0\.6\); bare mj_step of a 20-world model in free motion: "
+                  rf"{NUM} µs per world-step; build {NUM} s; 20 of 20 worlds ran to the end", quick)
     assert m, quick
     assert float(m.group(1)) > 0 and float(m.group(2)) > 0
     assert "first run: compile probe skipped (--quick)" in quick
@@ -94,6 +94,7 @@ def test_worlds_figures_count_every_world_step():
     w = bench.worlds_figures("pp", n=3, duration=0.05, repeat=1)
     assert w["worlds"] == 3 and w["steps"] == 50 and w["completed"] == 3
     assert w["us_per_world_step"] > 0 and w["bare_us_per_world_step"] > 0
+    assert w["tile"] == 3 and w["one_model_us"] is None  # 3 worlds: one model already
 
 
 @pytest.mark.slow

@@ -184,3 +184,19 @@ def test_worlds_refuse_mixed_architectures_and_nothing():
         worlds.Worlds([load("pp", "sim.duration=1"), load("four_channel", "sim.duration=1")])
     with pytest.raises(ConfigError, match="at least one"):
         worlds.Worlds([])
+
+
+def test_worlds_beyond_a_tile_are_several_models_with_the_same_results():
+    """More experiments than ``tile`` are stepped as several models (core.worlds.TILE): the rows are those of
+    one model holding them all (worlds off their walls: bit for bit), and the loop counts every world."""
+    exps = [load("pp", "sim.duration=1", "environment.type=spring", f"environment.stiffness={k}",
+                 f"channel.delay={d}") for k, d in ((200.0, 0), (800.0, 7), (1500.0, 3), (300.0, 12), (900.0, 1))]
+    one = worlds.Worlds(exps)
+    tiled = worlds.Worlds(exps, tile=2)
+    assert len(one.tiles) == 1 and [t[0] for t in tiled.tiles] == [0, 2, 4]
+    assert [t[1].nu for t in tiled.tiles] == [6, 6, 3]
+    for a, b in zip(one.run(), tiled.run()):
+        for key in ("x_m", "x_s", "f_h", "f_e", "tau_m", "tau_s"):
+            assert a.signals[key].tobytes() == b.signals[key].tobytes(), key
+        assert a.metrics["stability"] == b.metrics["stability"]
+    assert tiled.world_steps == one.world_steps == len(exps) * exps[0].sim.steps

@@ -14,8 +14,8 @@ average. The scenario is the seed's contact experiment (``configs/base/seed.yaml
   ``on_block`` hook), the collection (signals and metrics), and the run directory written (``trace.npz``,
   ``metrics.json``, ``config.yaml``, ``recording.rrd``: :func:`teleop_mj.io.run_dir.run_and_write`, the
   same call as ``teleop-mj run``), each timed.
-* :func:`worlds_figures`: the engine over N worlds of one model (:mod:`teleop_mj.core.worlds`), µs per
-  world-step, with the bare ``mj_step`` of that model beside it.
+* :func:`worlds_figures`: the engine over N worlds (:mod:`teleop_mj.core.worlds`: models of at most
+  ``TILE`` worlds), µs per world-step, with the same N as one model and the bare ``mj_step`` of a model.
 * :func:`compile_figures`: a fresh process importing the package and running a first experiment, once with
   an empty kernel cache (``NUMBA_CACHE_DIR``: every kernel compiles) and once with the cache it filled.
 * :func:`mdof_figures` (issue 16's benchmark): the 3-DoF master driving the 7-DoF slave in a 3-D position
@@ -129,25 +129,35 @@ def _worlds_experiments(name: str, n: int, duration: float) -> list[config.Exper
         "stiffness": 100.0 + 4900.0 * i / max(n - 1, 1)}}), name=f"bench_{name}_{i}") for i in range(n)]
 
 
-def worlds_figures(name: str = "pp", *, n: int = 1000, duration: float = 2.0, repeat: int = 3) -> dict:
-    """The engine over ``n`` worlds of one model (best of ``repeat``), and the bare ``mj_step`` of that model.
+def worlds_figures(name: str = "pp", *, n: int = 1000, duration: float = 2.0, repeat: int = 3,
+                   one_model: bool = True) -> dict:
+    """The engine over ``n`` worlds (best of ``repeat``), as :class:`teleop_mj.core.worlds.Worlds` runs them
+    (models of at most :data:`~teleop_mj.core.worlds.TILE` worlds), and the bare ``mj_step`` of one such model.
 
     Returns ``us_per_world_step`` (loop time over all worlds' samples), ``build_s`` (best build of the
-    worlds: configs excluded), ``bare_us_per_world_step`` (a Python loop of ``mj_step`` on the same model
-    from its initial state with no forces: the physics of free motion, no contact), ``completed`` worlds.
+    worlds: configs excluded), ``bare_us_per_world_step`` (a Python loop of ``mj_step`` on the first model
+    from its initial state with no forces: the physics of free motion, no contact, per world of that
+    model), ``completed`` worlds, ``tile`` (worlds of the first model); with ``one_model`` (and n > tile)
+    also ``one_model_us`` (the same n worlds as one model, best of ``repeat``), else None.
     """
-    from teleop_mj.core.worlds import Worlds
+    from teleop_mj.core.worlds import TILE, Worlds
 
     exps = _worlds_experiments(name, n, duration)
-    best, build, completed = float("inf"), float("inf"), 0
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        w = Worlds(exps)
-        build = min(build, time.perf_counter() - t0)
-        w.run(results=False)
-        best = min(best, w.loop_s / max(w.world_steps, 1) * 1e6)
-        completed = w.world_steps // exps[0].sim.steps
-    model = w.model
+
+    def best_of(tile: int) -> tuple[float, float, int, "Worlds"]:
+        best, build, completed = float("inf"), float("inf"), 0
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            w = Worlds(exps, tile=tile)
+            build = min(build, time.perf_counter() - t0)
+            w.run(results=False)
+            best = min(best, w.loop_s / max(w.world_steps, 1) * 1e6)
+            completed = w.world_steps // exps[0].sim.steps
+        return best, build, completed, w
+
+    best, build, completed, w = best_of(TILE)
+    one = best_of(n)[0] if one_model and n > TILE else None
+    model, tile = w.model, len(w.tiles[0][3])
     data = mujoco.MjData(model)
     steps = max(10, min(exps[0].sim.steps, 2000))
     bare = float("inf")
@@ -156,9 +166,9 @@ def worlds_figures(name: str = "pp", *, n: int = 1000, duration: float = 2.0, re
         t0 = time.perf_counter()
         for _ in range(steps):
             mujoco.mj_step(model, data)
-        bare = min(bare, (time.perf_counter() - t0) / (steps * n) * 1e6)
+        bare = min(bare, (time.perf_counter() - t0) / (steps * tile) * 1e6)
     return {"us_per_world_step": best, "build_s": build, "bare_us_per_world_step": bare, "completed": completed,
-            "worlds": n, "steps": exps[0].sim.steps}
+            "worlds": n, "steps": exps[0].sim.steps, "tile": tile, "one_model_us": one}
 
 
 _CHILD = """

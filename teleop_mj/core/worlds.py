@@ -5,7 +5,8 @@ attached to one model under the prefix ``g{i // GROUP}/w{i}/`` (:func:`prefix`, 
 options (time step, integrator) and nothing else: a world keeps only what MuJoCo integrates (its geoms,
 all visual, and its sites go: ``plant.scene_spec(visual=False)``; contact detection stays off), each wall is the upper
 limit of its own slave joint with its own ``solref``, and each world is a separate kinematic tree, so
-MuJoCo's constraint islands solve each world's wall by itself. One ``mj_step`` steps all of them; the
+MuJoCo's constraint islands solve each world's wall by itself. One ``mj_step`` steps all of them (more than
+:data:`TILE` experiments become several such models, run one after another); the
 engine (:func:`teleop_mj.core.engine.run_block`) runs each world's operator, sensors, coupling and channel
 from its own rows of the parameter, state and channel arrays.
 
@@ -41,7 +42,7 @@ from teleop_mj.core.loop import CHUNK, Batch, paced_only, reads_constraint_force
 from teleop_mj.core.plant import SCENE, _INTEGRATORS, can_collide, scene_spec, set_wall
 from teleop_mj.errors import ConfigError
 
-__all__ = ["SHARED", "build_model", "world_index", "Worlds", "simulate_worlds",
+__all__ = ["SHARED", "TILE", "build_model", "world_index", "Worlds", "simulate_worlds",
            "prefix"]
 
 #: Config keys every world of one model must share (dotted paths into the experiment).
@@ -153,18 +154,28 @@ def world_index(model: mujoco.MjModel, n: int) -> np.ndarray:
     return index
 
 
+#: Worlds per MuJoCo model at most: more experiments are stepped as several models of at most TILE worlds,
+#: one after another, each with the same engine. Measured (``teleop-mj bench``, pp, 2 s, walls of
+#: 100..5000 N/m): 0.51 us per world-step in one model of 100 worlds, 0.60 of 300, 0.76 of 1000: past a
+#: few hundred worlds one sample's rows of the laws' arrays and MuJoCo's data no longer fit in a core's L2
+#: cache (2 MB here), so every sample re-reads them from memory. Tiles keep each model's sample in cache.
+TILE = 128
+
+
 class Worlds:
-    """N experiments of one structure as worlds of one MuJoCo model; ``run()`` may be called once.
+    """N experiments of one structure as worlds of MuJoCo models of at most :data:`TILE` worlds each (one
+    model when N <= TILE); ``run()`` may be called once.
 
     Args:
         experiments: the worlds' configs (they must share :data:`SHARED`).
+        tile: worlds per model at most (default :data:`TILE`).
 
     Raises:
         ConfigError: the experiments cannot share a model, one is over ``sim.max_memory_mb``, or all of
             them together cannot fit in the available memory.
     """
 
-    def __init__(self, experiments: Sequence[Experiment]) -> None:
+    def __init__(self, experiments: Sequence[Experiment], *, tile: int = TILE) -> None:
         self.experiments = list(experiments)
         check_shared(self.experiments)
         if any(e.master.model is not None for e in self.experiments):
@@ -185,10 +196,17 @@ class Worlds:
         holds = {(p.ch_ms.hold, p.ch_sm.hold) for p in self.parts}
         if len(holds) > 1:
             raise ConfigError("channel.on_loss: worlds of one model must resolve to the same loss policy")
-        self.model = build_model(self.experiments)
-        self.data = mujoco.MjData(self.model)
-        mujoco.mj_forward(self.model, self.data)  # sensors valid at t = 0
-        self.index = world_index(self.model, self.W)
+        #: (first world, model, data, index) of each tile
+        self.tiles = []
+        tile = max(int(tile), 1)
+        for w0 in range(0, self.W, tile):
+            members = self.experiments[w0:w0 + tile]
+            model = build_model(members)
+            data = mujoco.MjData(model)
+            mujoco.mj_forward(model, data)  # sensors valid at t = 0
+            self.tiles.append((w0, model, data, world_index(model, len(members))))
+        #: the first tile's model and data (the only ones when N <= tile)
+        self.model, self.data = self.tiles[0][1], self.tiles[0][2]
         self.nstep = first.sim.substeps
         #: wall time of the loop [s] and samples run over all worlds (set by :meth:`run`)
         self.loop_s = 0.0
@@ -198,36 +216,43 @@ class Worlds:
     def run(self, *, results: bool = True) -> list[Any]:
         """Simulate every world to the end (or to its divergence); one :class:`teleop_mj.core.loop.Result` per
         world, in order. ``metrics["us_per_step"]`` is the loop's time per world-step (all worlds'
-        samples), ``timing["loop_s"]`` the loop's wall time (shared). ``results=False``: run the loop only
-        and return nothing (the kernel's benchmark); :attr:`loop_s` and :attr:`world_steps` are set
+        samples), ``timing["loop_s"]`` the loop's wall time (all tiles'). ``results=False``: run the loop
+        only and return nothing (the kernel's benchmark); :attr:`loop_s` and :attr:`world_steps` are set
         either way."""
         if self._ran:
             raise RuntimeError("Worlds run once; build a new one")
         self._ran = True
-        batch = Batch(self.parts, self.spec, model=self.model, data=self.data, index=self.index, nstep=self.nstep,
-                      stop_on_first=0)
-        done, steps = batch.done, self.steps
-        t0 = time.perf_counter()
-        k = 0
-        while k < steps:
-            k1 = min(steps, k + CHUNK)
-            k = batch.run_block(k, k1)
-            if (done >= 0).all():
-                break
-        loop_s = time.perf_counter() - t0
-        self.loop_s = loop_s
-        self.world_steps = int(batch.samples().sum())
+        runs = []
+        steps, loop_s, world_steps = self.steps, 0.0, 0
+        for w0, model, data, index in self.tiles:
+            batch = Batch(self.parts[w0:w0 + len(index)], self.spec, model=model, data=data, index=index,
+                          nstep=self.nstep, stop_on_first=0)
+            done = batch.done
+            t0 = time.perf_counter()
+            k = 0
+            while k < steps:
+                k1 = min(steps, k + CHUNK)
+                k = batch.run_block(k, k1)
+                if (done >= 0).all():
+                    break
+            loop_s += time.perf_counter() - t0
+            world_steps += int(batch.samples().sum())
+            if results:
+                runs.append((batch, data, index))
+        self.loop_s, self.world_steps = loop_s, world_steps
         if not results:
             return []
-        us = loop_s / max(self.world_steps, 1) * 1e6
-        return [batch.result(w, loop_s=loop_s, us_per_step=us, bad_qacc=self._bad_qacc(w)) for w in range(self.W)]
+        us = loop_s / max(world_steps, 1) * 1e6
+        return [batch.result(w, loop_s=loop_s, us_per_step=us, bad_qacc=_bad_qacc(data, index, w))
+                for batch, data, index in runs for w in range(len(index))]
 
-    def _bad_qacc(self, w: int) -> bool:
-        """True if MuJoCo's last bad-acceleration warning names one of world ``w``'s dofs. MuJoCo keeps one
-        warning per model (count and the last dof), so a world that completed is flagged only if it was the
-        last to warn; a diverged world is already stopped by its bounds."""
-        warn = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
-        return bool(warn.number) and int(warn.lastinfo) in (int(self.index[w, 2]), int(self.index[w, 3]))
+
+def _bad_qacc(data, index: np.ndarray, w: int) -> bool:
+    """True if MuJoCo's last bad-acceleration warning names one of world ``w``'s dofs (``index``: its tile's).
+    MuJoCo keeps one warning per model (count and the last dof), so a world that completed is flagged only
+    if it was the last of its model to warn; a diverged world is already stopped by its bounds."""
+    warn = data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+    return bool(warn.number) and int(warn.lastinfo) in (int(index[w, 2]), int(index[w, 3]))
 
 
 def simulate_worlds(experiments: Sequence[Experiment]) -> list[Any]:

@@ -111,10 +111,13 @@ def _main(args: argparse.Namespace) -> int:
             print(f"{name:<16}" + "".join(f"{x / n * 1e6:>9.2f}" for x in parts + [other]))
 
     w = bench.worlds_figures("pp", n=args.worlds, duration=args.worlds_duration, repeat=args.repeat)
-    print(f"\nkernel over {w['worlds']} worlds of pp in one model ({args.worlds_duration:g} s each, walls of "
-          f"100..5000 N/m): {w['us_per_world_step']:.3f} µs per world-step (target <= {TARGET_WORLD_US}); "
-          f"bare mj_step of that model in free motion: {w['bare_us_per_world_step']:.3f} µs per world-step; "
-          f"build {w['build_s']:.2f} s; {w['completed']} of {w['worlds']} worlds ran to the end")
+    one = (f"; as one model of {w['worlds']} worlds: {w['one_model_us']:.3f}" if w["one_model_us"] is not None
+           else "")
+    print(f"\nkernel over {w['worlds']} worlds of pp ({args.worlds_duration:g} s each, walls of 100..5000 N/m; models "
+          f"of at most {w['tile']} worlds, core.worlds.TILE): {w['us_per_world_step']:.3f} µs per world-step "
+          f"(target <= {TARGET_WORLD_US}){one}; bare mj_step of a {w['tile']}-world model in free motion: "
+          f"{w['bare_us_per_world_step']:.3f} µs per world-step; build {w['build_s']:.2f} s; {w['completed']} of "
+          f"{w['worlds']} worlds ran to the end")
 
     if args.quick:
         print("first run: compile probe skipped (--quick)")

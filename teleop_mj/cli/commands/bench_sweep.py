@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="sweep points/s and us per world-step of both engines, and each engine's full-map time")
     p.add_argument("--arch", default="pp", help="architecture (default pp)")
     p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per point (default 20)")
-    p.add_argument("--points", type=int, default=24, help="points of the throughput test (default 24)")
+    p.add_argument("--points", type=int, default=128,
+                   help="points of the throughput test (default 128: four lockstep batches)")
     p.add_argument("--workers", type=int, default=2, help="processes of the parallel runs (default 2)")
     p.add_argument("--delays", type=int, default=20, help="channel.delay values of the map (default 20)")
     p.add_argument("--max-delay", type=int, default=400, help="largest channel.delay [samples] (default 400)")
