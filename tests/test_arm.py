@@ -74,14 +74,11 @@ def test_the_arm_never_generates_energy(arch, env, delay):
         residual, e = _energy_identity(r, a)
         np.testing.assert_allclose(residual, 0.0, rtol=0, atol=tol)
         np.testing.assert_allclose(r.signals["E_arm"], e, rtol=1e-12, atol=1e-15)
-    # a world is its single run (each world's hand mass and damper in its own body): bit for bit in free
-    # motion, to rounding on a wall (tests/test_worlds.py: MuJoCo's wall solver may end one ulp away)
+    # a world is its single run (each world's hand mass and damper in its own body), bit for bit in free
+    # motion and on a wall (tests/test_worlds.py)
     alone = simulate(exps[-1])
     for name, values in alone.signals.items():
-        if env["type"] == "none":
-            np.testing.assert_array_equal(values, results[-1].signals[name], err_msg=name)
-        else:
-            np.testing.assert_allclose(values, results[-1].signals[name], rtol=1e-9, atol=1e-9, err_msg=name)
+        np.testing.assert_array_equal(values, results[-1].signals[name], err_msg=name)
     if env.get("stiffness") == 3000.0:
         assert "oscillating" in classes  # a master that bounces for good: the arm still takes energy out
 

@@ -3,9 +3,9 @@ the process engine.
 
 The reference for every row is the process engine's row of the same point (one point, one model:
 :func:`teleop_mj.apps.sweep.point.evaluate`), computed independently here. Rows of worlds MuJoCo does not
-constrain (a spring environment) must be equal text; rows of worlds at their walls equal text or within
-1e-12 relative per number (MuJoCo's model-wide warm-start choice, docs/sweeps.md "Lockstep engine"); the
-stability class, the stop reason and the steps are always equal.
+constrain (a spring environment) and rows of worlds at their walls must be equal text: the scene starts
+MuJoCo's constraint solver cold, so no world's solve depends on the others (docs/sweeps.md "Lockstep
+engine"); the stability class, the stop reason and the steps are always equal.
 """
 from __future__ import annotations
 
@@ -36,39 +36,19 @@ SHORT = ["sim.duration=0.5", "environment.position=0.05", "sim.force_bound=150",
 #: lossless line, two seeds (noise and loss draws).
 MIXED = ["architecture.type=pp,pf", "environment.type=wall,spring", "channel.delay=0,7,40",
          "environment.stiffness=200.0,3000.0", "channel.loss=0.0,0.2", "sim.seed=1,2"]
-OUTCOME = ("stable", "reason", "stability", "stability_reason", "steps", "error")
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
     return list(csv.DictReader(io.StringIO(path.read_text(), newline="")))
 
 
-def _close(a: str, b: str, rtol: float) -> bool:
-    if a == b:
-        return True
-    try:
-        x, y = float(a), float(b)
-    except ValueError:
-        return False
-    return abs(x - y) <= rtol * max(abs(x), abs(y))
-
-
-def assert_rows_agree(got: list[dict[str, str]], ref: list[dict[str, str]], *, exact: callable) -> int:
-    """Rows in the same order and columns; ``exact(row)`` rows equal text, the others within 1e-12
-    relative per number with equal outcome columns. Returns how many rows differ in any digit."""
+def assert_rows_agree(got: list[dict[str, str]], ref: list[dict[str, str]]) -> None:
+    """Rows in the same order and columns, equal text in every column but the timings."""
     assert [list(r)[:6] for r in got] == [list(r)[:6] for r in ref]
     assert list(got[0]) == list(ref[0])
-    inexact = 0
     for g, r in zip(got, ref):
         cols = [c for c in r if c not in TIMING_COLUMNS]
-        if exact(r):
-            assert {c: g[c] for c in cols} == {c: r[c] for c in cols}
-            continue
-        assert {c: g[c] for c in OUTCOME} == {c: r[c] for c in OUTCOME}
-        bad = [c for c in cols if not _close(g[c], r[c], 1e-12)]
-        assert not bad, (r, {c: (g[c], r[c]) for c in bad})
-        inexact += any(g[c] != r[c] for c in cols)
-    return inexact
+        assert {c: g[c] for c in cols} == {c: r[c] for c in cols}
 
 
 def test_lockstep_rows_equal_process_rows_on_a_mixed_grid(tmp_path: Path):
@@ -79,7 +59,7 @@ def test_lockstep_rows_equal_process_rows_on_a_mixed_grid(tmp_path: Path):
     # one structure (architecture.type is structural): 48 points per architecture, in batches of <= 32
     assert ls.batches == 4 and ls.ran == pr.ran == 96 and ls.errors == pr.errors == 0
     got, ref = _rows(tmp_path / "lockstep" / "results.csv"), _rows(tmp_path / "process" / "results.csv")
-    assert_rows_agree(got, ref, exact=lambda r: r["environment.type"] == "spring")
+    assert_rows_agree(got, ref)
     # the grid covers what it claims: every stability class, contact, lost packets, different seeds
     assert {r["stability"] for r in ref} >= {"settled", "diverged"}
     assert any(int(r["contact_samples"]) > 0 for r in ref if r["environment.type"] == "wall")
@@ -96,7 +76,7 @@ def _points(grid: list[str], overrides: list[str]):
 
 def test_one_diverging_world_does_not_disturb_the_others():
     # four_channel on a stiff spring with 12 samples of delay diverges within 0.3 s (tests/test_worlds.py);
-    # beside it: springs (bit for bit) and walls (rounding)
+    # beside it: springs and walls, each bit for bit
     base, pts = _points(["environment.type=spring,wall", "environment.stiffness=200.0,3800.0",
                          "channel.delay=0,12"],
                         ["architecture.type=four_channel", "sim.duration=1.5", "environment.position=0.05"])
@@ -110,13 +90,7 @@ def test_one_diverging_world_does_not_disturb_the_others():
         gm = {k: v for k, v in g["metrics"].items() if k != "us_per_step"}
         rm = {k: v for k, v in r["metrics"].items() if k != "us_per_step"}
         assert set(gm) == set(rm)
-        if dict(g["point"])["environment.type"] == "spring":
-            assert gm == rm or all(gm[k] == v or (v != v and gm[k] != gm[k]) for k, v in rm.items())
-        else:
-            assert gm["stability"] == rm["stability"] and gm["steps"] == rm["steps"]
-            for k, v in rm.items():
-                if isinstance(v, float):
-                    assert abs(gm[k] - v) <= 1e-12 * max(abs(v), abs(gm[k])), k
+        assert gm == rm or all(gm[k] == v or (v != v and gm[k] != gm[k]) for k, v in rm.items())
     # the diverged world stopped where its single run stopped, before the end
     for g, r in zip(got, ref):
         if g["metrics"]["stability"] == "diverged":
@@ -148,8 +122,7 @@ def test_invalid_points_and_lone_structures_run_as_the_process_engine(tmp_path: 
     ls = run_sweep(PP, grid=grid, overrides=SHORT, out=tmp_path / "l", workers=1, progress=False)
     pr = run_sweep(PP, grid=grid, overrides=SHORT, out=tmp_path / "p", workers=1, progress=False, engine="process")
     assert ls.errors == pr.errors == 2
-    assert_rows_agree(_rows(tmp_path / "l" / "results.csv"), _rows(tmp_path / "p" / "results.csv"),
-                      exact=lambda r: r["error"] != "")
+    assert_rows_agree(_rows(tmp_path / "l" / "results.csv"), _rows(tmp_path / "p" / "results.csv"))
 
 
 def test_rrd_writes_each_worlds_recording(tmp_path: Path):

@@ -356,11 +356,17 @@ def test_plain_pf_diverges_on_the_stiff_wall():
 @pytest.mark.parametrize("variant", ["tdpa_pf_stiff_wall_delay100", "tdpa_pf_stiff_wall_delay100_strict"])
 def test_tdpa_holds_the_stiff_wall(variant):
     r = run_config(variant, "sim.bound=2.0")
-    # The predictive PC settles. The strict one keeps the slave bouncing on the wall (f_e 19-43 N) to the end
-    # of the 20 s at an undiminished 0.19 m/s RMS: bounded and passive, but a sustained oscillation.
-    expected = "oscillating" if variant.endswith("_strict") else "settled"
-    assert r.stability == expected, r.metrics["stability_reason"]
-    assert late(r, "v_m") < 0.5  # the master is no longer thrown about
+    if variant.endswith("_strict"):
+        # The strict PC keeps the slave bouncing on the wall to the end of the 20 s (f_e from 0 to ~43 N,
+        # about 0.17 m/s RMS over the last 5 s): bounded and passive, not at rest. Whether the classifier
+        # calls that slow, chaotic bouncing a sustained oscillation or a decaying one sits at its threshold
+        # (0.79 x the window before, against 0.8; docs/tdpa.md), so the test asserts the motion itself.
+        assert not r.metrics["stability_reason"].startswith(("at rest", "settled")), r.metrics["stability_reason"]
+        assert late(r, "f_e") > 30.0 and late(r, "v_m") > 0.2
+    else:
+        assert r.stability == "settled", r.metrics["stability_reason"]
+        assert late(r, "v_m") < 0.05
+    assert late(r, "v_m") < 1.0  # the master is no longer thrown about (plain PF: > 2 m/s)
     assert np.max(np.abs(r.signals["x_s"])) < 0.85  # the slave stays near the wall at 0.8 m
     assert generated_energy(r) <= r.metrics["max_port_violation"] + ROUND  # passive up to the overshoot
     if variant.endswith("strict"):

@@ -5,11 +5,12 @@ experiment), computed independently here.
 
 * Worlds whose environment MuJoCo does not constrain (a spring environment, free motion) are bit-identical
   to their single runs, with different delays, stiffnesses, masses, channels, sensors and seeds.
-* Worlds pressing on walls agree with their single runs to rounding, not bit for bit: MuJoCo chooses the
-  constraint solver's starting point (the last step's acceleration or the unconstrained one) by comparing
-  one cost summed over the whole model (``warmstart`` in MuJoCo's engine_forward.c), so a world at its wall
-  may start from the other point than in its own model and end one ulp away; each world's wall is still
-  solved by itself (its own constraint island). A model of one world is its single run, bit for bit.
+* Worlds pressing on walls are bit-identical to their single runs too: each world's wall is solved by itself
+  (its own constraint island), and the scene starts MuJoCo's constraint solver cold (``warmstart``
+  disabled in models/teleop/scene.xml). With a warm start MuJoCo would choose the starting point (the last
+  step's acceleration or the unconstrained one) by one cost summed over the whole model, so a world could
+  start elsewhere than in its own model and end an ulp away, which chaotic runs (the two-layer and TDPA
+  PF couplings on walls) amplify to percents.
 * A world that diverges stops where its single run stops; the others go on, unchanged.
 """
 from __future__ import annotations
@@ -95,13 +96,30 @@ def test_one_world_at_its_wall_is_its_single_run_bit_for_bit():
 
 
 @pytest.mark.parametrize("arch", ["pp", "four_channel"])
-def test_worlds_at_their_walls_agree_to_rounding(arch):
+def test_worlds_at_their_walls_are_their_single_runs_bit_for_bit(arch):
     exps = [load(arch, "sim.duration=4", f"environment.stiffness={200 + 700 * i}", f"channel.delay={2 * i}")
             for i in range(4)]
     for e, r in zip(exps, worlds.simulate_worlds(exps)):
         single = simulate(e)
         assert single.metrics["contact_samples"] > 500
-        assert_same(r, single, exact=False, rtol=1e-12)
+        assert_same(r, single)
+
+
+def test_chaotic_worlds_at_their_walls_are_their_single_runs_bit_for_bit():
+    """Two-layer PF with small tanks on walls under long delays: its saturation decisions amplify any ulp,
+    so these rows differed by up to 13 % in contact-force RMSE while MuJoCo's solver started warm (its
+    starting point chosen over the whole model); started cold, every world is its single run."""
+    exps = [config.load(CONFIGS / "map_soft_hand.yaml",
+                        ["architecture.type=two_layer_pf", "architecture.h_m0=5.0", "architecture.h_s0=5.0",
+                         "sim.duration=6", f"channel.delay={d}", f"environment.stiffness={k}"])
+            for d, k in ((29, 1683.8383838383838), (9, 941.4141414141415), (37, 792.929292929293),
+                         (33, 198.989898989899))]
+    m = worlds.build_model(exps)
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_WARMSTART
+    for e, r in zip(exps, worlds.simulate_worlds(exps)):
+        single = simulate(e)
+        assert single.metrics["contact_samples"] > 500
+        assert_same(r, single)
 
 
 def test_a_diverging_world_stops_and_the_others_go_on_unchanged():
@@ -128,7 +146,7 @@ def test_a_diverging_world_does_not_disturb_worlds_at_their_walls():
     results = worlds.simulate_worlds(exps)
     assert results[1].reason.startswith("diverged")
     for e, r in zip(exps, results):
-        assert_same(r, simulate(e), exact=e.environment.type != "wall", rtol=1e-12)
+        assert_same(r, simulate(e))
 
 
 def test_the_model_holds_independent_copies_of_the_single_runs_model():

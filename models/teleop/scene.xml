@@ -7,7 +7,14 @@
      its face is placed at environment.position in code. -->
 <mujoco model="teleop">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.001" integrator="implicitfast" gravity="0 0 0"/>
+  <!-- warmstart off: the constraint solver starts every step from the unconstrained acceleration. With a
+       warm start MuJoCo picks the starting point by one cost summed over the whole model, so the worlds of
+       a lockstep sweep (teleop_mj/core/worlds.py) could start a world's solve elsewhere than its single
+       run does; cold, every world's wall is solved exactly as in its own model: bit for bit
+       (tests/test_worlds.py). Newton still converges in one iteration for a joint limit. -->
+  <option timestep="0.001" integrator="implicitfast" gravity="0 0 0">
+    <flag warmstart="disable"/>
+  </option>
   <default>
     <geom contype="0" conaffinity="0"/>
   </default>

@@ -126,7 +126,8 @@ def _deliver(k, slot, w, kind, delay, ptr, src, ring, last, have, tx, rx, idle, 
                 rx[w, j] = ring[i, w, j]
             # The packet due at k + 1 was written d - 1 samples ago, its line long evicted when worlds of
             # different delays read rows far apart: fetched now, it is in the cache when the next sample
-            # reads it (measured: 0.35 -> 0.1 us per world-step over 128 worlds of delays 0..400).
+            # reads it (with the write-row prefetch above: 0.80 -> 0.66 us per world-step over 128 worlds
+            # of delays 0..400, docs/design.md "The channel is data").
             i = i + 1 if i + 1 < R else 0
             _prefetch(ring, (i * ring.shape[1] + w) * P)
         else:

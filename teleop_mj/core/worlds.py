@@ -17,12 +17,11 @@ scalar each in the engine). Per world: masses, damping, the wall (position, stif
 gains, delays, channel, sensors, seed, operator parameters and bounds.
 
 Each world is the same computation as its single run (:func:`teleop_mj.core.loop.simulate`): the same laws on
-the same numbers in the same order, and MuJoCo's per-tree arithmetic. Worlds that MuJoCo does not
-constrain (a ``spring`` environment, free motion) are therefore bit-identical to their single runs, and so
-is a model of one world. Worlds at their walls at the same time agree with their single runs to rounding
-(about 1e-14 of a signal's range), not bit for bit: MuJoCo picks the constraint solver's starting point
-(``qacc_warmstart`` or ``qacc_smooth``) by one cost summed over the whole model, so a world may start from
-the other point than in its own model (``tests/test_worlds.py``). A world that leaves its bounds stops
+the same numbers in the same order, and MuJoCo's per-tree arithmetic: every world is bit-identical to
+its single run, at its wall too. Each wall is solved in its own constraint island, and the scene starts
+the constraint solver cold (``warmstart`` disabled in ``models/teleop/scene.xml``): a warm start would be
+chosen by one cost summed over the whole model, so a world could start its solve elsewhere than in its
+own model and end an ulp away, which chaotic runs amplify (``tests/test_worlds.py``). A world that leaves its bounds stops
 (its trace ends there, the engine's ``done``/``status``); the others go on unchanged: MuJoCo still steps
 it, in its own constraint island.
 """
