@@ -136,7 +136,8 @@ def test_rrd_writes_each_worlds_recording(tmp_path: Path):
 
 def test_a_killed_lockstep_sweep_resumes_to_the_same_table(tmp_path: Path):
     grid = ["channel.delay=0:22:12"]
-    sets = ["sim.duration=4", "environment.position=0.05"]  # at the wall: worlds agree to rounding only
+    # at the wall; 20 s points so that a batch takes ~50 ms and the kill lands mid-way
+    sets = ["sim.duration=20", "environment.position=0.05"]
     ref = tmp_path / "ref"
     run_sweep(PP, grid=grid, overrides=sets, out=ref, workers=1, progress=False, worlds=2)
     out = tmp_path / "k"

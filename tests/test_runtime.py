@@ -586,7 +586,8 @@ def test_two_sweeps_into_one_out_at_once_and_sigterm_stops_the_first(tmp_path: P
     import signal
 
     out = tmp_path / "out"
-    sweep = ["sweep", str(PP), "--grid", "channel.delay=0:199:200", "--set", "sim.duration=10", "--workers", "2",
+    # 2000 points of 10 s: ~10 s on the lockstep engine (200 points/s on 2 workers), stopped long before
+    sweep = ["sweep", str(PP), "--grid", "channel.delay=0:1999:2000", "--set", "sim.duration=10", "--workers", "2",
              "--out", str(out), "--quiet"]
     first = _popen(*sweep)
     _wait_for(lambda: (out / "results.csv").exists(), 60, "the first sweep to start", first)
@@ -598,7 +599,7 @@ def test_two_sweeps_into_one_out_at_once_and_sigterm_stops_the_first(tmp_path: P
     _, err = first.communicate(timeout=60)
     assert first.returncode == 143 and err.strip() == "teleop-mj: terminated", err
     rows = (out / "results.csv").read_text().splitlines()
-    assert 1 < len(rows) < 201 and all(r.count(",") == rows[0].count(",") for r in rows)  # complete rows only
+    assert 1 < len(rows) < 2001 and all(r.count(",") == rows[0].count(",") for r in rows)  # complete rows only
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # the lock is gone
     _wait_for(lambda: not any(_alive(p) for p in family) or None, 20, "the workers to exit")
 
@@ -606,8 +607,8 @@ def test_two_sweeps_into_one_out_at_once_and_sigterm_stops_the_first(tmp_path: P
 def test_killing_a_sweep_stops_its_fork_server_and_workers(tmp_path: Path):
     import signal
 
-    proc = _popen("sweep", str(PP), "--grid", "channel.delay=0:39:40", "--set", "sim.duration=3", "--workers", "2",
-                  "--out", str(tmp_path / "out"), "--quiet")
+    proc = _popen("sweep", str(PP), "--grid", "channel.delay=0:1999:2000", "--set", "sim.duration=3", "--workers", "2",
+                  "--out", str(tmp_path / "out"), "--quiet")  # ~4 s on the lockstep engine, killed long before
     # The fork server, the resource tracker and both workers (children of the fork server).
     family = _wait_for(lambda: _at_least(4, _descendants(proc.pid)), 60, "the workers", proc)
     _wait_for(lambda: (tmp_path / "out" / "results.csv").exists(), 60, "a first row", proc)

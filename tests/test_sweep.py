@@ -179,7 +179,7 @@ def test_resume_runs_only_the_missing_points_and_drops_a_truncated_row(tmp_path:
 def test_killed_sweep_resumes_without_rerunning_finished_points(tmp_path: Path):
     out = tmp_path / "k"
     grid = ["channel.delay=0:22:12"]
-    cmd = [sys.executable, "-m", "teleop_mj.cli", "sweep", str(PP), "--grid", grid[0], "--set", "sim.duration=3",
+    cmd = [sys.executable, "-m", "teleop_mj.cli", "sweep", str(PP), "--grid", grid[0], "--set", "sim.duration=10",
            "--workers", "1", "--engine", "process", "--out", str(out), "--quiet"]
     proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
     csv_file = out / "results.csv"
@@ -194,7 +194,7 @@ def test_killed_sweep_resumes_without_rerunning_finished_points(tmp_path: Path):
     complete = text.count("\n") - 1  # rows ended by a newline (a cut last row is not one)
     assert 3 <= complete < 12, "the sweep was not interrupted mid-way"
     ran = []
-    s = run_sweep(PP, grid=grid, overrides=["sim.duration=3"], out=out, workers=1, progress=False,
+    s = run_sweep(PP, grid=grid, overrides=["sim.duration=10"], out=out, workers=1, progress=False,
                   on_outcome=lambda o: ran.append(o["point"][0][1]), engine="process")
     assert s.ran == len(ran) == 12 - complete and s.skipped == complete
     finished = {int(line.split(",")[0]) for line in text.splitlines()[1:complete + 1]}
