@@ -529,7 +529,7 @@ def test_sigterm_while_writing_removes_the_staging_folder(tmp_path: Path):
     out = tmp_path / "out"
     # long enough that a loaded machine cannot finish it between the first staged file (the recording, opened
     # when the run starts: it is written during the loop) and the signal
-    proc = _popen("run", str(FIG3), "--set", "sim.duration=600", "--out", str(out), "--quiet")
+    proc = _popen("run", str(FIG3), "--set", "sim.duration=2000", "--out", str(out), "--quiet")
     staging = _wait_for(lambda: [p for p in tmp_path.iterdir() if p.name.startswith(".out.staging-")], 120,
                         "the staging folder", proc)
     assert staging[0].name.startswith(f".out.staging-{proc.pid}-")  # the owner is in the name
