@@ -158,6 +158,10 @@ def test_the_model_holds_independent_copies_of_the_single_runs_model():
     assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
     assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_AUTORESET
     assert m.nv == 2 * len(exps) and m.nu == 3 * len(exps) and m.nsensor == len(exps)
+    # physics only: nothing MuJoCo would place in space each step, and no sensor stage (f_e is read from
+    # qfrc_constraint, tests/test_plant.py)
+    assert m.ngeom == m.nsite == m.nlight == 0 and m.nbody == 1 + 2 * len(exps)
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
     index = worlds.world_index(m, len(exps))
     assert len({tuple(row) for row in index[:, :4]}) == len(exps)
     for i, e in enumerate(exps):
