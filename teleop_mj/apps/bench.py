@@ -32,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Any
 from pathlib import Path
 
 import mujoco
@@ -41,7 +42,8 @@ from teleop_mj.config.shipped import configs_dir
 from teleop_mj.core import couplings
 from teleop_mj.core.plant import Plant
 
-__all__ = ["SEED_BASE", "experiment_for", "architectures", "bare_loop_us", "loop_us", "run_figures", "worlds_figures",
+__all__ = ["SEED_BASE", "experiment_for", "architectures", "bare_loop_us", "loop_us", "run_figures", "kernel_us",
+           "worlds_figures",
            "compile_figures", "load_average", "mdof_devices", "mdof_experiment", "mdof_bare_loop_us", "mdof_figures"]
 
 SEED_BASE = configs_dir() / "base" / "seed.yaml"
@@ -129,6 +131,23 @@ def _worlds_experiments(name: str, n: int, duration: float) -> list[config.Exper
         "stiffness": 100.0 + 4900.0 * i / max(n - 1, 1)}}), name=f"bench_{name}_{i}") for i in range(n)]
 
 
+def kernel_us(exps: list, *, repeat: int, tile: int | None = None) -> tuple[float, float, int, Any]:
+    """The engine over ``exps`` as :class:`teleop_mj.core.worlds.Worlds` (models of at most ``tile`` worlds;
+    default ``TILE``), the loop without results, best of ``repeat``, each a new build: (µs per world-step,
+    best build [s], worlds that ran to the end, the last ``Worlds``)."""
+    from teleop_mj.core.worlds import TILE, Worlds
+
+    best, build, completed, w = float("inf"), float("inf"), 0, None
+    for _ in range(max(repeat, 1)):
+        t0 = time.perf_counter()
+        w = Worlds(exps, tile=TILE if tile is None else tile)
+        build = min(build, time.perf_counter() - t0)
+        w.run(results=False)
+        best = min(best, w.loop_s / max(w.world_steps, 1) * 1e6)
+        completed = w.world_steps // exps[0].sim.steps
+    return best, build, completed, w
+
+
 def worlds_figures(name: str = "pp", *, n: int = 1000, duration: float = 2.0, repeat: int = 3,
                    one_model: bool = True) -> dict:
     """The engine over ``n`` worlds (best of ``repeat``), as :class:`teleop_mj.core.worlds.Worlds` runs them
@@ -140,23 +159,12 @@ def worlds_figures(name: str = "pp", *, n: int = 1000, duration: float = 2.0, re
     model), ``completed`` worlds, ``tile`` (worlds of the first model); with ``one_model`` (and n > tile)
     also ``one_model_us`` (the same n worlds as one model, best of ``repeat``), else None.
     """
-    from teleop_mj.core.worlds import TILE, Worlds
+    from teleop_mj.core.worlds import TILE
 
     exps = _worlds_experiments(name, n, duration)
 
-    def best_of(tile: int) -> tuple[float, float, int, "Worlds"]:
-        best, build, completed = float("inf"), float("inf"), 0
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            w = Worlds(exps, tile=tile)
-            build = min(build, time.perf_counter() - t0)
-            w.run(results=False)
-            best = min(best, w.loop_s / max(w.world_steps, 1) * 1e6)
-            completed = w.world_steps // exps[0].sim.steps
-        return best, build, completed, w
-
-    best, build, completed, w = best_of(TILE)
-    one = best_of(n)[0] if one_model and n > TILE else None
+    best, build, completed, w = kernel_us(exps, repeat=repeat, tile=TILE)
+    one = kernel_us(exps, repeat=repeat, tile=n)[0] if one_model and n > TILE else None
     model, tile = w.model, len(w.tiles[0][3])
     data = mujoco.MjData(model)
     steps = max(10, min(exps[0].sim.steps, 2000))

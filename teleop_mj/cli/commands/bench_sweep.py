@@ -118,21 +118,16 @@ def throughput(base: dict, *, points: int, workers: int, engine: str = "process"
 
 
 def kernel(base: dict, *, worlds: int, repeat: int = 3) -> dict[str, float]:
-    """The lockstep kernel alone: ``worlds`` points (:func:`_axis_points`) as worlds of one model, the
-    loop without results, best of ``repeat`` (each a new model, as a batch of a sweep). ``us`` [µs per
-    world-step], ``build_s`` (configs, channels, model; the best) [s]."""
+    """The lockstep kernel alone: ``worlds`` points (:func:`_axis_points`) as the worlds of one model (models
+    of at most ``core.worlds.TILE``), the loop without results, best of ``repeat`` new builds
+    (:func:`teleop_mj.apps.bench.kernel_us`). ``us`` [µs per world-step], ``build_s`` (channels, model;
+    the best; the configs are loaded once, before) [s]."""
     from teleop_mj import config as cfg
-    from teleop_mj.core.worlds import Worlds
+    from teleop_mj.apps.bench import kernel_us
 
-    best, build = float("inf"), float("inf")
-    for _ in range(max(repeat, 1)):
-        t0 = time.perf_counter()
-        exps = [cfg.load_dict(cfg.apply_overrides(base, list(p)), name="bench") for p in _axis_points(worlds)]
-        w = Worlds(exps)
-        build = min(build, time.perf_counter() - t0)
-        w.run(results=False)
-        best = min(best, w.loop_s / max(w.world_steps, 1) * 1e6)
-    return {"us": best, "build_s": build}
+    exps = [cfg.load_dict(cfg.apply_overrides(base, list(p)), name="bench") for p in _axis_points(worlds)]
+    us, build, _, _ = kernel_us(exps, repeat=repeat)
+    return {"us": us, "build_s": build}
 
 
 def full_map(base: dict, *, delays: int, max_delay: int, stiffnesses: int, workers: int,
